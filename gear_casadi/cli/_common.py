@@ -1,0 +1,115 @@
+"""Helpers shared by the subcommands: argument types, model loading, output."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..modelfile import GearTrainModel, load_model
+
+
+def positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not math.isfinite(x) or x <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return x
+
+
+def finite_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return x
+
+
+def positive_int(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if x <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return x
+
+
+def nonnegative_int(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return x
+
+
+def float_list(n: int | None = None):
+    """Comma-separated finite numbers, e.g. ``0.5,0,0,0``."""
+
+    def parse(text: str) -> list[float]:
+        parts = [p for p in text.replace(" ", "").split(",") if p != ""]
+        what = f"{n} comma-separated numbers" if n else "comma-separated numbers"
+        try:
+            vals = [float(p) for p in parts]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if (n is not None and len(vals) != n) or not vals or not all(math.isfinite(v) for v in vals):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return vals
+
+    return parse
+
+
+def add_model_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("model", metavar="MODEL", help="model file (TOML)")
+
+
+def read_model(args) -> GearTrainModel:
+    return load_model(args.model)
+
+
+def to_jsonable(obj):
+    """numpy arrays and scalars to plain JSON types (NaN -> null)."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        x = float(obj)
+        return x if math.isfinite(x) else None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, complex):
+        return [obj.real, obj.imag]
+    return obj
+
+
+def print_json(data) -> None:
+    json.dump(to_jsonable(data), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def ensure_parent(path: str | Path) -> Path:
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def save_figure(fig, path: str | Path) -> None:
+    p = ensure_parent(path)
+    fig.savefig(p, dpi=130)
+    print(f"wrote {p}", file=sys.stderr)
