@@ -110,6 +110,11 @@ class MechanicalSystem:
     rhs_jacobian: ca.Function
     switching: ca.Function
     forcing_scale: float = 1.0  # typical size of the right-hand side, for scaled residual norms
+    static_guess: np.ndarray | None = None  # a static configuration p, to start Newton from
+
+    def __post_init__(self):
+        if self.static_guess is None:
+            object.__setattr__(self, "static_guess", np.zeros(self.n_dof))
 
     @property
     def n_state(self) -> int:
@@ -131,7 +136,14 @@ class MechanicalSystem:
             if arr.shape != shape:
                 raise ParameterError(f"parameter {k!r}: expected shape {shape}, got {arr.shape}")
             d[k] = arr
-        return replace(self, theta=self.layout.pack(d))
+        changes = {"theta": self.layout.pack(d)}
+        if "frequency_ratio" in values:
+            ratio = Fraction(float(d["frequency_ratio"])).limit_denominator(64)
+            if abs(float(ratio) - float(d["frequency_ratio"])) > 1e-12:
+                raise ParameterError(
+                    f"frequency_ratio must be a ratio of integers up to 64, got {float(d['frequency_ratio'])!r}")
+            changes["excitation_period"] = ratio.denominator
+        return replace(self, **changes)
 
 
 def dead_zone(p, b):
@@ -236,8 +248,11 @@ def two_mesh_system(params: DimensionlessParameters, *, name: str = "two-mesh ge
         "transmission_error_harmonics": params.transmission_error_harmonics,
     })
     scale = float(max(1e-3, np.max(np.abs(params.force)), np.max(params.omega_squared * params.backlash[None, :])))
+    # Gears in contact on the loaded flank: omega^2 (p - b sign(f)) = f.
+    g_static = np.linalg.solve(params.omega_squared, params.force)
+    static = g_static + np.sign(g_static) * params.backlash
     return MechanicalSystem(
         name=name, n_dof=2, coordinate_names=("p1", "p2"), layout=layout, theta=theta,
         excitation_period=n.denominator, acceleration=acc, rhs=rhs, rhs_jacobian=jac,
-        switching=sw, forcing_scale=scale,
+        switching=sw, forcing_scale=scale, static_guess=static,
     )

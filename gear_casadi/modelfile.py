@@ -1,6 +1,6 @@
 """Declarative model files: reading, validating and overriding them.
 
-A model file is TOML in one of two forms (see README, "Model files"):
+A model file is TOML in one of two forms (docs/model.md describes every key):
 
 * **dimensional** -- the paper's Table 1: gears, meshes, load and scales in SI
   units, reduced to Eq. (5) by :mod:`gear_casadi.reduction` exactly as Eq. (4)
@@ -16,12 +16,14 @@ file, the dotted field and what was expected.
 from __future__ import annotations
 
 import copy
+import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 
@@ -31,45 +33,71 @@ __all__ = [
     "DimensionalParameters",
     "DimensionlessParameters",
     "GearTrainModel",
+    "OUTPUT_TORQUE_SIGNS",
     "load_model",
     "parse_model",
 ]
 
-# Allowed keys, per table, for each form.  ``True`` marks a required key.
-_DIMENSIONAL_SCHEMA: dict[str, dict[str, bool]] = {
-    "model": {"name": True, "description": False},
-    "gears": {"base_radius": True, "inertia": False, "mass": False},
+
+class _Key(NamedTuple):
+    required: bool
+    meaning: str  # quoted in messages, so a user sees what the key is for and its unit
+
+
+_PAIRS_PER_MESH = "per mesh, [cos, sin] pairs for h = 1, 2, ..."
+_DIMENSIONAL_SCHEMA: dict[str, dict[str, _Key]] = {
+    "model": {
+        "name": _Key(True, "the model's name"),
+        "description": _Key(False, "a free-text description"),
+    },
+    "gears": {
+        "base_radius": _Key(True, "base-circle radii r1..r4 in m"),
+        "inertia": _Key(False, "polar inertias I1..I4 in kg m^2"),
+        "mass": _Key(False, "masses m1..m4 in kg"),
+    },
     "meshes": {
-        "mean_stiffness": True,
-        "damping": True,
-        "half_backlash": True,
-        "stiffness_harmonics": True,
-        "frequency_ratio": True,
-        "transmission_error_harmonics": False,
+        "mean_stiffness": _Key(True, "mean mesh stiffnesses k1m, k2m in N/m"),
+        "damping": _Key(True, "mesh damping coefficients c1, c2 in N s/m"),
+        "half_backlash": _Key(True, "half backlashes b1, b2 in m"),
+        "stiffness_harmonics": _Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
+        "frequency_ratio": _Key(True, "n = Z2/Z3"),
+        "transmission_error_harmonics": _Key(False, f"e_i(t) in m {_PAIRS_PER_MESH}"),
     },
     "load": {
-        "input_torque": True,
-        "output_torque": False,
-        "output_torque_sign": False,
-        "input_torque_harmonics": False,
-        "output_torque_harmonics": False,
+        "input_torque": _Key(True, "mean T1 in N m"),
+        "output_torque": _Key(False, "mean T4 in N m"),
+        "output_torque_sign": _Key(False, "sign of T4 from static equilibrium"),
+        "input_torque_harmonics": _Key(False, "alternating T1 in N m, [cos, sin] pairs for l = 1, 2, ..."),
+        "output_torque_harmonics": _Key(False, "alternating T4 in N m, [cos, sin] pairs for l = 1, 2, ..."),
     },
-    "scales": {"length": True, "frequency": False},
+    "scales": {
+        "length": _Key(True, "characteristic length b_c in m"),
+        "frequency": _Key(False, "characteristic frequency omega_c in rad/s"),
+    },
 }
-_DIMENSIONLESS_SCHEMA: dict[str, dict[str, bool]] = {
-    "model": {"name": True, "description": False},
+_DIMENSIONLESS_SCHEMA: dict[str, dict[str, _Key]] = {
+    "model": _DIMENSIONAL_SCHEMA["model"],
     "dimensionless": {
-        "omega_squared": True,
-        "zeta": True,
-        "force": True,
-        "backlash": True,
-        "stiffness_harmonics": True,
-        "frequency_ratio": True,
-        "force_harmonics": False,
-        "transmission_error_harmonics": False,
+        "omega_squared": _Key(True, "omega_ij^2 of Eq. (5a)"),
+        "zeta": _Key(True, "zeta_ij of Eq. (5a)"),
+        "force": _Key(True, "mean forces f_1^(1), f_1^(2) of Eq. (6c,d)"),
+        "backlash": _Key(True, "half backlashes b1, b2"),
+        "stiffness_harmonics": _Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
+        "frequency_ratio": _Key(True, "n = Z2/Z3"),
+        "force_harmonics": _Key(False, "alternating f_i per mesh, [cos, sin] pairs for l = 1, 2, ..., Eq. (6c,d)"),
+        "transmission_error_harmonics": _Key(False, f"e_i(t) / b_c {_PAIRS_PER_MESH}"),
     },
 }
+_DIMENSIONAL_TABLES = ("gears", "meshes", "load", "scales")
+
+#: Accepted values of ``load.output_torque_sign``: "paper" gives T4 the sign the
+#: paper's results use (f2 > 0); "equation-2" the sign that the convention of
+#: Eq. (2) implies for static equilibrium (f2 < 0).
 OUTPUT_TORQUE_SIGNS = ("paper", "equation-2")
+
+# n = Z2/Z3 sets the common excitation period (its denominator, in mesh
+# periods); larger terms make every harmonic-balance system needlessly long.
+_MAX_RATIO_TERM = 64
 
 
 @dataclass(frozen=True)
@@ -114,12 +142,16 @@ class DimensionlessParameters:
 
         With kappa = 1 and the gears in contact (g_i = p_i - b_i), Eq. (5a) has
         the stiffness matrix ``omega_squared``; its eigenvalues are the squared
-        dimensionless natural frequencies.
+        dimensionless natural frequencies.  Returns them ascending, shape (2,).
         """
         eig = np.linalg.eigvals(self.omega_squared)
         return np.sort(np.sqrt(np.real(eig)))
 
     def as_dict(self) -> dict[str, Any]:
+        """Every coefficient as plain lists and numbers, keyed like the model file.
+
+        The frequency ratio is an int when whole, else the string ``"p/q"``.
+        """
         n = self.frequency_ratio
         return {
             "omega_squared": self.omega_squared.tolist(),
@@ -176,6 +208,7 @@ class GearTrainModel:
 
     @property
     def natural_frequencies(self) -> np.ndarray:
+        """The dimensionless natural frequencies omega_n1 < omega_n2 (see DimensionlessParameters)."""
         return self.parameters.natural_frequencies
 
     def system(self):
@@ -187,31 +220,57 @@ class GearTrainModel:
     def with_overrides(self, overrides: Mapping[str, Any]) -> "GearTrainModel":
         """A new model with some fields of the document replaced, validated again.
 
-        Keys are dotted paths into the model file (``"load.input_torque"``,
-        ``"dimensionless.zeta"``) or a bare key that names one field of the
-        model's form unambiguously (``"input_torque"``).  Values are in the
-        units of the file.
+        Takes a mapping whose keys are dotted paths into the model file
+        (``"load.input_torque"``, ``"dimensionless.zeta"``) or bare keys that
+        name one field of the model's form unambiguously (``"input_torque"``).
+        Values are in the units of the file; numpy arrays and scalars and
+        Fractions are accepted, and ``None`` removes an optional key (e.g.
+        ``{"load.output_torque": 25.0, "load.output_torque_sign": None}``).
+
+        Returns the re-validated model (same ``source``).  Raises
+        ModelFileError for a key that is not a field of this form, or for a
+        value that fails validation (the message then says it came from an
+        override).
         """
+        if not isinstance(overrides, Mapping):
+            raise ModelFileError(
+                self.source, None,
+                f"overrides: expected a mapping of field -> value, got {type(overrides).__name__}",
+            )
         doc = copy.deepcopy(dict(self.document))
+        touched = set()
         for key, value in overrides.items():
             table, name = self._resolve_field(key)
-            doc.setdefault(table, {})[name] = value
-        return parse_model(doc, source=self.source)
+            touched.add(f"{table}.{name}")
+            body = dict(doc.get(table, {}))
+            if value is None:
+                body.pop(name, None)
+            else:
+                body[name] = _plain(value)
+            doc[table] = body
+        try:
+            return parse_model(doc, source=self.source)
+        except ModelFileError as exc:
+            if exc.field in touched:
+                raise ModelFileError(exc.path, exc.field, f"{exc.detail} (set by an override)") from None
+            raise
 
     def _resolve_field(self, key: str) -> tuple[str, str]:
         schema = _DIMENSIONAL_SCHEMA if self.form == "dimensional" else _DIMENSIONLESS_SCHEMA
-        if "." in key:
-            table, name = key.split(".", 1)
-            if table in schema and name in schema[table]:
-                return table, name
-        else:
-            hits = [(t, key) for t, keys in schema.items() if key in keys and t != "model"]
-            if len(hits) == 1:
-                return hits[0]
-        known = sorted(f"{t}.{k}" for t, keys in schema.items() for k in keys if t != "model")
+        if isinstance(key, str):
+            if "." in key:
+                table, name = key.split(".", 1)
+                if table in schema and name in schema[table]:
+                    return table, name
+            else:
+                hits = [(t, key) for t, keys in schema.items() if key in keys and t != "model"]
+                if len(hits) == 1:
+                    return hits[0]
+        known = [f"{t}.{k}" for t, keys in schema.items() for k in keys]
+        hint = _did_you_mean(str(key), known + [k.split(".", 1)[1] for k in known if not k.startswith("model.")])
         raise ModelFileError(
-            self.source, key,
-            f"not a field of a {self.form} model; expected one of {', '.join(known)}",
+            self.source, str(key),
+            f"not a field of a {self.form} model{hint}; expected one of {', '.join(known)}",
         )
 
 
@@ -222,46 +281,65 @@ class GearTrainModel:
 def load_model(path: str | Path) -> GearTrainModel:
     """Read and validate a model file.
 
+    Takes the path of a TOML model file; returns the validated model.
+
     Raises
     ------
     ModelFileError
-        If the file cannot be read, is not valid TOML, or fails validation.
+        If the file cannot be read, is not UTF-8 or not valid TOML, or fails
+        validation; ``path``, ``field`` and ``detail`` say where and why.
     """
     p = Path(path)
     src = str(path)
     try:
         data = p.read_bytes()
     except FileNotFoundError:
-        raise ModelFileError(src, None, "no such file") from None
+        raise ModelFileError(src, None, "no such file; expected the path of a TOML model file") from None
+    except IsADirectoryError:
+        raise ModelFileError(src, None, "is a directory; expected the path of a TOML model file") from None
     except OSError as exc:
-        raise ModelFileError(src, None, f"cannot be read ({exc.strerror or exc})") from None
+        reason = exc.strerror or type(exc).__name__
+        raise ModelFileError(src, None, f"cannot be read ({reason}); expected a readable TOML model file") from None
     try:
-        doc = tomllib.loads(data.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ModelFileError(src, None, "expected a UTF-8 TOML text file, got undecodable bytes") from None
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelFileError(
+            src, None, f"expected UTF-8 text (TOML), got an undecodable byte at offset {exc.start}",
+        ) from None
+    try:
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(src, None, f"not valid TOML ({exc})") from None
+        detail = " ".join(str(exc).split())  # the CLI prints one line per error
+        raise ModelFileError(src, None, f"expected valid TOML, got a syntax error: {detail}") from None
     return parse_model(doc, source=src)
 
 
 def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTrainModel:
-    """Validate a model document (the parsed TOML) and build the model."""
+    """Validate a model document (the parsed TOML) and build the model.
+
+    Takes the document as a mapping of tables and, keyword-only, the
+    ``source`` to name in messages.  Returns the model; a dimensional one is
+    reduced to Eq. (5) on the way.  Raises ModelFileError on the first
+    problem found.
+    """
     if not isinstance(doc, Mapping):
         raise ModelFileError(source, None, f"expected a table at the top level, got {type(doc).__name__}")
     v = _Validator(source)
-    has_dim = "gears" in doc or "meshes" in doc or "load" in doc or "scales" in doc
+    dim_tables = [t for t in _DIMENSIONAL_TABLES if t in doc]
+    has_dim = bool(dim_tables)
     has_nondim = "dimensionless" in doc
     if has_dim and has_nondim:
+        found = ", ".join(f"[{t}]" for t in dim_tables)
         raise ModelFileError(
             source, "dimensionless",
-            "a model is either dimensional ([gears], [meshes], [load], [scales]) or "
-            "dimensionless ([dimensionless]), not both",
+            f"expected either the dimensional form ([gears], [meshes], [load], [scales]) or the "
+            f"dimensionless form ([dimensionless]), got [dimensionless] together with {found}",
         )
     if not has_dim and not has_nondim:
         raise ModelFileError(
             source, None,
             "expected the tables [gears], [meshes], [load], [scales] (dimensional form) "
-            "or [dimensionless] (dimensionless form)",
+            "or [dimensionless] (dimensionless form), found neither",
         )
     schema = _DIMENSIONAL_SCHEMA if has_dim else _DIMENSIONLESS_SCHEMA
     v.check_tables(doc, schema)
@@ -299,12 +377,13 @@ def _parse_dimensional(doc: Mapping[str, Any], v: "_Validator") -> DimensionalPa
     else:
         raise ModelFileError(
             v.source, "gears.inertia",
-            "missing; expected 4 polar inertias in kg m^2 (or gears.mass, 4 masses in kg, for solid disks)",
+            "missing required key; expected 4 polar inertias I1..I4 in kg m^2 "
+            "(or gears.mass, 4 masses in kg, for solid disks I = m r^2 / 2)",
         )
     stiffness = v.vector(meshes, "meshes.mean_stiffness", 2, positive=True)
     damping = v.vector(meshes, "meshes.damping", 2, nonnegative=True)
     half_backlash = v.vector(meshes, "meshes.half_backlash", 2, positive=True)
-    kappa = v.harmonics_per_mesh(meshes, "meshes.stiffness_harmonics")
+    kappa = v.stiffness_harmonics(meshes, "meshes.stiffness_harmonics")
     ratio = v.ratio(meshes, "meshes.frequency_ratio")
     te = v.harmonics_per_mesh(meshes, "meshes.transmission_error_harmonics", required=False)
     t_in = v.number(load, "load.input_torque")
@@ -313,7 +392,8 @@ def _parse_dimensional(doc: Mapping[str, Any], v: "_Validator") -> DimensionalPa
     if t_out is not None and "output_torque_sign" in load:
         raise ModelFileError(
             v.source, "load.output_torque_sign",
-            "only applies when load.output_torque is omitted (static equilibrium); remove one of the two",
+            "expected either load.output_torque (T4 given) or load.output_torque_sign "
+            "(T4 from static equilibrium), got both; remove one",
         )
     tin_h = v.harmonics_list(load, "load.input_torque_harmonics")
     tout_h = v.harmonics_list(load, "load.output_torque_harmonics")
@@ -332,14 +412,24 @@ def _parse_dimensional(doc: Mapping[str, Any], v: "_Validator") -> DimensionalPa
 def _parse_dimensionless(doc: Mapping[str, Any], v: "_Validator") -> DimensionlessParameters:
     d = doc["dimensionless"]
     om2 = v.matrix(d, "dimensionless.omega_squared", positive=True)
-    if "zeta" in d and isinstance(d["zeta"], (int, float)) and not isinstance(d["zeta"], bool):
+    det = float(np.linalg.det(om2))
+    # Eq. (4f-i) makes omega^2 = B diag(k1m, k2m) / omega_c^2 with B symmetric
+    # positive definite, so det > 0 always; otherwise a natural frequency is
+    # imaginary and the "gear train" has no static equilibrium.
+    if not det > 0:
+        v.fail(
+            "dimensionless.omega_squared",
+            "expected omega_11^2 omega_22^2 > omega_12^2 omega_21^2 (a positive-definite stiffness, "
+            f"as Eq. (4f-i) always gives), got {_show(d['omega_squared'])} with determinant {det:.6g}",
+        )
+    if _is_number(d["zeta"]):
         z = v.number(d, "dimensionless.zeta", nonnegative=True)
         zeta = np.full((2, 2), z)
     else:
         zeta = v.matrix(d, "dimensionless.zeta", nonnegative=True, scalar_ok=True)
     force = v.vector(d, "dimensionless.force", 2)
     backlash = v.vector(d, "dimensionless.backlash", 2, positive=True)
-    kappa = v.harmonics_per_mesh(d, "dimensionless.stiffness_harmonics")
+    kappa = v.stiffness_harmonics(d, "dimensionless.stiffness_harmonics")
     ratio = v.ratio(d, "dimensionless.frequency_ratio")
     fh = v.harmonics_per_mesh(d, "dimensionless.force_harmonics", required=False)
     te = v.harmonics_per_mesh(d, "dimensionless.transmission_error_harmonics", required=False)
@@ -355,7 +445,17 @@ def _parse_dimensionless(doc: Mapping[str, Any], v: "_Validator") -> Dimensionle
 # ---------------------------------------------------------------------------
 
 def _is_number(x: Any) -> bool:
+    # bool is an int subclass, but `true` for a stiffness is a mistake, not 1.
     return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _is_finite_number(x: Any) -> bool:
+    if not _is_number(x):
+        return False
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:  # TOML integers have no size limit in tomllib
+        return False
 
 
 def _show(x: Any) -> str:
@@ -363,43 +463,82 @@ def _show(x: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+def _did_you_mean(word: str, options) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.75)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _plain(value: Any) -> Any:
+    """numpy values and Fractions as the plain TOML-like types the validator reads."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Fraction):
+        return int(value) if value.denominator == 1 else f"{value.numerator}/{value.denominator}"
+    if isinstance(value, (list, tuple)):
+        return [_plain(x) for x in value]
+    if isinstance(value, Mapping):
+        return {k: _plain(x) for k, x in value.items()}
+    return value
+
+
+_RATIO_RE = re.compile(r"\s*([0-9]+)\s*(?:/\s*([0-9]+)\s*)?")
+
+
 class _Validator:
     def __init__(self, source: str | None):
         self.source = source
+        self._schema: dict[str, dict[str, _Key]] = {}
 
     def fail(self, fieldname: str | None, message: str):
         raise ModelFileError(self.source, fieldname, message)
 
-    def check_tables(self, doc: Mapping[str, Any], schema: dict[str, dict[str, bool]]):
-        for table in doc:
+    def _meaning(self, fieldname: str) -> str:
+        table, key = fieldname.split(".", 1)
+        entry = self._schema.get(table, {}).get(key)
+        return f" ({entry.meaning})" if entry else ""
+
+    def check_tables(self, doc: Mapping[str, Any], schema: dict[str, dict[str, _Key]]):
+        self._schema = schema
+        tables = ", ".join(f"[{t}]" for t in schema)
+        for table, body in doc.items():
             if table not in schema:
-                self.fail(table, f"unknown table; expected one of [{'], ['.join(schema)}]")
+                what = "table" if isinstance(body, Mapping) else "top-level key"
+                hint = _did_you_mean(str(table), schema)
+                self.fail(str(table), f"unknown {what}{hint}; expected only the tables {tables}")
         for table, keys in schema.items():
             if table not in doc:
-                self.fail(table, f"missing table [{table}]")
+                self.fail(table, f"missing table; expected [{table}] with the keys {', '.join(keys)}")
             body = doc[table]
             if not isinstance(body, Mapping):
                 self.fail(table, f"expected a table [{table}], got {_show(body)}")
             for key in body:
                 if key not in keys:
-                    self.fail(f"{table}.{key}", f"unknown key; expected one of {', '.join(keys)}")
-            for key, required in keys.items():
-                if required and key not in body:
-                    self.fail(f"{table}.{key}", "missing required key")
+                    hint = _did_you_mean(str(key), keys)
+                    self.fail(f"{table}.{key}", f"unknown key{hint}; expected one of {', '.join(keys)}")
+            for key, spec in keys.items():
+                if spec.required and key not in body:
+                    self.fail(f"{table}.{key}", f"missing required key; expected {spec.meaning}")
 
     @staticmethod
     def _key(fieldname: str) -> str:
         return fieldname.split(".", 1)[1]
 
+    def _missing(self, fieldname: str):
+        entry = self._schema.get(fieldname.split(".", 1)[0], {}).get(self._key(fieldname))
+        self.fail(fieldname, "missing required key" + (f"; expected {entry.meaning}" if entry else ""))
+
     def string(self, table, fieldname, required=True):
         key = self._key(fieldname)
         if key not in table:
             if required:
-                self.fail(fieldname, "missing required key")
+                self._missing(fieldname)
             return None
         val = table[key]
-        if not isinstance(val, str) or not val.strip():
-            self.fail(fieldname, f"expected a non-empty string, got {_show(val)}")
+        if not isinstance(val, str) or (required and not val.strip()):
+            kind = "a non-empty string" if required else "a string"
+            self.fail(fieldname, f"expected {kind}{self._meaning(fieldname)}, got {_show(val)}")
         return val
 
     def choice(self, table, fieldname, options, default):
@@ -407,17 +546,9 @@ class _Validator:
         if key not in table:
             return default
         val = table[key]
-        if val not in options:
+        if not isinstance(val, str) or val not in options:
             self.fail(fieldname, f"expected one of {', '.join(repr(o) for o in options)}, got {_show(val)}")
         return val
-
-    def _check_value(self, fieldname, x, positive, nonnegative, what):
-        if not _is_number(x) or not math.isfinite(float(x)):
-            self.fail(fieldname, f"expected {what}, got {_show(x)}")
-        if positive and not x > 0:
-            self.fail(fieldname, f"expected {what}, got {_show(x)}")
-        if nonnegative and not x >= 0:
-            self.fail(fieldname, f"expected {what}, got {_show(x)}")
 
     @staticmethod
     def _what(positive, nonnegative):
@@ -427,23 +558,43 @@ class _Validator:
             return "non-negative finite number"
         return "finite number"
 
+    @staticmethod
+    def _problem(x, positive, nonnegative) -> str | None:
+        """Why x is not acceptable, or None if it is."""
+        if not _is_number(x):
+            return f"is {_show(x)}, not a number"
+        if not _is_finite_number(x):
+            return f"is {_show(x)}, not finite"
+        if positive and not x > 0:
+            return f"is {_show(x)}, not positive"
+        if nonnegative and not x >= 0:
+            return f"is {_show(x)}, negative"
+        return None
+
     def number(self, table, fieldname, *, positive=False, nonnegative=False, required=True):
         key = self._key(fieldname)
         if key not in table:
             if required:
-                self.fail(fieldname, "missing required key")
+                self._missing(fieldname)
             return None
         val = table[key]
-        self._check_value(fieldname, val, positive, nonnegative, "a " + self._what(positive, nonnegative))
+        if self._problem(val, positive, nonnegative) is not None:
+            what = self._what(positive, nonnegative)
+            self.fail(fieldname, f"expected a {what}{self._meaning(fieldname)}, got {_show(val)}")
         return float(val)
 
     def vector(self, table, fieldname, length, *, positive=False, nonnegative=False):
         val = table[self._key(fieldname)]
-        what = f"a list of {length} {self._what(positive, nonnegative)}s"
-        if not isinstance(val, list) or len(val) != length:
+        what = f"a list of {length} {self._what(positive, nonnegative)}s{self._meaning(fieldname)}"
+        if not isinstance(val, list):
             self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        for x in val:
-            self._check_value(fieldname, x, positive, nonnegative, what)
+        if len(val) != length:
+            entries = "entry" if len(val) == 1 else "entries"
+            self.fail(fieldname, f"expected {what}, got {len(val)} {entries}: {_show(val)}")
+        for i, x in enumerate(val):
+            problem = self._problem(x, positive, nonnegative)
+            if problem:
+                self.fail(fieldname, f"expected {what}, got {_show(val)}: entry [{i}] {problem}")
         return np.array(val, dtype=float)
 
     def matrix(self, table, fieldname, *, positive=False, nonnegative=False, scalar_ok=False):
@@ -451,70 +602,102 @@ class _Validator:
         what = f"a 2x2 list of {self._what(positive, nonnegative)}s [[a11, a12], [a21, a22]]"
         if scalar_ok:
             what += " or one number for all four"
+        what += self._meaning(fieldname)
         if (not isinstance(val, list) or len(val) != 2
                 or not all(isinstance(row, list) and len(row) == 2 for row in val)):
             self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        for row in val:
-            for x in row:
-                self._check_value(fieldname, x, positive, nonnegative, what)
+        for i, row in enumerate(val):
+            for j, x in enumerate(row):
+                problem = self._problem(x, positive, nonnegative)
+                if problem:
+                    self.fail(fieldname, f"expected {what}, got {_show(val)}: entry [{i}][{j}] {problem}")
         return np.array(val, dtype=float)
 
     def ratio(self, table, fieldname) -> Fraction:
         val = table[self._key(fieldname)]
-        what = 'a positive integer or a ratio of positive integers such as "3/2"'
-        try:
-            if _is_number(val):
-                if isinstance(val, float) and not val.is_integer():
-                    self.fail(fieldname, f"expected {what} (write non-integer ratios as a string), got {_show(val)}")
+        what = 'a positive integer or a string "p/q" of positive integers such as "3/2"' + self._meaning(fieldname)
+        r = None
+        if _is_number(val):
+            if isinstance(val, float) and math.isfinite(val) and not val.is_integer():
+                self.fail(fieldname, f"expected {what}, got {_show(val)}; write a non-integer ratio as a string")
+            if _is_finite_number(val) and float(val).is_integer():
                 r = Fraction(int(val))
-            elif isinstance(val, str):
-                r = Fraction(val.strip())
-                if "." in val or "e" in val.lower():
-                    raise ValueError
-            else:
-                raise ValueError
-        except (ValueError, ZeroDivisionError, OverflowError):
+        elif isinstance(val, str):
+            m = _RATIO_RE.fullmatch(val)
+            if m and not (m.group(2) is not None and int(m.group(2)) == 0):
+                r = Fraction(int(m.group(1)), int(m.group(2) or 1))
+        if r is None or r <= 0:
             self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        if r <= 0:
-            self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        if r.denominator > 64 or r.numerator > 64:
-            self.fail(fieldname, f"expected {what} with terms up to 64 (the common excitation period must stay short), got {_show(val)}")
+        if r.numerator > _MAX_RATIO_TERM or r.denominator > _MAX_RATIO_TERM:
+            self.fail(
+                fieldname,
+                f"expected {what} with terms up to {_MAX_RATIO_TERM} in lowest terms (the common "
+                f"excitation period is the denominator, in mesh periods), got {_show(val)}",
+            )
         return r
 
+    def _pairs(self, fieldname, pairs, what, val, where: str) -> None:
+        """Check a list of [cos, sin] pairs; ``where`` prefixes entry indices in messages."""
+        if not isinstance(pairs, list):
+            self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where or '[]'} is not a list")
+        for h, p in enumerate(pairs):
+            if not (isinstance(p, list) and len(p) == 2):
+                self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where}[{h}] is "
+                                     f"{_show(p)}, not a [cos, sin] pair")
+            for c, x in enumerate(p):
+                problem = self._problem(x, False, False)
+                if problem:
+                    self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where}[{h}][{c}] {problem}")
+
     def harmonics_list(self, table, fieldname) -> np.ndarray:
-        """``[[cos, sin], ...]`` for h = 1..L; missing means none."""
+        """``[[cos, sin], ...]`` for l = 1..L; missing means none."""
         key = self._key(fieldname)
-        what = "a list of [cos, sin] pairs of finite numbers, one per harmonic"
         if key not in table:
             return np.zeros((0, 2))
         val = table[key]
-        if not isinstance(val, list) or not all(isinstance(p, list) and len(p) == 2 for p in val):
-            self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        for p in val:
-            for x in p:
-                self._check_value(fieldname, x, False, False, what)
+        what = f"a list of [cos, sin] pairs of finite numbers, one per harmonic{self._meaning(fieldname)}"
+        self._pairs(fieldname, val, what, val, "")
         return np.array(val, dtype=float).reshape(len(val), 2)
 
     def harmonics_per_mesh(self, table, fieldname, required=True) -> np.ndarray:
-        """``[[[cos, sin], ...], [[cos, sin], ...]]`` per mesh; shorter lists are zero-padded."""
+        """``[[[cos, sin], ...], [[cos, sin], ...]]`` per mesh; the shorter list is zero-padded."""
         key = self._key(fieldname)
-        what = "two lists (mesh 1, mesh 2) of [cos, sin] pairs of finite numbers, e.g. [[[0.3, 0.0]], [[0.3, 0.0]]]"
         if key not in table:
             if required:
-                self.fail(fieldname, "missing required key")
+                self._missing(fieldname)
             return np.zeros((2, 0, 2))
         val = table[key]
+        what = ("two lists (mesh 1, mesh 2) of [cos, sin] pairs of finite numbers, "
+                f"e.g. [[[0.3, 0.0]], [[0.3, 0.0]]]{self._meaning(fieldname)}")
         if not isinstance(val, list) or len(val) != 2:
             self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        for mesh in val:
-            if not isinstance(mesh, list) or not all(isinstance(p, list) and len(p) == 2 for p in mesh):
-                self.fail(fieldname, f"expected {what}, got {_show(val)}")
-            for p in mesh:
-                for x in p:
-                    self._check_value(fieldname, x, False, False, what)
+        for i, mesh in enumerate(val):
+            self._pairs(fieldname, mesh, what, val, f"[{i}]")
         k = max(len(val[0]), len(val[1]))
         out = np.zeros((2, k, 2))
         for i, mesh in enumerate(val):
             if mesh:
                 out[i, : len(mesh)] = np.array(mesh, dtype=float)
         return out
+
+    def stiffness_harmonics(self, table, fieldname) -> np.ndarray:
+        """Like harmonics_per_mesh, and kappa_i(t) of Eq. (6a,b) must stay positive."""
+        kappa = self.harmonics_per_mesh(table, fieldname)
+        k = kappa.shape[1]
+        if k:
+            # 64 samples per period of the highest harmonic: the sampled minimum
+            # exceeds the true one by at most |kappa''| dtheta^2 / 8, i.e. 0.12 % of
+            # the sum of the harmonic amplitudes -- ample to tell a stiffness that
+            # changes sign from one that does not.
+            theta = np.linspace(0.0, 2.0 * np.pi, 64 * k, endpoint=False)
+            h = np.arange(1, k + 1)[:, None] * theta[None, :]
+            for i in range(2):
+                curve = 1.0 + kappa[i, :, 0] @ np.cos(h) + kappa[i, :, 1] @ np.sin(h)
+                lowest = float(curve.min())
+                if not lowest > 0:
+                    self.fail(
+                        fieldname,
+                        f"expected harmonics that keep the mesh stiffness kappa_{i + 1}(t) = 1 + sum(...) "
+                        f"positive, got {_show(table[self._key(fieldname)])}: kappa_{i + 1} falls to {lowest:.4g}",
+                    )
+        return kappa

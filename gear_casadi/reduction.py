@@ -1,6 +1,6 @@
 """Reduction of the dimensional gear train to the dimensionless Eq. (5).
 
-Follows Eq. (4a-m) and (5c,d) of Al-shyyab & Kahraman (2005) literally.  Two
+Follows Eq. (4a-m) and (5c,d) of Al-shyyab & Kahraman (2005) literally.  Three
 points where the paper disagrees with itself are left visible rather than
 patched (see docs/model.md):
 
@@ -11,6 +11,9 @@ patched (see docs/model.md):
   0.027, 0.015, 0.021, 0.049 -- not the "zeta = 0.05" of Sec. 4.1, which is
   defined with the single-pair masses m12, m34 (reported here as
   ``zeta_single_pair``).
+* Static equilibrium in the sign convention of Eq. (2) needs T4 < 0 (f2 < 0,
+  mesh forces +1000 N and -500 N at T1 = 100 N m); the paper's results use
+  f2 > 0.  ``load.output_torque_sign`` chooses ("paper" by default).
 """
 
 from __future__ import annotations
@@ -36,15 +39,25 @@ class Reduction:
     characteristic_length: float  # b_c, m
     output_torque: float  # T4 used, N m
     zeta_single_pair: np.ndarray  # c_i / (2 sqrt(k_im m_ij)), Sec. 4.1 definition
-    static_mesh_force: np.ndarray  # mean mesh forces k_im (p_i - b_i) b_c of the LTI static solution, N
+    # Mean mesh forces k_im g_i b_c of the static solution of Eq. (5a) with
+    # kappa = 1 and both meshes in contact, N.  Signed in the convention of
+    # Eq. (1): negative means contact on the p_i < -b_i flank.
+    static_mesh_force: np.ndarray
 
     @property
     def natural_frequencies_rad_s(self) -> np.ndarray:
+        """The natural frequencies omega_n1, omega_n2 times omega_c, rad/s."""
         return self.parameters.natural_frequencies * self.characteristic_frequency
 
 
 def reduce_dimensional(d: DimensionalParameters) -> Reduction:
-    """Apply Eq. (4)-(5) to a dimensional model."""
+    """Apply Eq. (4)-(5) to a dimensional model.
+
+    Takes validated dimensional parameters (see :mod:`gear_casadi.modelfile`;
+    every quantity positive where Eq. (4) divides by it) and returns the
+    :class:`Reduction` with the dimensionless coefficients and every
+    intermediate quantity.  Raises nothing for validated input.
+    """
     r1, r2, r3, r4 = d.base_radius
     I1, I2, I3, I4 = d.inertia
     I23 = I2 + I3  # rigid middle shaft: theta_2 = theta_3
@@ -99,7 +112,9 @@ def reduce_dimensional(d: DimensionalParameters) -> Reduction:
     m12 = I1 * I2 / (r1**2 * I2 + r2**2 * I1)
     m34 = I3 * I4 / (r3**2 * I4 + r4**2 * I3)
     zeta_sp = np.array([c1 / (2 * np.sqrt(k1m * m12)), c2 / (2 * np.sqrt(k2m * m34))])
-    # Static LTI solution in contact: omega^2 (p - b) = f  =>  mesh deflection g.
+    # Static solution of Eq. (5a) with kappa = 1: omega^2 g = f.  The linear
+    # problem does not care which flank is in contact, so g < 0 is a valid
+    # answer (the p_i < -b_i flank) and the force keeps its sign.
     g_static = np.linalg.solve(params.omega_squared, force)
     static_force = d.mean_stiffness * g_static * bc
     return Reduction(

@@ -1,0 +1,169 @@
+"""``gear-casadi simulate MODEL --mesh-frequency L``: numerical integration of one motion."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..integration import (
+    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
+)
+from ._common import (
+    add_model_argument, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model,
+    save_figure,
+)
+
+# Harmonics listed in the output, in orders of the mesh frequency.
+_MAX_ORDER = 4.0
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="integrate the equations of motion with CVODES at one mesh frequency",
+        description="Integrate from rest (or --initial), discard a transient, detect the period on the "
+                    "Poincaré section and report mean, Eq. (14a) r.m.s. and harmonic amplitudes.",
+    )
+    add_model_argument(p)
+    p.add_argument("--mesh-frequency", "-L", type=positive_float, required=True, metavar="LAMBDA",
+                   help="dimensionless mesh frequency Lambda")
+    p.add_argument("--periods", type=positive_int, default=DEFAULT_PERIODS, metavar="N",
+                   help=f"mesh periods recorded after the transient (default {DEFAULT_PERIODS})")
+    p.add_argument("--transient", type=nonnegative_int, default=DEFAULT_TRANSIENT, metavar="M",
+                   help=f"mesh periods integrated and discarded first (default {DEFAULT_TRANSIENT})")
+    p.add_argument("--initial", type=float_list(), default=None, metavar="p1,p2,v1,v2",
+                   help="initial state [p; p'] (one number per state; default rest, all zeros)")
+    p.add_argument("--samples-per-period", type=positive_int, default=DEFAULT_SAMPLES_PER_PERIOD, metavar="S",
+                   help=f"record samples per mesh period (default {DEFAULT_SAMPLES_PER_PERIOD})")
+    p.add_argument("--max-period", type=positive_int, default=64, metavar="ETA",
+                   help="largest period multiple tried by the period detection (default 64)")
+    p.add_argument("--rtol", type=positive_float, default=DEFAULT_RTOL, help=f"CVODES rtol (default {DEFAULT_RTOL:g})")
+    p.add_argument("--atol", type=positive_float, default=DEFAULT_ATOL, help=f"CVODES atol (default {DEFAULT_ATOL:g})")
+    p.add_argument("--method", choices=METHODS, default="adams", help="CVODES multistep method (default adams)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.add_argument("--plot", metavar="FILE", default=None,
+                   help="write the four-panel orbit figure (time history, spectrum, phase plane, Poincaré map)")
+    p.add_argument("--coordinate", default=None, metavar="NAME",
+                   help="coordinate shown in the figure (default the first, p1)")
+    p.add_argument("--progress", action="store_true", help="report progress on stderr")
+    p.set_defaults(run=run)
+
+
+def _progress(done: int, total: int) -> None:
+    print(f"\rintegrated {done}/{total} mesh periods", end="" if done < total else "\n", file=sys.stderr, flush=True)
+
+
+def summary(model, result) -> dict:
+    """The JSON document ``simulate --json`` prints."""
+    out = {"model": model.name, "source": model.source}
+    out.update(result.to_dict(max_order=_MAX_ORDER))
+    N = result.n_dof
+    if len(result.x):
+        p = result.x[:, :N]
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        b = np.asarray(model.parameters.backlash, dtype=float)
+        out.update({
+            "min": lo.tolist(),
+            "max": hi.tolist(),
+            # Eq. (5b): teeth separate when |p_i| < b_i and hit the back flank when p_i < -b_i.
+            "contact_loss": (lo < b).tolist(),
+            "back_contact": (lo < -b).tolist(),
+        })
+    return out
+
+
+def _fmt(values) -> str:
+    return "  ".join(f"{v:12.6g}" for v in values)
+
+
+def _order(order: float) -> str:
+    from fractions import Fraction
+
+    f = Fraction(float(order)).limit_denominator(4096)
+    return str(f.numerator) if f.denominator == 1 else f"{f.numerator}/{f.denominator}"
+
+
+def _text(model, result, s: dict) -> str:
+    names = result.state_names[: result.n_dof]
+    head = "  ".join(f"{n:>12s}" for n in names)
+    lines = [
+        f"model: {model.name} ({model.source})",
+        f"mesh frequency Lambda = {result.mesh_frequency:g} (mesh period T = {result.mesh_period:.6g}); "
+        f"transient {result.transient} T, record {result.periods} T, {result.samples_per_period} samples/T",
+    ]
+    if not result.success:
+        lines.append(f"integration failed: {result.message}")
+        return "\n".join(lines)
+    if result.period_multiple is not None:
+        lines.append(f"motion: {result.period_multiple}T (Poincaré mismatch {result.period_mismatch:.2g} "
+                     f"<= tolerance {result.period_tolerance:.2g})")
+    else:
+        lines.append(f"motion: no period <= {result.max_period} within tolerance, aperiodic or not settled "
+                     f"(smallest mismatch {result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
+                     f"analysed over the whole record")
+    lines += [
+        f"{'':42s}{head}",
+        f"{'mean':42s}{_fmt(result.mean)}",
+        f"{'r.m.s. (Eq. 14a; sqrt(2) x statistical)':42s}{_fmt(result.rms)}",
+        f"{'min':42s}{_fmt(s['min'])}",
+        f"{'max':42s}{_fmt(s['max'])}",
+        f"{'contact loss (|p| < b somewhere)':42s}" + "  ".join(f"{str(v):>12s}" for v in s["contact_loss"]),
+    ]
+    amps = result.amplitudes
+    keep = [i for i, o in enumerate(result.orders) if o <= _MAX_ORDER + 1e-12]
+    if keep:
+        top = float(np.max(amps[:, keep])) if amps.size else 0.0
+        shown = [i for i in keep if np.max(amps[:, i]) > 1e-3 * top][:16]
+        lines.append("harmonic amplitudes A (Eq. 14b), by order of the mesh frequency:")
+        for i in shown:
+            lines.append(f"{'  order ' + _order(result.orders[i]):42s}{_fmt(amps[:, i])}")
+    if result.period_multiple is not None:
+        pts = result.poincare[-result.period_multiple:]
+        lines.append(f"Poincaré points ({', '.join(result.state_names)}):")
+        lines += [f"{'':42s}{_fmt(pt)}" for pt in pts]
+    lines.append(f"CVODES steps: {result.n_steps}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    model = read_model(args)
+    system = model.system()
+    if args.initial is not None and len(args.initial) != system.n_state:
+        raise ParameterError(
+            f"--initial: expected {system.n_state} comma-separated numbers ({', '.join(system.state_names)}), "
+            f"got {len(args.initial)}"
+        )
+    coordinate = 0
+    if args.coordinate is not None:
+        names = system.coordinate_names
+        if args.coordinate not in names:
+            raise ParameterError(f"--coordinate: expected one of {', '.join(names)}, got {args.coordinate!r}")
+        coordinate = names.index(args.coordinate)
+    result = simulate(
+        system, args.mesh_frequency, periods=args.periods, transient=args.transient, initial=args.initial,
+        samples_per_period=args.samples_per_period, max_period=args.max_period, rtol=args.rtol, atol=args.atol,
+        method=args.method, progress=_progress if args.progress else None,
+    )
+    s = summary(model, result)
+    if args.json:
+        print_json(s)
+    else:
+        print(_text(model, result, s))
+    if args.plot and len(result.x) >= 2:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from ..plotting.orbit import plot_orbit
+
+        b = float(model.parameters.backlash[coordinate])
+        fig = plot_orbit(result, coordinate=coordinate, edges=(-b, b))
+        save_figure(fig, args.plot)
+        plt.close(fig)
+    if not result.success:
+        print(f"numerical failure: {result.message}", file=sys.stderr)
+        return 1
+    return 0

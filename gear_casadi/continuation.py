@@ -1,0 +1,546 @@
+"""Pseudo-arclength continuation of harmonic-balance branches.
+
+Problem, algorithm and options are kept apart: a branch is traced by
+:func:`continue_branch` from a converged :class:`PeriodicOrbit`, with
+:class:`ContinuationOptions` (immutable, validated) and an optional per-point
+callback that may stop the run.  The paper's Eq. (10g) -- switching the control
+parameter near singular points -- is replaced by the standard bordered system
+
+    [ S(U, lambda)              ]         [ J_U  J_lambda ]
+    [ t . (y - y_pred)          ] = 0,    [ t^T           ]  (Jacobian),
+
+with y = [U; lambda], which passes folds in both directions.
+
+Every point gets its Floquet multipliers (a pluggable stability method, by
+default the cheap product method of :mod:`gear_casadi.floquet`); changes of
+stability and folds are located by bisection on the arclength to
+``|Delta Lambda| <= locate_tol`` and stored as :class:`SpecialPoint`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence
+
+import numpy as np
+
+from .equations import MechanicalSystem
+from .errors import ParameterError
+from .harmonic_balance import (
+    HarmonicBalanceFunctions,
+    PeriodicOrbit,
+    hb_functions,
+    newton_solve,
+    residual_norm,
+)
+from .results import Branch, SpecialPoint
+
+__all__ = ["ContinuationOptions", "ContinuationPoint", "continue_branch", "StabilityMethod"]
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Options of the pseudo-arclength algorithm (all keyword, immutable).
+
+    step, min_step, max_step : arclength steps in the Euclidean norm of
+        y = [coefficients; parameter].
+    max_points : stop after this many accepted points.
+    tol : scaled residual norm every accepted point must reach (see
+        :func:`gear_casadi.harmonic_balance.residual_norm`).
+    max_iter : corrector iterations per step; more means the step is halved.
+    fast_iterations : a step converging in at most this many iterations grows.
+    growth, shrink : step factors.
+    min_cos_angle : reject a step whose new tangent makes an angle with the old
+        one whose cosine is below this (guard against jumping branches).
+    max_drift : reject a step whose corrector moved farther than
+        ``max_drift * step`` from the predictor.
+    corner_step : at steps below this the angle guard is relaxed (drift up to
+        5 steps, any angle): the sampled dead zone makes the harmonic-balance
+        branch piecewise smooth, with small corners where a time sample crosses
+        a backlash edge, and a step this short cannot reach another part of the branch.
+    locate_tol : special points are located to ``|Delta Lambda|`` below this.
+    cross_check : recompute multipliers with CVODES at both ends of every
+        stability change and store the largest difference.
+    """
+
+    step: float = 0.02
+    min_step: float = 1e-6
+    max_step: float = 0.15
+    max_points: int = 20000
+    tol: float = 1e-10
+    max_iter: int = 8
+    fast_iterations: int = 3
+    growth: float = 1.5
+    shrink: float = 0.5
+    min_cos_angle: float = 0.8
+    max_drift: float = 0.5
+    corner_step: float = 1e-3
+    locate_tol: float = 1e-4
+    cross_check: bool = True
+
+    def __post_init__(self):
+        for name in ("step", "min_step", "max_step", "tol", "locate_tol", "max_drift"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ParameterError(f"ContinuationOptions.{name} must be a positive number, got {v!r}")
+        if not self.min_step <= self.step <= self.max_step:
+            raise ParameterError(
+                f"ContinuationOptions: need min_step <= step <= max_step, got "
+                f"{self.min_step!r} <= {self.step!r} <= {self.max_step!r}")
+        if not (0 < self.shrink < 1 < self.growth):
+            raise ParameterError(f"ContinuationOptions: need 0 < shrink < 1 < growth, got {self.shrink!r}, {self.growth!r}")
+        if not (-1 < self.min_cos_angle < 1):
+            raise ParameterError(f"ContinuationOptions.min_cos_angle must lie in (-1, 1), got {self.min_cos_angle!r}")
+        if self.max_points < 2 or self.max_iter < 1:
+            raise ParameterError(f"ContinuationOptions: max_points >= 2 and max_iter >= 1 needed, got {self.max_points}, {self.max_iter}")
+
+
+@dataclass(frozen=True)
+class ContinuationPoint:
+    """What a per-point callback receives."""
+
+    index: int
+    parameter: float
+    mesh_frequency: float
+    coefficients: np.ndarray
+    multipliers: np.ndarray | None
+    step: float
+
+
+StabilityMethod = Callable[[np.ndarray, float, np.ndarray], tuple]
+"""``(coefficients (N, 2R+1), mesh_frequency, theta) -> (multipliers, eigenvectors)``"""
+
+
+class _Problem:
+    """The bordered system of one continuation run, in numpy."""
+
+    def __init__(self, system: MechanicalSystem, fns: HarmonicBalanceFunctions, parameter: str,
+                 theta: np.ndarray, mesh_frequency: float | None):
+        self.system = system
+        self.fns = fns
+        self.n = fns.n_unknowns
+        self.theta = np.array(theta, dtype=float)
+        self.scale = system.forcing_scale
+        if parameter == "mesh_frequency":
+            self.index = None
+        else:
+            self.index = _theta_index(system, parameter)
+            if mesh_frequency is None:
+                raise ParameterError("mesh_frequency is required when continuing in a model parameter")
+        self.parameter = parameter
+        self.fixed_mesh_frequency = mesh_frequency
+
+    def split(self, y):
+        u, lam = y[: self.n], float(y[self.n])
+        if self.index is None:
+            return u, lam, self.theta
+        th = self.theta.copy()
+        th[self.index] = lam
+        return u, self.fixed_mesh_frequency, th
+
+    def mesh_frequency(self, y) -> float:
+        return float(y[self.n]) if self.index is None else float(self.fixed_mesh_frequency)
+
+    def evaluate(self, y):
+        u, lam, th = self.split(y)
+        r, ju, jl = self.fns.evaluate(u, lam, th)
+        if self.index is not None:
+            e = np.zeros_like(th)
+            e[self.index] = 1.0
+            jl = np.array(self.fns.jacobian_theta(u, lam, th, e)).ravel()
+        return r, np.hstack([ju, jl[:, None]])
+
+    def tangent(self, y, t_prev, J=None):
+        """Unit tangent at y, oriented like t_prev; J = [J_U, J_lambda] at y if already known."""
+        if J is None:
+            _, J = self.evaluate(y)
+        M = np.vstack([J[: self.n], t_prev[None, :]])
+        rhs = np.zeros(self.n + 1)
+        rhs[-1] = 1.0
+        t = np.linalg.solve(M, rhs)
+        return t / np.linalg.norm(t)
+
+    def correct(self, y_pred, t, *, tol, max_iter):
+        def fun(y):
+            r, J = self.evaluate(y)
+            F = np.concatenate([r, [t @ (y - y_pred)]])
+            return F, np.vstack([J, t[None, :]]), residual_norm(r, self.scale)
+
+        return newton_solve(fun, y_pred, tol=tol, max_iter=max_iter)
+
+
+def _theta_index(system: MechanicalSystem, parameter: str) -> int:
+    """``"force[1]"``, ``"zeta[0,1]"``, ``"backlash"`` (size-1 only) -> flat index into theta."""
+    name, _, rest = parameter.partition("[")
+    try:
+        sl = system.layout.slice(name)
+        shape = system.layout.shape(name)
+    except ParameterError as exc:
+        raise ParameterError(f"parameter {parameter!r}: {exc}") from None
+    if rest:
+        try:
+            idx = tuple(int(i) for i in rest.rstrip("]").split(","))
+            flat = int(np.ravel_multi_index(idx, shape))
+        except (ValueError, TypeError):
+            raise ParameterError(f"parameter {parameter!r}: expected an index within shape {shape}") from None
+        return sl.start + flat
+    if sl.stop - sl.start != 1:
+        raise ParameterError(f"parameter {parameter!r} has shape {shape}; name one entry, e.g. {name}[0]")
+    return sl.start
+
+
+def _stability_change(m0, m1):
+    """Index of the multiplier (in m1) that crossed the unit circle, and the crossing kind."""
+    out0 = np.sum(np.abs(m0) > 1.0)
+    out1 = np.sum(np.abs(m1) > 1.0)
+    if out0 == out1:
+        return None
+    # match m1 to m0 by nearest neighbour, find the one whose side changed
+    best, idx = None, None
+    for i, mu in enumerate(m1):
+        j = int(np.argmin(np.abs(m0 - mu)))
+        if (abs(mu) > 1) != (abs(m0[j]) > 1):
+            d = abs(abs(mu) - 1)
+            if best is None or d < best:
+                best, idx = d, i
+    if idx is None:
+        idx = int(np.argmin(np.abs(np.abs(m1) - 1)))
+    return idx
+
+
+def _kind(mu: complex) -> str:
+    if abs(mu.imag) > 1e-3 * max(1.0, abs(mu)):
+        return "neimark-sacker"
+    return "branch-point" if mu.real > 0 else "period-doubling"
+
+
+def continue_branch(
+    system: MechanicalSystem,
+    start: PeriodicOrbit,
+    *,
+    bounds: tuple[float, float],
+    direction: int = 1,
+    parameter: str = "mesh_frequency",
+    theta=None,
+    options: ContinuationOptions | None = None,
+    stability: StabilityMethod | str | None = "product",
+    functions: HarmonicBalanceFunctions | None = None,
+    initial_tangent: np.ndarray | None = None,
+    stop_condition: Callable[[np.ndarray, np.ndarray], str | None] | None = None,
+    callback: Callable[[ContinuationPoint], bool | None] | None = None,
+    progress=None,
+    label: str = "",
+) -> Branch:
+    """Trace a branch of eta-T motions from ``start`` until the parameter leaves ``bounds``.
+
+    Parameters
+    ----------
+    start : PeriodicOrbit
+        A converged orbit (e.g. from :func:`~gear_casadi.harmonic_balance.solve_orbit`).
+    bounds : (low, high)
+        Range of the continuation parameter; the run ends at the first point
+        outside it (that point is corrected onto the bound).
+    direction : +1 or -1
+        Initial direction of the parameter.
+    parameter : str
+        ``"mesh_frequency"`` or one entry of theta, e.g. ``"force[0]"`` or
+        ``"zeta[1,1]"`` (then Lambda stays at ``start.mesh_frequency``).
+    stability : "product", "cvodes", a callable, or None
+        How Floquet multipliers are computed at every point.
+    initial_tangent : array, optional
+        Tangent in y = [coefficients; parameter] to start along (branch switching).
+    stop_condition : callable(y, y_prev) -> str or None, optional
+        Ends the run with the returned message when not None.
+    callback : callable(ContinuationPoint) -> bool, optional
+        Called at every accepted point; returning True stops the run.
+    progress : object with ``update(fraction, text)`` and ``close()``, optional
+
+    Returns
+    -------
+    Branch
+        With ``success`` False and the points found so far when the step fell
+        below ``min_step`` or the run was interrupted (KeyboardInterrupt).
+    """
+    opts = options or ContinuationOptions()
+    if direction not in (1, -1):
+        raise ParameterError(f"direction must be +1 or -1, got {direction!r}")
+    lo, hi = float(min(bounds)), float(max(bounds))
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ParameterError(f"bounds must be two different finite numbers, got {bounds!r}")
+    if not start.success:
+        raise ParameterError(f"start orbit is not converged ({start.message})")
+    fns = functions or hb_functions(system, harmonics=start.harmonics,
+                                    period_multiple=start.period_multiple, samples=start.samples or None)
+    th = system.theta if theta is None else np.asarray(theta, dtype=float)
+    prob = _Problem(system, fns, parameter, th, start.mesh_frequency)
+    stab = _stability_method(system, fns, stability)
+    cvodes = _stability_method(system, fns, "cvodes") if (opts.cross_check and stab is not None) else None
+
+    lam0 = start.mesh_frequency if prob.index is None else float(th[prob.index])
+    y = np.concatenate([start.coefficients.ravel(), [lam0]])
+    if initial_tangent is not None:
+        t = np.asarray(initial_tangent, dtype=float)
+        t = t / np.linalg.norm(t)
+    else:
+        e = np.zeros(prob.n + 1)
+        e[-1] = float(direction)
+        t = prob.tangent(y, e)
+        if t[-1] * direction < 0:
+            t = -t
+
+    N = system.n_dof
+    pts_y, pts_t, pts_res, pts_mult, pts_vec, arc = [], [], [], [], [], []
+    specials: list[SpecialPoint] = []
+
+    def stability_at(yv):
+        if stab is None:
+            return None, None
+        u, lam, thv = prob.split(yv)
+        return stab(u.reshape(N, -1), lam, thv)
+
+    def accept(yv, tv, res):
+        m, vec = stability_at(yv)
+        pts_y.append(yv.copy())
+        pts_t.append(tv.copy())
+        pts_res.append(res)
+        pts_mult.append(m)
+        pts_vec.append(vec)
+        arc.append(0.0 if len(arc) == 0 else arc[-1] + float(np.linalg.norm(yv - pts_y[-2])))
+
+    r0, _ = prob.evaluate(y)
+    accept(y, t, residual_norm(r0, prob.scale))
+    ds = opts.step
+    message, success = "", True
+    t_start = time.perf_counter()
+    try:
+        while True:
+            if len(pts_y) >= opts.max_points:
+                message = f"stopped at max_points = {opts.max_points}"
+                break
+            y_prev, t_prev = pts_y[-1], pts_t[-1]
+            y_pred = y_prev + ds * t_prev
+            y_new, nrm, it, ok, J_new = prob.correct(y_pred, t_prev, tol=opts.tol, max_iter=opts.max_iter)
+            if ok:
+                drift = np.linalg.norm(y_new - y_pred)
+                t_new = prob.tangent(y_new, t_prev, J_new)
+                if ds <= opts.corner_step:
+                    ok = drift <= 5.0 * ds and float(t_new @ t_prev) > 0.0
+                elif drift > opts.max_drift * ds or float(t_new @ t_prev) < opts.min_cos_angle:
+                    ok = False
+            if not ok:
+                ds *= opts.shrink
+                if ds < opts.min_step:
+                    success = False
+                    message = (f"step fell below min_step = {opts.min_step:g} at "
+                               f"{prob.parameter} = {y_prev[-1]:.6g}")
+                    break
+                continue
+            # the point just past a bound is corrected onto it
+            lam_new = y_new[-1]
+            outside = lam_new < lo or lam_new > hi
+            if outside:
+                bound = lo if lam_new < lo else hi
+                y_b = _correct_at_parameter(prob, y_new, bound, opts)
+                if y_b is not None:
+                    y_new = y_b
+                    t_new = prob.tangent(y_new, t_prev)
+            accept(y_new, t_new, nrm)
+            _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
+            if callback is not None:
+                m = pts_mult[-1]
+                if callback(ContinuationPoint(len(pts_y) - 1, float(y_new[-1]), prob.mesh_frequency(y_new),
+                                              y_new[:-1].reshape(N, -1), m, ds)):
+                    message = "stopped by callback"
+                    break
+            if progress is not None:
+                frac = (y_new[-1] - lo) / (hi - lo)
+                progress.update(frac if direction > 0 else 1 - frac,
+                                f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
+            if outside:
+                message = f"reached {prob.parameter} = {y_new[-1]:.6g}"
+                break
+            if stop_condition is not None:
+                why = stop_condition(y_new, y_prev)
+                if why:
+                    message = why
+                    break
+            if it <= opts.fast_iterations:
+                ds = min(ds * opts.growth, opts.max_step)
+    except KeyboardInterrupt:
+        success = False
+        message = f"interrupted after {len(pts_y)} points"
+    elapsed = time.perf_counter() - t_start
+    return _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials,
+                        success, message, stability if isinstance(stability, str) else
+                        ("custom" if stability is not None else "none"), elapsed)
+
+
+def _correct_at_parameter(prob: _Problem, y_guess, value, opts):
+    """Natural-parameter Newton at a fixed parameter value (end points on the bounds)."""
+    t = np.zeros(prob.n + 1)
+    t[-1] = 1.0
+    y0 = y_guess.copy()
+    y0[-1] = value
+    y, nrm, it, ok, _ = prob.correct(y0, t, tol=opts.tol, max_iter=opts.max_iter + 4)
+    return y if ok else None
+
+
+def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N):
+    """Look for a fold and a stability change between the last two points; locate them."""
+    y0, y1 = pts_y[-2], pts_y[-1]
+    t0, t1 = pts_t[-2], pts_t[-1]
+    fold = t0[-1] * t1[-1] < 0
+    if fold:
+        sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab)
+        y_sp, t_sp, m_sp, vec_sp = sp
+        mu, v = _nearest(m_sp, vec_sp, 1.0)
+        specials.append(_special("fold", len(pts_y) - 1, prob, y_sp, mu, v, None, fns, N))
+    m0, m1 = pts_mult[-2], pts_mult[-1]
+    if m0 is None or m1 is None:
+        return
+    idx = _stability_change(m0, m1)
+    if idx is None:
+        return
+    mu1 = m1[idx]
+    kind = _kind(mu1)
+    if kind == "branch-point" and fold:
+        return  # the +1 crossing is the fold already recorded
+
+    def test(y, t, m):
+        # the multiplier nearest to the crossing one, distance to the unit circle
+        j = int(np.argmin(np.abs(m - mu1)))
+        return abs(m[j]) - 1.0
+
+    y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab)
+    mu, v = _nearest(m_sp, vec_sp, mu1)
+    check = None
+    if cvodes is not None:
+        diffs = []
+        for yy, mm in ((y0, m0), (y1, m1)):
+            u, lam, th = prob.split(yy)
+            mc, _ = cvodes(u.reshape(N, -1), lam, th)
+            diffs.append(_multiplier_distance(mm, mc))
+        check = float(max(diffs))
+    specials.append(_special(kind, len(pts_y) - 1, prob, y_sp, mu, v, check, fns, N))
+
+
+def _multiplier_distance(a, b):
+    """Largest distance between two multiplier sets matched greedily."""
+    b = list(b)
+    worst = 0.0
+    for mu in a:
+        j = int(np.argmin([abs(mu - x) for x in b]))
+        worst = max(worst, abs(mu - b[j]))
+        b.pop(j)
+    return worst
+
+
+def _nearest(m, vec, target):
+    if m is None:
+        return complex("nan"), None
+    j = int(np.argmin(np.abs(np.asarray(m) - target)))
+    return complex(m[j]), (None if vec is None else np.asarray(vec)[:, j])
+
+
+def _locate(prob, opts, y0, t0, y1, test, stab):
+    """Bisection in arclength between two accepted points on the sign of ``test``."""
+    N = prob.system.n_dof
+
+    def at(s):
+        y_pred = y0 + s * t0
+        y, nrm, it, ok, J = prob.correct(y_pred, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
+        if not ok:
+            return None
+        t = prob.tangent(y, t0, J)
+        if stab is not None:
+            u, lam, th = prob.split(y)
+            m, vec = stab(u.reshape(N, -1), lam, th)
+        else:
+            m, vec = None, None
+        return y, t, m, vec
+
+    a, b = 0.0, float(t0 @ (y1 - y0))
+    fa = test(y0, t0, stab_or_none(prob, stab, y0, N)[0])
+    best = None
+    ya, yb = y0, y1
+    for _ in range(60):
+        if abs(ya[-1] - yb[-1]) <= opts.locate_tol and best is not None:
+            break
+        s = 0.5 * (a + b)
+        r = at(s)
+        if r is None:
+            break
+        best = r
+        f = test(r[0], r[1], r[2])
+        if np.sign(f) == np.sign(fa):
+            a, fa, ya = s, f, r[0]
+        else:
+            b, yb = s, r[0]
+        if abs(b - a) < 1e-12:
+            break
+    if best is None:
+        best = at(b) or (y1, t0, None, None)
+    return best
+
+
+def stab_or_none(prob, stab, y, N):
+    if stab is None:
+        return None, None
+    u, lam, th = prob.split(y)
+    return stab(u.reshape(N, -1), lam, th)
+
+
+def _special(kind, index, prob, y, mu, vec, check, fns, N):
+    u, lam, th = prob.split(y)
+    coeffs = u.reshape(N, -1)
+    orbit = PeriodicOrbit(lam, fns.period_multiple, fns.excitation_period, coeffs, 0.0, 0, True, "", fns.samples)
+    return SpecialPoint(
+        kind=kind, index=index, parameter=float(y[-1]), mesh_frequency=float(lam),
+        coefficients=coeffs, state=orbit.state(0.0), multiplier=complex(mu),
+        eigenvector=None if vec is None else np.asarray(vec), cross_check=check,
+        period_multiple=fns.period_multiple,
+    )
+
+
+def _stability_method(system, fns, stability):
+    if stability is None:
+        return None
+    if callable(stability):
+        return stability
+    if stability not in ("product", "cvodes"):
+        raise ParameterError(f"stability must be 'product', 'cvodes', a callable or None, got {stability!r}")
+    from .floquet import FloquetSolver
+
+    solver = FloquetSolver(system, period_multiple=fns.period_multiple, harmonics=fns.harmonics, method=stability)
+
+    def method(coeffs, lam, th):
+        res = solver.compute(coeffs, lam, theta=th)
+        return np.asarray(res.multipliers), np.asarray(res.eigenvectors)
+
+    return method
+
+
+def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, success, message, method, elapsed):
+    N = system.n_dof
+    Y = np.array(pts_y)
+    coeffs = Y[:, :-1].reshape(len(Y), N, -1)
+    if prob.index is None:
+        lam = Y[:, -1].copy()
+    else:
+        lam = np.full(len(Y), prob.fixed_mesh_frequency)
+    if all(m is not None for m in pts_mult):
+        mult = np.array(pts_mult, dtype=complex)
+        stable = np.all(np.abs(mult) < 1.0, axis=1)
+    else:
+        mult = np.full((len(Y), 2 * N), np.nan + 0j)
+        stable = np.zeros(len(Y), dtype=bool)
+    return Branch(
+        period_multiple=fns.period_multiple, harmonics=fns.harmonics, samples=fns.samples,
+        excitation_period=fns.excitation_period, parameter=prob.parameter,
+        parameter_values=Y[:, -1].copy(), mesh_frequency=lam, coefficients=coeffs,
+        residual_norm=np.array(pts_res), multipliers=mult, stable=stable,
+        arclength=np.array(arc), special_points=tuple(specials), success=success, message=message,
+        stability_method=method, coordinate_names=system.coordinate_names, elapsed=elapsed,
+    )

@@ -1,0 +1,609 @@
+"""Numerical integration (NI) of a :class:`~gear_casadi.equations.MechanicalSystem` with CVODES.
+
+Time is scaled by the mesh period: with ``T = 2*pi/Lambda`` and ``tau = t/T``
+the state obeys ``dx/dtau = T * rhs(x, T*tau, Lambda, theta)``, so one CasADi
+integrator (parameters ``p = [Lambda; theta]``) serves every mesh frequency
+and every parameter set of a given structure, and the Poincaré section
+``t = k * excitation_period * T`` sits at integer multiples of
+``excitation_period`` in tau.  The right-hand side is continuous (only its
+derivative jumps on the switching surfaces), so CVODES steps through the
+kinks without event handling.
+
+Public entry points:
+
+* :func:`simulate` -- transient, record, Poincaré samples, period detection
+  and the Fourier analysis of the steady motion, as a :class:`SimulationResult`;
+* :func:`flow_map` -- ``(x0, mesh_frequency, theta) -> xf`` after a whole
+  number of mesh periods, a differentiable ``casadi.Function`` for shooting and
+  Floquet multipliers;
+* :func:`trajectory_map` -- the same with a dense output grid.
+
+Integrators are built once per (right-hand side, output grid, options) and
+cached.  A CasADi integrator must not be called from several Python threads at
+once (CVODES state is not thread safe): parallelise over processes.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import casadi as ca
+import numpy as np
+
+from . import fourier
+from .equations import MechanicalSystem
+from .errors import ParameterError
+from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
+
+__all__ = [
+    "DEFAULT_ATOL",
+    "DEFAULT_PERIODS",
+    "DEFAULT_RTOL",
+    "DEFAULT_SAMPLES_PER_PERIOD",
+    "DEFAULT_TRANSIENT",
+    "METHODS",
+    "SimulationResult",
+    "flow_map",
+    "simulate",
+    "trajectory_map",
+]
+
+DEFAULT_RTOL = 1e-8
+DEFAULT_ATOL = 1e-10
+DEFAULT_TRANSIENT = 400  # mesh periods; Lambda = 3.8 from rest needs ~300-400 to settle on its 2T motion
+DEFAULT_PERIODS = 64
+DEFAULT_SAMPLES_PER_PERIOD = 64
+METHODS = ("adams", "bdf")
+
+# Mesh periods per integrator call: long enough that the restart of the
+# multistep method costs nothing measurable, short enough for progress reports.
+_CHUNK_PERIODS = 50
+# CVODES counts steps per output interval; a transient chunk's interval is one
+# excitation period, which at small Lambda needs many thousand steps.
+_MAX_NUM_STEPS = 200_000
+# Poincaré samples repeat only up to the integration error, measured at about
+# 20-40 x rtol for the baseline model; the automatic detection tolerance sits
+# above that noise (see _auto_period_atol).
+_NOISE_FACTOR = 100.0
+
+
+# ---------------------------------------------------------------------------
+# Integrator factory
+# ---------------------------------------------------------------------------
+
+def _check_method(method) -> str:
+    if method not in METHODS:
+        raise ParameterError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
+    return method
+
+
+def _check_tolerance(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ParameterError(f"{name} must be a positive number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value <= 0:
+        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
+    return value
+
+
+def _check_nonnegative(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ParameterError(f"{name} must be a non-negative number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value) or value < 0:
+        raise ParameterError(f"{name} must be a non-negative finite number, got {value!r}")
+    return value
+
+
+def _check_int(name: str, value, *, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    value = int(value)
+    if value < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value}")
+    return value
+
+
+def _as_system(system_or_model) -> MechanicalSystem:
+    if isinstance(system_or_model, MechanicalSystem):
+        return system_or_model
+    system = getattr(system_or_model, "system", None)
+    if callable(system):
+        built = system()
+        if isinstance(built, MechanicalSystem):
+            return built
+    raise ParameterError(
+        "system_or_model must be a MechanicalSystem or a GearTrainModel, "
+        f"got {type(system_or_model).__name__}"
+    )
+
+
+@functools.lru_cache(maxsize=64)
+def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
+    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta]."""
+    # Inlining an SX right-hand side into an SX DAE avoids a function call per
+    # evaluation (measured ~25% faster than the MX form on the baseline model).
+    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
+    x = sym.sym("x", n_state)
+    tau = sym.sym("tau")
+    lam = sym.sym("mesh_frequency")
+    theta = sym.sym("theta", n_theta)
+    T = 2 * ca.pi / lam
+    ode = T * rhs(x, T * tau, lam, theta)
+    return {"x": x, "t": tau, "p": ca.vertcat(lam, theta), "ode": ode}
+
+
+@functools.lru_cache(maxsize=128)
+def _integrator(rhs: ca.Function, n_state: int, n_theta: int, span: int, n_out: int,
+                method: str, rtol: float, atol: float) -> ca.Function:
+    """CVODES from tau = 0 to ``span`` with outputs at tau_j = j*span/n_out, j = 1..n_out.
+
+    Inputs ``x0`` (n_state), ``p`` = [Lambda; theta]; output ``xf`` is
+    n_state x n_out.  Cached: the key holds the right-hand side Function itself
+    (CasADi Functions hash by identity of the underlying object).
+    """
+    grid = np.arange(1, n_out + 1) * (span / n_out)
+    opts = {
+        "linear_multistep_method": method,
+        "reltol": rtol,
+        "abstol": atol,
+        "max_num_steps": _MAX_NUM_STEPS,
+    }
+    return ca.integrator("mesh_period_flow", "cvodes", _scaled_dae(rhs, n_state, n_theta), 0.0, grid, opts)
+
+
+def _integrator_for(system: MechanicalSystem, span: int, n_out: int, method: str, rtol: float, atol: float):
+    return _integrator(system.rhs, system.n_state, system.layout.size, span, n_out, method, rtol, atol)
+
+
+@functools.lru_cache(maxsize=64)
+def _wrapped(rhs: ca.Function, n_state: int, n_theta: int, span: int, n_out: int,
+             method: str, rtol: float, atol: float, name: str, out_name: str) -> ca.Function:
+    F = _integrator(rhs, n_state, n_theta, span, n_out, method, rtol, atol)
+    x0 = ca.MX.sym("x0", n_state)
+    lam = ca.MX.sym("mesh_frequency")
+    theta = ca.MX.sym("theta", n_theta)
+    xf = F(x0=x0, p=ca.vertcat(lam, theta))["xf"]
+    return ca.Function(name, [x0, lam, theta], [xf], ["x0", "mesh_frequency", "theta"], [out_name])
+
+
+def flow_map(system_or_model, *, periods: int = 1, method: str = "adams",
+             rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL) -> ca.Function:
+    """The flow over a whole number of mesh periods as a CasADi Function.
+
+    Takes
+        system_or_model: a MechanicalSystem (or a GearTrainModel, whose
+            ``system()`` is used); periods: number of mesh periods T = 2*pi/Lambda
+            (a positive integer; use ``eta * excitation_period`` for the
+            monodromy map of an eta-T motion); method: ``"adams"`` or ``"bdf"``;
+            rtol, atol: CVODES tolerances.
+
+    Returns
+        ``casadi.Function("flow_map", [x0, mesh_frequency, theta] -> [xf])`` with
+        x0, xf of size ``n_state`` (x = [p; p']) and theta of size
+        ``system.layout.size``.  The flow starts at t = 0, i.e. at phase 0 of
+        every excitation, as the Poincaré section of :func:`simulate`.  It is
+        differentiable: ``casadi.jacobian(F(x0, lam, theta), x0)`` on an MX
+        graph gives the monodromy matrix by CVODES forward sensitivities.
+        Built once per (system structure, periods, options) and cached.
+
+    Raises
+        ParameterError for a bad system, period count, method or tolerance.
+    """
+    system = _as_system(system_or_model)
+    periods = _check_int("periods", periods, minimum=1)
+    method = _check_method(method)
+    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
+    return _wrapped(system.rhs, system.n_state, system.layout.size, periods, 1, method, rtol, atol,
+                    "flow_map", "xf")
+
+
+def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = DEFAULT_SAMPLES_PER_PERIOD,
+                   method: str = "adams", rtol: float = DEFAULT_RTOL, atol: float = DEFAULT_ATOL) -> ca.Function:
+    """The flow sampled densely over a whole number of mesh periods.
+
+    Takes
+        the arguments of :func:`flow_map`, plus samples_per_period (states per
+        mesh period; CVODES interpolates them, so a dense grid costs little).
+
+    Returns
+        ``casadi.Function("trajectory_map", [x0, mesh_frequency, theta] -> [x])``
+        where ``x`` is ``n_state x (periods * samples_per_period)``, the states
+        at tau = t/T = j / samples_per_period, j = 1 .. periods*samples_per_period
+        (the initial state is not repeated).  Column ``k * samples_per_period - 1``
+        is the state after k mesh periods.  Cached like :func:`flow_map`.
+
+    Raises
+        ParameterError for bad arguments.
+    """
+    system = _as_system(system_or_model)
+    periods = _check_int("periods", periods, minimum=1)
+    samples = _check_int("samples_per_period", samples_per_period, minimum=1)
+    method = _check_method(method)
+    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
+    return _wrapped(system.rhs, system.n_state, system.layout.size, periods, periods * samples, method,
+                    rtol, atol, "trajectory_map", "x")
+
+
+# ---------------------------------------------------------------------------
+# Result
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A numerically integrated steady motion and its analysis.
+
+    Time is dimensionless (the paper's t); ``tau = t / T`` counts mesh periods
+    ``T = 2*pi/Lambda`` from the start of the integration.
+
+    Attributes
+    ----------
+    mesh_frequency : float
+        Lambda.
+    excitation_period : int
+        Common period of the excitations in mesh periods (Poincaré spacing).
+    state_names : tuple of str
+        Names of the state components, coordinates first, then velocities.
+    t, tau : (S,) arrays
+        Sample times of the record (after the transient), both ends included.
+    x : (S, n_state) array
+        States [p; p'] at those times, one row per sample.
+    initial : (n_state,) array
+        State at t = 0.
+    poincare : (K, n_state) array
+        States at t = k * excitation_period * T over the record (K =
+        periods / excitation_period + 1).
+    period_multiple : int or None
+        eta of an eta-T motion: the Poincaré samples repeat every eta
+        excitation periods within ``period_tolerance``; None when no
+        eta <= ``max_period`` does (aperiodic within tolerance, or not settled).
+    period_mismatch, period_tolerance : float
+        Largest ``|x_{k+eta} - x_k|`` for the eta found (the smallest over all
+        tried when none passed) and the threshold it was compared with.
+    analysis_periods : int
+        Mesh periods spanned by the Fourier window: ``eta * excitation_period``
+        for a periodic motion, the whole record otherwise.
+    fundamental : float
+        Fundamental frequency of the Fourier series,
+        ``Lambda / analysis_periods``.
+    mean : (N,) array
+        Mean of each coordinate over the window.
+    coefficients : (N, 2R+1) array
+        Fourier coefficients of the coordinates in the convention of
+        :mod:`gear_casadi.fourier`, every harmonic below the Nyquist limit.
+    orders : (R,) array
+        Order of harmonic r relative to the mesh frequency, r / analysis_periods
+        (1/2, 1, 3/2, ... for a 2T motion of a train with n = 1).
+    amplitudes : (N, R) array
+        A_{r/eta} of Eq. (14b).
+    rms : (N,) array
+        The paper's "r.m.s." of Eq. (14a), sqrt(sum_r A_r^2) with the mean
+        excluded: sqrt(2) times the statistical r.m.s. of the alternating part.
+    success : bool
+        False when CVODES failed or the state became non-finite; the record then
+        ends where the integration stopped and the analysis is NaN.
+    message : str
+        What happened.
+    """
+
+    mesh_frequency: float
+    excitation_period: int
+    state_names: tuple[str, ...]
+    t: np.ndarray
+    tau: np.ndarray
+    x: np.ndarray
+    initial: np.ndarray
+    poincare: np.ndarray
+    period_multiple: int | None
+    period_mismatch: float
+    period_tolerance: float
+    max_period: int
+    analysis_periods: int
+    fundamental: float
+    mean: np.ndarray
+    coefficients: np.ndarray
+    orders: np.ndarray
+    amplitudes: np.ndarray
+    rms: np.ndarray
+    transient: int
+    periods: int
+    samples_per_period: int
+    rtol: float
+    atol: float
+    method: str
+    n_steps: int
+    success: bool
+    message: str
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.state_names) // 2
+
+    @property
+    def mesh_period(self) -> float:
+        """T = 2*pi/Lambda (dimensionless time)."""
+        return 2.0 * math.pi / self.mesh_frequency
+
+    @property
+    def period(self) -> float | None:
+        """Period of the motion in dimensionless time, None when aperiodic."""
+        if self.period_multiple is None:
+            return None
+        return self.period_multiple * self.excitation_period * self.mesh_period
+
+    @property
+    def final_state(self) -> np.ndarray:
+        return self.x[-1] if len(self.x) else self.initial
+
+    def amplitude_at(self, order: float) -> np.ndarray:
+        """Amplitudes (N,) of the harmonic at ``order`` times the mesh frequency.
+
+        Raises ParameterError when that order is not a harmonic of the analysed
+        window (e.g. 1/3 for a 2T motion) or lies above the Nyquist limit.
+        """
+        r = float(order) * self.analysis_periods
+        k = int(round(r))
+        if not math.isfinite(r) or abs(r - k) > 1e-9 * max(1.0, abs(r)) or not 1 <= k <= len(self.orders):
+            raise ParameterError(
+                f"order must be a positive multiple of 1/{self.analysis_periods} up to "
+                f"{self.orders[-1] if len(self.orders) else 0:g}, got {order!r}"
+            )
+        return self.amplitudes[:, k - 1]
+
+    def to_dict(self, *, record: bool = False, max_order: float | None = None) -> dict:
+        """Plain Python types for JSON.
+
+        ``record=True`` adds t, tau and x; ``max_order`` keeps only harmonics up
+        to that order of the mesh frequency in orders, amplitudes and
+        coefficients.
+        """
+        keep = len(self.orders) if max_order is None else int(np.searchsorted(self.orders, max_order + 1e-12))
+        out = {
+            "mesh_frequency": self.mesh_frequency,
+            "excitation_period": self.excitation_period,
+            "state_names": list(self.state_names),
+            "transient": self.transient,
+            "periods": self.periods,
+            "samples_per_period": self.samples_per_period,
+            "rtol": self.rtol,
+            "atol": self.atol,
+            "method": self.method,
+            "initial": self.initial.tolist(),
+            "final_state": self.final_state.tolist(),
+            "period_multiple": self.period_multiple,
+            "period_mismatch": _plain(self.period_mismatch),
+            "period_tolerance": _plain(self.period_tolerance),
+            "max_period": self.max_period,
+            "analysis_periods": self.analysis_periods,
+            "fundamental": self.fundamental,
+            "mean": _plain_list(self.mean),
+            "rms": _plain_list(self.rms),
+            "rms_definition": "Eq. (14a): sqrt(sum_r A_r^2), mean excluded (sqrt(2) x statistical r.m.s.)",
+            "orders": self.orders[:keep].tolist(),
+            "amplitudes": _plain_list(self.amplitudes[:, :keep]),
+            "coefficients": _plain_list(self.coefficients[:, : 2 * keep + 1]),
+            "poincare": _plain_list(self.poincare),
+            "n_steps": self.n_steps,
+            "success": self.success,
+            "message": self.message,
+        }
+        if record:
+            out.update({"t": self.t.tolist(), "tau": self.tau.tolist(), "x": _plain_list(self.x)})
+        return out
+
+
+def _plain(v: float):
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _plain_list(a: np.ndarray):
+    return [_plain_list(r) for r in a] if np.ndim(a) > 1 else [_plain(v) for v in np.asarray(a).ravel()]
+
+
+# ---------------------------------------------------------------------------
+# simulate
+# ---------------------------------------------------------------------------
+
+def _auto_period_atol(poincare: np.ndarray, rtol: float, atol: float) -> float:
+    """Detection floor above the integration noise of the Poincaré samples."""
+    scale = max(1.0, float(np.max(np.abs(poincare)))) if poincare.size else 1.0
+    return max(DEFAULT_PERIOD_ATOL, _NOISE_FACTOR * (rtol * scale + atol))
+
+
+def simulate(
+    system_or_model,
+    mesh_frequency: float,
+    *,
+    periods: int = DEFAULT_PERIODS,
+    transient: int = DEFAULT_TRANSIENT,
+    initial: Sequence[float] | None = None,
+    samples_per_period: int = DEFAULT_SAMPLES_PER_PERIOD,
+    max_period: int = 64,
+    period_rtol: float = DEFAULT_PERIOD_RTOL,
+    period_atol: float | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float = DEFAULT_ATOL,
+    method: str = "adams",
+    progress: Callable[[int, int], object] | None = None,
+) -> SimulationResult:
+    """Integrate from ``initial``, discard a transient, record and analyse the motion.
+
+    Takes
+        system_or_model: a MechanicalSystem or a GearTrainModel (its
+            ``system()`` is used).
+        mesh_frequency: Lambda > 0.
+        periods: mesh periods recorded after the transient (positive multiple of
+            the excitation period).
+        transient: mesh periods integrated and discarded first (non-negative
+            multiple of the excitation period).
+        initial: state [p; p'] at t = 0 (``n_state`` numbers); None = rest (zeros).
+        samples_per_period: record samples per mesh period (>= 4).
+        max_period: largest eta tried by the period detection.
+        period_rtol, period_atol: detection tolerance
+            ``atol + rtol * extent`` (extent = largest range of any state over the
+            Poincaré samples).  ``period_atol=None`` sets it above the
+            integration noise: ``max(1e-7, 100 * (rtol * max|x| + atol))`` with
+            the integrator's rtol, atol (the Poincaré samples of a settled 1T
+            motion scatter by ~20-40 x rtol).
+        rtol, atol: CVODES tolerances; method: ``"adams"`` or ``"bdf"``.
+        progress: optional ``progress(done, total)`` called after every chunk
+            with mesh periods integrated so far and in total.
+
+    Returns
+        a :class:`SimulationResult`.  The mean, Fourier coefficients, amplitudes
+        and Eq. (14a) r.m.s. (mean excluded, sqrt(2) x the statistical r.m.s.)
+        are taken over the last detected period, or over the whole record when
+        no period was found.  A CVODES failure gives ``success=False`` with the
+        record up to the failure, not an exception.
+
+    Raises
+        ParameterError for invalid arguments (the message names the argument).
+    """
+    system = _as_system(system_or_model)
+    lam = _check_tolerance("mesh_frequency", mesh_frequency)
+    E = int(system.excitation_period)
+    periods = _check_int("periods", periods, minimum=1)
+    transient = _check_int("transient", transient, minimum=0)
+    for name, value in (("periods", periods), ("transient", transient)):
+        if value % E:
+            raise ParameterError(
+                f"{name} must be a multiple of the excitation period ({E} mesh periods for this model), got {value}"
+            )
+    samples = _check_int("samples_per_period", samples_per_period, minimum=4)
+    max_period = _check_int("max_period", max_period, minimum=1)
+    period_rtol = _check_nonnegative("period_rtol", period_rtol)
+    if period_atol is not None:
+        period_atol = _check_nonnegative("period_atol", period_atol)
+    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
+    method = _check_method(method)
+    if progress is not None and not callable(progress):
+        raise ParameterError(f"progress must be callable or None, got {type(progress).__name__}")
+    n = system.n_state
+    if initial is None:
+        x0 = np.zeros(n)
+    else:
+        try:
+            x0 = np.asarray(initial, dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError(f"initial must be {n} numbers {list(system.state_names)}, got {initial!r}") from None
+        if x0.shape != (n,):
+            raise ParameterError(
+                f"initial must be {n} numbers {list(system.state_names)}, got an array of shape {x0.shape}"
+            )
+        if not np.all(np.isfinite(x0)):
+            raise ParameterError(f"initial must be finite, got {x0.tolist()}")
+    p = np.concatenate([[lam], np.asarray(system.theta, dtype=float)])
+
+    chunk = max(E, (_CHUNK_PERIODS // E) * E)
+    total = transient + periods
+    done = 0
+    n_steps = 0
+    failure = None
+
+    def run(span: int, n_out: int, x_start: np.ndarray):
+        nonlocal n_steps, failure
+        F = _integrator_for(system, span, n_out, method, rtol, atol)
+        try:
+            xs = np.array(F(x0=x_start, p=p)["xf"]).reshape(n, n_out)
+        except RuntimeError as exc:
+            failure = f"CVODES failed between t/T = {done} and {done + span}: {_first_line(exc)}"
+            return None
+        finally:
+            try:
+                n_steps += int(F.stats().get("nsteps", 0))
+            except RuntimeError:  # no statistics when the call failed before setup
+                pass
+        if not np.all(np.isfinite(xs)):
+            failure = f"the state became non-finite between t/T = {done} and {done + span}"
+            return None
+        return xs
+
+    # Transient: only the Poincaré states are needed.
+    x_cur = x0.copy()
+    while done < transient and failure is None:
+        span = min(chunk, transient - done)
+        xs = run(span, span // E, x_cur)
+        if xs is None:
+            break
+        x_cur = xs[:, -1]
+        done += span
+        if progress is not None:
+            progress(done, total)
+
+    # Record: dense samples, the start point included.
+    blocks = [x_cur[None, :]] if failure is None else []
+    recorded = 0
+    while failure is None and recorded < periods:
+        span = min(chunk, periods - recorded)
+        xs = run(span, span * samples, x_cur)
+        if xs is None:
+            break
+        blocks.append(xs.T)
+        x_cur = xs[:, -1]
+        recorded += span
+        done += span
+        if progress is not None:
+            progress(done, total)
+
+    x = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n))
+    tau = transient + np.arange(len(x)) / samples
+    T = 2.0 * math.pi / lam
+    poincare = x[:: samples * E].copy()
+
+    N = system.n_dof
+    analysis = _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
+                        period_atol if period_atol is not None else _auto_period_atol(poincare, rtol, atol),
+                        complete=failure is None)
+    if failure is None:
+        eta = analysis["period_multiple"]
+        message = (f"{eta}T motion: Poincaré samples repeat every {eta} excitation period(s)" if eta is not None
+                   else f"no period <= {max_period} within tolerance (aperiodic or not settled); "
+                        f"analysed over the whole record of {periods} mesh periods")
+    else:
+        message = failure
+    return SimulationResult(
+        mesh_frequency=lam, excitation_period=E, state_names=tuple(system.state_names),
+        t=tau * T, tau=tau, x=x, initial=x0, poincare=poincare,
+        transient=transient, periods=periods, samples_per_period=samples,
+        rtol=rtol, atol=atol, method=method, n_steps=n_steps,
+        success=failure is None, message=message, **analysis,
+    )
+
+
+def _first_line(exc: Exception) -> str:
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    # CasADi prefixes the solver's message with call-site lines; the last line names the CVODES flag.
+    return lines[-1] if lines else type(exc).__name__
+
+
+def _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol, period_atol, *, complete):
+    """Period detection and the Fourier analysis of the coordinates."""
+    nan = float("nan")
+    empty = {
+        "period_multiple": None, "period_mismatch": nan, "period_tolerance": nan, "max_period": max_period,
+        "analysis_periods": max(recorded, 1), "fundamental": lam / max(recorded, 1),
+        "mean": np.full(N, nan), "coefficients": np.full((N, 1), nan), "orders": np.zeros(0),
+        "amplitudes": np.zeros((N, 0)), "rms": np.full(N, nan),
+    }
+    if not complete or len(poincare) < 2:
+        return empty
+    det = detect_period_multiple(poincare, max_period=max_period, rtol=period_rtol, atol=period_atol)
+    window = det.period_multiple * E if det.period_multiple is not None else recorded
+    Q = window * samples
+    # Q samples of one period, endpoint excluded (fourier convention, Eq. 11).
+    seg = x[len(x) - 1 - Q : len(x) - 1, :N]
+    R = (Q - 1) // 2
+    coeffs = fourier.coefficients_from_samples(seg, R)
+    return {
+        "period_multiple": det.period_multiple, "period_mismatch": det.mismatch,
+        "period_tolerance": det.tolerance, "max_period": max_period,
+        "analysis_periods": window, "fundamental": lam / window,
+        "mean": coeffs[:, 0].copy(), "coefficients": coeffs,
+        "orders": np.arange(1, R + 1) / window,
+        "amplitudes": fourier.harmonic_amplitudes(coeffs),
+        "rms": fourier.rms_eq14(coeffs),  # Eq. (14a)
+    }
