@@ -82,7 +82,8 @@ def frequency_response(
     period_multiple: int = 1,
     samples: int | None = None,
     switch: bool = False,
-    max_period_multiple: int = 8,
+    max_period_multiple: int = 4,
+    max_harmonics: int = 48,
     options: ContinuationOptions | None = None,
     stability="product",
     initial=None,
@@ -94,7 +95,8 @@ def frequency_response(
     The first orbit is solved at ``start`` from the static configuration (the
     linear solution there) or from ``initial`` coefficients.  With
     ``switch=True`` every branch born at a located period-doubling is followed
-    too, recursively up to ``max_period_multiple``.
+    too, recursively up to ``max_period_multiple``; each child series has twice
+    its parent's harmonics, at most ``max_harmonics``.
 
     Raises
     ------
@@ -125,12 +127,15 @@ def frequency_response(
             parent = queue.pop(0)
             if 2 * parent.period_multiple > max_period_multiple:
                 continue
-            connected: list[float] = []
-            for sp in parent.period_doublings():
-                if any(abs(sp.mesh_frequency - x) < 1e-3 for x in connected):
+            done: set[int] = set()
+            pds = parent.period_doublings()
+            for k, sp in enumerate(pds):
+                if k in done:
                     continue
+                done.add(k)
                 try:
                     child = switch_at_period_doubling(system, parent, sp, bounds=bounds, options=options,
+                                                      max_harmonics=max_harmonics,
                                                       stability=stability, progress=progress, callback=callback)
                 except ConvergenceError as exc:
                     messages.append(str(exc))
@@ -138,8 +143,15 @@ def frequency_response(
                 branches.append(child)
                 if not child.success:
                     messages.append(child.message)
-                end = child.mesh_frequency[-1]
-                connected.append(end)
+                if child.message.startswith("returned"):
+                    # the child rejoined the parent at its nearest other period-doubling:
+                    # that one would spawn the same branch again
+                    end = child.mesh_frequency[-1]
+                    others = [j for j in range(len(pds)) if j not in done]
+                    if others:
+                        j = min(others, key=lambda j: abs(pds[j].mesh_frequency - end))
+                        if abs(pds[j].mesh_frequency - end) < 0.25:
+                            done.add(j)
                 queue.append(child)
     ok = all(b.success for b in branches)
     return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed")
@@ -152,12 +164,16 @@ def switch_at_period_doubling(
     *,
     bounds: tuple[float, float] | None = None,
     harmonics: int | None = None,
+    max_harmonics: int = 48,
     options: ContinuationOptions | None = None,
     stability="product",
     progress=None,
     callback=None,
 ) -> Branch:
     """The 2 eta-T branch born at a period-doubling point of an eta-T branch.
+
+    ``harmonics`` defaults to twice the parent's (at most ``max_harmonics``), so
+    that the new series covers the same multiples of Lambda.
 
     In the 2 eta-T harmonic-balance system the parent orbit has only even
     harmonics, a subspace the equations leave invariant (time shift by one
@@ -170,7 +186,10 @@ def switch_at_period_doubling(
     if point.kind != "period-doubling":
         raise ParameterError(f"point must be a period-doubling, got a {point.kind!r} point")
     eta = 2 * parent.period_multiple
-    R = harmonics or parent.harmonics
+    # The 2 eta-T series needs twice the terms to resolve the same frequencies as
+    # its parent: with R terms the period-doubling of the truncated 2 eta-T system
+    # drifts away from the parent's, and the switch can miss the new branch.
+    R = harmonics or min(2 * parent.harmonics, max(max_harmonics, parent.harmonics))
     opts = options or ContinuationOptions()
     fns = hb_functions(system, harmonics=R, period_multiple=eta, samples=None)
     lam = point.mesh_frequency
@@ -186,14 +205,24 @@ def switch_at_period_doubling(
     phi[odd] = vt[-1]
     scale = 1.0 + float(np.linalg.norm(sym.coefficients))
 
-    state = {"grown": False}
+    state = {"max_odd": 0.0, "points": 0, "ref": None}
 
     def back_on_parent(y, y_prev):
-        odd_norm = float(np.linalg.norm(y[odd]))
-        if odd_norm > 1e-4 * scale:
-            state["grown"] = True
-        if state["grown"] and odd_norm < 1e-6 * scale:
-            return f"returned to the {parent.period_multiple}T branch at mesh_frequency = {y[-1]:.6g}"
+        # The odd harmonics grow from zero at the birth and vanish again where the
+        # branch rejoins its parent (another period-doubling of the parent).  A
+        # branch that slips through a symmetric point onto its own copy shifted by
+        # one parent period shows up as odd harmonics of the opposite sign.
+        v = y[odd]
+        odd_norm = float(np.linalg.norm(v))
+        if odd_norm >= state["max_odd"]:
+            state["max_odd"], state["ref"] = odd_norm, v.copy()
+        state["points"] += 1
+        if state["points"] > 2 and state["max_odd"] > 1e-6 * scale:
+            if odd_norm < 1e-2 * state["max_odd"]:
+                return f"returned to the {parent.period_multiple}T branch at mesh_frequency = {y[-1]:.6g}"
+            if float(v @ state["ref"]) < 0:
+                return (f"passed a symmetric orbit near mesh_frequency = {y_prev[-1]:.6g} onto the copy "
+                        f"shifted by one {parent.period_multiple}T period")
         return None
 
     if bounds is None:
@@ -201,8 +230,61 @@ def switch_at_period_doubling(
     br = continue_branch(system, sym, bounds=bounds, options=opts, stability=stability, functions=fns,
                          initial_tangent=phi, stop_condition=back_on_parent, progress=progress,
                          callback=callback, label=f"{eta}T: ")
-    return replace(br, origin=f"{eta}T from the period-doubling of the {parent.period_multiple}T branch "
-                              f"at mesh_frequency = {lam:.6g}")
+    if br.message.startswith("returned") and len(br) > 2:
+        br = _end_on_parent(system, br, parent, point, fns, stability)
+    # The pitchfork of the 2 eta-T system at the start is the parent's
+    # period-doubling seen again (a multiplier mu^2 = +1): not a new special point.
+    keep = tuple(p for p in br.special_points
+                 if not (p.kind in ("branch-point", "fold") and abs(p.mesh_frequency - lam) < 1e-3 and p.index <= 3))
+    return replace(br, special_points=keep,
+                   origin=f"{eta}T from the period-doubling of the {parent.period_multiple}T branch "
+                          f"at mesh_frequency = {lam:.6g}")
+
+
+def _end_on_parent(system, br: Branch, parent: Branch, birth: SpecialPoint, fns, stability) -> Branch:
+    """Replace the last point (already back on the parent) by the parent's period-doubling it rejoined.
+
+    The corrector's last step lands on the parent past the junction; ending the
+    branch at the junction itself keeps the drawn curve from cutting a chord.
+    """
+    end = br.mesh_frequency[-1]
+    others = list(parent.period_doublings())
+    if not others:
+        return br
+    pd = min(others, key=lambda p: abs(p.mesh_frequency - end))
+    if abs(pd.mesh_frequency - end) > 0.25:
+        return br
+    orbit = solve_orbit(system, pd.mesh_frequency, initial=embed_coefficients(pd.coefficients, fns.harmonics, 2),
+                        functions=fns)
+    if not orbit.success:
+        return br
+    mult = br.multipliers[-1]
+    if stability is not None and np.all(np.isfinite(np.abs(br.multipliers))):
+        from .continuation import _stability_method
+
+        m, _ = _stability_method(system, fns, stability)(orbit.coefficients, orbit.mesh_frequency, system.theta)
+        mult = np.asarray(m, dtype=complex)
+    n = len(br) - 1
+
+    def swap(a, v):
+        a = np.array(a, copy=True)
+        a[n] = v
+        return a
+
+    y_prev = np.concatenate([br.coefficients[n - 1].ravel(), [br.parameter_values[n - 1]]])
+    y_end = np.concatenate([orbit.coefficients.ravel(), [orbit.mesh_frequency]])
+    return replace(
+        br,
+        parameter_values=swap(br.parameter_values, orbit.mesh_frequency),
+        mesh_frequency=swap(br.mesh_frequency, orbit.mesh_frequency),
+        coefficients=swap(br.coefficients, orbit.coefficients),
+        residual_norm=swap(br.residual_norm, orbit.residual_norm),
+        multipliers=swap(br.multipliers, mult),
+        stable=swap(br.stable, bool(np.all(np.abs(mult) < 1.0))),
+        arclength=swap(br.arclength, br.arclength[n - 1] + float(np.linalg.norm(y_end - y_prev))),
+        message=f"returned to the {parent.period_multiple}T branch at its period-doubling at "
+                f"mesh_frequency = {orbit.mesh_frequency:.6g}",
+    )
 
 
 def branch_from_orbit(

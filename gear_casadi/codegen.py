@@ -42,7 +42,7 @@ import tempfile
 import unicodedata
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -454,6 +454,12 @@ def describe(
     if want_hb:
         if hb is None:
             hb = _build_hb(system, harmonics, period_multiple, samples)
+        missing = [a for a in ("residual", "jacobian", "harmonics", "period_multiple", "samples")
+                   if not hasattr(hb, a)]
+        if missing:
+            raise ParameterError(
+                f"hb: expected HarmonicBalanceFunctions, got {type(hb).__name__} without {', '.join(missing)}"
+            )
         R, eta, Q = int(hb.harmonics), int(hb.period_multiple), int(hb.samples)
     n_coefficients = system.n_dof * (2 * R + 1) if want_hb else 0
 

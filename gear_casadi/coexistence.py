@@ -134,14 +134,14 @@ def coexisting_motions(
     mesh_frequency: float,
     initial_states,
     *,
-    transient: int = 600,
+    transient: int = 1000,
     record: int = 64,
     steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
     max_period: int = 32,
     period_rtol: float = DEFAULT_PERIOD_RTOL,
     period_atol: float = DEFAULT_PERIOD_ATOL,
     same_tol: float = 1e-4,
-    aperiodic_rtol: float = 0.05,
+    aperiodic_rtol: float = 0.15,
     harmonics: int | None = None,
 ) -> CoexistenceResult:
     """Group the steady motions reached from ``initial_states`` at one Lambda.

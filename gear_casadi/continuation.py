@@ -61,6 +61,9 @@ class ContinuationOptions:
         branch piecewise smooth, with small corners where a time sample crosses
         a backlash edge, and a step this short cannot reach another part of the branch.
     locate_tol : special points are located to ``|Delta Lambda|`` below this.
+    fold_merge : folds closer than this in arclength form one cluster: an even
+        number of them cancels (a zig-zag of the piecewise-smooth branch where
+        time samples cross a backlash edge), an odd number counts as one fold.
     cross_check : recompute multipliers with CVODES at both ends of every
         stability change and store the largest difference.
     """
@@ -78,6 +81,7 @@ class ContinuationOptions:
     max_drift: float = 0.5
     corner_step: float = 1e-3
     locate_tol: float = 1e-4
+    fold_merge: float = 0.01
     cross_check: bool = True
 
     def __post_init__(self):
@@ -191,23 +195,23 @@ def _theta_index(system: MechanicalSystem, parameter: str) -> int:
     return sl.start
 
 
-def _stability_change(m0, m1):
-    """Index of the multiplier (in m1) that crossed the unit circle, and the crossing kind."""
-    out0 = np.sum(np.abs(m0) > 1.0)
-    out1 = np.sum(np.abs(m1) > 1.0)
-    if out0 == out1:
+def _n_unstable(m) -> int:
+    return int(np.sum(np.abs(np.asarray(m)) > 1.0))
+
+
+def _crossing_multiplier(m0, m1):
+    """The multiplier that crossed between two points, taken on the more unstable side.
+
+    Returns None when the number of multipliers outside the unit circle is the
+    same.  On the unstable side the crossing one is the outside multiplier
+    closest to the circle (multipliers are sorted by decreasing modulus).
+    """
+    n0, n1 = _n_unstable(m0), _n_unstable(m1)
+    if n0 == n1:
         return None
-    # match m1 to m0 by nearest neighbour, find the one whose side changed
-    best, idx = None, None
-    for i, mu in enumerate(m1):
-        j = int(np.argmin(np.abs(m0 - mu)))
-        if (abs(mu) > 1) != (abs(m0[j]) > 1):
-            d = abs(abs(mu) - 1)
-            if best is None or d < best:
-                best, idx = d, i
-    if idx is None:
-        idx = int(np.argmin(np.abs(np.abs(m1) - 1)))
-    return idx
+    hi = np.asarray(m1 if n1 > n0 else m0)
+    order = np.argsort(-np.abs(hi))
+    return complex(hi[order[max(n0, n1) - 1]])
 
 
 def _kind(mu: complex) -> str:
@@ -372,9 +376,26 @@ def continue_branch(
         success = False
         message = f"interrupted after {len(pts_y)} points"
     elapsed = time.perf_counter() - t_start
+    specials = _merge_fold_clusters(specials, arc, opts.fold_merge)
     return _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials,
                         success, message, stability if isinstance(stability, str) else
                         ("custom" if stability is not None else "none"), elapsed)
+
+
+def _merge_fold_clusters(specials, arc, distance):
+    """Replace each cluster of nearby folds by its middle one (odd count) or nothing (even)."""
+    folds = [p for p in specials if p.kind == "fold"]
+    others = [p for p in specials if p.kind != "fold"]
+    kept, cluster = [], []
+    for p in folds:
+        if cluster and arc[min(p.index, len(arc) - 1)] - arc[min(cluster[-1].index, len(arc) - 1)] > distance:
+            if len(cluster) % 2 == 1:
+                kept.append(cluster[len(cluster) // 2])
+            cluster = []
+        cluster.append(p)
+    if cluster and len(cluster) % 2 == 1:
+        kept.append(cluster[len(cluster) // 2])
+    return sorted(kept + others, key=lambda p: p.index)
 
 
 def _correct_at_parameter(prob: _Problem, y_guess, value, opts):
@@ -400,21 +421,22 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     m0, m1 = pts_mult[-2], pts_mult[-1]
     if m0 is None or m1 is None:
         return
-    idx = _stability_change(m0, m1)
-    if idx is None:
+    mu_cross = _crossing_multiplier(m0, m1)
+    if mu_cross is None:
         return
-    mu1 = m1[idx]
-    kind = _kind(mu1)
+    kind = _kind(mu_cross)
     if kind == "branch-point" and fold:
         return  # the +1 crossing is the fold already recorded
+    n_left = _n_unstable(m0)
 
     def test(y, t, m):
-        # the multiplier nearest to the crossing one, distance to the unit circle
-        j = int(np.argmin(np.abs(m - mu1)))
-        return abs(m[j]) - 1.0
+        # bisection on the count of unstable multipliers: robust to multipliers
+        # that collide and turn complex inside the bracket
+        return 1.0 if _n_unstable(m) == n_left else -1.0
 
     y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab)
-    mu, v = _nearest(m_sp, vec_sp, mu1)
+    mu, v = _nearest(m_sp, vec_sp, mu_cross)
+    kind = _kind(mu) if abs(abs(mu) - 1.0) < 0.05 else kind
     check = None
     if cvodes is not None:
         diffs = []

@@ -232,7 +232,7 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
 # Result
 # ---------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
 class SimulationResult:
     """A numerically integrated steady motion and its analysis.
 
@@ -282,6 +282,14 @@ class SimulationResult:
     rms : (N,) array
         The paper's "r.m.s." of Eq. (14a), sqrt(sum_r A_r^2) with the mean
         excluded: sqrt(2) times the statistical r.m.s. of the alternating part.
+    max_period : int
+        Largest eta the detection tried.
+    transient, periods, samples_per_period : int
+        Mesh periods discarded, mesh periods recorded, samples per mesh period.
+    rtol, atol, method :
+        The CVODES settings used.
+    n_steps : int
+        CVODES steps taken in total (transient and record).
     success : bool
         False when CVODES failed or the state became non-finite; the record then
         ends where the integration stopped and the analysis is NaN.
@@ -450,8 +458,10 @@ def simulate(
             the integrator's rtol, atol (the Poincaré samples of a settled 1T
             motion scatter by ~20-40 x rtol).
         rtol, atol: CVODES tolerances; method: ``"adams"`` or ``"bdf"``.
-        progress: optional ``progress(done, total)`` called after every chunk
-            with mesh periods integrated so far and in total.
+        progress: None, a callable ``progress(done, total)`` called after every
+            chunk of 50 mesh periods with the mesh periods integrated so far and
+            in total, or a meter of :mod:`gear_casadi.progress` (its
+            ``update(fraction, text)`` is called; closing it is the caller's).
 
     Returns
         a :class:`SimulationResult`.  The mean, Fourier coefficients, amplitudes
@@ -480,8 +490,7 @@ def simulate(
         period_atol = _check_nonnegative("period_atol", period_atol)
     rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
     method = _check_method(method)
-    if progress is not None and not callable(progress):
-        raise ParameterError(f"progress must be callable or None, got {type(progress).__name__}")
+    report = _progress_reporter(progress)
     n = system.n_state
     if initial is None:
         x0 = np.zeros(n)
@@ -531,8 +540,7 @@ def simulate(
             break
         x_cur = xs[:, -1]
         done += span
-        if progress is not None:
-            progress(done, total)
+        report(done, total)
 
     # Record: dense samples, the start point included.
     blocks = [x_cur[None, :]] if failure is None else []
@@ -546,8 +554,7 @@ def simulate(
         x_cur = xs[:, -1]
         recorded += span
         done += span
-        if progress is not None:
-            progress(done, total)
+        report(done, total)
 
     x = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n))
     tau = transient + np.arange(len(x)) / samples
@@ -571,6 +578,21 @@ def simulate(
         transient=transient, periods=periods, samples_per_period=samples,
         rtol=rtol, atol=atol, method=method, n_steps=n_steps,
         success=failure is None, message=message, **analysis,
+    )
+
+
+def _progress_reporter(progress) -> Callable[[int, int], None]:
+    """Accept a callable ``progress(done, total)`` or a meter with ``update(fraction, text)``."""
+    if progress is None:
+        return lambda done, total: None
+    update = getattr(progress, "update", None)
+    if callable(update):
+        return lambda done, total: update(done / total, f"{done}/{total} mesh periods")
+    if callable(progress):
+        return progress
+    raise ParameterError(
+        "progress must be None, a callable progress(done, total) or a meter with update(fraction, text), "
+        f"got {type(progress).__name__}"
     )
 
 

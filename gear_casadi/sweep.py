@@ -58,9 +58,11 @@ from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period
 
 __all__ = [
     "SweepPoint",
+    "classify_poincare",
     "SweepResult",
     "TextProgress",
     "load_sweep",
+    "motion_label",
     "mesh_frequency_grid",
     "sweep",
 ]
@@ -89,11 +91,34 @@ class SweepPoint:
     seconds: float = 0.0
 
     def label(self) -> str:
-        if self.period_multiple:
-            return f"{self.period_multiple}T"
-        if np.isfinite(self.lyapunov) and self.lyapunov > 0:
-            return "chaotic"
-        return "aperiodic"
+        return motion_label(self.period_multiple, self.lyapunov)
+
+
+def motion_label(period_multiple: int, lyapunov: float = float("nan")) -> str:
+    """``"mT"`` for a period multiple m > 0, else ``"chaotic"`` (positive exponent) or ``"aperiodic"``."""
+    if period_multiple:
+        return f"{int(period_multiple)}T"
+    if np.isfinite(lyapunov) and lyapunov > 0:
+        return "chaotic"
+    return "aperiodic"
+
+
+def classify_poincare(
+    samples,
+    lyapunov: float = float("nan"),
+    *,
+    max_period: int = 64,
+    rtol: float = DEFAULT_PERIOD_RTOL,
+    atol: float = DEFAULT_PERIOD_ATOL,
+) -> tuple[int, str]:
+    """Period multiple (0 if none <= max_period) and label of a ``(K, n_state)`` Poincare series.
+
+    The label is ``"mT"``, or for m = 0 ``"chaotic"`` when ``lyapunov`` > 0 and
+    ``"aperiodic"`` otherwise.  Raises ParameterError for a malformed series.
+    """
+    det = detect_period_multiple(samples, max_period=max_period, rtol=rtol, atol=atol)
+    m = int(det.period_multiple or 0)
+    return m, motion_label(m, lyapunov)
 
 
 @dataclass(frozen=True)
@@ -206,13 +231,29 @@ class _CallbackProgress(_NoProgress):
         self.fn(point, done, total)
 
 
+class _FractionProgress(_NoProgress):
+    """Adapter for the project's generic meters (``gear_casadi.progress``: ``update(fraction, text)``, ``close()``)."""
+
+    def __init__(self, meter):
+        self.meter = meter
+
+    def update(self, point, done, total):
+        self.meter.update(done / total, f"Lambda = {point.mesh_frequency:.6g}: {point.label()}")
+
+    def close(self):
+        if hasattr(self.meter, "close"):
+            self.meter.close()
+
+
 def _meter(progress):
     if progress is None or progress is False:
         return _NoProgress()
     if progress is True or progress == "text":
         return TextProgress()
-    if hasattr(progress, "update"):
+    if hasattr(progress, "update") and hasattr(progress, "start"):
         return progress
+    if hasattr(progress, "update"):
+        return _FractionProgress(progress)
     if callable(progress):
         return _CallbackProgress(progress)
     raise ParameterError("progress must be None, 'text', a meter with start/update/close, "
@@ -440,7 +481,8 @@ def sweep(
     first step of each chunk (default ``transient``); ``progress``: None
     (silent), ``"text"``, a meter (``start(total, done)``,
     ``update(point, done, total)``, ``close()``) or a callable
-    ``(point, done, total)``; ``metadata``: extra JSON-ready entries for
+    ``(point, done, total)``, or a generic meter of :mod:`gear_casadi.progress`
+    (``update(fraction, text)``, ``close()``); ``metadata``: extra JSON-ready entries for
     ``sweep.json`` (e.g. the model file).
 
     Returns a :class:`SweepResult`.  Raises ParameterError on bad options or a

@@ -187,6 +187,16 @@ def test_lambda_3_8_from_rest_settles_on_2t_motion(orbit_2t, baseline):
     assert r.period == pytest.approx(2 * 2 * math.pi / 3.8)
 
 
+@pytest.mark.parametrize("lam", [2.475, 1.85])
+def test_4t_motions_of_figs_10_and_14_from_rest(baseline, lam):
+    # Paper Figs. 10 and 14: 4T motions with a visible 1/4 order.  The paper
+    # reaches them by sweeping Lambda down; from rest they are reached as well.
+    r = simulate(baseline, lam)
+    assert r.period_multiple == 4
+    a4, a2 = r.amplitude_at(0.25), r.amplitude_at(0.5)
+    assert np.all(a4 > 0.05 * a2) and np.max(a2) > 0.05
+
+
 def test_lambda_1_from_rest_settles_on_1t_motion(baseline):
     r = simulate(baseline, 1.0, transient=200, periods=32)
     assert r.period_multiple == 1
@@ -259,6 +269,19 @@ def test_progress_reports_every_chunk(baseline):
     assert calls == [(50, 128), (100, 128), (120, 128), (128, 128)]
 
 
+def test_progress_meter_object_gets_fractions(baseline):
+    class Meter:
+        def __init__(self):
+            self.seen = []
+
+        def update(self, fraction, text=""):
+            self.seen.append((fraction, text))
+
+    meter = Meter()
+    simulate(baseline, 3.8, transient=50, periods=50, progress=meter)
+    assert meter.seen == [(0.5, "50/100 mesh periods"), (1.0, "100/100 mesh periods")]
+
+
 def test_bdf_agrees_with_adams(baseline):
     a = simulate(baseline, 3.8, transient=0, periods=4, samples_per_period=8)
     b = simulate(baseline, 3.8, transient=0, periods=4, samples_per_period=8, method="bdf")
@@ -290,7 +313,7 @@ def test_integrator_failure_is_reported_not_raised(baseline):
         ({"rtol": 0.0}, "rtol must be a positive"),
         ({"atol": -1.0}, "atol must be a positive"),
         ({"method": "rk4"}, "method must be one of"),
-        ({"progress": 3}, "progress must be callable"),
+        ({"progress": 3}, "progress must be None, a callable"),
     ],
 )
 def test_bad_arguments_name_the_argument(baseline, kwargs, match):

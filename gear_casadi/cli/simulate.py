@@ -10,6 +10,7 @@ from ..errors import ParameterError
 from ..integration import (
     DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
 )
+from ..progress import TextProgress
 from ._common import (
     add_model_argument, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model,
     save_figure,
@@ -49,10 +50,6 @@ def register(sub) -> None:
                    help="coordinate shown in the figure (default the first, p1)")
     p.add_argument("--progress", action="store_true", help="report progress on stderr")
     p.set_defaults(run=run)
-
-
-def _progress(done: int, total: int) -> None:
-    print(f"\rintegrated {done}/{total} mesh periods", end="" if done < total else "\n", file=sys.stderr, flush=True)
 
 
 def summary(model, result) -> dict:
@@ -141,11 +138,16 @@ def run(args) -> int:
         if args.coordinate not in names:
             raise ParameterError(f"--coordinate: expected one of {', '.join(names)}, got {args.coordinate!r}")
         coordinate = names.index(args.coordinate)
-    result = simulate(
-        system, args.mesh_frequency, periods=args.periods, transient=args.transient, initial=args.initial,
-        samples_per_period=args.samples_per_period, max_period=args.max_period, rtol=args.rtol, atol=args.atol,
-        method=args.method, progress=_progress if args.progress else None,
-    )
+    meter = TextProgress() if args.progress else None
+    try:
+        result = simulate(
+            system, args.mesh_frequency, periods=args.periods, transient=args.transient, initial=args.initial,
+            samples_per_period=args.samples_per_period, max_period=args.max_period, rtol=args.rtol,
+            atol=args.atol, method=args.method, progress=meter,
+        )
+    finally:
+        if meter is not None:
+            meter.close()
     s = summary(model, result)
     if args.json:
         print_json(s)

@@ -1,0 +1,100 @@
+"""``gear-casadi bifurcation MODEL --from A --to B --step H``: brute-force bifurcation diagram."""
+
+from __future__ import annotations
+
+import sys
+
+from ..errors import ParameterError
+from ..fixed_step import DEFAULT_STEPS_PER_PERIOD
+from ..sweep import TextProgress, motion_label, sweep
+from ._common import (
+    add_model_argument, finite_float, float_list, nonnegative_int, positive_float, positive_int, print_json,
+    read_model, save_figure,
+)
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "bifurcation",
+        help="sweep the mesh frequency by numerical integration: Poincaré samples, period, Lyapunov exponent",
+        description="Step Lambda from --from to --to, each step starting from the previous final state; "
+                    "discard --transient periods, record --record Poincaré samples, classify the period "
+                    "multiple and the largest Lyapunov exponent (as the paper's Figs. 8, 12, 17).",
+    )
+    add_model_argument(p)
+    p.add_argument("--from", dest="start", type=positive_float, required=True, metavar="LAMBDA",
+                   help="first mesh frequency")
+    p.add_argument("--to", dest="stop", type=positive_float, required=True, metavar="LAMBDA",
+                   help="last mesh frequency")
+    p.add_argument("--step", type=finite_float, required=True, metavar="H",
+                   help="increment (negative to sweep down)")
+    p.add_argument("--transient", type=nonnegative_int, default=300, metavar="M",
+                   help="periods discarded at every step (default 300)")
+    p.add_argument("--record", type=positive_int, default=64, metavar="K",
+                   help="Poincaré samples recorded at every step (default 64)")
+    p.add_argument("--start", dest="initial", type=float_list(), default=None, metavar="p1,p2,v1,v2",
+                   help="state at t = 0 of the first step (default all zeros)")
+    p.add_argument("--prerun", type=nonnegative_int, default=None, metavar="M",
+                   help="extra periods at the first step of every chunk (default: --transient)")
+    p.add_argument("--steps-per-period", type=positive_int, default=DEFAULT_STEPS_PER_PERIOD, metavar="S",
+                   help=f"RK4 steps per mesh period (default {DEFAULT_STEPS_PER_PERIOD})")
+    p.add_argument("--max-period", type=positive_int, default=64, metavar="ETA",
+                   help="largest period multiple tried (default 64)")
+    p.add_argument("--no-lyapunov", action="store_true", help="skip the Lyapunov exponents")
+    p.add_argument("--json", action="store_true", help="print JSON (arrays of every step) instead of a table")
+    p.add_argument("--plot", metavar="FILE", default=None, help="write the bifurcation diagram (p1 against Lambda)")
+    p.add_argument("--coordinate", type=int, default=0, metavar="I", help="state component plotted (default 0, p1)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="write every finished step to DIR as it completes (NPZ records + sweep.json)")
+    p.add_argument("--resume", action="store_true", help="continue the interrupted sweep in --out DIR")
+    p.add_argument("--workers", type=positive_int, default=1, metavar="K",
+                   help="processes over contiguous chunks of the range (default 1: one sequential sweep)")
+    p.add_argument("--progress", action="store_true", help="report every step on stderr")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    model = read_model(args)
+    system = model.system()
+    if args.resume and args.out is None:
+        raise ParameterError("--resume needs --out DIR (the directory of the sweep to continue)")
+    if args.initial is not None and len(args.initial) != system.n_state:
+        raise ParameterError(f"--start: expected {system.n_state} numbers ({','.join(system.state_names)}), "
+                             f"got {len(args.initial)}")
+    result = sweep(
+        system, start=args.start, stop=args.stop, step=args.step, initial_state=args.initial,
+        transient=args.transient, record=args.record, steps_per_period=args.steps_per_period,
+        lyapunov=not args.no_lyapunov, max_period=args.max_period, out_dir=args.out, resume=args.resume,
+        workers=args.workers, prerun=args.prerun, progress=TextProgress() if args.progress else None,
+        metadata={"model": model.name, "model_file": model.source},
+    )
+    if args.plot:
+        _plot(result, args.plot, args.coordinate, model.name)
+    if args.json:
+        out = {"model": model.name, "source": model.source}
+        out.update(result.to_dict())
+        print_json(out)
+        return 0
+    print(f"{'Lambda':>9}  {'motion':>9}  {'lyapunov':>10}  {'per mesh period':>15}")
+    for lam, m, ly, lyp in zip(result.mesh_frequency, result.period_multiples(), result.lyapunov,
+                               result.lyapunov_per_mesh_period):
+        kind = motion_label(m or 0, ly)
+        print(f"{lam:9.5g}  {kind:>9}  {ly:10.4g}  {lyp:15.4g}")
+    print(f"{len(result.mesh_frequency)} steps in {result.seconds:.2f} s", file=sys.stderr)
+    return 0
+
+
+def _plot(result, path, coordinate, title):
+    from matplotlib.figure import Figure
+
+    from ..plotting.bifurcation import plot_bifurcation, plot_lyapunov
+
+    fig = Figure(figsize=(7.5, 6.0), constrained_layout=True)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [3, 1]})
+    plot_bifurcation(result, ax=ax1, coordinate=coordinate)
+    ax1.set_title(title)
+    ax1.set_xlabel("")
+    if result.options.get("lyapunov", True):
+        plot_lyapunov(result, ax=ax2)
+        ax2.set_ylabel("Lyapunov exp.")
+    save_figure(fig, path)

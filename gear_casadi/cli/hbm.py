@@ -1,0 +1,113 @@
+"""``gear-casadi hbm MODEL``: harmonic-balance frequency response with stability."""
+
+from __future__ import annotations
+
+import sys
+
+from ._common import (add_model_argument, positive_float, positive_int, print_json, read_model, save_figure)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("hbm", help="harmonic-balance branches of nT motions with Floquet stability")
+    add_model_argument(p)
+    p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
+                   help="eta of the eta-T motion to start with (default 1)")
+    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate (default 12)")
+    p.add_argument("--samples", type=positive_int, default=None, metavar="Q",
+                   help="time samples per motion period (default: next power of two of 8(R + eta), >= 128)")
+    p.add_argument("--from", dest="start", type=positive_float, default=0.5, metavar="LAMBDA",
+                   help="mesh frequency to start at (default 0.5)")
+    p.add_argument("--to", dest="stop", type=positive_float, default=4.5, metavar="LAMBDA",
+                   help="mesh frequency to continue towards (default 4.5)")
+    p.add_argument("--switch", action="store_true",
+                   help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
+    p.add_argument("--max-period-multiple", type=positive_int, default=8, metavar="ETA",
+                   help="deepest period multiple followed with --switch (default 8)")
+    p.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
+    p.add_argument("--max-step", type=positive_float, default=0.15, help="largest arclength step (default 0.15)")
+    p.add_argument("--max-points", type=positive_int, default=20000, help="points per branch at most")
+    p.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
+                   help="Floquet method at every point (default: product over smooth segments)")
+    p.add_argument("--json", action="store_true", help="print the branches as JSON on stdout")
+    p.add_argument("--out", metavar="DIR", help="write branch CSV files and JSON metadata here")
+    p.add_argument("--plot", metavar="FILE", help="write the frequency-response figure (PNG)")
+    p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from ..analysis import frequency_response
+    from ..continuation import ContinuationOptions
+    from ..progress import TextProgress
+    from ..results import save_branches
+
+    model = read_model(args)
+    step = min(args.step, args.max_step)
+    opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
+    progress = TextProgress() if args.progress else None
+    try:
+        fr = frequency_response(model, start=args.start, stop=args.stop, harmonics=args.harmonics,
+                                period_multiple=args.period_multiple, samples=args.samples,
+                                switch=args.switch, max_period_multiple=args.max_period_multiple,
+                                options=opts, stability=None if args.stability == "none" else args.stability,
+                                progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    meta = {"model": {"name": model.name, "source": model.source, "form": model.form},
+            "options": {"period_multiple": args.period_multiple, "harmonics": args.harmonics,
+                        "samples": args.samples, "from": args.start, "to": args.stop, "switch": args.switch,
+                        "max_period_multiple": args.max_period_multiple, "step": step,
+                        "max_step": args.max_step, "stability": args.stability}}
+    if args.out:
+        for path in save_branches(fr.branches, args.out, metadata=meta):
+            print(f"wrote {path}", file=sys.stderr)
+    if args.plot:
+        _plot(fr, model, args.plot)
+    if args.json:
+        print_json({**meta, "success": fr.success, "message": fr.message,
+                    "branches": [b.summary() for b in fr.branches]})
+    else:
+        _print_text(fr, model)
+    return 0 if fr.success else 1
+
+
+def _print_text(fr, model) -> None:
+    print(f"model: {model.name}")
+    for k, b in enumerate(fr.branches):
+        lam = b.mesh_frequency
+        print(f"branch {k}: {b.period_multiple}T, {len(b)} points, Lambda in [{lam.min():.4f}, {lam.max():.4f}], "
+              f"{b.elapsed:.2f} s, {b.message}")
+        if b.origin:
+            print(f"  origin: {b.origin}")
+        import numpy as np
+
+        known = bool(np.all(np.isfinite(b.max_multiplier)))
+        unstable = b.stability_intervals(stable=False) if known else []
+        if not known:
+            print("  stability not computed")
+        elif unstable:
+            print("  unstable along the branch: " + ", ".join(f"({a:.4f}, {c:.4f})" for a, c in unstable))
+        for p in b.special_points:
+            check = "" if p.cross_check is None else f", CVODES check {p.cross_check:.1e}"
+            print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.5f}  |mu| = {abs(p.multiplier):.4f}{check}")
+    if not fr.success:
+        print(f"warning: {fr.message}", file=sys.stderr)
+
+
+def _plot(fr, model, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plotting.branches import plot_frequency_response
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 8), sharex=True)
+    for i, ax in enumerate(axes):
+        plot_frequency_response(fr.branches, ax=ax, coordinate=i, legend=(i == 0))
+    axes[0].set_title(f"{model.name}: harmonic balance, R = {fr.branches[0].harmonics}")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)

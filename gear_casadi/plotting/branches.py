@@ -1,0 +1,117 @@
+"""Frequency-response curves of harmonic-balance branches (the paper's Figs. 3-7, 22-24)."""
+
+from __future__ import annotations
+
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from .. import fourier
+
+__all__ = ["plot_frequency_response", "PERIOD_COLOURS"]
+
+PERIOD_COLOURS = {1: "black", 2: "tab:blue", 3: "tab:red", 4: "tab:green", 6: "tab:purple", 8: "tab:orange"}
+_MARKERS = {"fold": ("^", "fold"), "period-doubling": ("o", "period-doubling"),
+            "neimark-sacker": ("D", "Neimark-Sacker"), "branch-point": ("s", "branch point")}
+
+
+def _quantity(branch, quantity, coordinate):
+    if quantity == "rms":
+        return branch.rms[:, coordinate], f"$p_{coordinate + 1}$ r.m.s. (Eq. 14a, $\\sqrt{{2}}\\times$ statistical)"
+    if quantity == "mean":
+        return branch.mean[:, coordinate], f"mean of $p_{coordinate + 1}$"
+    if isinstance(quantity, tuple) and quantity[0] == "amplitude":
+        # A_{order} with order = r / eta: harmonic r = order * eta * b of the branch's series
+        order = quantity[1]
+        r = order * branch.period_multiple * branch.excitation_period
+        k = int(round(r))
+        label = f"$A^{{({coordinate + 1})}}_{{{_order_text(order)}}}$"
+        if abs(r - k) > 1e-9 or k < 1 or k > branch.harmonics:
+            return np.full(len(branch), np.nan), label
+        return branch.amplitudes[:, coordinate, k - 1], label
+    raise ValueError(f"quantity must be 'rms', 'mean' or ('amplitude', order), got {quantity!r}")
+
+
+def _order_text(order) -> str:
+    from fractions import Fraction
+
+    f = Fraction(order).limit_denominator(64)
+    return str(f.numerator) if f.denominator == 1 else f"{f.numerator}/{f.denominator}"
+
+
+def plot_frequency_response(
+    branches: Iterable,
+    *,
+    ax=None,
+    coordinate: int = 0,
+    quantity="rms",
+    ni_points: Sequence[tuple[float, float]] | None = None,
+    special_points: bool = True,
+    colours: dict | None = None,
+    label_suffix: str = "",
+    legend: bool = True,
+):
+    """Plot branches against the mesh frequency: stable solid, unstable dashed.
+
+    Parameters
+    ----------
+    branches : iterable of Branch (a FrequencyResponse's ``branches``)
+    quantity : "rms" (Eq. 14a), "mean", or ("amplitude", order) with order
+        r/eta as in Figs. 6-7 (e.g. ("amplitude", 0.5) for A_{1/2}).
+    ni_points : (mesh_frequency, value) pairs from numerical integration,
+        drawn as open squares (Fig. 3).
+    Returns the axes.
+    """
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(figsize=(7, 4.5))
+    colours = {**PERIOD_COLOURS, **(colours or {})}
+    seen_labels = set()
+    ylabel = None
+    for br in branches:
+        x = np.asarray(br.mesh_frequency if br.parameter == "mesh_frequency" else br.parameter_values)
+        y, ylabel = _quantity(br, quantity, coordinate)
+        colour = colours.get(br.period_multiple, "tab:gray")
+        stable = np.asarray(br.stable, dtype=bool)
+        have_stability = np.all(np.isfinite(np.abs(br.multipliers))) if br.multipliers.size else False
+        label = f"{br.period_multiple}T{label_suffix}"
+        # draw runs of equal stability; neighbouring runs share a point so the curve is continuous
+        start = 0
+        for i in range(1, len(x) + 1):
+            if i == len(x) or stable[i] != stable[start]:
+                seg = slice(start, min(i + 1, len(x)))
+                is_stable = bool(stable[start]) or not have_stability
+                ax.plot(x[seg], y[seg], color=colour, lw=1.8 if is_stable else 0.9,
+                        ls="-" if is_stable else "--",
+                        label=label if label not in seen_labels else None)
+                seen_labels.add(label)
+                start = i
+        if special_points:
+            for p in br.special_points:
+                if p.kind not in _MARKERS:
+                    continue
+                j = min(max(p.index, 0), len(x) - 1)
+                # value at the located point from its own coefficients
+                if quantity == "rms":
+                    val = fourier.rms_eq14(p.coefficients)[coordinate]
+                elif quantity == "mean":
+                    val = p.coefficients[coordinate, 0]
+                else:
+                    val = y[j]
+                xv = p.mesh_frequency if br.parameter == "mesh_frequency" else p.parameter
+                m, text = _MARKERS[p.kind]
+                lab = text if text not in seen_labels else None
+                seen_labels.add(text)
+                ax.plot([xv], [val], m, ms=5, mfc="white", mec="tab:red", mew=1.2, label=lab, zorder=5)
+    if ni_points is not None and len(ni_points):
+        pts = np.asarray(ni_points, dtype=float)
+        ax.plot(pts[:, 0], pts[:, 1], "s", ms=4.5, mfc="none", mec="k", mew=0.9,
+                label="numerical integration", zorder=6)
+    ax.set_xlabel(r"mesh frequency $\Lambda$")
+    if ylabel:
+        ax.set_ylabel(ylabel)
+    if legend:
+        ax.legend(fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+    return ax

@@ -1,0 +1,276 @@
+"""Periodic orbits by single shooting on the CVODES flow map.
+
+An eta-T orbit through x0 satisfies ``phi_P(x0) = x0`` with P the orbit's
+period (``P = 2 pi eta b / Lambda``, b the excitation period).  :func:`shoot`
+solves this with ``casadi.rootfinder('newton')``: the Jacobian
+``d phi_P / d x0 - I`` comes from CVODES forward sensitivities, so Newton
+converges in a few iterations and does not care whether the orbit is stable.
+Its multipliers are then computed by
+:func:`~gear_casadi.floquet.monodromy_from_state`.
+
+The residual tolerance must sit above the integration noise: with the default
+CVODES tolerance 1e-11 the flow map is reproducible to ~1e-10, so ``tol`` of
+1e-12 would never be met (measured with tolerance 1e-10: 1e-12 failed).
+
+:func:`orbit_distance` measures how far a harmonic-balance orbit is from the
+true periodic orbit: it shoots from the series' x(0) and compares both over
+one period.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .equations import MechanicalSystem
+from .errors import ParameterError
+from .floquet import (
+    CVODES_METHOD,
+    CVODES_TOL,
+    FloquetResult,
+    STABILITY_TOLERANCE,
+    _CVODES_LOCK,
+    _check_cvodes_method,
+    _check_frequency,
+    _check_int,
+    _check_state,
+    _check_system,
+    _check_theta,
+    _check_tol,
+    _first_line,
+    _parameters,
+    _period_integrator,
+    monodromy_from_state,
+    period_of,
+)
+
+__all__ = ["OrbitDistance", "ShootingResult", "orbit_distance", "shoot"]
+
+#: CVODES tolerance of the flow map that shooting solves on.
+FLOW_TOL = 1e-11
+#: Default residual tolerance max|phi_P(x0) - x0| (10-100x the flow-map noise).
+SHOOTING_TOL = 1e-9
+
+
+@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
+class ShootingResult:
+    """A periodic orbit found by shooting.
+
+    Attributes
+    ----------
+    x0 : (2N,) array
+        State [p; p'] at t = 0 on the orbit (the last iterate after a failure).
+    period : float
+        P in dimensionless time.
+    mesh_frequency : float
+    period_multiple : int
+    multipliers : (2N,) complex array
+        Floquet multipliers (modulus descending) from CVODES sensitivities;
+        NaN if not computed.
+    monodromy : (2N, 2N) array
+    success : bool
+        The residual reached ``tol`` (and the multipliers were computed).
+    residual : float
+        ``max |phi_P(x0) - x0|``.
+    iterations : int
+        Newton iterations.
+    message : str
+    """
+
+    x0: np.ndarray
+    period: float
+    mesh_frequency: float
+    period_multiple: int
+    multipliers: np.ndarray
+    monodromy: np.ndarray
+    success: bool
+    residual: float
+    iterations: int
+    message: str
+
+    @property
+    def max_modulus(self) -> float:
+        return float(np.max(np.abs(self.multipliers)))
+
+    @property
+    def stable(self) -> bool:
+        """All ``|mu| < 1 - STABILITY_TOLERANCE`` (False when unknown)."""
+        m = np.abs(self.multipliers)
+        return bool(self.success and np.all(np.isfinite(m)) and np.all(m < 1.0 - STABILITY_TOLERANCE))
+
+
+@functools.lru_cache(maxsize=32)
+def _shooting_functions(rhs: ca.Function, n_state: int, n_theta: int, flow_tol: float, integrator: str,
+                        tol: float, max_iter: int):
+    """The residual x0 -> phi_P(x0) - x0 and its Newton rootfinder, built once per setting."""
+    F = _period_integrator(rhs, n_state, n_theta, flow_tol, integrator, 0)
+    x0 = ca.MX.sym("x0", n_state)
+    par = ca.MX.sym("p", n_theta + 2)  # [Lambda; theta; P]
+    G = ca.Function("periodicity", [x0, par], [F(x0=x0, p=par)["xf"] - x0], ["x0", "p"], ["residual"])
+    opts = {
+        "abstol": tol,
+        "abstolStep": 1e-14,
+        "max_iter": max_iter,
+        "error_on_fail": False,
+        "print_iteration": False,
+    }
+    rf = ca.rootfinder("shooting", "newton", G, opts)
+    return G, rf
+
+
+def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_multiple: int = 1, theta=None,
+          tol: float = SHOOTING_TOL, max_iter: int = 20, flow_tol: float = FLOW_TOL,
+          integrator: str = "adams", multipliers: bool = True) -> ShootingResult:
+    """Find the eta-T periodic orbit near ``x0_guess`` by Newton shooting.
+
+    Takes
+        system: a MechanicalSystem; x0_guess: a state [p; p'] at t = 0 near
+        the orbit (e.g. from a long simulation or a harmonic-balance orbit);
+        mesh_frequency: Lambda > 0; period_multiple: eta; theta: parameter
+        vector (default ``system.theta``); tol: residual tolerance on
+        ``max |phi_P(x0) - x0|``; max_iter: Newton iterations; flow_tol:
+        CVODES tolerance of the flow map; integrator: ``"adams"`` or ``"bdf"``
+        for the flow map; multipliers: also compute the Floquet multipliers
+        (CVODES sensitivities, :data:`~gear_casadi.floquet.CVODES_METHOD` at
+        :data:`~gear_casadi.floquet.CVODES_TOL`).
+    Returns
+        a :class:`ShootingResult`; ``success`` is False (not an exception)
+        when Newton did not reach ``tol`` or CVODES failed.
+    Raises
+        ParameterError for invalid arguments.
+    """
+    system = _check_system(system)
+    x_guess = _check_state(system, x0_guess)
+    lam = _check_frequency(mesh_frequency)
+    eta = _check_int("period_multiple", period_multiple, 1)
+    th = _check_theta(system, theta)
+    tol = _check_tol("tol", tol)
+    flow_tol = _check_tol("flow_tol", flow_tol)
+    max_iter = _check_int("max_iter", max_iter, 1)
+    integrator = _check_cvodes_method(integrator)
+    n = system.n_state
+    P = period_of(system, lam, eta)
+    par = _parameters(lam, th, P)
+    G, rf = _shooting_functions(system.rhs, n, system.layout.size, flow_tol, integrator, tol, max_iter)
+    nan_mu = np.full(n, np.nan + 0j)
+    nan_M = np.full((n, n), np.nan)
+
+    def result(x, success, residual, iterations, message, mu=nan_mu, M=nan_M):
+        return ShootingResult(x0=x, period=P, mesh_frequency=lam, period_multiple=eta, multipliers=mu,
+                              monodromy=M, success=success, residual=residual, iterations=iterations,
+                              message=message)
+
+    try:
+        with _CVODES_LOCK:
+            x = np.array(rf(x_guess, par), dtype=float).ravel()
+            stats = rf.stats()
+            r = np.array(G(x, par), dtype=float).ravel() if np.all(np.isfinite(x)) else np.full(n, np.nan)
+    except RuntimeError as exc:
+        return result(x_guess, False, math.nan, 0, f"CVODES failed during shooting: {_first_line(exc)}")
+    iterations = int(stats.get("iter_count", 0))
+    residual = float(np.max(np.abs(r)))
+    if not np.isfinite(residual) or residual > tol:
+        status = stats.get("return_status", "")
+        return result(x, False, residual, iterations,
+                      f"Newton did not reach tol = {tol:g}: residual {residual:.3g} after {iterations} "
+                      f"iterations ({status})")
+    if not multipliers:
+        return result(x, True, residual, iterations, "converged")
+    fl: FloquetResult = monodromy_from_state(system, x, lam, eta, theta=th, tol=CVODES_TOL,
+                                             integrator=CVODES_METHOD)
+    if not fl.success:
+        return result(x, False, residual, iterations, f"converged, but the monodromy failed: {fl.message}")
+    return result(x, True, residual, iterations, "converged", fl.multipliers, fl.monodromy)
+
+
+@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
+class OrbitDistance:
+    """Distance between a Fourier-series orbit and the periodic orbit shot from its x(0).
+
+    Attributes
+    ----------
+    absolute : float
+        ``max_t max_i |x_series,i(t) - x_shoot,i(t)|`` over one period, all
+        2N states (positions and velocities).
+    relative : float
+        ``absolute / max_t max_i |x_shoot,i(t)|``.
+    displacement : float
+        The absolute distance over the N positions only.
+    shooting : ShootingResult
+    success : bool
+    message : str
+    samples : int
+        Time points per period at which both were compared.
+    """
+
+    absolute: float
+    relative: float
+    displacement: float
+    shooting: ShootingResult
+    success: bool
+    message: str
+    samples: int
+
+
+def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float, period_multiple: int, *,
+                   theta=None, samples: int = 1024, tol: float = SHOOTING_TOL,
+                   flow_tol: float = FLOW_TOL) -> OrbitDistance:
+    """How far a harmonic-balance orbit lies from the true periodic orbit.
+
+    Takes
+        system; coefficients: (N, 2R+1) Fourier coefficients (fourier.py
+        convention) of an eta-T orbit with fundamental Lambda / (eta b);
+        mesh_frequency: Lambda; period_multiple: eta; theta: parameter vector;
+        samples: comparison points per period; tol, flow_tol: see :func:`shoot`.
+    Returns
+        an :class:`OrbitDistance` (NaN distances and ``success=False`` when
+        shooting failed).
+    Raises
+        ParameterError for invalid arguments.
+    """
+    system = _check_system(system)
+    N = system.n_dof
+    try:
+        C = np.asarray(coefficients, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"coefficients must be an (N, 2R+1) array with N = {N}") from None
+    if C.ndim != 2 or C.shape[0] != N or C.shape[1] % 2 != 1:
+        raise ParameterError(f"coefficients must be an (N, 2R+1) array with N = {N}, got shape {C.shape}")
+    if not np.all(np.isfinite(C)):
+        raise ParameterError("coefficients must be finite")
+    lam = _check_frequency(mesh_frequency)
+    eta = _check_int("period_multiple", period_multiple, 1)
+    th = _check_theta(system, theta)
+    samples = _check_int("samples", samples, 8)
+    P = period_of(system, lam, eta)
+    omega = 2.0 * math.pi / P
+    R = (C.shape[1] - 1) // 2
+    r = np.arange(1, R + 1)
+    x0 = np.concatenate([C[:, 0] + C[:, 1::2].sum(axis=1), omega * (C[:, 2::2] * r).sum(axis=1)])
+    sh = shoot(system, x0, lam, period_multiple=eta, theta=th, tol=tol, flow_tol=flow_tol, multipliers=False)
+    if not sh.success:
+        return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"shooting failed: {sh.message}", samples)
+    F = _period_integrator(system.rhs, system.n_state, system.layout.size, flow_tol, "adams", samples)
+    try:
+        with _CVODES_LOCK:
+            X = np.array(F(x0=sh.x0, p=_parameters(lam, th, P))["xf"], dtype=float)
+    except RuntimeError as exc:
+        return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"CVODES failed: {_first_line(exc)}", samples)
+    X = np.concatenate([sh.x0[:, None], X[:, :-1]], axis=1)  # t_q = q P / samples, q = 0..samples-1
+    t = np.arange(samples) * (P / samples)
+    ph = np.multiply.outer(t, r * omega)
+    cs, sn = np.cos(ph), np.sin(ph)
+    a, b = C[:, 1::2], C[:, 2::2]
+    p = (C[:, 0] + cs @ a.T + sn @ b.T).T
+    v = (omega * (cs @ (b * r).T - sn @ (a * r).T)).T
+    diff = np.abs(np.concatenate([p, v]) - X)
+    absolute = float(np.max(diff))
+    scale = float(np.max(np.abs(X)))
+    return OrbitDistance(
+        absolute=absolute, relative=absolute / scale if scale > 0 else math.inf,
+        displacement=float(np.max(diff[:N])), shooting=sh, success=True, message="ok", samples=samples,
+    )
