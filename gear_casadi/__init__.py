@@ -9,11 +9,18 @@ graphs (:mod:`gear_casadi.equations`), numerical integration with CVODES
 from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
 from .modelfile import GearTrainModel, load_model, parse_model
 from .equations import MechanicalSystem, two_mesh_system
+from .harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
+from .continuation import ContinuationOptions, continue_branch
+from .analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
+from .integration import SimulationResult, simulate
+from .results import Branch, SpecialPoint, load_branch, save_branches
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "ConvergenceError", "GearCasadiError", "GearTrainModel", "MechanicalSystem",
-    "ModelFileError", "ParameterError", "load_model", "parse_model", "two_mesh_system",
-    "__version__",
+    "Branch", "ContinuationOptions", "ConvergenceError", "FrequencyResponse", "GearCasadiError",
+    "GearTrainModel", "MechanicalSystem", "ModelFileError", "ParameterError", "PeriodicOrbit",
+    "SimulationResult", "SpecialPoint", "branch_from_orbit", "continue_branch", "frequency_response",
+    "hb_functions", "load_branch", "load_model", "parse_model", "save_branches", "simulate",
+    "solve_orbit", "switch_at_period_doubling", "two_mesh_system", "__version__",
 ]

@@ -15,7 +15,7 @@ import traceback
 from ..errors import ConvergenceError, GearCasadiError
 
 # Subcommand modules, each with ``register(subparsers)`` and ``run(args) -> int``.
-_SUBCOMMANDS = ("info", "simulate", "hbm", "bifurcation", "codegen")
+_SUBCOMMANDS = ("info", "simulate", "hbm", "bifurcation", "study", "figure", "codegen")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -71,6 +71,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. piped into `head`: not an error of ours
+        try:
+            sys.stdout = open("/dev/null", "w")
+        except OSError:
+            pass
+        return 0
     except Exception as exc:  # pragma: no cover - last resort, still one line
         if debug:
             traceback.print_exc()
