@@ -76,11 +76,12 @@ __all__ = [
     "STABILITY_TOLERANCE",
     "StabilityChange",
     "critical_multiplier",
+    "crossing_distance",
     "floquet_multipliers",
     "monodromy_from_state",
     "multiplier_kind",
+    "period_of",
     "stability_change",
-    "crossing_distance",
 ]
 
 METHODS = ("product", "cvodes")
@@ -96,9 +97,10 @@ STABILITY_TOLERANCE = 1e-9
 #: absorbs a pair that has just split off the real axis.
 REAL_TOLERANCE = 1e-7
 
-#: Default CVODES settings of the monodromy.  Measured on an orbit of the
-#: baseline model with contact loss against a DOP853 (rtol 1e-13) reference:
-#: BDF at 1e-10 gives ~6e-9 in the multipliers; Adams at 1e-10 only ~6e-7.
+#: Default CVODES settings of the monodromy.  Measured on the 2T orbit of the
+#: baseline model at Lambda = 3.8 (contact loss) against DOP853 at rtol 1e-12:
+#: BDF at 1e-10 gives ~5e-9 in the multipliers (~7 ms); Adams at 1e-10 only
+#: ~1e-7, Adams at 1e-12 ~3e-9 (~5 ms).
 CVODES_TOL = 1e-10
 CVODES_METHOD = "bdf"
 _CVODES_METHODS = ("adams", "bdf")
@@ -107,7 +109,8 @@ _MAX_NUM_STEPS = 500_000
 # Step rule of the automatic "product" step count: h * max(rho, Lambda) <= 0.3,
 # where rho = sqrt(max ||A(t)^2||_inf) bounds the fastest local rate of the
 # variational equation and Lambda that of the excitation.  Measured on the
-# baseline model (1T to 8T, Lambda 0.5-3.8): relative error of M ~1e-8.
+# baseline model in contact (1T to 8T, Lambda 0.3-4, against DOP853 at rtol
+# 1e-13): relative error of M below 4e-8, of the multipliers below 3e-8.
 _STEP_RATE = 0.3
 _MIN_STEPS = 16
 _GAUSS = np.array([0.5 - math.sqrt(15.0) / 10.0, 0.5, 0.5 + math.sqrt(15.0) / 10.0])
@@ -996,11 +999,13 @@ def floquet_multipliers(system: MechanicalSystem, coefficients, mesh_frequency: 
     method = _check_method(method)
     key = (id(system.rhs), id(system.rhs_jacobian), id(system.switching), system.excitation_period, R, eta,
            method, steps)
+    funcs = (system.rhs, system.rhs_jacobian, system.switching)
     with _SOLVERS_LOCK:
         entry = _SOLVERS.get(key)
-        if entry is None or entry[0] is not system.rhs:
+        # the entry keeps the Functions alive, so their ids cannot be reused while it exists
+        if entry is None or any(a is not b for a, b in zip(entry[0], funcs)):
             if len(_SOLVERS) > 64:
                 _SOLVERS.clear()
-            entry = (system.rhs, FloquetSolver(system, period_multiple=eta, harmonics=R, method=method, steps=steps))
+            entry = (funcs, FloquetSolver(system, period_multiple=eta, harmonics=R, method=method, steps=steps))
             _SOLVERS[key] = entry
     return entry[1].compute(C, mesh_frequency, theta=system.theta if theta is None else theta)

@@ -64,8 +64,7 @@ def test_text_table_and_progress(capsys):
 
 
 @pytest.mark.parametrize("args, message", [
-    ([MODEL, "--from", "4.0", "--to", "2.0", "--step", "0.005"], "step must be negative"),
-    ([MODEL, "--from", "2.0", "--to", "4.0", "--step", "0"], "step must be nonzero"),
+    ([MODEL, "--from", "2.0", "--to", "4.0", "--step", "0"], "non-zero step"),
     ([MODEL, "--from", "4.0", "--to", "2.0", "--step", "-0.5", "--start", "1,2,3"], "--start"),
     ([MODEL, "--from", "4.0", "--to", "2.0", "--step", "-0.5", "--start", "1,x,3,4"], "--start"),
     ([MODEL, "--from", "4.0", "--to", "2.0", "--step", "-0.5", "--resume"], "--resume needs --out"),
@@ -77,3 +76,13 @@ def test_bad_arguments_exit_2(capsys, args, message):
     status, _, err = run(capsys, *args)
     assert status == 2
     assert message in err
+
+
+def test_step_sign_follows_the_sweep_direction(capsys):
+    """--step 0.005 with --from 4.0 --to 2.0 (as a user writes it) sweeps down."""
+    status, out, _ = run(capsys, MODEL, "--from", "3.85", "--to", "3.75", "--step", "0.05", "--transient", "20",
+                         "--record", "8", "--no-lyapunov", "--json")
+    assert status == 0
+    import json
+    lam = json.loads(out)["mesh_frequency"]
+    assert lam[0] > lam[-1]

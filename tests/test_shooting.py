@@ -78,6 +78,22 @@ def test_shooting_finds_the_unstable_1T_orbit(baseline):
     assert_allclose(sh2.x0, sh.x0, atol=1e-8)
 
 
+def test_1T_instability_range_matches_the_paper(baseline):
+    # Sec. 4.1: the 1T motion is unstable within Lambda in (3.5, 3.92), a period doubling
+    from gear_casadi.floquet import monodromy_from_state, stability_change
+    guess = np.concatenate([baseline.static_guess, [0.0, 0.0]])
+    res = {}
+    for lam in (3.48, 3.53, 3.90, 3.95):
+        sh = shoot(baseline, guess, lam, multipliers=False)
+        assert sh.success
+        res[lam] = monodromy_from_state(baseline, sh.x0, lam)
+    assert res[3.48].stable and res[3.95].stable
+    assert not res[3.53].stable and not res[3.90].stable
+    lost, regained = stability_change(res[3.48], res[3.53]), stability_change(res[3.90], res[3.95])
+    assert (lost.kind, lost.direction) == (PERIOD_DOUBLING, "lost")
+    assert (regained.kind, regained.direction) == (PERIOD_DOUBLING, "gained")
+
+
 def test_shooting_reports_failure_instead_of_raising(baseline):
     guess = np.concatenate([baseline.static_guess, [0.3, -0.2]])
     sh = shoot(baseline, guess, 3.8, period_multiple=2, max_iter=1, tol=1e-13)

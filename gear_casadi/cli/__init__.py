@@ -30,7 +30,9 @@ class _UsageError(Exception):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="gear-casadi", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="gear-casadi", description=(
+        "Non-linear dynamics of gear trains with backlash and time-varying mesh stiffness: harmonic balance "
+        "with continuation and Floquet stability, numerical integration, figures, C code."))
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", parser_class=_Parser)
     for name in _SUBCOMMANDS:

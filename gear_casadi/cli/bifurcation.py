@@ -27,7 +27,7 @@ def register(sub) -> None:
     p.add_argument("--to", dest="stop", type=positive_float, required=True, metavar="LAMBDA",
                    help="last mesh frequency")
     p.add_argument("--step", type=finite_float, required=True, metavar="H",
-                   help="increment (negative to sweep down)")
+                   help="step size; the sweep runs from --from towards --to whatever its sign")
     p.add_argument("--transient", type=nonnegative_int, default=300, metavar="M",
                    help="periods discarded at every step (default 300)")
     p.add_argument("--record", type=positive_int, default=64, metavar="K",
@@ -61,8 +61,11 @@ def run(args) -> int:
     if args.initial is not None and len(args.initial) != system.n_state:
         raise ParameterError(f"--start: expected {system.n_state} numbers ({','.join(system.state_names)}), "
                              f"got {len(args.initial)}")
+    if args.step == 0:
+        raise ParameterError("--step: expected a non-zero step size, got 0")
+    step = abs(args.step) if args.stop >= args.start else -abs(args.step)
     result = sweep(
-        system, start=args.start, stop=args.stop, step=args.step, initial_state=args.initial,
+        system, start=args.start, stop=args.stop, step=step, initial_state=args.initial,
         transient=args.transient, record=args.record, steps_per_period=args.steps_per_period,
         lyapunov=not args.no_lyapunov, max_period=args.max_period, out_dir=args.out, resume=args.resume,
         workers=args.workers, prerun=args.prerun, progress=TextProgress() if args.progress else None,
