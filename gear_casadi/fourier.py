@@ -132,3 +132,73 @@ def rms_eq14(coeffs: np.ndarray) -> np.ndarray:
     r.m.s. (standard deviation) of the alternating part.
     """
     return np.sqrt(np.sum(harmonic_amplitudes(coeffs) ** 2, axis=-1))
+
+
+def product_spectrum_matrix(harmonics: int, samples: int) -> np.ndarray:
+    """W with ``W @ d = [C_0..C_2R, S_1..S_2R]``, the discrete sums of Eq. (12) up to 2R.
+
+    ``C_j = (1/Q) sum_q d_q cos(j theta_q)`` and ``S_j = (1/Q) sum_q d_q sin(j theta_q)``.
+    With :func:`galerkin_gather` they give ``A diag(d) E`` exactly (see there).
+    """
+    th = sample_phases(samples)
+    j = np.arange(2 * harmonics + 1)
+    Wc = np.cos(np.outer(j, th)) / samples
+    Ws = np.sin(np.outer(j[1:], th)) / samples
+    return np.vstack([Wc, Ws])
+
+
+def galerkin_gather(harmonics: int):
+    """Sparse map G with ``vec(A diag(d) E) = G @ (W @ d)`` (column-major vec).
+
+    Product-to-sum identities of the real basis turn the (2R+1)^2 entries of the
+    Galerkin matrix into sums and differences of the 4R+1 discrete spectral sums
+    of d (cos.cos = [cos(k-l) + cos(k+l)]/2, ...).  The identity is exact in the
+    discrete sums -- aliasing of d's higher harmonics is already inside C_j, S_j
+    -- so this is the same matrix as the dense product, at O(R Q + R^2) cost
+    instead of O(R^2 Q).  Returns (rows, cols, values, shape) of G.
+    """
+    R = harmonics
+    n = 2 * R + 1
+    nC = 2 * R + 1
+
+    def C(j):  # index and sign of C_|j|
+        return [(abs(j), 1.0)]
+
+    def S(j):  # S_{-j} = -S_j, S_0 = 0
+        if j == 0:
+            return []
+        return [(nC + abs(j) - 1, 1.0 if j > 0 else -1.0)]
+
+    rows, cols, vals = [], [], []
+
+    def put(row, col, terms):
+        for idx, v in terms:
+            rows.append(col * n + row)  # column-major position of entry (row, col)
+            cols.append(idx)
+            vals.append(v)
+
+    def kind(m):
+        return ("c0", 0) if m == 0 else (("cos", (m + 1) // 2) if m % 2 == 1 else ("sin", m // 2))
+
+    for row in range(n):
+        rk, k = kind(row)
+        for col in range(n):
+            ck, l = kind(col)
+            if rk == "c0":
+                terms = C(0) if ck == "c0" else (C(l) if ck == "cos" else S(l))
+            elif rk == "cos":
+                if ck == "c0":
+                    terms = [(i, 2 * v) for i, v in C(k)]
+                elif ck == "cos":
+                    terms = C(k - l) + C(k + l)
+                else:
+                    terms = S(k + l) + S(l - k)
+            else:
+                if ck == "c0":
+                    terms = [(i, 2 * v) for i, v in S(k)]
+                elif ck == "cos":
+                    terms = S(k + l) + S(k - l)
+                else:
+                    terms = C(k - l) + [(i, -v) for i, v in C(k + l)]
+            put(row, col, terms)
+    return np.array(rows), np.array(cols), np.array(vals), (n * n, 4 * R + 1)

@@ -15,10 +15,12 @@ with index typos (``r/m`` for ``r/n``, stray i/j) that are not transcribed.
 The Jacobian is exact: CasADi differentiates the model's acceleration at each
 sample (automatic differentiation of the SX graph) and the chain rule through
 the linear DFT maps is assembled in the MX graph, ``dS/dU = A (w^2 D^2 - da/dv w D
-- da/dp) E`` block by block.  The derivative with respect to Lambda (or any
-entry of theta) is one forward AD sweep.  Differentiating the whole mapped graph
-with ``casadi.jacobian`` gives the same matrix (checked to 1e-15 in the tests)
-but costs about 4x more per evaluation.
+- da/dp) E`` block by block, each Galerkin matrix ``A diag(d) E`` gathered from
+the discrete spectrum of d by product-to-sum identities (exact; O(RQ) instead
+of O(R^2 Q)).  The derivative with respect to Lambda (or any entry of theta) is
+one forward AD sweep.  Differentiating the whole mapped graph with
+``casadi.jacobian`` gives the same matrix (checked to 1e-12 in the tests) but
+costs about 10x more per evaluation at R = 12.
 
 Samples: Q must exceed 2R for the DFT to invert; the dead zone makes g(p) a
 non-band-limited signal, so Q is chosen well above that (default: the next
@@ -179,15 +181,30 @@ def _build(acceleration: ca.Function, N: int, n_theta: int, b: int, R: int, eta:
     a, dadp, dadv = local.map(Q)(P, V, tq, lam, theta)
 
     S = ca.vec(ca.mtimes(Acc - a, A.T).T)  # residual coefficients, coordinate by coordinate
+    # dS_i/dU_j = -A diag(da_i/dp_j) E - w A diag(da_i/dv_j) E D + delta_ij w^2 D^2, with
+    # each Galerkin matrix A diag(d) E gathered from the 4R+1 discrete spectral sums of
+    # d (fourier.galerkin_gather): exact, and O(R Q) instead of a dense O(R^2 Q) product.
+    W = ca.DM(fourier.product_spectrum_matrix(R, Q))
+    g_rows, g_cols, g_vals, g_shape = fourier.galerkin_gather(R)
+    G_dense = np.zeros(g_shape)
+    np.add.at(G_dense, (g_rows, g_cols), g_vals)
+    G = ca.sparsify(ca.DM(G_dense))
+    Dsp = ca.sparsify(ca.DM(D))
+    spec_p = ca.mtimes(W, dadp.T)  # (4R+1) x N^2, one column per (i, j)
+    spec_v = ca.mtimes(W, dadv.T)
+    gal_p = ca.mtimes(G, spec_p)  # vec of each Galerkin matrix, column by column
+    gal_v = ca.mtimes(G, spec_v)
     rows = []
     for i in range(N):
         row = []
         for j in range(N):
             k = j * N + i  # vec() is column-major: entry (i, j) of the N x N Jacobian
-            M = -(ca.repmat(dadp[k, :].T, 1, nc) * E) - w * (ca.repmat(dadv[k, :].T, 1, nc) * ED)
+            Mp = ca.reshape(gal_p[:, k], nc, nc)
+            Mv = ca.reshape(gal_v[:, k], nc, nc)
+            blk = -Mp - w * ca.mtimes(Mv, Dsp)
             if i == j:
-                M = M + w**2 * EDD
-            row.append(ca.mtimes(A, M))
+                blk = blk + w**2 * ca.DM(D @ D)
+            row.append(blk)
         rows.append(ca.horzcat(*row))
     JU = ca.vertcat(*rows)
     JL = ca.jtimes(S, lam, ca.DM.ones(1))

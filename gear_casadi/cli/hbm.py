@@ -22,8 +22,8 @@ def register(sub) -> None:
                    help="mesh frequency to continue towards (default 4.5)")
     p.add_argument("--switch", action="store_true",
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
-    p.add_argument("--max-period-multiple", type=positive_int, default=8, metavar="ETA",
-                   help="deepest period multiple followed with --switch (default 8)")
+    p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
+                   help="deepest period multiple followed with --switch (default 4)")
     p.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
     p.add_argument("--max-step", type=positive_float, default=0.15, help="largest arclength step (default 0.15)")
     p.add_argument("--max-points", type=positive_int, default=20000, help="points per branch at most")
