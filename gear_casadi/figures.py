@@ -639,16 +639,15 @@ def _style_legend(ax, branches, *, ni: bool, loc="upper left"):
     ax.legend(handles=handles, fontsize=8, loc=loc, ncol=2, framealpha=0.9)
 
 
-def _visible_max(branches, quantity, coordinate, xlim) -> float:
-    from .plotting.branches import _quantity
-
-    top = 0.0
+def _visible_range(branches, quantity, coordinate, xlim) -> tuple[float, float]:
+    """Smallest and largest value of the branches inside the Lambda window."""
+    lo, hi = np.inf, -np.inf
     for b in branches:
-        y, _ = _quantity(b, quantity, coordinate)
+        y = b.rms[:, coordinate] if quantity == "rms" else b.mean[:, coordinate]
         keep = (b.mesh_frequency >= xlim[0]) & (b.mesh_frequency <= xlim[1]) & np.isfinite(y)
         if np.any(keep):
-            top = max(top, float(np.max(y[keep])))
-    return top
+            lo, hi = min(lo, float(np.min(y[keep]))), max(hi, float(np.max(y[keep])))
+    return (lo, hi) if np.isfinite(lo) else (0.0, 1.0)
 
 
 def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=None) -> FigureResult:
@@ -662,6 +661,7 @@ def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=N
     fig = _new_figure((7.5, 8.0))
     axes = fig.subplots(2, 1, sharex=True)
     xl = xlim or _LAMBDA_RANGE
+    off_scale: dict = {}
     for i, ax in enumerate(axes):
         pts = [p for p in ni.points(quantity, i) if xl[0] <= p[0] <= xl[1]]
         plot_frequency_response(hb.branches, ax=ax, coordinate=i, quantity=quantity, ni_points=pts,
@@ -669,12 +669,21 @@ def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=N
         ax.set_ylabel(_rms_label(i) if quantity == "rms" else f"mean of $p_{i + 1}$")
         ax.set_title(f"({'ab'[i]}) $p_{i + 1}$", loc="left", fontsize=10)
         ax.set_xlim(*xl)
-        if xlim is not None:
-            top = _visible_max(hb.branches, quantity, i, xl)
-            if quantity == "rms" and top > 0:
-                ax.set_ylim(0.0, 1.08 * top)
-        elif quantity == "rms":
-            ax.set_ylim(bottom=0.0)
+        if i < len(axes) - 1:
+            ax.set_xlabel("")
+        # The axes follow the HB curves: coexistence searches also find motions far larger than any
+        # drawn branch (double-sided impacts, r.m.s. ~ 3 at 1.35); they are counted, not drawn.
+        lo_y, hi_y = _visible_range(hb.branches, quantity, i, xl)
+        pad = 0.08 * (hi_y - lo_y) if hi_y > lo_y else 0.05
+        y0 = 0.0 if quantity == "rms" else lo_y - pad
+        ax.set_ylim(y0, hi_y + pad)
+        off = [p for p in pts if not (y0 <= p[1] <= hi_y + pad)]
+        if off:
+            worst = max(off, key=lambda p: abs(p[1]))
+            ax.annotate(f"{len(off)} NI motion{'s' if len(off) > 1 else ''} off scale "
+                        f"(largest {worst[1]:.3g} at Λ = {worst[0]:g})", (0.99, 0.98), xycoords="axes fraction",
+                        ha="right", va="top", fontsize=7.5, color="0.3")
+            off_scale[f"p{i + 1}"] = off
     _style_legend(axes[0], hb.branches, ni=True)
     what = {"rms": "r.m.s. (Eq. 14a)", "mean": "mean components"}[quantity]
     zoom = f", enlarged {xl[0]} ≤ Λ ≤ {xl[1]}" if xlim else ""
@@ -686,7 +695,8 @@ def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=N
     paths = _write_hb_data(hb, data_dir, ctx, fast)
     paths.append(ni.write_csv(data_dir / "ni_points.csv"))
     summary = {**_hb_summary(hb), "quantity": quantity, "mesh_frequency_range": list(xl),
-               "ni": {**ni.agreement(), "points": len(ni.mesh_frequency), "seconds": ni.seconds}}
+               "ni": {**ni.agreement(), "points": len(ni.mesh_frequency), "seconds": ni.seconds,
+                      "off_scale": off_scale}}
     return _finish(number, png, paths, ctx, fast, summary, t0)
 
 
@@ -714,6 +724,8 @@ def _amplitude_figure(number: int, coordinate: int, *, fast, out_dir, model) -> 
                      loc="left", fontsize=10)
         ax.set_xlim(*_LAMBDA_RANGE)
         ax.set_ylim(bottom=0.0)
+        if tag != "c":
+            ax.set_xlabel("")
         if shown:
             _style_legend(ax, shown, ni=False, loc="upper right")
         for b in shown:
@@ -864,9 +876,9 @@ def _orbit_title(number: int, o: OrbitStudy, paper: str, model_name: str | None 
     found = f"{sim.period_multiple}T" if sim.period_multiple else f"no period ≤ {sim.max_period}"
     rms = ", ".join(f"{n} {v:.4g}" for n, v in zip(sim.state_names[: sim.n_dof], sim.rms))
     who = f" [{model_name}]" if model_name else ""
-    return (f"Fig. {number}{who}: Λ = {o.mesh_frequency:g} — found: {found}, largest Lyapunov exponent "
-            f"λ₁ = {ly.exponent:+.4f} per unit t ({ly.per_mesh_period:+.3f} per mesh period) "
-            f"→ {o.kind}; paper: {paper}\n"
+    return (f"Fig. {number}{who}: Λ = {o.mesh_frequency:g}; paper: {paper}; found: {o.kind}\n"
+            f"period: {found}; largest Lyapunov exponent λ₁ = {ly.exponent:+.4f} per unit t "
+            f"({ly.per_mesh_period:+.3f} per mesh period, {ly.periods} periods)\n"
             f"r.m.s. per Eq. (14a) (√2 × statistical): {rms}")
 
 

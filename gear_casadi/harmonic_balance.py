@@ -98,6 +98,24 @@ class HarmonicBalanceFunctions:
     def _evaluator(self):
         return _BufferedJacobian(self.jacobian)
 
+    @functools.cached_property
+    def rootfinder(self) -> ca.Function:
+        """``casadi.rootfinder('newton')`` on the residual, ``(x0, p = [Lambda; theta]) -> x``.
+
+        The residual Function carries the exact Jacobian as its custom Jacobian,
+        so CasADi's Newton uses the same matrix as :func:`newton_solve`.
+        """
+        n, n_theta = self.n_unknowns, self.jacobian.sparsity_in(2).numel()
+        U = ca.MX.sym("coefficients", n)
+        P = ca.MX.sym("p", 1 + n_theta)
+        S = self.residual(U, P[0], P[1:])
+        _, JU, _ = self.jacobian(U, P[0], P[1:])
+        nominal = ca.MX.sym("nominal", n)
+        jac = ca.Function("jac_hb_root", [U, P, nominal], [JU, ca.MX(n, 1 + n_theta)])
+        fun = ca.Function("hb_root", [U, P], [S], {"custom_jacobian": jac, "jac_penalty": 0})
+        return ca.rootfinder("hb_newton", "newton", fun,
+                             {"abstol": 1e-13, "abstolStep": 1e-14, "max_iter": 30, "error_on_fail": False})
+
 
 class _BufferedJacobian:
     """Evaluates the dense residual/Jacobian Function through preallocated buffers.
@@ -354,6 +372,7 @@ def solve_orbit(
     tol: float = 1e-10,
     max_iter: int = 30,
     functions: HarmonicBalanceFunctions | None = None,
+    newton: str = "numpy",
 ) -> PeriodicOrbit:
     """Solve the harmonic-balance equations (Eq. 9) at one mesh frequency by Newton.
 
@@ -367,6 +386,12 @@ def solve_orbit(
         coefficients divided by ``system.forcing_scale``).
     functions : HarmonicBalanceFunctions, optional
         Pre-built (e.g. compiled) functions; default :func:`hb_functions`.
+    newton : "numpy" or "rootfinder"
+        Newton iterations in numpy on the CasADi residual and Jacobian (default),
+        or ``casadi.rootfinder('newton')`` on the same graph.  Both use the same
+        exact Jacobian and reach the same point; the rootfinder measured about
+        10x slower per solve on this system (its sparse linear algebra and call
+        overhead dominate at these sizes), so continuation uses the former.
 
     Returns
     -------
@@ -392,7 +417,17 @@ def solve_orbit(
         r, ju, _ = fns.evaluate(u, mesh_frequency, th)
         return r, ju, residual_norm(r, scale)
 
-    u, nrm, it, ok, _ = newton_solve(fun, c0.ravel(), tol=tol, max_iter=max_iter)
+    if newton == "rootfinder":
+        rf = fns.rootfinder
+        u = np.array(rf(c0.ravel(), np.concatenate([[mesh_frequency], th]))).ravel()
+        stats = rf.stats()
+        r, _, _ = fns.evaluate(u, mesh_frequency, th)
+        nrm, it = residual_norm(r, scale), int(stats.get("iter_count", 0))
+        ok = bool(np.all(np.isfinite(u)) and nrm <= tol)
+    elif newton == "numpy":
+        u, nrm, it, ok, _ = newton_solve(fun, c0.ravel(), tol=tol, max_iter=max_iter)
+    else:
+        raise ParameterError(f"newton must be 'numpy' or 'rootfinder', got {newton!r}")
     msg = "converged" if ok else f"Newton did not reach the tolerance {tol:g} (residual {nrm:.3g} after {it} iterations)"
     return PeriodicOrbit(
         mesh_frequency=float(mesh_frequency), period_multiple=fns.period_multiple,

@@ -148,3 +148,41 @@ def test_functions_are_built_once_per_structure():
     a = hb_functions(system, harmonics=6)
     b = hb_functions(system.with_parameters(zeta=np.full((2, 2), 0.05)), harmonics=6)
     assert a is b  # parameters are inputs, not constants of the graph
+
+
+def test_casadi_rootfinder_reaches_the_same_orbit():
+    system = load_model(BASELINE).system()
+    a = solve_orbit(system, 3.8, harmonics=8, period_multiple=2,
+                    initial=solve_orbit(system, 3.8, harmonics=8, period_multiple=2).coefficients * 1.01)
+    b = solve_orbit(system, 3.8, harmonics=8, period_multiple=2, newton="rootfinder",
+                    initial=a.coefficients * 1.01)
+    assert a.success and b.success
+    np.testing.assert_allclose(b.coefficients, a.coefficients, atol=1e-11)
+    with pytest.raises(ParameterError, match="newton"):
+        solve_orbit(system, 3.8, harmonics=8, newton="secant")
+
+
+def test_rational_frequency_ratio_uses_the_common_period():
+    """n = 3/2: the excitation repeats every 2 mesh periods; HB and NI agree on that orbit."""
+    doc = {
+        "model": {"name": "n = 3/2"},
+        "dimensionless": {
+            "omega_squared": [[0.997568, 0.304538], [0.609076, 3.39626]],
+            "zeta": 0.05, "force": [0.5, 0.6], "backlash": [1.0, 1.0],
+            "stiffness_harmonics": [[[0.2, 0.0]], [[0.2, 0.05]]],
+            "frequency_ratio": "3/2",
+        },
+    }
+    system = parse_model(doc).system()
+    assert system.excitation_period == 2
+    orbit = solve_orbit(system, 0.7, harmonics=16)
+    assert orbit.success
+    assert orbit.period == pytest.approx(2 * 2 * np.pi / 0.7)
+    # kappa_2 oscillates at n Lambda = 3/2 Lambda: harmonic 3 of the common fundamental Lambda/2
+    amps = orbit.amplitudes
+    assert amps[1, 2] > 1e-3 and amps[1, 2] > 2 * amps[1, 0]  # odd harmonics of Lambda/2 are real content
+    from gear_casadi.integration import simulate
+
+    sim = simulate(system, 0.7, initial=orbit.state(0.0), transient=40, periods=16)
+    assert sim.period_multiple == 1  # one common excitation period
+    np.testing.assert_allclose(sim.rms, orbit.rms, rtol=1e-3)
