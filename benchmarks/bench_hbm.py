@@ -15,6 +15,7 @@ import argparse
 import time
 from pathlib import Path
 
+import gear_casadi  # noqa: F401  (first: it pins OpenBLAS to one thread before numpy loads)
 import numpy as np
 
 from gear_casadi import load_model

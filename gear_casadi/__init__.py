@@ -6,6 +6,14 @@ graphs (:mod:`gear_casadi.equations`), numerical integration with CVODES
 (:mod:`gear_casadi.harmonic_balance`, :mod:`gear_casadi.continuation`).
 """
 
+import os as _os
+
+# The dense linear algebra of the solvers is on matrices of at most a few hundred rows,
+# where OpenBLAS threads only contend: a 195 x 195 solve took 0.3 ms single-threaded and
+# 5-57 ms threaded on a busy 2-core machine.  An explicit user setting wins, and this has
+# no effect when numpy was imported before gear_casadi.
+_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
 from .modelfile import GearTrainModel, load_model, parse_model
 from .equations import MechanicalSystem, two_mesh_system
