@@ -6,7 +6,10 @@ difference Jacobian, warm start, no stability) over the same Lambda values, run
 in the same command.  The sweep cannot pass folds: the points it loses are
 counted.
 
-    python benchmarks/bench_hbm.py [--repeat 3] [--compiled]
+    python benchmarks/bench_hbm.py [--repeat 3]
+
+The continuation runs twice: with the harmonic-balance equations in CasADi's
+virtual machine and compiled to C (``compiled=True``).
 """
 
 from __future__ import annotations
@@ -25,9 +28,9 @@ from gear_casadi.harmonic_balance import hb_functions, residual_norm, solve_orbi
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def continuation_run(system, functions=None):
+def continuation_run(system, compiled=False):
     t0 = time.perf_counter()
-    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12)
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, compiled=compiled)
     return time.perf_counter() - t0, fr.branches[0]
 
 
@@ -54,15 +57,20 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
     system = load_model(ROOT / "models" / "al_shyyab_2005.toml").system()
-    continuation_run(system)  # build and warm every cached Function once
-    times = []
-    for _ in range(args.repeat):
-        dt, br = continuation_run(system)
-        times.append(dt)
-    t_cont = min(times)
-    n = len(br)
-    print(f"continuation + stability: {n} points, {len(br.special_points)} special points, "
-          f"best of {args.repeat}: {t_cont:.3f} s ({1e3 * t_cont / n:.2f} ms/point)")
+    best = {}
+    for compiled in (False, True):
+        continuation_run(system, compiled)  # build (and compile) and warm every cached Function once
+        times = []
+        for _ in range(args.repeat):
+            dt, br = continuation_run(system, compiled)
+            times.append(dt)
+        best[compiled] = min(times)
+        n = len(br)
+        print(f"continuation + stability ({'compiled C' if compiled else 'CasADi VM'}): {n} points, "
+              f"{len(br.special_points)} special points, best of {args.repeat}: {best[compiled]:.3f} s "
+              f"({1e3 * best[compiled] / n:.2f} ms/point)")
+    t_cont = best[True]
+    print(f"ratio VM / compiled: {best[False] / best[True]:.2f}")
     for p in br.special_points:
         print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.4f}  |mu| = {abs(p.multiplier):.4f}")
     grid = np.sort(br.mesh_frequency)
@@ -70,7 +78,7 @@ def main(argv=None):
     t_fs, failed = fsolve_sweep(system, grid)
     print(f"scipy fsolve natural-parameter sweep over the same {len(grid)} Lambda values, no stability: "
           f"{t_fs:.3f} s, {failed} points not converged (folds)")
-    print(f"ratio fsolve / continuation: {t_fs / t_cont:.2f}")
+    print(f"ratio fsolve / continuation (compiled): {t_fs / t_cont:.2f}, (VM): {t_fs / best[False]:.2f}")
 
 
 if __name__ == "__main__":

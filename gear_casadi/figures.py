@@ -268,8 +268,8 @@ def _hb_study(ctx: _Context, res: Resolution) -> HBStudy:
     # From 4.5 downwards: starting inside a resonance from the static guess can fail.
     fr = frequency_response(system, start=hi, stop=lo, harmonics=res.harmonics, switch=True,
                             max_period_multiple=2, options=opts)
-    branches = list(fr.branches)
-    messages = [] if fr.success else [fr.message]
+    branches, dropped = _distinct_branches(fr.branches)
+    messages = ([] if fr.success else [fr.message]) + dropped
     R3 = 3 * res.harmonics
     search = coexisting_motions(system, _ISLAND_LAMBDA, grid_initial_states(_GRID_BOUNDS, res.grid_points),
                                 transient=res.coexistence_transient, harmonics=R3)
@@ -288,6 +288,43 @@ def _hb_study(ctx: _Context, res: Resolution) -> HBStudy:
     else:
         messages.append(f"no 3T motion found by the grid search at Lambda = {_ISLAND_LAMBDA}")
     return HBStudy(tuple(branches), search, res.harmonics, time.perf_counter() - t0, tuple(messages))
+
+
+def _polyline_distance(points: np.ndarray, line: np.ndarray) -> np.ndarray:
+    """Distance of each point (n, d) to the polyline through ``line`` (m, d)."""
+    if len(line) == 1:
+        return np.linalg.norm(points - line[0], axis=1)
+    a, b = line[:-1], line[1:]
+    ab = b - a
+    L2 = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
+    t = np.clip(np.einsum("nmd,md->nm", points[:, None, :] - a[None], ab) / L2, 0.0, 1.0)
+    foot = a[None] + t[..., None] * ab[None]
+    return np.min(np.linalg.norm(points[:, None, :] - foot, axis=2), axis=1)
+
+
+def _distinct_branches(branches, *, tol: float = 1e-3, share: float = 0.95) -> tuple[list[Branch], list[str]]:
+    """Drop a branch that retraces one already kept (same period, the same curve in Lambda and r.m.s.).
+
+    Switching at both period-doublings that bound one 2T branch can trace it twice, once from each end.
+    """
+    kept: list[Branch] = []
+    dropped: list[str] = []
+    for b in branches:
+        pts = np.column_stack([b.mesh_frequency, b.rms])
+        same = None
+        for k in kept:
+            if k.period_multiple != b.period_multiple:
+                continue
+            d = _polyline_distance(pts, np.column_stack([k.mesh_frequency, k.rms]))
+            if np.mean(d < tol) >= share:
+                same = k
+                break
+        if same is None:
+            kept.append(b)
+        else:
+            dropped.append(f"left out a second tracing of the {b.period_multiple}T branch ({b.origin}): "
+                           f"it retraces the one {same.origin[0].lower() + same.origin[1:]}")
+    return kept, dropped
 
 
 # ---------------------------------------------------------------------------
@@ -411,9 +448,10 @@ def _ni_points(ctx: _Context, res: Resolution, hb: HBStudy) -> NIPoints:
 
 _SWEEPS = {
     # name: (start, stop, which step, paper caption)
-    "fig8": (4.0, 2.0, "sweep_step_8", "Fig. 8: sweeping down from 4.0 to 2.0 from [1, 1, 0, 0]"),
-    "fig12": (2.05, 1.1, "sweep_step_12", "Fig. 12: the upper 2T branch, from the HB 2T orbit at 2.05 down to 1.1"),
-    "fig17": (_ISLAND_LAMBDA, 1.1, "sweep_step_12", "Fig. 17: the 3T branch, from the 3T orbit at 2.2605 down to 1.1"),
+    "fig8": (4.0, 2.0, "sweep_step_8", "Fig. 8: bifurcation diagram, Λ swept down from 4.0 to 2.0"),
+    "fig12": (2.05, 1.1, "sweep_step_12", "Fig. 12: bifurcation diagram on the upper 2T branch, Λ from 2.05 to 1.1"),
+    "fig17": (_ISLAND_LAMBDA, 1.1, "sweep_step_12",
+              "Fig. 17: bifurcation diagram of the 3T branch, Λ from 2.2605 to 1.1"),
 }
 
 
@@ -425,6 +463,7 @@ class SweepStudy:
     result: Any
     initial_state: np.ndarray
     start_note: str
+    start_label: str
     prerun: int
     seconds: float
 
@@ -483,14 +522,17 @@ def _sweep(ctx: _Context, name: str, fast: bool) -> SweepStudy:
     prerun = res.sweep_transient
     if name == "fig8":
         x0, note = np.array([1.0, 1.0, 0.0, 0.0]), "state [1, 1, 0, 0] (teeth in contact, at rest relative)"
+        label = "start: p = [1, 1], p' = 0"
     elif name == "fig12":
         x0, note = _two_t_start(ctx, fast, start)
+        label = f"start: HB 2T orbit at {start} (no 2T exists at the paper's 2.1 on this model)"
     else:
         x0, note = _three_t_start(ctx, fast)
         prerun = res.prerun_3t
+        label = f"start: 3T orbit of a coexistence search at {start}, {prerun}-period pre-run"
     r = sweep(ctx.system, start=start, stop=stop, step=-step, initial_state=x0, transient=res.sweep_transient,
               record=res.sweep_record, prerun=prerun, lyapunov=True)
-    return SweepStudy(name, r, np.asarray(x0, dtype=float), note, prerun, time.perf_counter() - t0)
+    return SweepStudy(name, r, np.asarray(x0, dtype=float), note, label, prerun, time.perf_counter() - t0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -509,6 +551,9 @@ class OrbitStudy:
     def kind(self) -> str:
         m = self.simulation.period_multiple
         return motion_label(int(m or 0), self.lyapunov.exponent)
+
+
+_ORBIT_RTOL, _ORBIT_ATOL = 1e-10, 1e-12
 
 
 def orbit_study(name: str, mesh_frequency: float, model=BASELINE, *, fast: bool = False,
@@ -530,8 +575,14 @@ def _orbit(ctx: _Context, name: str, lam: float, fast: bool, cvodes_check: bool)
     sw = bifurcation_sweep(name, ctx.model, fast=fast).result
     i = sw.at(lam)
     t0 = time.perf_counter()
+    # CVODES at 1e-8 leaves ~1e-6 of noise on the Poincare samples, enough to hide a 20T motion
+    # from the period detection; 1e-10 resolves every period up to 64 found here.
     sim = simulate(ctx.system, lam, transient=res.orbit_transient, periods=res.orbit_periods,
-                   initial=sw.final_state[i], max_period=64)
+                   initial=sw.final_state[i], max_period=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
+    if sim.period_multiple is None:
+        # no period: a longer record fills the Poincare map of the attractor
+        sim = simulate(ctx.system, lam, transient=0, periods=4 * res.orbit_periods, initial=sim.final_state,
+                       max_period=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
     ly = largest_lyapunov_exponent(ctx.system, lam, initial_state=sim.final_state,
                                    transient=res.lyapunov_transient, periods=res.lyapunov_periods)
     lc = None
@@ -681,10 +732,10 @@ def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=N
         if off:
             worst = max(off, key=lambda p: abs(p[1]))
             ax.annotate(f"{len(off)} NI motion{'s' if len(off) > 1 else ''} off scale "
-                        f"(largest {worst[1]:.3g} at Λ = {worst[0]:g})", (0.99, 0.98), xycoords="axes fraction",
+                        f"({worst[1]:.3g} at Λ = {worst[0]:g}: double-sided impacts)", (0.99, 0.98), xycoords="axes fraction",
                         ha="right", va="top", fontsize=7.5, color="0.3")
             off_scale[f"p{i + 1}"] = off
-    _style_legend(axes[0], hb.branches, ni=True)
+    _style_legend(axes[0], hb.branches, ni=True, loc="best")
     what = {"rms": "r.m.s. (Eq. 14a)", "mean": "mean components"}[quantity]
     zoom = f", enlarged {xl[0]} ≤ Λ ≤ {xl[1]}" if xlim else ""
     fig.suptitle(f"Fig. {number}: {what} of 1T, 2T, 3T motions{zoom}\nHB R = {hb.harmonics} (1T), "
@@ -828,8 +879,8 @@ def _bifurcation_figure(number: int, name: str, *, fast, out_dir, model) -> Figu
     for n, lam, kind in marks:
         for a in (ax, axl):
             a.axvline(lam, color="tab:red", lw=0.6, ls=":")
-        ax.annotate(f"Fig. {n}", (lam, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
-                    textcoords="offset points", fontsize=7, color="tab:red", rotation=90, va="top")
+        ax.annotate(f"{n}", (lam, 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2),
+                    textcoords="offset points", fontsize=7.5, color="tab:red", ha="center", va="bottom")
     lo, hi = float(r.mesh_frequency.min()), float(r.mesh_frequency.max())
     pad = 0.01 * (hi - lo)
     ax.set_xlim(lo - pad, hi + pad)
@@ -840,7 +891,8 @@ def _bifurcation_figure(number: int, name: str, *, fast, out_dir, model) -> Figu
     step = abs(float(r.options.get("step", 0)) if "step" in r.options else
                float(np.median(np.abs(np.diff(r.mesh_frequency)))))
     fig.suptitle(f"{_SWEEPS[name][3]}\nNI (fixed-step RK4), ΔΛ = {step:g}, {r.options['transient']} + "
-                 f"{r.options['record']} periods per step; start: {study.start_note.split(';')[0]}", fontsize=9)
+                 f"{r.options['record']} periods per step; red numbers: the orbit figures\n{study.start_label}",
+                 fontsize=9)
     fig.tight_layout()
     _save_png(fig, png)
     paths = _write_sweep(study, data_dir)
@@ -919,6 +971,13 @@ def _draw_orbit(o: OrbitStudy, title: str, system):
     fig = _new_figure((10.0, 7.5))
     b = float(system.theta[system.layout.slice("backlash")][0]) if "backlash" in dict(system.layout.entries) else 1.0
     plot_orbit(o.simulation, fig=fig, coordinate=0, max_order=3.0, edges=(-b, b), title=title)
+    if o.simulation.period_multiple is None:
+        # a long aperiodic record: fine lines and small dots show the attractor's structure
+        ax_p, ax_m = fig.axes[2], fig.axes[3]
+        for line in ax_p.lines[:1]:
+            line.set_linewidth(0.15)
+        for line in ax_m.lines[:1]:
+            line.set_markersize(1.2)
     return fig
 
 

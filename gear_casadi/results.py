@@ -19,7 +19,7 @@ import numpy as np
 
 from . import fourier
 
-__all__ = ["Branch", "SpecialPoint", "load_branch", "save_branches", "versions"]
+__all__ = ["Branch", "SpecialPoint", "jsonable", "load_branch", "save_branches", "versions"]
 
 SPECIAL_KINDS = ("fold", "period-doubling", "neimark-sacker", "branch-point")
 
@@ -142,16 +142,26 @@ class Branch:
                      multipliers=self.multipliers[::-1], stable=self.stable[::-1], arclength=arc, special_points=sp)
 
     def stability_intervals(self, stable: bool = False) -> list[tuple[float, float]]:
-        """Parameter intervals where the branch is (un)stable, as (start, end) along the branch."""
-        out, startv = [], None
+        """Parameter intervals where the branch is (un)stable, as (start, end) along the branch.
+
+        Ends are the located special points where stability changes (to 1e-4),
+        or the first/last branch point of the run where none was located.
+        """
+        changes = {p.index: p.parameter for p in self.special_points}
+        out, start, first = [], None, 0
+        n = len(self.stable)
+        mu = self.max_multiplier
         for i, s in enumerate(self.stable):
-            if bool(s) == stable and startv is None:
-                startv = self.parameter_values[i]
-            if bool(s) != stable and startv is not None:
-                out.append((float(startv), float(self.parameter_values[i - 1])))
-                startv = None
-        if startv is not None:
-            out.append((float(startv), float(self.parameter_values[-1])))
+            if bool(s) == stable and start is None:
+                start = changes.get(i, self.parameter_values[i]) if i > 0 else self.parameter_values[0]
+                first = i
+            if start is not None and (i == n - 1 or bool(self.stable[i + 1]) != stable):
+                end = changes.get(i + 1, self.parameter_values[i]) if i < n - 1 else self.parameter_values[i]
+                # a lone end point sitting on a bifurcation (|mu| ~ 1) is marginal, not a run
+                lone_end = first == i and i in (0, n - 1) and abs(mu[i] - 1.0) < 1e-2
+                if not lone_end:
+                    out.append((float(start), float(end)))
+                start = None
         return out
 
     def summary(self) -> dict[str, Any]:
@@ -264,24 +274,27 @@ def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata
         meta.update(metadata)
     jpath = d / f"{stem}.json"
     with open(jpath, "w") as fh:
-        json.dump(_jsonable(meta), fh, indent=1)
+        json.dump(jsonable(meta), fh, indent=1)
     written.append(jpath)
     return written
 
 
-def _jsonable(x):
+def jsonable(x):
+    """numpy arrays and scalars (and complex numbers) as plain JSON types; NaN/inf become null."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.bool_):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
         return bool(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, (complex, np.complexfloating)):
+        return [jsonable(x.real), jsonable(x.imag)]
     return x
 
 

@@ -170,3 +170,16 @@ def test_hbm_cli_bad_arguments(capsys):
     assert main(["hbm", "no/such/model.toml"]) == 2
     err = capsys.readouterr().err
     assert "no/such/model.toml" in err and "Traceback" not in err
+
+
+def test_compiled_equations_trace_the_same_branch(system, tmp_path, monkeypatch):
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    vm = frequency_response(system, start=4.2, stop=3.6, harmonics=6).branches[0]
+    c = frequency_response(system, start=4.2, stop=3.6, harmonics=6, compiled=True).branches[0]
+    assert len(c) == len(vm)
+    np.testing.assert_allclose(c.coefficients, vm.coefficients, atol=1e-10)
+    assert [p.kind for p in c.special_points] == [p.kind for p in vm.special_points]

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..modelfile import GearTrainModel, load_model
+from ..results import jsonable as to_jsonable
 
 
 def positive_float(text: str) -> float:
@@ -76,26 +77,6 @@ def add_model_argument(parser: argparse.ArgumentParser) -> None:
 
 def read_model(args) -> GearTrainModel:
     return load_model(args.model)
-
-
-def to_jsonable(obj):
-    """numpy arrays and scalars to plain JSON types (NaN -> null)."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        x = float(obj)
-        return x if math.isfinite(x) else None
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.bool_,)):
-        return bool(obj)
-    if isinstance(obj, complex):
-        return [obj.real, obj.imag]
-    return obj
 
 
 def print_json(data) -> None:

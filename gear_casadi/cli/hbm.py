@@ -29,6 +29,8 @@ def register(sub) -> None:
     p.add_argument("--max-points", type=positive_int, default=20000, help="points per branch at most")
     p.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
                    help="Floquet method at every point (default: product over smooth segments)")
+    p.add_argument("--compiled", action="store_true",
+                   help="evaluate the harmonic-balance equations as generated C (gcc, cached)")
     p.add_argument("--json", action="store_true", help="print the branches as JSON on stdout")
     p.add_argument("--out", metavar="DIR", help="write branch CSV files and JSON metadata here")
     p.add_argument("--plot", metavar="FILE", help="write the frequency-response figure (PNG)")
@@ -51,7 +53,7 @@ def run(args) -> int:
                                 period_multiple=args.period_multiple, samples=args.samples,
                                 switch=args.switch, max_period_multiple=args.max_period_multiple,
                                 options=opts, stability=None if args.stability == "none" else args.stability,
-                                progress=progress)
+                                progress=progress, compiled=args.compiled)
     finally:
         if progress is not None:
             progress.close()
@@ -59,7 +61,8 @@ def run(args) -> int:
             "options": {"period_multiple": args.period_multiple, "harmonics": args.harmonics,
                         "samples": args.samples, "from": args.start, "to": args.stop, "switch": args.switch,
                         "max_period_multiple": args.max_period_multiple, "step": step,
-                        "max_step": args.max_step, "stability": args.stability}}
+                        "max_step": args.max_step, "stability": args.stability,
+                        "compiled": args.compiled}}
     if args.out:
         for path in save_branches(fr.branches, args.out, metadata=meta):
             print(f"wrote {path}", file=sys.stderr)
