@@ -79,6 +79,7 @@ __all__ = [
     "available_figures",
     "bifurcation_sweep",
     "clear_cache",
+    "example_main",
     "figure",
     "harmonic_balance_study",
     "ni_points",
@@ -1099,8 +1100,28 @@ def figure(number: int, *, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELI
             path = _REPO / "examples" / f"figure_{n}.py"
             where = (f"{path} exists but defines no figure_{n}(*, fast, out_dir, model); run it directly: "
                      f"python examples/figure_{n}.py" if path.is_file()
-                     else f"see examples/figure_{n}.py (not present in this checkout)")
+                     else f"it is drawn by examples/figure_{n}.py, which is not present in this checkout")
             raise FigureNotAvailable(f"Fig. {n} ({EXTERNAL_FIGURES[n]}) is not registered in gear_casadi.figures; "
                                      f"{where}")
         return fn(fast=fast, out_dir=out_dir, model=model)
     raise ParameterError(f"the paper's figures drawn here are 3-{max(FIGURES)} (and 22-24 where defined), got {n}")
+
+
+def example_main(number: int, argv=None) -> int:
+    """Command line of the scripts ``examples/figure_NN.py``: ``[--fast] [--out DIR] [--model FILE]``.
+
+    Draws the figure, prints where it went and its summary (JSON) on stdout; returns the exit status.
+    """
+    import argparse
+
+    fn = FIGURES.get(number)
+    ap = argparse.ArgumentParser(prog=f"figure_{number:02d}.py",
+                                 description=(fn.__doc__ or "").strip().splitlines()[0] if fn else None)
+    ap.add_argument("--fast", action="store_true", help="reduced resolution (CI)")
+    ap.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
+    ap.add_argument("--model", default=str(BASELINE), metavar="FILE", help="model file (default: the baseline)")
+    args = ap.parse_args(argv)
+    r = figure(number, fast=args.fast, out_dir=args.out, model=args.model)
+    print(f"wrote {r.path_png} and {len(r.data_paths)} data files in {r.seconds:.1f} s")
+    print(json.dumps(r.summary, indent=1))
+    return 0

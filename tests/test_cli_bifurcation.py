@@ -86,3 +86,24 @@ def test_step_sign_follows_the_sweep_direction(capsys):
     import json
     lam = json.loads(out)["mesh_frequency"]
     assert lam[0] > lam[-1]
+
+
+def test_start_on_a_saved_harmonic_balance_branch(tmp_path, capsys):
+    """hbm --out writes branches; bifurcation --start-on-branch starts the sweep on a stable 2T orbit."""
+    import json
+
+    out = tmp_path / "hb"
+    assert main(["hbm", MODEL, "--from", "4.2", "--to", "3.6", "--harmonics", "6", "--switch",
+                 "--max-period-multiple", "2", "--stability", "product", "--out", str(out)]) == 0
+    capsys.readouterr()
+    meta = json.loads((out / "branch.json").read_text())
+    two = next(r["file"] for r in meta["branches"] if r["period_multiple"] == 2)
+    status, stdout, err = run(capsys, MODEL, "--from", "3.8", "--to", "3.75", "--step", "0.05",
+                              "--transient", "150", "--record", "16", "--no-lyapunov", "--json",
+                              "--start-on-branch", str(out / two))
+    assert status == 0, err
+    assert "2T orbit" in err
+    assert json.loads(stdout)["period_multiple"][0] == 2  # on the 2T branch from the first step
+    status, _, err = run(capsys, MODEL, "--from", "3.8", "--to", "3.75", "--step", "0.05",
+                         "--start-on-branch", str(tmp_path / "missing.csv"))
+    assert status == 2 and "--start-on-branch" in err

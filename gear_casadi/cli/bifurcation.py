@@ -34,6 +34,9 @@ def register(sub) -> None:
                    help="Poincaré samples recorded at every step (default 64)")
     p.add_argument("--start", dest="initial", type=float_list(), default=None, metavar="p1,p2,v1,v2",
                    help="state at t = 0 of the first step (default all zeros)")
+    p.add_argument("--start-on-branch", metavar="CSV", default=None,
+                   help="start on a harmonic-balance orbit: a branch CSV written by `hbm --out` (its JSON "
+                        "record beside it); the stable point nearest to --from is used")
     p.add_argument("--prerun", type=nonnegative_int, default=None, metavar="M",
                    help="extra periods at the first step of every chunk (default: --transient)")
     p.add_argument("--steps-per-period", type=positive_int, default=DEFAULT_STEPS_PER_PERIOD, metavar="S",
@@ -53,11 +56,46 @@ def register(sub) -> None:
     p.set_defaults(run=run)
 
 
+def start_on_branch(csv_path: str, mesh_frequency: float):
+    """State x(0) of the stable orbit of a saved branch nearest to ``mesh_frequency``."""
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from ..results import load_branch
+
+    path = Path(csv_path)
+    index = path.with_name("branch.json")
+    if not path.is_file() or not index.is_file():
+        raise ParameterError(f"--start-on-branch: expected a branch CSV written by `hbm --out` with branch.json "
+                             f"beside it, got {csv_path!r}")
+    records = {r["file"]: r for r in json.loads(index.read_text())["branches"]}
+    if path.name not in records:
+        raise ParameterError(f"--start-on-branch: {path.name} is not listed in {index}")
+    branch = load_branch(path, records[path.name])
+    stable = np.flatnonzero(branch.stable)
+    if stable.size == 0:
+        raise ParameterError(f"--start-on-branch: {csv_path} has no stable point to start on")
+    k = int(stable[np.argmin(np.abs(branch.mesh_frequency[stable] - mesh_frequency))])
+    lam = float(branch.mesh_frequency[k])
+    if abs(lam - mesh_frequency) > 0.05:
+        raise ParameterError(f"--start-on-branch: the stable point of {csv_path} nearest to --from "
+                             f"{mesh_frequency:g} is at {lam:.4g}; start the sweep there")
+    print(f"starting on the {branch.period_multiple}T orbit at mesh frequency {lam:.6g} of {csv_path}",
+          file=sys.stderr)
+    return branch.orbit(k).state(0.0)
+
+
 def run(args) -> int:
     model = read_model(args)
     system = model.system()
     if args.resume and args.out is None:
         raise ParameterError("--resume needs --out DIR (the directory of the sweep to continue)")
+    if args.start_on_branch is not None:
+        if args.initial is not None:
+            raise ParameterError("--start and --start-on-branch exclude each other; give one")
+        args.initial = list(start_on_branch(args.start_on_branch, args.start))
     if args.initial is not None and len(args.initial) != system.n_state:
         raise ParameterError(f"--start: expected {system.n_state} numbers ({','.join(system.state_names)}), "
                              f"got {len(args.initial)}")
