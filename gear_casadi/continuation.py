@@ -414,7 +414,8 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     t0, t1 = pts_t[-2], pts_t[-1]
     fold = t0[-1] * t1[-1] < 0
     if fold:
-        sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab)
+        sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab, pts_mult[-2],
+                     test_needs_stability=False)
         y_sp, t_sp, m_sp, vec_sp = sp
         mu, v = _nearest(m_sp, vec_sp, 1.0)
         specials.append(_special("fold", len(pts_y) - 1, prob, y_sp, mu, v, None, fns, N))
@@ -434,7 +435,7 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
         # that collide and turn complex inside the bracket
         return 1.0 if _n_unstable(m) == n_left else -1.0
 
-    y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab)
+    y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab, m0)
     mu, v = _nearest(m_sp, vec_sp, mu_cross)
     kind = _kind(mu) if abs(abs(mu) - 1.0) < 0.05 else kind
     check = None
@@ -466,52 +467,52 @@ def _nearest(m, vec, target):
     return complex(m[j]), (None if vec is None else np.asarray(vec)[:, j])
 
 
-def _locate(prob, opts, y0, t0, y1, test, stab):
-    """Bisection in arclength between two accepted points on the sign of ``test``."""
+def _locate(prob, opts, y0, t0, y1, test, stab, m0, *, test_needs_stability=True):
+    """Bisection in arclength between two accepted points on the sign of ``test(y, t, m)``.
+
+    Stops when the bracket is narrower than ``locate_tol`` in the parameter.
+    Returns ``(y, t, multipliers, eigenvectors)`` at the last point evaluated
+    (inside the final bracket); multipliers are computed at every bisection point
+    only when the test needs them, otherwise once at the end.
+    """
     N = prob.system.n_dof
 
+    def multipliers(y):
+        if stab is None:
+            return None, None
+        u, lam, th = prob.split(y)
+        return stab(u.reshape(N, -1), lam, th)
+
     def at(s):
-        y_pred = y0 + s * t0
-        y, nrm, it, ok, J = prob.correct(y_pred, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
+        y, nrm, it, ok, J = prob.correct(y0 + s * t0, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
         if not ok:
             return None
-        t = prob.tangent(y, t0, J)
-        if stab is not None:
-            u, lam, th = prob.split(y)
-            m, vec = stab(u.reshape(N, -1), lam, th)
-        else:
-            m, vec = None, None
-        return y, t, m, vec
+        m, vec = multipliers(y) if test_needs_stability else (None, None)
+        return y, prob.tangent(y, t0, J), m, vec
 
     a, b = 0.0, float(t0 @ (y1 - y0))
-    fa = test(y0, t0, stab_or_none(prob, stab, y0, N)[0])
+    fa = test(y0, t0, m0)
     best = None
     ya, yb = y0, y1
     for _ in range(60):
-        if abs(ya[-1] - yb[-1]) <= opts.locate_tol and best is not None:
+        if best is not None and abs(ya[-1] - yb[-1]) <= opts.locate_tol:
             break
         s = 0.5 * (a + b)
         r = at(s)
         if r is None:
             break
         best = r
-        f = test(r[0], r[1], r[2])
-        if np.sign(f) == np.sign(fa):
-            a, fa, ya = s, f, r[0]
+        if np.sign(test(r[0], r[1], r[2])) == np.sign(fa):
+            a, ya = s, r[0]
         else:
             b, yb = s, r[0]
         if abs(b - a) < 1e-12:
             break
     if best is None:
         best = at(b) or (y1, t0, None, None)
+    if not test_needs_stability:
+        best = (best[0], best[1]) + tuple(multipliers(best[0]))
     return best
-
-
-def stab_or_none(prob, stab, y, N):
-    if stab is None:
-        return None, None
-    u, lam, th = prob.split(y)
-    return stab(u.reshape(N, -1), lam, th)
 
 
 def _special(kind, index, prob, y, mu, vec, check, fns, N):
