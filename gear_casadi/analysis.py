@@ -34,6 +34,7 @@ from .results import Branch, SpecialPoint
 __all__ = [
     "FrequencyResponse",
     "branch_from_orbit",
+    "branch_from_state",
     "frequency_response",
     "switch_at_period_doubling",
 ]
@@ -328,23 +329,73 @@ def branch_from_orbit(
         raise ConvergenceError(f"no {period_multiple}T orbit near the given one at mesh_frequency = "
                                f"{mesh_frequency:g}: {orbit.message}")
     y0 = np.concatenate([orbit.coefficients.ravel(), [orbit.mesh_frequency]])
-    travelled = {"s": 0.0}
+    travelled = {"s": 0.0, "first": None}
 
     def closed(y, y_prev):
-        travelled["s"] += float(np.linalg.norm(y - y_prev))
-        if travelled["s"] > 20 * opts.step and np.linalg.norm(y - y0) < 1.5 * max(opts.step, np.linalg.norm(y - y_prev)):
-            return "closed loop: returned to the starting orbit"
+        # closed when the branch comes back through the start, moving the same way
+        step = y - y_prev
+        length = float(np.linalg.norm(step))
+        if travelled["first"] is None:
+            travelled["first"] = step / max(length, 1e-300)
+        travelled["s"] += length
+        if travelled["s"] > 20 * opts.step:
+            # the start lies between the last two points, within a fraction of the step
+            to_start = y0 - y_prev
+            along = float(to_start @ step) / max(length**2, 1e-300)
+            miss = float(np.linalg.norm(to_start - along * step))
+            heading = float(step @ travelled["first"]) / max(length, 1e-300)
+            if -0.1 <= along <= 1.1 and miss < 0.25 * max(length, opts.step) and heading > 0.8:
+                return "closed loop: returned to the starting orbit"
         return None
 
     up = continue_branch(system, orbit, bounds=bounds, direction=1, options=opts, stability=stability,
                          functions=fns, stop_condition=closed, progress=progress)
     if up.message.startswith("closed loop"):
         return replace(up, origin=f"{period_multiple}T through the orbit at mesh_frequency = {mesh_frequency:g}")
-    travelled["s"] = 0.0
+    travelled["s"], travelled["first"] = 0.0, None
     down = continue_branch(system, orbit, bounds=bounds, direction=-1, options=opts, stability=stability,
                            functions=fns, stop_condition=closed, progress=progress)
     joined = _join(down.reversed(), up)
     return replace(joined, origin=f"{period_multiple}T through the orbit at mesh_frequency = {mesh_frequency:g}")
+
+
+def branch_from_state(
+    system: MechanicalSystem,
+    state,
+    mesh_frequency: float,
+    *,
+    period_multiple: int,
+    bounds: tuple[float, float],
+    harmonics: int = 12,
+    transient: int = 1000,
+    options: ContinuationOptions | None = None,
+    stability="product",
+    progress=None,
+    compiled: bool = False,
+) -> Branch:
+    """Integrate from ``state`` at ``mesh_frequency``, then trace the branch through the steady motion.
+
+    The steady motion must be of the requested period (checked on the Poincaré
+    section); its Fourier series starts :func:`branch_from_orbit`.
+
+    Raises
+    ------
+    ConvergenceError
+        If the integration does not settle on a ``period_multiple``-T motion.
+    """
+    from .integration import simulate
+
+    sim = simulate(system, mesh_frequency, initial=state, transient=transient,
+                   periods=max(16, 2 * period_multiple * system.excitation_period))
+    if sim.period_multiple != period_multiple:
+        found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"
+        raise ConvergenceError(
+            f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(state, dtype=float))}] at mesh_frequency = "
+            f"{mesh_frequency:g} settled on {found}, not {period_multiple}T; choose another start state")
+    coeffs = sim.coefficients[:, : 2 * harmonics + 1]
+    return branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, bounds=bounds,
+                             harmonics=harmonics, options=options, stability=stability, progress=progress,
+                             compiled=compiled)
 
 
 def _join(left: Branch, right: Branch) -> Branch:

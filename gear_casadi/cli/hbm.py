@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from ._common import (add_model_argument, positive_float, positive_int, print_json, read_model, save_figure)
+from ._common import (add_model_argument, float_list, positive_float, positive_int, print_json, read_model,
+                      save_figure)
 
 
 def register(sub) -> None:
@@ -20,6 +21,11 @@ def register(sub) -> None:
                    help="mesh frequency to start at (default 0.5)")
     p.add_argument("--to", dest="stop", type=positive_float, default=4.5, metavar="LAMBDA",
                    help="mesh frequency to continue towards (default 4.5)")
+    p.add_argument("--start-state", type=float_list(), default=None, metavar="p1,p2,v1,v2",
+                   help="reach the branch by integrating from this state at --at, then trace it both ways "
+                        "within [--from, --to] (isolated branches such as 3T islands)")
+    p.add_argument("--at", type=positive_float, default=None, metavar="LAMBDA",
+                   help="mesh frequency of the --start-state integration")
     p.add_argument("--switch", action="store_true",
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
@@ -39,7 +45,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..analysis import frequency_response
     from ..continuation import ContinuationOptions
     from ..progress import TextProgress
     from ..results import save_branches
@@ -49,11 +54,7 @@ def run(args) -> int:
     opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
     progress = TextProgress() if args.progress else None
     try:
-        fr = frequency_response(model, start=args.start, stop=args.stop, harmonics=args.harmonics,
-                                period_multiple=args.period_multiple, samples=args.samples,
-                                switch=args.switch, max_period_multiple=args.max_period_multiple,
-                                options=opts, stability=None if args.stability == "none" else args.stability,
-                                progress=progress, compiled=args.compiled)
+        fr = _analyse(model, args, opts, progress)
     finally:
         if progress is not None:
             progress.close()
@@ -74,6 +75,47 @@ def run(args) -> int:
     else:
         _print_text(fr, model)
     return 0 if fr.success else 1
+
+
+def _analyse(model, args, opts, progress):
+    from ..analysis import FrequencyResponse, branch_from_state, frequency_response
+    from ..errors import ParameterError
+
+    stability = None if args.stability == "none" else args.stability
+    eta = args.period_multiple
+    if args.start_state is not None:
+        system = model.system()
+        if args.at is None:
+            raise ParameterError("--start-state needs --at LAMBDA, the mesh frequency to integrate at")
+        if len(args.start_state) != system.n_state:
+            raise ParameterError(f"--start-state: expected {system.n_state} numbers "
+                                 f"({','.join(system.state_names)}), got {len(args.start_state)}")
+        lo, hi = min(args.start, args.stop), max(args.start, args.stop)
+        if not lo <= args.at <= hi:
+            raise ParameterError(f"--at {args.at:g} must lie within [--from, --to] = [{lo:g}, {hi:g}]")
+        br = branch_from_state(system, args.start_state, args.at, period_multiple=eta, bounds=(lo, hi),
+                               harmonics=args.harmonics, options=opts, stability=stability,
+                               progress=progress, compiled=args.compiled)
+        return FrequencyResponse((br,), br.success, br.message)
+    if args.at is not None:
+        raise ParameterError("--at only applies with --start-state")
+    if eta > 1 and eta & (eta - 1) == 0:
+        # 2^k T branches are born at period-doublings of the 1T branch: follow them there
+        fr = frequency_response(model, start=args.start, stop=args.stop, harmonics=args.harmonics,
+                                samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
+                                stability=stability, progress=progress, compiled=args.compiled)
+        if not args.switch:
+            keep = tuple(b for b in fr.branches if b.period_multiple == eta)
+            fr = FrequencyResponse(keep, fr.success, fr.message)
+        return fr
+    if eta > 1:
+        raise ParameterError(f"--period-multiple {eta}: {eta}T motions are not reached from the static "
+                             "configuration or by period-doubling; give --start-state and --at (an initial "
+                             "state that integrates to a {eta}T motion)".replace("{eta}", str(eta)))
+    return frequency_response(model, start=args.start, stop=args.stop, harmonics=args.harmonics,
+                              samples=args.samples, switch=args.switch,
+                              max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
+                              progress=progress, compiled=args.compiled)
 
 
 def _print_text(fr, model) -> None:

@@ -32,6 +32,15 @@ def _quantity(branch, quantity, coordinate):
     raise ValueError(f"quantity must be 'rms', 'mean' or ('amplitude', order), got {quantity!r}")
 
 
+def _value_at(point, quantity, coordinate, fallback):
+    """The plotted quantity at a located special point, from its own coefficients."""
+    if quantity == "rms":
+        return fourier.rms_eq14(point.coefficients)[coordinate]
+    if quantity == "mean":
+        return point.coefficients[coordinate, 0]
+    return fallback
+
+
 def _order_text(order) -> str:
     from fractions import Fraction
 
@@ -76,29 +85,34 @@ def plot_frequency_response(
         stable = np.asarray(br.stable, dtype=bool)
         have_stability = np.all(np.isfinite(np.abs(br.multipliers))) if br.multipliers.size else False
         label = f"{br.period_multiple}T{label_suffix}"
-        # draw runs of equal stability; neighbouring runs share a point so the curve is continuous
-        start = 0
-        for i in range(1, len(x) + 1):
-            if i == len(x) or stable[i] != stable[start]:
-                seg = slice(start, min(i + 1, len(x)))
-                is_stable = bool(stable[start]) or not have_stability
-                ax.plot(x[seg], y[seg], color=colour, lw=1.8 if is_stable else 0.9,
-                        ls="-" if is_stable else "--",
-                        label=label if label not in seen_labels else None)
-                seen_labels.add(label)
-                start = i
+        # Insert the located special points into the curve, so that a change of
+        # style happens where stability changes and not at the next branch point.
+        sp_at = {}
+        for p in br.special_points:
+            sp_at.setdefault(p.index, []).append(p)
+        xs, ys, st = [], [], []
+        for i in range(len(x)):
+            for p in sp_at.get(i, []):
+                if 0 < i and p.kind != "fold":
+                    xs.append(p.mesh_frequency if br.parameter == "mesh_frequency" else p.parameter)
+                    ys.append(_value_at(p, quantity, coordinate, y[i]))
+                    st.append(None)  # a boundary: belongs to both neighbouring runs
+            xs.append(x[i])
+            ys.append(y[i])
+            st.append(bool(stable[i]) or not have_stability)
+        for k in range(len(xs) - 1):
+            s0 = st[k] if st[k] is not None else st[k + 1]
+            is_stable = bool(s0) if s0 is not None else True
+            ax.plot(xs[k:k + 2], ys[k:k + 2], color=colour, lw=1.8 if is_stable else 0.9,
+                    ls="-" if is_stable else "--", solid_capstyle="butt",
+                    label=label if label not in seen_labels else None)
+            seen_labels.add(label)
         if special_points:
             for p in br.special_points:
                 if p.kind not in _MARKERS:
                     continue
                 j = min(max(p.index, 0), len(x) - 1)
-                # value at the located point from its own coefficients
-                if quantity == "rms":
-                    val = fourier.rms_eq14(p.coefficients)[coordinate]
-                elif quantity == "mean":
-                    val = p.coefficients[coordinate, 0]
-                else:
-                    val = y[j]
+                val = _value_at(p, quantity, coordinate, y[j])
                 xv = p.mesh_frequency if br.parameter == "mesh_frequency" else p.parameter
                 m, text = _MARKERS[p.kind]
                 lab = text if text not in seen_labels else None
