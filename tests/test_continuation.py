@@ -183,3 +183,34 @@ def test_compiled_equations_trace_the_same_branch(system, tmp_path, monkeypatch)
     assert len(c) == len(vm)
     np.testing.assert_allclose(c.coefficients, vm.coefficients, atol=1e-10)
     assert [p.kind for p in c.special_points] == [p.kind for p in vm.special_points]
+
+
+def test_hbm_cli_reaches_the_3t_island_from_an_integrated_state(capsys):
+    """The 3T island of Fig. 3 is not connected to 1T: reach it by integration, then continue it."""
+    code = main(["hbm", str(BASELINE), "--period-multiple", "3", "--harmonics", "18", "--from", "2.0",
+                 "--to", "2.6", "--at", "2.2605", "--start-state=-2,0,1,0", "--json"])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    (three,) = data["branches"]
+    assert three["period_multiple"] == 3
+    lam = np.array(three["mesh_frequency"])
+    assert lam.min() < 2.1 and lam.max() > 2.4
+    folds = [p["mesh_frequency"] for p in three["special_points"] if p["type"] == "fold"]
+    assert any(2.4 < f < 2.55 for f in folds)  # the island's turning point
+    assert any(three["stable"])
+
+
+def test_hbm_cli_period_multiple_routes(capsys):
+    # 2T from the static start goes through the 1T period-doublings
+    assert main(["hbm", str(BASELINE), "--period-multiple", "2", "--harmonics", "6", "--from", "4.2",
+                 "--to", "3.6", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert {b["period_multiple"] for b in data["branches"]} == {2}
+    # 3T has no such route: a clear error
+    assert main(["hbm", str(BASELINE), "--period-multiple", "3"]) == 2
+    assert "--start-state" in capsys.readouterr().err
+    # a start state that settles on another period is a numerical failure, said in one line
+    assert main(["hbm", str(BASELINE), "--period-multiple", "3", "--from", "2.0", "--to", "2.6",
+                 "--at", "2.2605", "--start-state", "0,0,0,0"]) == 1
+    err = capsys.readouterr().err
+    assert "settled on" in err and "Traceback" not in err
