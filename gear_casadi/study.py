@@ -1,0 +1,987 @@
+"""Parameter studies: families of frequency-response curves (the paper's Figs. 22-24).
+
+A study varies one model parameter over a list of values; for each value it
+traces the harmonic-balance frequency response of
+:func:`gear_casadi.analysis.frequency_response` (optionally with branch
+switching at period-doublings) and, on request, looks for branches that are
+not connected to it -- islands such as the 3T "boomerang" of Fig. 23 or the
+closed 2T loop of Fig. 24 -- by numerical integration from many initial states
+(:func:`gear_casadi.coexistence.coexisting_motions`) followed by continuation
+through every new orbit found.
+
+Parameters
+----------
+``parameter`` (and every key of the fixed ``overrides``) is one of
+
+* a field of the model file, as a dotted TOML path or an unambiguous bare key
+  (``"load.input_torque"``, ``"input_torque"``, ``"meshes.damping"``), applied
+  by :meth:`GearTrainModel.with_overrides` (the model is reduced again);
+* a dimensionless coefficient of Eq. (5) (:data:`DIMENSIONLESS_PARAMETERS`),
+  set on the reduced model: a scalar ``zeta`` sets all four zeta_ij, a scalar
+  ``backlash`` both b_i, a scalar ``frequency_ratio`` (or ``"p/q"``) is n; the
+  others take their full shape;
+* ``"damping_ratio"``: the paper's zeta of Sec. 4.1.  It scales the mesh
+  damping c1, c2 of a dimensional model by zeta / 0.05 (Table 1's c1, c2 are
+  the zeta = 0.05 values), and the zeta_ij of a dimensionless model likewise;
+* ``"stiffness_amplitude"``: kappa_2^(1) = kappa_2^(2) = value, the cos
+  coefficient of the first stiffness harmonic of both meshes.
+
+Model-file fields are applied first, then the others in the order given.
+
+Execution
+---------
+Every value is an independent :class:`StudyTask` -- plain data (the model file
+path or document, the overrides, the analysis options) that a worker turns
+into a model, a system and a :class:`~gear_casadi.analysis.FrequencyResponse`
+with :func:`run_task`.  Tasks run in a ``concurrent.futures``
+ProcessPoolExecutor (``spawn``; CasADi integrators must not run in several
+threads of one process), serially in this process, or on a
+``dask.distributed`` cluster (imported only when asked for).
+
+Storage
+-------
+With ``out_dir`` each finished value is written at once --
+``value_NNN/branch_K.csv`` and ``value_NNN/branch.json`` by
+:func:`gear_casadi.results.save_branches` -- and then recorded in
+``study.json`` (written to a temporary name and renamed), so an interrupted
+study keeps every finished curve and ``resume=True`` skips them.
+:func:`load_study` reads a study back.  Nothing is pickled to disk.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import threading
+import time
+from dataclasses import asdict, dataclass, field, replace
+from fractions import Fraction
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .analysis import FrequencyResponse, _join, frequency_response
+from .continuation import ContinuationOptions, continue_branch
+from .equations import MechanicalSystem, two_mesh_system
+from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
+from .fourier import harmonic_amplitudes, rms_eq14
+from .harmonic_balance import hb_functions, solve_orbit
+from .modelfile import GearTrainModel, load_model, parse_model
+from .results import Branch, load_branch, save_branches, versions
+
+__all__ = [
+    "CONVENIENCE_PARAMETERS",
+    "DIMENSIONLESS_PARAMETERS",
+    "EXECUTORS",
+    "IslandSearch",
+    "StudyResult",
+    "StudyTask",
+    "apply_overrides",
+    "load_study",
+    "run_study",
+    "run_task",
+    "search_isolated_branches",
+    "value_label",
+]
+
+#: Coefficients of Eq. (5) that a study can set directly (see the module docstring).
+DIMENSIONLESS_PARAMETERS = ("omega_squared", "zeta", "force", "backlash", "frequency_ratio",
+                            "stiffness_harmonics", "force_harmonics", "transmission_error_harmonics")
+#: The paper's parameters of Figs. 23 and 24.
+CONVENIENCE_PARAMETERS = ("damping_ratio", "stiffness_amplitude")
+EXECUTORS = ("process", "serial", "dask")
+
+#: Table 1's c1, c2 give the single-pair damping ratio 0.05 of Sec. 4.1 (PAPER-NOTES item 2).
+REFERENCE_DAMPING_RATIO = 0.05
+
+_STUDY_FILE = "study.json"
+_FORMAT = "gear_casadi.study/1"
+# CasADi integrators are not thread safe: a worker that runs tasks in several
+# threads (a dask worker with --nthreads > 1) must still run them one at a time.
+_TASK_LOCK = threading.Lock()
+
+
+# ---------------------------------------------------------------------------
+# Parameters
+# ---------------------------------------------------------------------------
+
+def _plain(value):
+    """A JSON-ready copy of a value (numpy arrays and scalars, Fractions as "p/q")."""
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Fraction):
+        return int(value) if value.denominator == 1 else f"{value.numerator}/{value.denominator}"
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+
+
+def _kind(model: GearTrainModel, name: str) -> str:
+    """"convenience", "dimensionless" or "field" (a model-file field); ParameterError otherwise."""
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"parameter must be a non-empty string, got {name!r}")
+    if name in CONVENIENCE_PARAMETERS:
+        return "convenience"
+    if name in DIMENSIONLESS_PARAMETERS:
+        return "dimensionless"
+    try:
+        model._resolve_field(name)
+    except ModelFileError as exc:
+        raise ParameterError(
+            f"unknown parameter {name!r}: expected a model-file field ({exc.detail}), one of the dimensionless "
+            f"parameters {', '.join(DIMENSIONLESS_PARAMETERS)}, or one of {', '.join(CONVENIENCE_PARAMETERS)}"
+        ) from None
+    if name.startswith("model."):
+        raise ParameterError(f"parameter {name!r} does not change the dynamics; expected a physical field")
+    return "field"
+
+
+def _broadcast(name: str, value, params) -> Any:
+    """The value of a dimensionless parameter in the model-file shape, scalars broadcast where obvious."""
+    if name == "frequency_ratio":
+        if isinstance(value, str) or isinstance(value, Fraction):
+            return value if isinstance(value, str) else _plain(value)
+        if _is_number(value):
+            r = Fraction(float(value)).limit_denominator(64)
+            if abs(float(r) - float(value)) > 1e-12:
+                raise ParameterError(f"frequency_ratio must be a ratio of integers up to 64 (e.g. 1.5 or \"3/2\"), "
+                                     f"got {value!r}")
+            return int(r) if r.denominator == 1 else f"{r.numerator}/{r.denominator}"
+        raise ParameterError(f"frequency_ratio must be a number or a string \"p/q\", got {value!r}")
+    if _is_number(value):
+        x = float(value)
+        if name == "zeta":
+            return [[x, x], [x, x]]
+        if name == "backlash":
+            return [x, x]
+        raise ParameterError(
+            f"parameter {name!r} has shape {np.shape(getattr(params, name))}; a single number {value!r} has no "
+            "obvious reading for it"
+            + ("; use 'stiffness_amplitude' for kappa_2 of both meshes" if name == "stiffness_harmonics" else "")
+            + "; give the full value")
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"parameter {name!r}: expected numbers, got {value!r}") from None
+    return arr.tolist()
+
+
+def _check_value(kind: str, name: str, value) -> None:
+    if kind == "convenience":
+        if not _is_number(value) or not math.isfinite(float(value)):
+            raise ParameterError(f"{name} must be a finite number, got {value!r}")
+        if name == "damping_ratio" and not float(value) >= 0:
+            raise ParameterError(f"damping_ratio must be non-negative, got {value!r}")
+
+
+def apply_overrides(model: GearTrainModel, overrides: Mapping[str, Any] | Sequence[tuple[str, Any]]) -> MechanicalSystem:
+    """The system of ``model`` with study parameters changed (see the module docstring).
+
+    Takes the model and a mapping (or sequence of pairs) parameter -> value.
+    Returns a :class:`MechanicalSystem`; its static guess is that of the
+    changed coefficients.  Raises ParameterError naming the parameter for an
+    unknown name, a value of the wrong shape or one that fails validation.
+    """
+    if not isinstance(model, GearTrainModel):
+        raise ParameterError(f"model must be a GearTrainModel, got {type(model).__name__}")
+    items = list(overrides.items()) if isinstance(overrides, Mapping) else list(overrides)
+    kinds = [(_kind(model, k), k, v) for k, v in items]
+    names = [k for _, k, _ in kinds]
+    if "damping_ratio" in names and "zeta" in names:
+        raise ParameterError("damping_ratio and zeta both set the damping; give only one of them")
+    if "stiffness_amplitude" in names and "stiffness_harmonics" in names:
+        raise ParameterError("stiffness_amplitude and stiffness_harmonics both set the stiffness; give only one")
+    for kind, k, v in kinds:
+        _check_value(kind, k, v)
+    fields = {k: _plain(v) for kind, k, v in kinds if kind == "field"}
+    current = model
+    if fields:
+        try:
+            current = model.with_overrides(fields)
+        except ModelFileError as exc:
+            raise ParameterError(f"parameter {exc.field or ', '.join(fields)}: {exc.detail}") from None
+    later = [(kind, k, v) for kind, k, v in kinds if kind != "field"]
+    if "damping_ratio" in names and current.form == "dimensional":
+        z = float(dict(items)["damping_ratio"])
+        c = current.dimensional.damping * (z / REFERENCE_DAMPING_RATIO)
+        try:
+            current = current.with_overrides({"meshes.damping": c.tolist()})
+        except ModelFileError as exc:
+            raise ParameterError(f"damping_ratio = {z!r}: {exc.detail}") from None
+        later = [t for t in later if t[1] != "damping_ratio"]
+    if not later:
+        return current.system()
+    params = current.parameters
+    body = params.as_dict()
+    for kind, k, v in later:
+        if k == "damping_ratio":
+            body["zeta"] = (np.asarray(body["zeta"]) * (float(v) / REFERENCE_DAMPING_RATIO)).tolist()
+        elif k == "stiffness_amplitude":
+            kappa = np.asarray(body["stiffness_harmonics"], dtype=float).reshape(2, -1, 2)
+            if kappa.shape[1] == 0:
+                kappa = np.zeros((2, 1, 2))
+            kappa[:, 0, 0] = float(v)
+            body["stiffness_harmonics"] = kappa.tolist()
+        else:
+            body[k] = _broadcast(k, v, params)
+    doc = {"model": {"name": current.name}, "dimensionless": body}
+    try:
+        reduced = parse_model(doc, source=current.source)
+    except ModelFileError as exc:
+        field_name = (exc.field or "").split(".", 1)[-1]
+        which = field_name
+        if field_name == "stiffness_harmonics" and "stiffness_amplitude" in names:
+            which = "stiffness_amplitude"
+        if field_name == "zeta" and "damping_ratio" in names:
+            which = "damping_ratio"
+        raise ParameterError(f"parameter {which}: {exc.detail}") from None
+    return two_mesh_system(reduced.parameters)
+
+
+# ---------------------------------------------------------------------------
+# Islands: branches reached from numerically integrated orbits
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class IslandSearch:
+    """Where and how to look for eta-T branches not connected to the traced ones.
+
+    At every Lambda of ``mesh_frequencies`` the fixed-step integrator runs
+    ``initial_states`` random initial states (seeded by ``seed``) drawn in the
+    box ``static configuration +- spread`` (p1, p2, p1', p2'), discards
+    ``transient`` excitation periods and classifies ``record`` Poincare samples
+    (:func:`gear_casadi.coexistence.coexisting_motions`).  Every
+    ``period_multiple``-T motion found that lies on no branch known so far is
+    converged by harmonic balance with ``harmonics`` terms (default: the
+    study's harmonics times ``period_multiple``) and followed both ways with
+    steps of at most ``max_step`` (small steps keep the corrector from jumping
+    between the close upper and lower parts of a small island).
+    """
+
+    period_multiple: int
+    mesh_frequencies: tuple[float, ...]
+    initial_states: int = 48
+    spread: tuple[float, float, float, float] = (2.0, 3.0, 1.0, 4.0)
+    transient: int = 1000
+    record: int = 48
+    seed: int = 0
+    harmonics: int | None = None
+    max_step: float = 0.03
+
+    def __post_init__(self):
+        eta = self.period_multiple
+        if isinstance(eta, bool) or not isinstance(eta, (int, np.integer)) or eta < 1:
+            raise ParameterError(f"IslandSearch.period_multiple must be a positive integer, got {eta!r}")
+        lams = self.mesh_frequencies
+        if _is_number(lams):
+            lams = (lams,)
+        try:
+            lams = tuple(float(x) for x in lams)
+        except (TypeError, ValueError):
+            raise ParameterError(f"IslandSearch.mesh_frequencies must be positive numbers, got {self.mesh_frequencies!r}") from None
+        if not lams or not all(math.isfinite(x) and x > 0 for x in lams):
+            raise ParameterError(f"IslandSearch.mesh_frequencies must be positive numbers, got {self.mesh_frequencies!r}")
+        object.__setattr__(self, "mesh_frequencies", lams)
+        for name, lo in (("initial_states", 1), ("transient", 0), ("record", 2)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
+                raise ParameterError(f"IslandSearch.{name} must be an integer >= {lo}, got {v!r}")
+        sp = np.asarray(self.spread, dtype=float)
+        if sp.shape != (4,) or not np.all(np.isfinite(sp)) or np.any(sp < 0):
+            raise ParameterError(f"IslandSearch.spread must be 4 non-negative numbers (p1, p2, p1', p2'), got {self.spread!r}")
+        object.__setattr__(self, "spread", tuple(float(x) for x in sp))
+        h = self.harmonics
+        if h is not None and (isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1):
+            raise ParameterError(f"IslandSearch.harmonics must be a positive integer or None, got {h!r}")
+        if not (_is_number(self.max_step) and math.isfinite(self.max_step) and self.max_step > 0):
+            raise ParameterError(f"IslandSearch.max_step must be a positive number, got {self.max_step!r}")
+
+    def as_dict(self) -> dict:
+        return _plain(asdict(self))
+
+
+def _on_branch(coefficients: np.ndarray, mesh_frequency: float, branches: Sequence[Branch], *, rtol: float = 0.05) -> bool:
+    """Whether an orbit lies on one of ``branches`` (same period multiple), up to ``rtol``.
+
+    Compared by the amplitudes of the first 2 eta harmonics (orders 1/eta .. 2),
+    interpolated where a branch crosses ``mesh_frequency``: amplitudes do not
+    change under a time shift by whole excitation periods, so the eta shifted
+    copies of one motion compare equal.
+    """
+    amp = harmonic_amplitudes(coefficients)
+    for br in branches:
+        k = min(2 * br.period_multiple, amp.shape[1], br.harmonics)
+        a = amp[:, :k].ravel()
+        lam = br.mesh_frequency
+        A = br.amplitudes[:, :, :k].reshape(len(br), -1)
+        scale = float(np.linalg.norm(a)) + 1e-6
+        for i in range(len(br) - 1):
+            l0, l1 = lam[i], lam[i + 1]
+            if (l0 - mesh_frequency) * (l1 - mesh_frequency) > 0:
+                continue
+            w = 0.5 if l1 == l0 else (mesh_frequency - l0) / (l1 - l0)
+            if np.linalg.norm((1 - w) * A[i] + w * A[i + 1] - a) <= rtol * scale:
+                return True
+    return False
+
+
+def _branch_through_orbit(system, orbit, *, bounds, options: ContinuationOptions, stability, callback) -> Branch:
+    """Both directions from a converged orbit; a closed loop is recognised when the branch passes
+    through the starting orbit again in the starting direction, or when the two halves end at
+    one point (a non-smooth turning point where the corrector cannot pass)."""
+    fns = hb_functions(system, harmonics=orbit.harmonics, period_multiple=orbit.period_multiple,
+                       samples=orbit.samples or None)
+    y0 = np.concatenate([orbit.coefficients.ravel(), [orbit.mesh_frequency]])
+    state: dict[str, Any] = {}
+
+    def closed(y, y_prev):
+        d = y - y_prev
+        h = float(np.linalg.norm(d))
+        if h == 0.0:
+            return None
+        if "d0" not in state:
+            state["d0"], state["s"] = d / h, 0.0
+        state["s"] += h
+        if state["s"] < 10 * options.step + 3 * h:
+            return None
+        w = y0 - y_prev
+        a = min(max(float(w @ d) / (h * h), 0.0), 1.0)
+        # The start lies on the chord just travelled and the branch moves the way it started.
+        if np.linalg.norm(w - a * d) < 0.25 * h and float(d @ state["d0"]) > 0.5 * h:
+            return "closed loop: returned to the starting orbit"
+        return None
+
+    up = continue_branch(system, orbit, bounds=bounds, direction=1, options=options, stability=stability,
+                         functions=fns, stop_condition=closed, callback=callback)
+    origin = f"{orbit.period_multiple}T through a numerically integrated orbit at mesh_frequency = " \
+             f"{orbit.mesh_frequency:.6g}"
+    if up.message.startswith("closed loop"):
+        return replace(up, origin=origin)
+    state.clear()
+    down = continue_branch(system, orbit, bounds=bounds, direction=-1, options=options, stability=stability,
+                           functions=fns, stop_condition=closed, callback=callback)
+    joined = _join(down.reversed(), up)
+    if not (up.success or down.success):
+        ya = np.concatenate([up.coefficients[-1].ravel(), [up.mesh_frequency[-1]]])
+        yb = np.concatenate([down.coefficients[-1].ravel(), [down.mesh_frequency[-1]]])
+        if np.linalg.norm(ya - yb) <= 0.05 * options.max_step + 1e-3 * np.linalg.norm(ya):
+            lam_c = 0.5 * (up.mesh_frequency[-1] + down.mesh_frequency[-1])
+            joined = replace(joined, success=True,
+                             message=f"closed loop: both ends meet at a non-smooth turning point near "
+                                     f"mesh_frequency = {lam_c:.5g}")
+    return replace(joined, origin=origin)
+
+
+def search_isolated_branches(
+    system: MechanicalSystem,
+    search: IslandSearch,
+    *,
+    bounds: tuple[float, float],
+    known: Sequence[Branch] = (),
+    harmonics: int = 12,
+    options: ContinuationOptions | None = None,
+    stability="product",
+    callback=None,
+) -> tuple[tuple[Branch, ...], tuple[str, ...]]:
+    """Branches through the ``search.period_multiple``-T motions found by integration (see IslandSearch).
+
+    ``known`` branches (e.g. a frequency response) and the branches found so
+    far are not traced again.  ``harmonics`` is the 1T series length the
+    default of ``search.harmonics`` is scaled from.  Returns the new branches
+    and one message per orbit that could not be followed.
+    """
+    from .coexistence import coexisting_motions, random_initial_states
+
+    lo, hi = float(min(bounds)), float(max(bounds))
+    eta = search.period_multiple
+    R = search.harmonics or harmonics * eta
+    opts = options or ContinuationOptions()
+    step_max = min(opts.max_step, search.max_step)
+    opts = replace(opts, max_step=step_max, step=min(opts.step, step_max))
+    fns = hb_functions(system, harmonics=R, period_multiple=eta)
+    centre = np.concatenate([system.static_guess, np.zeros(system.n_dof)])
+    sp = np.asarray(search.spread)
+    box = np.stack([centre - sp, centre + sp], axis=1)
+    X0 = random_initial_states(box, search.initial_states, seed=search.seed)
+    found: list[Branch] = []
+    notes: list[str] = []
+    for lam in search.mesh_frequencies:
+        if not lo <= lam <= hi:
+            raise ParameterError(f"IslandSearch.mesh_frequencies must lie within [{lo:g}, {hi:g}], got {lam:g}")
+        res = coexisting_motions(system, lam, X0, transient=search.transient, record=search.record)
+        for motion in res.motions:
+            if motion.period_multiple != eta or motion.fourier is None:
+                continue
+            same = [b for b in (*known, *found) if b.period_multiple == eta]
+            if _on_branch(motion.fourier, lam, same):
+                continue
+            orbit = solve_orbit(system, lam, initial=motion.fourier, functions=fns, tol=opts.tol)
+            if not orbit.success:
+                notes.append(f"{eta}T orbit found by integration at mesh_frequency = {lam:g} did not converge "
+                             f"with R = {R}: {orbit.message}")
+                continue
+            if _on_branch(orbit.coefficients, lam, same):
+                continue
+            found.append(_branch_through_orbit(system, orbit, bounds=(lo, hi), options=opts,
+                                               stability=stability, callback=callback))
+    return tuple(found), tuple(notes)
+
+
+# ---------------------------------------------------------------------------
+# Tasks
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StudyTask:
+    """One value of a study, as plain data a worker process can rebuild everything from.
+
+    ``model`` is ``{"path": file}`` or ``{"document": parsed TOML, "source": name}``;
+    ``overrides`` the ordered (parameter, value) pairs of :func:`apply_overrides`;
+    ``analysis`` the keyword arguments of the frequency response plus
+    ``max_rms``, ``options`` (a dict of ContinuationOptions fields) and
+    ``search`` (a list of IslandSearch dicts).
+    """
+
+    index: int
+    value: Any
+    model: Mapping[str, Any]
+    overrides: tuple[tuple[str, Any], ...]
+    analysis: Mapping[str, Any]
+
+
+def _model_from_spec(spec: Mapping[str, Any]) -> GearTrainModel:
+    if "path" in spec:
+        return load_model(spec["path"])
+    return parse_model(spec["document"], source=spec.get("source"))
+
+
+def run_task(task: StudyTask) -> FrequencyResponse:
+    """Rebuild the model of ``task``, apply its overrides and run its analysis.
+
+    Returns the FrequencyResponse (frequency-response branches first, then
+    the branches found by the island searches).  A first orbit that does not
+    converge gives a response with no branches and ``success=False``.  Raises
+    KeyboardInterrupt when a continuation was interrupted (so that a partial
+    curve is never stored as finished) and ParameterError for bad input.
+    """
+    with _TASK_LOCK:
+        try:
+            model = _model_from_spec(task.model)
+            system = apply_overrides(model, task.overrides)
+        except GearCasadiError as exc:
+            # re-raised as a plain ParameterError: it crosses process boundaries intact
+            raise ParameterError(str(exc)) from None
+        a = dict(task.analysis)
+        opts = ContinuationOptions(**a["options"])
+        max_rms = a.get("max_rms")
+        capped = {"hit": False}
+
+        def cap(point) -> bool:
+            if max_rms is not None and float(np.max(rms_eq14(point.coefficients))) > max_rms:
+                capped["hit"] = True
+                return True
+            return False
+
+        callback = cap if max_rms is not None else None
+        bounds = (min(a["start"], a["stop"]), max(a["start"], a["stop"]))
+        try:
+            fr = frequency_response(
+                system, start=a["start"], stop=a["stop"], harmonics=a["harmonics"],
+                period_multiple=a["period_multiple"], samples=a.get("samples"), switch=a["switch"],
+                max_period_multiple=a["max_period_multiple"], max_harmonics=a["max_harmonics"],
+                options=opts, stability=a["stability"], callback=callback)
+        except ConvergenceError as exc:
+            return FrequencyResponse((), False, f"{task_label(task)}: {exc}")
+        branches = list(fr.branches)
+        messages = [] if fr.success else [fr.message]
+        for sdict in a.get("search") or ():
+            search = IslandSearch(**{**sdict, "spread": tuple(sdict["spread"]),
+                                     "mesh_frequencies": tuple(sdict["mesh_frequencies"])})
+            new, notes = search_isolated_branches(
+                system, search, bounds=bounds, known=branches, harmonics=a["harmonics"] * a["period_multiple"],
+                options=opts, stability=a["stability"], callback=callback)
+            branches += new
+            messages += list(notes)
+            messages += [b.message for b in new if not b.success]
+        for b in branches:
+            if b.message.startswith("interrupted") or "; interrupted" in b.message:
+                raise KeyboardInterrupt(f"{task_label(task)}: {b.message}")
+        if capped["hit"]:
+            text = f"stopped where the Eq. (14a) r.m.s. exceeded max_rms = {max_rms:g}"
+            branches = [replace(b, message=b.message.replace("stopped by callback", text)) for b in branches]
+        ok = all(b.success for b in branches)
+        return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed")
+
+
+def task_label(task: StudyTask) -> str:
+    return f"{task.overrides[-1][0]} = {task.value!r}"
+
+
+# ---------------------------------------------------------------------------
+# Results and storage
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StudyResult:
+    """A finished (or partly finished) study.
+
+    ``values[k]`` and ``responses[k]`` belong together (None for a value not
+    computed, e.g. after an interruption read back by :func:`load_study`);
+    ``elapsed[k]`` is the worker's time in seconds; ``resumed[k]`` says
+    whether the curve was read from ``out_dir`` instead of computed.
+    """
+
+    parameter: str
+    values: tuple[Any, ...]
+    responses: tuple[FrequencyResponse | None, ...]
+    overrides: Mapping[str, Any]
+    analysis: Mapping[str, Any]
+    model: Mapping[str, Any]
+    elapsed: tuple[float, ...]
+    resumed: tuple[bool, ...]
+    success: bool
+    message: str
+    out_dir: str | None = None
+    labels: tuple[str, ...] = field(default=())
+
+    def __post_init__(self):
+        if not self.labels:
+            object.__setattr__(self, "labels", tuple(value_label(self.parameter, v) for v in self.values))
+
+    def __len__(self) -> int:
+        return len(self.values)
+
+    @property
+    def complete(self) -> bool:
+        return all(r is not None for r in self.responses)
+
+    def response(self, value) -> FrequencyResponse | None:
+        """The response of one value (compared after JSON normalisation)."""
+        key = json.dumps(_plain(value))
+        for v, r in zip(self.values, self.responses):
+            if json.dumps(_plain(v)) == key:
+                return r
+        raise ParameterError(f"value {value!r} is not one of the study's values {list(self.values)!r}")
+
+    def branches(self, value=None, *, period_multiple: int | None = None) -> tuple[Branch, ...]:
+        """Branches of one value (or of all), optionally of one period multiple."""
+        pairs = zip(self.values, self.responses) if value is None else [(value, self.response(value))]
+        return tuple(b for _, r in pairs if r is not None for b in r.branches
+                     if period_multiple is None or b.period_multiple == period_multiple)
+
+    def summary(self) -> dict:
+        """JSON-ready: the study, and per value its branches' :meth:`Branch.summary`."""
+        return _plain({
+            "parameter": self.parameter, "values": list(self.values), "labels": list(self.labels),
+            "overrides": dict(self.overrides), "analysis": dict(self.analysis),
+            "model": {k: v for k, v in self.model.items() if k != "document"},
+            "success": self.success, "message": self.message, "out_dir": self.out_dir,
+            "responses": [None if r is None else {
+                "value": v, "label": lab, "success": r.success, "message": r.message, "elapsed_seconds": t,
+                "resumed": res, "branches": [b.summary() for b in r.branches]}
+                for v, lab, r, t, res in zip(self.values, self.labels, self.responses, self.elapsed, self.resumed)],
+        })
+
+
+def value_label(parameter: str, value) -> str:
+    """Legend text for a value: the paper's symbol and unit where the parameter has one."""
+    def num(x):
+        return f"{x:g}" if _is_number(x) else str(_plain(x))
+
+    key = parameter.split(".")[-1]
+    if key == "input_torque":
+        return f"$T_1$ = {num(value)} N m"
+    if key == "output_torque":
+        return f"$T_4$ = {num(value)} N m"
+    if parameter == "damping_ratio":
+        return f"$\\zeta$ = {num(value)}"
+    if parameter == "stiffness_amplitude":
+        return f"$\\kappa_2^{{(1)}} = \\kappa_2^{{(2)}}$ = {num(value)}"
+    if parameter == "zeta":
+        return f"$\\zeta_{{ij}}$ = {num(value)}"
+    if parameter == "backlash":
+        return f"$b_1 = b_2$ = {num(value)}" if _is_number(value) else f"$b$ = {num(value)}"
+    return f"{parameter} = {num(value)}"
+
+
+def _write_json_atomic(path: Path, data) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(_plain(data), indent=1))
+    os.replace(tmp, path)
+
+
+def _signature(meta: Mapping[str, Any]) -> dict:
+    """What must agree between a stored study and one resumed into the same directory."""
+    return json.loads(json.dumps(_plain({
+        "parameter": meta["parameter"], "document": meta["model"]["document"],
+        "overrides": meta["overrides"], "analysis": meta["analysis"]})))
+
+
+def _save_value(out: Path, directory: str, task: StudyTask, response: FrequencyResponse, elapsed: float,
+                meta: dict) -> None:
+    d = out / directory
+    d.mkdir(parents=True, exist_ok=True)
+    for old in d.glob("branch_*.csv"):
+        old.unlink()
+    save_branches(response.branches, d, metadata={
+        "study": {"parameter": meta["parameter"], "value": task.value, "overrides": dict(task.overrides)},
+        "success": response.success, "message": response.message, "elapsed_seconds": elapsed})
+    meta["done"].append({"value": _plain(task.value), "directory": directory, "success": response.success,
+                         "message": response.message, "elapsed_seconds": elapsed,
+                         "branches": len(response.branches)})
+    _write_json_atomic(out / _STUDY_FILE, meta)
+
+
+def _read_value(out: Path, record: Mapping[str, Any]) -> FrequencyResponse:
+    d = out / record["directory"]
+    meta = json.loads((d / "branch.json").read_text())
+    branches = tuple(load_branch(d / r["file"], r) for r in meta["branches"])
+    return FrequencyResponse(branches, bool(record["success"]), record["message"])
+
+
+def load_study(out_dir: str | Path) -> StudyResult:
+    """Read a study written by :func:`run_study` (finished values only; the others are None)."""
+    out = Path(out_dir)
+    path = out / _STUDY_FILE
+    try:
+        meta = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"out_dir {str(out)!r} holds no {_STUDY_FILE}; expected a study directory") from None
+    except json.JSONDecodeError as exc:
+        raise ParameterError(f"{path}: not valid JSON ({exc})") from None
+    if meta.get("format") != _FORMAT:
+        raise ParameterError(f"{path}: expected a study file of format {_FORMAT!r}, got {meta.get('format')!r}")
+    done = {json.dumps(r["value"]): r for r in meta["done"]}
+    responses, elapsed = [], []
+    for v in meta["values"]:
+        rec = done.get(json.dumps(v))
+        responses.append(None if rec is None else _read_value(out, rec))
+        elapsed.append(float("nan") if rec is None else float(rec["elapsed_seconds"]))
+    missing = sum(r is None for r in responses)
+    ok = missing == 0 and all(r.success for r in responses if r is not None)
+    return StudyResult(
+        parameter=meta["parameter"], values=tuple(meta["values"]), responses=tuple(responses),
+        overrides=meta["overrides"], analysis=meta["analysis"], model=meta["model"], elapsed=tuple(elapsed),
+        resumed=tuple(r is not None for r in responses), success=ok,
+        message=meta.get("message", "") if missing == 0 else f"{missing} of {len(responses)} values not computed",
+        out_dir=str(out))
+
+
+# ---------------------------------------------------------------------------
+# Running
+# ---------------------------------------------------------------------------
+
+def _model_spec(model) -> tuple[GearTrainModel, dict]:
+    if isinstance(model, GearTrainModel):
+        m = model
+        spec = {"document": copy.deepcopy(dict(m.document)), "source": m.source}
+    elif isinstance(model, (str, os.PathLike)):
+        m = load_model(model)
+        spec = {"path": str(Path(model).resolve())}
+    elif isinstance(model, Mapping):
+        m = parse_model(model)
+        spec = {"document": copy.deepcopy(dict(model)), "source": None}
+    else:
+        raise ParameterError(f"model must be a model file path, a GearTrainModel or a model document (mapping), "
+                             f"got {type(model).__name__}")
+    if not m.document:
+        raise ParameterError("model has no document to rebuild it from; load it with load_model or parse_model")
+    return m, spec
+
+
+def _check_positive_int(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+        raise ParameterError(f"{name} must be a positive integer, got {v!r}")
+    return int(v)
+
+
+def _check_frequency(name, v):
+    if not _is_number(v) or not math.isfinite(float(v)) or float(v) <= 0:
+        raise ParameterError(f"{name} must be a positive mesh frequency, got {v!r}")
+    return float(v)
+
+
+def run_study(
+    model,
+    *,
+    parameter: str,
+    values: Sequence[Any],
+    start: float,
+    stop: float,
+    period_multiple: int = 1,
+    harmonics: int = 12,
+    switch: bool = False,
+    max_period_multiple: int = 4,
+    max_harmonics: int = 48,
+    samples: int | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    options: ContinuationOptions | None = None,
+    stability: str | None = "product",
+    max_rms: float | None = None,
+    search: IslandSearch | Sequence[IslandSearch] | None = None,
+    executor: str = "process",
+    workers: int = 2,
+    dask_address: str | None = None,
+    out_dir: str | Path | None = None,
+    resume: bool = False,
+    progress=None,
+) -> StudyResult:
+    """Frequency responses for every value of one parameter.
+
+    Parameters
+    ----------
+    model : model file path, GearTrainModel or model document
+    parameter, values : the parameter (see the module docstring) and its values.
+    start, stop, period_multiple, harmonics, switch, max_period_multiple,
+    max_harmonics, samples, stability : as for
+        :func:`gear_casadi.analysis.frequency_response`, the same for every value.
+    overrides : fixed changes applied to every value before ``parameter``
+        (e.g. ``{"backlash": 1/3}`` for Fig. 23).
+    options : ContinuationOptions; default ``ContinuationOptions(max_points=3000)``.
+    max_rms : end a branch where the largest Eq. (14a) r.m.s. of any
+        coordinate exceeds this (branches of double-sided impacts grow without
+        bound towards the linear system's instability boundaries).
+    search : IslandSearch (or several): look for branches not connected to
+        the frequency response, by integration from many initial states.
+    executor : "process" (ProcessPoolExecutor, spawn, ``workers`` processes),
+        "serial" (in this process) or "dask" (a ``dask.distributed`` Client on
+        ``dask_address``, or a local cluster of ``workers`` single-threaded
+        processes).
+    out_dir, resume : write every finished value there at once; with
+        ``resume=True`` values already stored with the same study settings are
+        read back instead of computed.
+    progress : object with ``update(fraction, text)``, called after every
+        finished value (the caller closes it).
+
+    Returns
+    -------
+    StudyResult
+
+    Raises
+    ------
+    ParameterError
+        For an unknown parameter, a bad value or option (the message names it),
+        or a resume into a directory holding a different study.
+    KeyboardInterrupt
+        Propagated after the finished values have been written.
+    """
+    m, spec = _model_spec(model)
+    kind = _kind(m, parameter)
+    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) and not isinstance(values, np.ndarray):
+        raise ParameterError(f"values must be a sequence of values of {parameter!r}, got {values!r}")
+    values = [_plain(v) for v in values]
+    if not values:
+        raise ParameterError("values must hold at least one value")
+    keys = [json.dumps(v) for v in values]
+    if len(set(keys)) != len(keys):
+        raise ParameterError(f"values must be distinct, got {values!r}")
+    fixed = dict(overrides or {})
+    if not isinstance(overrides or {}, Mapping):
+        raise ParameterError(f"overrides must be a mapping of parameter -> value, got {overrides!r}")
+    if parameter in fixed:
+        raise ParameterError(f"parameter {parameter!r} is also in overrides; give it only once")
+    for k in fixed:
+        _kind(m, k)
+    start, stop = _check_frequency("start", start), _check_frequency("stop", stop)
+    if start == stop:
+        raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
+    period_multiple = _check_positive_int("period_multiple", period_multiple)
+    harmonics = _check_positive_int("harmonics", harmonics)
+    max_period_multiple = _check_positive_int("max_period_multiple", max_period_multiple)
+    max_harmonics = _check_positive_int("max_harmonics", max_harmonics)
+    if samples is not None:
+        samples = _check_positive_int("samples", samples)
+    if not isinstance(switch, (bool, np.bool_)):
+        raise ParameterError(f"switch must be True or False, got {switch!r}")
+    if stability not in ("product", "cvodes", None):
+        raise ParameterError(f"stability must be 'product', 'cvodes' or None, got {stability!r}")
+    if options is None:
+        options = ContinuationOptions(max_points=3000)
+    if not isinstance(options, ContinuationOptions):
+        raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
+    if max_rms is not None and not (_is_number(max_rms) and math.isfinite(max_rms) and max_rms > 0):
+        raise ParameterError(f"max_rms must be a positive number or None, got {max_rms!r}")
+    searches = () if search is None else ((search,) if isinstance(search, IslandSearch) else tuple(search))
+    for s in searches:
+        if not isinstance(s, IslandSearch):
+            raise ParameterError(f"search must be an IslandSearch or a sequence of them, got {s!r}")
+        lo, hi = min(start, stop), max(start, stop)
+        bad = [x for x in s.mesh_frequencies if not lo <= x <= hi]
+        if bad:
+            raise ParameterError(f"search mesh_frequencies {bad} lie outside [start, stop] = [{lo:g}, {hi:g}]")
+    if executor not in EXECUTORS:
+        raise ParameterError(f"executor must be one of {', '.join(map(repr, EXECUTORS))}, got {executor!r}")
+    workers = _check_positive_int("workers", workers)
+    if dask_address is not None and executor != "dask":
+        raise ParameterError(f"dask_address is only used with executor='dask', got executor={executor!r}")
+    if resume and out_dir is None:
+        raise ParameterError("resume=True needs out_dir (the directory of the study to resume)")
+
+    analysis = {
+        "start": start, "stop": stop, "period_multiple": period_multiple, "harmonics": harmonics,
+        "samples": samples, "switch": bool(switch), "max_period_multiple": max_period_multiple,
+        "max_harmonics": max_harmonics, "stability": stability, "max_rms": max_rms,
+        "options": asdict(options), "search": [s.as_dict() for s in searches],
+    }
+    fixed_plain = {k: _plain(v) for k, v in fixed.items()}
+    tasks = []
+    for k, v in enumerate(values):
+        pairs = tuple(fixed_plain.items()) + ((parameter, v),)
+        # validate every value here, where errors are plain to report
+        if kind == "convenience":
+            _check_value(kind, parameter, v)
+        apply_overrides(m, pairs)
+        tasks.append(StudyTask(index=k, value=v, model=spec, overrides=pairs, analysis=analysis))
+
+    meta = {
+        "format": _FORMAT, "parameter": parameter, "values": values,
+        "model": {"name": m.name, "form": m.form, "source": m.source, "document": _plain(dict(m.document))},
+        "overrides": fixed_plain, "analysis": analysis, "versions": versions(), "done": [],
+    }
+    out = Path(out_dir) if out_dir is not None else None
+    stored: dict[str, dict] = {}
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        path = out / _STUDY_FILE
+        if resume and path.exists():
+            try:
+                old = json.loads(path.read_text())
+            except json.JSONDecodeError as exc:
+                raise ParameterError(f"{path}: not valid JSON ({exc}); cannot resume") from None
+            if old.get("format") != _FORMAT:
+                raise ParameterError(f"{path}: expected a study file of format {_FORMAT!r}, got {old.get('format')!r}")
+            a, b = _signature(old), _signature(meta)
+            diff = [k for k in a if a[k] != b[k]]
+            if diff:
+                raise ParameterError(f"out_dir {str(out)!r} holds a study with different {', '.join(diff)}; "
+                                     "resume needs the same settings (or use another out_dir, or resume=False)")
+            stored = {json.dumps(r["value"]): r for r in old["done"]}
+            meta["done"] = [r for r in old["done"]]
+        _write_json_atomic(path, meta)
+
+    responses: list[FrequencyResponse | None] = [None] * len(tasks)
+    elapsed = [float("nan")] * len(tasks)
+    resumed = [False] * len(tasks)
+    pending = []
+    for t, key in zip(tasks, keys):
+        rec = stored.get(key)
+        if rec is not None and (out / rec["directory"] / "branch.json").exists():
+            responses[t.index] = _read_value(out, rec)
+            elapsed[t.index] = float(rec["elapsed_seconds"])
+            resumed[t.index] = True
+        else:
+            pending.append(t)
+    used = {r["directory"] for r in meta["done"]}
+    directories = {}
+    n = 0
+    for t in pending:
+        while f"value_{n:03d}" in used:
+            n += 1
+        directories[t.index] = f"value_{n:03d}"
+        used.add(directories[t.index])
+
+    total = len(tasks)
+    count = {"done": total - len(pending)}
+
+    def finished(task: StudyTask, response: FrequencyResponse, seconds: float) -> None:
+        responses[task.index] = response
+        elapsed[task.index] = seconds
+        if out is not None:
+            _save_value(out, directories[task.index], task, response, seconds, meta)
+        count["done"] += 1
+        if progress is not None:
+            progress.update(count["done"] / total, f"{value_label(parameter, task.value)}: "
+                                                   f"{len(response.branches)} branches")
+
+    if progress is not None and count["done"]:
+        progress.update(count["done"] / total, f"{count['done']} values read back from {out}")
+    if pending:
+        _RUNNERS[executor](pending, finished, workers=workers, dask_address=dask_address)
+
+    failed = [f"{value_label(parameter, t.value)}: {responses[t.index].message}"
+              for t in tasks if not responses[t.index].success]
+    ok = not failed
+    message = "all values completed" if ok else "; ".join(failed)
+    if out is not None:
+        meta["success"], meta["message"] = ok, message
+        _write_json_atomic(out / _STUDY_FILE, meta)
+    return StudyResult(
+        parameter=parameter, values=tuple(values), responses=tuple(responses), overrides=fixed_plain,
+        analysis=analysis, model={k: v for k, v in meta["model"].items()}, elapsed=tuple(elapsed),
+        resumed=tuple(resumed), success=ok, message=message, out_dir=None if out is None else str(out))
+
+
+def _timed(task: StudyTask) -> tuple[FrequencyResponse, float]:
+    t0 = time.perf_counter()
+    r = run_task(task)
+    return r, time.perf_counter() - t0
+
+
+def _run_serial(tasks, finished, *, workers, dask_address):
+    for t in tasks:
+        r, s = _timed(t)
+        finished(t, r, s)
+
+
+def _run_processes(tasks, finished, *, workers, dask_address):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("spawn"))
+    try:
+        futures = {pool.submit(_timed, t): t for t in tasks}
+        for fut in as_completed(futures):
+            r, s = fut.result()
+            finished(futures[fut], r, s)
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _run_dask(tasks, finished, *, workers, dask_address):
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise ParameterError('executor="dask" needs dask.distributed, which is not installed; install it with '
+                             'pip install "dask[distributed]" or use executor="process"') from None
+    owned = []
+    if dask_address:
+        client = Client(dask_address)
+        owned.append(client)
+    else:
+        # one thread per worker process: CasADi integrators are not thread safe
+        cluster = LocalCluster(n_workers=min(workers, len(tasks)), threads_per_worker=1, processes=True,
+                               dashboard_address=None)
+        client = Client(cluster)
+        owned += [client, cluster]
+    try:
+        futures = [client.submit(_timed, t, pure=False, key=f"gear-casadi-study-{os.getpid()}-{t.index}-{time.time_ns()}")
+                   for t in tasks]
+        by_key = {f.key: t for f, t in zip(futures, tasks)}
+        for fut in as_completed(futures):
+            r, s = fut.result()
+            finished(by_key[fut.key], r, s)
+    except BaseException:
+        for f in futures if "futures" in locals() else ():
+            f.cancel()
+        raise
+    finally:
+        for obj in owned:
+            obj.close()
+
+
+_RUNNERS = {"serial": _run_serial, "process": _run_processes, "dask": _run_dask}
