@@ -511,7 +511,8 @@ def run_task(task: StudyTask) -> FrequencyResponse:
             search = IslandSearch(**{**sdict, "spread": tuple(sdict["spread"]),
                                      "mesh_frequencies": tuple(sdict["mesh_frequencies"])})
             new, notes = search_isolated_branches(
-                system, search, bounds=bounds, known=branches, harmonics=a["harmonics"] * a["period_multiple"],
+                system, search, bounds=bounds, known=branches,
+                harmonics=max(1, a["harmonics"] // a["period_multiple"]),
                 options=opts, stability=a["stability"], callback=callback)
             branches += new
             messages += list(notes)
@@ -639,6 +640,8 @@ def _save_value(out: Path, directory: str, task: StudyTask, response: FrequencyR
     save_branches(response.branches, d, metadata={
         "study": {"parameter": meta["parameter"], "value": task.value, "overrides": dict(task.overrides)},
         "success": response.success, "message": response.message, "elapsed_seconds": elapsed})
+    key = json.dumps(_plain(task.value))
+    meta["done"] = [r for r in meta["done"] if json.dumps(r["value"]) != key]
     meta["done"].append({"value": _plain(task.value), "directory": directory, "success": response.success,
                          "message": response.message, "elapsed_seconds": elapsed,
                          "branches": len(response.branches)})
@@ -968,6 +971,7 @@ def _run_dask(tasks, finished, *, workers, dask_address):
                                dashboard_address=None)
         client = Client(cluster)
         owned += [client, cluster]
+    futures = []
     try:
         futures = [client.submit(_timed, t, pure=False, key=f"gear-casadi-study-{os.getpid()}-{t.index}-{time.time_ns()}")
                    for t in tasks]
@@ -976,7 +980,7 @@ def _run_dask(tasks, finished, *, workers, dask_address):
             r, s = fut.result()
             finished(by_key[fut.key], r, s)
     except BaseException:
-        for f in futures if "futures" in locals() else ():
+        for f in futures:
             f.cancel()
         raise
     finally:

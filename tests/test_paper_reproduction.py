@@ -1,6 +1,6 @@
 """The paper's Sec. 4.1-4.2 harmonic-balance numbers, reproduced with stated tolerances.
 
-Slow (the whole frequency response with branch switching, ~10-20 s): run with ``pytest -m slow``.
+The whole frequency response with branch switching takes a few seconds, so this runs by default.
 Where our value differs from the paper's by more than the tolerance the test pins our value and
 docs/validation.md explains the difference with a second method.
 """
@@ -14,9 +14,6 @@ from gear_casadi import load_model
 from gear_casadi.analysis import frequency_response
 
 ROOT = Path(__file__).resolve().parents[1]
-
-pytestmark = pytest.mark.slow
-
 
 @pytest.fixture(scope="module")
 def response():
