@@ -64,8 +64,9 @@ class ContinuationOptions:
     fold_merge : folds closer than this in arclength form one cluster: an even
         number of them cancels (a zig-zag of the piecewise-smooth branch where
         time samples cross a backlash edge), an odd number counts as one fold.
-    cross_check : recompute multipliers with CVODES at both ends of every
-        stability change and store the largest difference.
+    cross_check : at both ends of every stability change, shoot the exact orbit
+        (Newton on the CVODES flow map) and compare its CVODES multipliers with
+        the bulk method's; the largest difference is stored.
     """
 
     step: float = 0.02
@@ -280,7 +281,7 @@ def continue_branch(
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
     prob = _Problem(system, fns, parameter, th, start.mesh_frequency)
     stab = _stability_method(system, fns, stability)
-    cvodes = _stability_method(system, fns, "cvodes") if (opts.cross_check and stab is not None) else None
+    cvodes = _exact_multipliers(system, prob, fns) if (opts.cross_check and stab is not None) else None
 
     lam0 = start.mesh_frequency if prob.index is None else float(th[prob.index])
     y = np.concatenate([start.coefficients.ravel(), [lam0]])
@@ -442,9 +443,8 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     if cvodes is not None:
         diffs = []
         for yy, mm in ((y0, m0), (y1, m1)):
-            u, lam, th = prob.split(yy)
-            mc, _ = cvodes(u.reshape(N, -1), lam, th)
-            diffs.append(_multiplier_distance(mm, mc))
+            mc = cvodes(yy)
+            diffs.append(_multiplier_distance(mm, mc) if mc is not None else np.inf)
         check = float(max(diffs))
     specials.append(_special(kind, len(pts_y) - 1, prob, y_sp, mu, v, check, fns, N))
 
@@ -525,6 +525,30 @@ def _special(kind, index, prob, y, mu, vec, check, fns, N):
         eigenvector=None if vec is None else np.asarray(vec), cross_check=check,
         period_multiple=fns.period_multiple,
     )
+
+
+def _exact_multipliers(system, prob, fns):
+    """Multipliers of the exact periodic orbit near a harmonic-balance point, for cross-checks.
+
+    Shooting (Newton on the CVODES flow map, from x(0) of the series) removes the
+    truncation error of the series; the multipliers then come from the CVODES
+    monodromy of the exact orbit.  An unstable orbit integrated straight from the
+    series' x(0) would drift away from it over a long period, so the monodromy is
+    not taken along that drifting trajectory.  Returns None when shooting fails.
+    """
+    from .shooting import shoot
+
+    N = system.n_dof
+
+    def method(y):
+        u, lam, th = prob.split(y)
+        orbit = PeriodicOrbit(lam, fns.period_multiple, fns.excitation_period, u.reshape(N, -1), 0.0, 0, True, "")
+        # 1e-8 sits above the flow map's own noise on long periods; the multipliers
+        # of an orbit closed to 1e-8 are far more accurate than the difference checked
+        sh = shoot(system, orbit.state(0.0), lam, period_multiple=fns.period_multiple, theta=th, tol=1e-8)
+        return np.asarray(sh.multipliers) if sh.success else None
+
+    return method
 
 
 def _stability_method(system, fns, stability):
