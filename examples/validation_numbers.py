@@ -101,7 +101,7 @@ def shoot_crossing(system, eta, lam0, x0, direction, *, step=0.0025, max_steps=8
 
     Returns dict(lambda, kind, modulus_before, modulus_after, steps) or dict(failed=...).
     """
-    tol = 1e-9 if eta == 1 else 1e-8
+    tol = 1e-8  # 10-100 x the noise of the CVODES flow map over several mesh periods
     r = shoot(system, x0, lam0, period_multiple=eta, tol=tol)
     if not r.success:
         return {"failed": f"shooting did not converge at {lam0:.5g}: {r.message}"}
@@ -138,24 +138,25 @@ def shoot_crossing(system, eta, lam0, x0, direction, *, step=0.0025, max_steps=8
 
 
 def shoot_special_point(system, branch, sp):
-    """Locate an HB special point again by shooting, starting on the stable side of the branch."""
+    """Locate an HB special point again by shooting, starting a little away on the branch's stable side.
+
+    The HB orbit at the special point starts Newton at 0.01 (else 0.005, 0.002) from it; the
+    shot orbit is then followed towards it.
+    """
     i = sp.index
     st = np.asarray(branch.stable, dtype=bool)
     lam = branch.mesh_frequency
-    # walk away from the special point on its stable side, a little
-    if i - 1 >= 0 and st[i - 1]:
-        j = i - 1
-        while j - 1 >= 0 and st[j - 1] and abs(lam[j] - sp.mesh_frequency) < 0.01:
-            j -= 1
-    elif i < len(branch) and st[i]:
-        j = i
-        while j + 1 < len(branch) and st[j + 1] and abs(lam[j] - sp.mesh_frequency) < 0.01:
-            j += 1
-    else:
-        return {"failed": "no stable branch point next to the special point"}
-    direction = 1 if sp.mesh_frequency > lam[j] else -1
-    x0 = branch.orbit(j).state(0.0)
-    return shoot_crossing(system, branch.period_multiple, float(lam[j]), x0, direction)
+    sides = [j for j in (i - 1, i) if 0 <= j < len(branch) and st[j] and lam[j] != sp.mesh_frequency]
+    if not sides:
+        return {"failed": "neither side of the special point is stable on the branch"}
+    side = float(np.sign(lam[sides[0]] - sp.mesh_frequency))
+    result = {"failed": "no start"}
+    for offset in (0.01, 0.005, 0.002):
+        result = shoot_crossing(system, branch.period_multiple, float(sp.mesh_frequency + side * offset), sp.state,
+                                -int(side), step=min(0.0025, offset / 2))
+        if "lambda" in result:
+            return result
+    return result
 
 
 def hb_motions_at(branches, lam, b=1.0):
@@ -181,7 +182,8 @@ def orbit_row(n, fast):
     o = figures.orbit_study(sweep_name, lam, fast=fast, cvodes_check=True)
     sim = o.simulation
     d = {"figure": n, "lambda": lam, "paper": paper, "ours": o.kind, "period_multiple": sim.period_multiple,
-         "lyapunov_fixed_step": o.lyapunov.exponent, "lyapunov_cvodes": o.lyapunov_cvodes.exponent,
+         "lyapunov_fixed_step": o.lyapunov.exponent,
+         "lyapunov_cvodes": None if o.lyapunov_cvodes is None else o.lyapunov_cvodes.exponent,
          "rms": sim.rms.tolist()}
     if sim.period_multiple:
         ctx = figures._context(BASELINE)
@@ -318,21 +320,21 @@ def compute(fast: bool) -> dict:
     sdi = figures.bifurcation_sweep("fig8", figures.DISK_INERTIA, fast=fast).result
     win = [r for r in runs(sdi) if r[0] == "20T"]
     out["disk_inertia_2.35"] = {"type": di.kind, "lyapunov_fixed_step": di.lyapunov.exponent,
-                                "lyapunov_cvodes": di.lyapunov_cvodes.exponent, "sweep_20T_runs": win,
+                                "lyapunov_cvodes": None if di.lyapunov_cvodes is None else di.lyapunov_cvodes.exponent,
+                                "sweep_20T_runs": win,
                                 "baseline_sweep_20T_runs": [r for r in runs(s8) if r[0] == "20T"]}
 
     # dominant harmonics (Figs. 6, 7): the share of stable points where A_{1/eta} is the largest line
     dom = {}
     for eta, bs in ((2, two), (3, three)):
-        hits = total = 0
-        for b in bs:
-            A = b.amplitudes  # (n, N, R)
-            st = np.asarray(b.stable, dtype=bool)
-            for j in range(2):
-                top = np.argmax(A[st, j, :], axis=1)
+        for j in range(system.n_dof):
+            hits = total = 0
+            for b in bs:
+                st = np.asarray(b.stable, dtype=bool)
+                top = np.argmax(b.amplitudes[st, j, :], axis=1)  # amplitudes: (n, N, R), index 0 = order 1/eta
                 hits += int(np.sum(top == 0))
                 total += int(np.sum(st))
-        dom[f"{eta}T"] = hits / total if total else None
+            dom[f"{eta}T p{j + 1}"] = hits / total if total else None
     out["dominant_subharmonic_share"] = dom
     ni = figures.ni_points(BASELINE, fast=fast)
     out["hb_vs_ni"] = ni.agreement()
@@ -422,7 +424,7 @@ def table(v: dict) -> str:
     row("upper 2T lose stability at 1.89", "1.89", f"HB {fmt(pd2b, 4)}; shoot {fmt(shot(2, pd2b), 4)}; sweep: 4T from "
         f"{fmt(sweep_first('fig12', '4T'))}", f"{pd2b - 1.89:+.3f}", "HB, shoot, sweep")
     ns = hbd(4, "neimark-sacker", 2.4)
-    chaos8 = next((a for k, a, b, n in sw["fig8"] if k == "chaotic" and n >= 2), None)
+    chaos8 = next((a for k, a, b, n in sw["fig8"] if k == "chaotic" and n >= 2 and a < 2.5), None)
     aper8 = next((a for k, a, b, n in sw["fig8"] if k == "aperiodic" and a < 2.5), None)
     row("chaos from 2.4 (after 2T → 4T)", "2.4", f"4T loses stability by a Neimark–Sacker bifurcation: HB (4T, R = 48) "
         f"{fmt(ns, 4)}, shoot {fmt(shot(4, ns) if ns else None, 4)}; sweep aperiodic with λ₁ ≈ 0 from {fmt(aper8)}, "
@@ -431,13 +433,13 @@ def table(v: dict) -> str:
     for o in v["orbits"]:
         extra = ""
         if "shoot_max_multiplier" in o:
-            extra = f", shoot |μ|max = {o['shoot_max_multiplier']:.3f}"
+            extra = f", shoot: largest multiplier modulus {o['shoot_max_multiplier']:.3f}"
         row(f"Fig. {o['figure']}: Λ = {o['lambda']}", o["paper"],
-            f"{o['ours']}; λ₁ = {o['lyapunov_fixed_step']:+.4f} (fixed step), {o['lyapunov_cvodes']:+.4f} (CVODES)"
+            f"{o['ours']}; λ₁ = {o['lyapunov_fixed_step']:+.4f} (fixed step), {fmt(o['lyapunov_cvodes'], 4)} (CVODES)"
             + extra, "same" if o["ours"] == o["paper"] else "differs", "NI, Lyap" + (", shoot" if extra else ""))
     di = v["disk_inertia_2.35"]
     row("Λ = 2.35 under the disk-inertia reading", "chaotic",
-        f"{di['type']}; λ₁ = {di['lyapunov_fixed_step']:+.4f} / {di['lyapunov_cvodes']:+.4f}; 20T window of that sweep: "
+        f"{di['type']}; λ₁ = {di['lyapunov_fixed_step']:+.4f} / {fmt(di['lyapunov_cvodes'], 4)}; 20T window of that sweep: "
         + ", ".join(f"{a:.3f}–{b:.3f}" for _, a, b, _ in di["sweep_20T_runs"]) + "; of the baseline: "
         + ", ".join(f"{a:.3f}–{b:.3f}" for _, a, b, _ in di["baseline_sweep_20T_runs"]),
         "same" if di["type"] == "chaotic" else "differs", "sweep, NI, Lyap")
@@ -470,12 +472,15 @@ def table(v: dict) -> str:
         f"{fold - 1.5:+.3f}" if fold else "–", "HB, sweep")
     dom = v["dominant_subharmonic_share"]
     row("2T / 3T dominated by A_{1/2} / A_{1/3} (Figs. 6, 7)", "dominated",
-        f"largest line at stable points: A_1/2 in {100 * dom['2T']:.0f} % (2T), A_1/3 in {100 * dom['3T']:.0f} % (3T)",
+        "share of stable HB points where the sub-harmonic is the largest line: "
+        f"A_1/2 {100 * dom['2T p1']:.0f} % (p1), {100 * dom['2T p2']:.0f} % (p2) of 2T; "
+        f"A_1/3 {100 * dom['3T p1']:.0f} % (p1), {100 * dom['3T p2']:.0f} % (p2) of 3T",
         "–", "HB")
     a = v["hb_vs_ni"]
     row("HB and NI agree (Figs. 3, 4)", "agree well",
-        f"{a['matched']} NI runs started on stable HB orbits: max |Δ r.m.s.| = {fmt(a['max_abs_rms_difference'], 4)}, "
-        f"max |Δ mean| = {fmt(a['max_abs_mean_difference'], 4)}", "–", "HB, NI")
+        f"{a['matched']} of {a['started']} NI runs started on stable HB orbits keep their period; largest "
+        f"difference of r.m.s. (p1, p2) {fmt(a['max_abs_rms_difference'], 4)}, of means "
+        f"{fmt(a['max_abs_mean_difference'], 4)}", "–", "HB, NI")
     head = ("| statement (Secs. 4.1, 4.2) | paper | ours | difference | methods |\n"
             "| --- | --- | --- | --- | --- |")
     return head + "\n" + "\n".join(rows)

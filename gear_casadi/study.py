@@ -268,7 +268,10 @@ class IslandSearch:
     converged by harmonic balance with ``harmonics`` terms (default: the
     study's harmonics times ``period_multiple``) and followed both ways with
     steps of at most ``max_step`` (small steps keep the corrector from jumping
-    between the close upper and lower parts of a small island).
+    between the close upper and lower parts of a small island).  ``bounds``
+    (default: the study's range) limits the continuation of the branches
+    found, e.g. wider than the study's range to close an island that reaches
+    beyond it.
     """
 
     period_multiple: int
@@ -280,6 +283,7 @@ class IslandSearch:
     seed: int = 0
     harmonics: int | None = None
     max_step: float = 0.03
+    bounds: tuple[float, float] | None = None
 
     def __post_init__(self):
         eta = self.period_multiple
@@ -308,6 +312,14 @@ class IslandSearch:
             raise ParameterError(f"IslandSearch.harmonics must be a positive integer or None, got {h!r}")
         if not (_is_number(self.max_step) and math.isfinite(self.max_step) and self.max_step > 0):
             raise ParameterError(f"IslandSearch.max_step must be a positive number, got {self.max_step!r}")
+        if self.bounds is not None:
+            try:
+                lo, hi = (float(x) for x in self.bounds)
+            except (TypeError, ValueError):
+                raise ParameterError(f"IslandSearch.bounds must be two mesh frequencies, got {self.bounds!r}") from None
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+                raise ParameterError(f"IslandSearch.bounds must be (low, high) with 0 < low < high, got {self.bounds!r}")
+            object.__setattr__(self, "bounds", (lo, hi))
 
     def as_dict(self) -> dict:
         return _plain(asdict(self))
@@ -394,18 +406,23 @@ def search_isolated_branches(
     harmonics: int = 12,
     options: ContinuationOptions | None = None,
     stability="product",
+    max_rms: float | None = None,
     callback=None,
 ) -> tuple[tuple[Branch, ...], tuple[str, ...]]:
     """Branches through the ``search.period_multiple``-T motions found by integration (see IslandSearch).
 
     ``known`` branches (e.g. a frequency response) and the branches found so
-    far are not traced again.  ``harmonics`` is the 1T series length the
-    default of ``search.harmonics`` is scaled from.  Returns the new branches
-    and one message per orbit that could not be followed.
+    far are not traced again, nor are motions whose Eq. (14a) r.m.s. exceeds
+    ``max_rms``.  ``bounds`` is the range of Lambda (``search.bounds`` when
+    set takes precedence for the continuation).  ``harmonics`` is the 1T
+    series length the default of ``search.harmonics`` is scaled from.
+    Returns the new branches and one message per orbit that could not be
+    followed.
     """
     from .coexistence import coexisting_motions, random_initial_states
 
     lo, hi = float(min(bounds)), float(max(bounds))
+    trace_bounds = search.bounds or (lo, hi)
     eta = search.period_multiple
     R = search.harmonics or harmonics * eta
     opts = options or ContinuationOptions()
@@ -419,11 +436,14 @@ def search_isolated_branches(
     found: list[Branch] = []
     notes: list[str] = []
     for lam in search.mesh_frequencies:
-        if not lo <= lam <= hi:
-            raise ParameterError(f"IslandSearch.mesh_frequencies must lie within [{lo:g}, {hi:g}], got {lam:g}")
+        if not trace_bounds[0] <= lam <= trace_bounds[1]:
+            raise ParameterError(f"IslandSearch.mesh_frequencies must lie within [{trace_bounds[0]:g}, "
+                                 f"{trace_bounds[1]:g}], got {lam:g}")
         res = coexisting_motions(system, lam, X0, transient=search.transient, record=search.record)
         for motion in res.motions:
             if motion.period_multiple != eta or motion.fourier is None:
+                continue
+            if max_rms is not None and float(np.max(motion.rms)) > max_rms:
                 continue
             same = [b for b in (*known, *found) if b.period_multiple == eta]
             if _on_branch(motion.fourier, lam, same):
@@ -435,7 +455,7 @@ def search_isolated_branches(
                 continue
             if _on_branch(orbit.coefficients, lam, same):
                 continue
-            found.append(_branch_through_orbit(system, orbit, bounds=(lo, hi), options=opts,
+            found.append(_branch_through_orbit(system, orbit, bounds=trace_bounds, options=opts,
                                                stability=stability, callback=callback))
     return tuple(found), tuple(notes)
 
@@ -509,11 +529,12 @@ def run_task(task: StudyTask) -> FrequencyResponse:
         messages = [] if fr.success else [fr.message]
         for sdict in a.get("search") or ():
             search = IslandSearch(**{**sdict, "spread": tuple(sdict["spread"]),
-                                     "mesh_frequencies": tuple(sdict["mesh_frequencies"])})
+                                     "mesh_frequencies": tuple(sdict["mesh_frequencies"]),
+                                     "bounds": None if sdict.get("bounds") is None else tuple(sdict["bounds"])})
             new, notes = search_isolated_branches(
                 system, search, bounds=bounds, known=branches,
                 harmonics=max(1, a["harmonics"] // a["period_multiple"]),
-                options=opts, stability=a["stability"], callback=callback)
+                options=opts, stability=a["stability"], max_rms=max_rms, callback=callback)
             branches += new
             messages += list(notes)
             messages += [b.message for b in new if not b.success]
@@ -821,10 +842,10 @@ def run_study(
     for s in searches:
         if not isinstance(s, IslandSearch):
             raise ParameterError(f"search must be an IslandSearch or a sequence of them, got {s!r}")
-        lo, hi = min(start, stop), max(start, stop)
+        lo, hi = s.bounds or (min(start, stop), max(start, stop))
         bad = [x for x in s.mesh_frequencies if not lo <= x <= hi]
         if bad:
-            raise ParameterError(f"search mesh_frequencies {bad} lie outside [start, stop] = [{lo:g}, {hi:g}]")
+            raise ParameterError(f"search mesh_frequencies {bad} lie outside the search range [{lo:g}, {hi:g}]")
     if executor not in EXECUTORS:
         raise ParameterError(f"executor must be one of {', '.join(map(repr, EXECUTORS))}, got {executor!r}")
     workers = _check_positive_int("workers", workers)
