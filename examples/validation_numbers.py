@@ -38,6 +38,8 @@ from gear_casadi import figures
 from gear_casadi.analysis import frequency_response
 from gear_casadi.coexistence import coexisting_motions, grid_initial_states
 from gear_casadi.fourier import evaluate
+from gear_casadi.integration import simulate
+from gear_casadi.lyapunov import largest_lyapunov_exponent
 from gear_casadi.shooting import shoot
 from gear_casadi.sweep import motion_label, sweep
 
@@ -177,6 +179,71 @@ def hb_motions_at(branches, lam, b=1.0):
     return out
 
 
+def long_checks(sweep_name, lams, fast, *, transient=4000):
+    """CVODES (rtol 1e-10) from the sweep's state at each Lambda: period after a long transient, exponent.
+
+    Near a period-doubling the critical multiplier is close to -1 and the sweep's 300 transient
+    periods do not settle the motion; 4000 do.
+    """
+    ctx = figures._context(BASELINE)
+    sw = figures.bifurcation_sweep(sweep_name, BASELINE, fast=fast).result
+    out = []
+    for lam in lams:
+        sim = simulate(ctx.system, lam, transient=transient, periods=256, initial=sw.final_state[sw.at(lam)],
+                       rtol=1e-10, atol=1e-12, max_period=64)
+        ly = largest_lyapunov_exponent(ctx.system, lam, initial_state=sim.final_state, transient=0, periods=2000)
+        out.append({"lambda": lam, "period_multiple": sim.period_multiple, "lyapunov": ly.exponent,
+                    "type": motion_label(int(sim.period_multiple or 0), ly.exponent)})
+    return out
+
+
+def bracket(checks, before, after):
+    """(last Lambda of type ``before``, first Lambda of type ``after``) along the checks (in their order).
+
+    ``after="no period"`` matches aperiodic and chaotic motions alike.
+    """
+    match = (lambda c: c["period_multiple"] is None) if after == "no period" else (lambda c: c["type"] == after)
+    last = first = None
+    for c in checks:
+        if c["type"] == before and first is None:
+            last = c["lambda"]
+        elif match(c) and first is None and last is not None:
+            first = c["lambda"]
+    return last, first
+
+
+def readings(fast):
+    """The 1T and 2T period-doublings under each reading of the paper (PAPER-NOTES items 1-3) and at R = 6."""
+    from gear_casadi import load_model
+
+    res = figures.resolution(fast)
+    base = load_model(BASELINE)
+    cases = {
+        f"baseline, R = {res.harmonics}": (base, res.harmonics),
+        "baseline, R = 6 (the paper's R)": (base, 6),
+        "omega_c = omega_bar_11 = 9862 rad/s (Table 1 inertias)": (base.with_overrides({"scales.frequency": None}),
+                                                                   res.harmonics),
+        "disk inertias I = m r^2/2, omega_c = 9877 rad/s": (load_model(figures.DISK_INERTIA), res.harmonics),
+        "f2 < 0 (sign of Eq. 2)": (base.with_overrides({"load.output_torque_sign": "equation-2"}), res.harmonics),
+        "all zeta_ij = 0.05": (load_model(BASELINE.parent / "al_shyyab_2005_dimensionless.toml").with_overrides(
+            {"dimensionless.zeta": 0.05}), res.harmonics),
+    }
+    out = {}
+    for name, (m, R) in cases.items():
+        try:
+            fr = frequency_response(m, start=4.5, stop=1.5, harmonics=R, switch=True, max_period_multiple=2)
+        except Exception as exc:  # a reading without the structure: report, do not stop
+            out[name] = {"failed": str(exc)}
+            continue
+        one = fr.of_period(1)[0]
+        two = [p.mesh_frequency for b in fr.of_period(2) for p in b.period_doublings()]
+        out[name] = {"natural_frequencies": [float(w) for w in m.natural_frequencies],
+                     "pd_1T": sorted(p.mesh_frequency for p in one.period_doublings()),
+                     "folds_1T": sorted(p.mesh_frequency for p in one.folds() if p.mesh_frequency > 1.0),
+                     "pd_2T": sorted(two)}
+    return out
+
+
 def orbit_row(n, fast):
     sweep_name, lam, paper = figures._ORBITS[n]
     o = figures.orbit_study(sweep_name, lam, fast=fast, cvodes_check=True)
@@ -184,10 +251,14 @@ def orbit_row(n, fast):
     d = {"figure": n, "lambda": lam, "paper": paper, "ours": o.kind, "period_multiple": sim.period_multiple,
          "lyapunov_fixed_step": o.lyapunov.exponent,
          "lyapunov_cvodes": None if o.lyapunov_cvodes is None else o.lyapunov_cvodes.exponent,
-         "rms": sim.rms.tolist()}
+         "rms": sim.rms.tolist(),
+         # the largest line of each coordinate's NI spectrum, as an order of the mesh frequency
+         "dominant_order": [float(sim.orders[int(np.argmax(sim.amplitudes[j]))]) for j in range(sim.n_dof)]}
     if sim.period_multiple:
         ctx = figures._context(BASELINE)
-        r = shoot(ctx.system, sim.final_state, lam, period_multiple=sim.period_multiple, tol=1e-8)
+        # the flow map's noise grows with the period: 1e-8 per 4 mesh periods
+        r = shoot(ctx.system, sim.final_state, lam, period_multiple=sim.period_multiple,
+                  tol=1e-8 * max(1.0, sim.period_multiple / 4))
         if r.success:
             P = 2 * np.pi * sim.period_multiple / lam
             d["shoot_max_multiplier"] = r.max_modulus
@@ -232,6 +303,8 @@ def compute(fast: bool) -> dict:
     b1 = hb.of_period(1)[0]
     two = hb.of_period(2)
     three = hb.of_period(3)
+    out["hb_harmonics_1T"] = res.harmonics
+    out["hb_harmonics_2T"] = 2 * res.harmonics
     out["hb_special_points"] = [
         {"period_multiple": b.period_multiple, "origin": b.origin,
          "points": [(p.kind, p.mesh_frequency) for p in b.special_points]} for b in hb.branches]
@@ -261,6 +334,7 @@ def compute(fast: bool) -> dict:
     s17 = figures.bifurcation_sweep("fig17", BASELINE, fast=fast).result
     out["sweep_runs"] = {"fig8": runs(s8, min_steps=2), "fig12": runs(s12, min_steps=2),
                          "fig17": runs(s17, min_steps=2)}
+    out["sweep_runs_all"] = {"fig8": runs(s8), "fig12": runs(s12), "fig17": runs(s17)}
 
     # extra sweeps on the 1T through the lower instability interval, both directions, and the jump at 1.5
     def hb_state(branch, lam):
@@ -336,6 +410,20 @@ def compute(fast: bool) -> dict:
                 total += int(np.sum(st))
             dom[f"{eta}T p{j + 1}"] = hits / total if total else None
     out["dominant_subharmonic_share"] = dom
+    # long NI checks across the bifurcations the sweeps blur
+    out["long_checks"] = {
+        "2T->4T near 2.57": long_checks("fig8", [2.575, 2.57, 2.565, 2.56, 2.555, 2.55, 2.545], fast),
+        "4T Neimark-Sacker near 2.40": long_checks("fig8", [2.42, 2.41, 2.405, 2.40, 2.395, 2.39], fast),
+        "2T->4T near 1.89": long_checks("fig12", [1.9, 1.895, 1.89, 1.885, 1.88, 1.875], fast),
+        "4T->8T near 1.84": long_checks("fig12", [1.845, 1.84, 1.8375, 1.835, 1.8325, 1.83], fast),
+        "3T->6T near 1.96": long_checks("fig17", [2.0, 1.98, 1.96, 1.94, 1.92, 1.9, 1.89, 1.88], fast),
+    }
+    # clear chaos: no period and an exponent above the few 1e-3 that 64-period averages scatter by
+    lab8 = [(float(l), int(m), float(e)) for l, m, e in zip(s8.mesh_frequency, s8.period_multiple, s8.lyapunov)]
+    clear = [l for k, (l, m, e) in enumerate(lab8[:-1]) if m == 0 and e > 0.005 and lab8[k + 1][1] == 0
+             and lab8[k + 1][2] > 0.005 and l < 2.5]
+    out["fig8_clear_chaos_from"] = clear[0] if clear else None
+    out["readings"] = readings(fast)
     ni = figures.ni_points(BASELINE, fast=fast)
     out["hb_vs_ni"] = ni.agreement()
     out["seconds"] = time.perf_counter() - t0
@@ -369,6 +457,11 @@ def table(v: dict) -> str:
         return min(c, key=lambda l: abs(l - near)) if c else None
 
     sw = v["sweep_runs"]
+    lc = v["long_checks"]
+
+    def long_text(name, before, after):
+        a, b = bracket(lc[name], before, after)
+        return f"long NI: {before} at {fmt(a)}, {after} at {fmt(b)}"
 
     def sweep_first(name, kind, below=None):
         for k, a, b, n in sw[name]:
@@ -419,17 +512,20 @@ def table(v: dict) -> str:
         f"to {fmt(isl['sweep_up_last_3T'][0])}; grid at 2.2605: "
         + ", ".join(f"{k} {100 * s:.0f} %" for k, s, _ in isl["coexistence_2.2605"]), "–", "HB, sweep, coexist")
     pd2a, pd2b = hb(2, "period-doubling", 2.57), hb(2, "period-doubling", 1.89)
-    row("upper 2T lose stability at 2.57", "2.57", f"HB {fmt(pd2a, 4)}; shoot {fmt(shot(2, pd2a), 4)}; sweep: 4T from "
-        f"{fmt(sweep_first('fig8', '4T'))}", f"{pd2a - 2.57:+.3f}", "HB, shoot, sweep")
-    row("upper 2T lose stability at 1.89", "1.89", f"HB {fmt(pd2b, 4)}; shoot {fmt(shot(2, pd2b), 4)}; sweep: 4T from "
-        f"{fmt(sweep_first('fig12', '4T'))}", f"{pd2b - 1.89:+.3f}", "HB, shoot, sweep")
+    row("upper 2T lose stability at 2.57 (→ 4T)", "2.57", f"HB {fmt(pd2a, 4)}; shoot {fmt(shot(2, pd2a), 4)}; sweep: 4T "
+        f"from {fmt(sweep_first('fig8', '4T'))}; {long_text('2T->4T near 2.57', '2T', '4T')}", f"{pd2a - 2.57:+.3f}",
+        "HB, shoot, sweep, NI")
+    row("upper 2T lose stability at 1.89 (→ 4T)", "1.89", f"HB {fmt(pd2b, 4)}; shoot {fmt(shot(2, pd2b), 4)}; sweep: "
+        f"4T from {fmt(sweep_first('fig12', '4T'))}; {long_text('2T->4T near 1.89', '2T', '4T')}",
+        f"{pd2b - 1.89:+.3f}", "HB, shoot, sweep, NI")
     ns = hbd(4, "neimark-sacker", 2.4)
-    chaos8 = next((a for k, a, b, n in sw["fig8"] if k == "chaotic" and n >= 2 and a < 2.5), None)
-    aper8 = next((a for k, a, b, n in sw["fig8"] if k == "aperiodic" and a < 2.5), None)
-    row("chaos from 2.4 (after 2T → 4T)", "2.4", f"4T loses stability by a Neimark–Sacker bifurcation: HB (4T, R = 48) "
-        f"{fmt(ns, 4)}, shoot {fmt(shot(4, ns) if ns else None, 4)}; sweep aperiodic with λ₁ ≈ 0 from {fmt(aper8)}, "
-        f"positive λ₁ from {fmt(chaos8)}", f"NS {ns - 2.4:+.3f}; chaos {chaos8 - 2.4:+.2f}" if ns and chaos8 else "–",
-        "HB, shoot, sweep, Lyap")
+    chaos8 = v["fig8_clear_chaos_from"]
+    aper8 = next((a for k, a, b, n in sw["fig8"] if k in ("aperiodic", "chaotic") and a < 2.5), None)
+    row("chaos from 2.4 (after 2T → 4T)", "2.4", f"4T loses stability by a Neimark–Sacker bifurcation: HB (4T, "
+        f"R = {2 * v['hb_harmonics_2T']}) {fmt(ns, 4)}, shoot {fmt(shot(4, ns) if ns else None, 4)}, "
+        f"{long_text('4T Neimark-Sacker near 2.40', '4T', 'no period')} (λ₁ ≈ 0: quasi-periodic); sweep aperiodic "
+        f"from {fmt(aper8)}, λ₁ > 0.005 (clear chaos) from {fmt(chaos8)}",
+        f"NS {ns - 2.4:+.3f}; chaos {chaos8 - 2.4:+.2f}" if ns and chaos8 else "–", "HB, shoot, sweep, NI, Lyap")
     for o in v["orbits"]:
         extra = ""
         if "shoot_max_multiplier" in o:
@@ -443,20 +539,23 @@ def table(v: dict) -> str:
         + ", ".join(f"{a:.3f}–{b:.3f}" for _, a, b, _ in di["sweep_20T_runs"]) + "; of the baseline: "
         + ", ".join(f"{a:.3f}–{b:.3f}" for _, a, b, _ in di["baseline_sweep_20T_runs"]),
         "same" if di["type"] == "chaotic" else "differs", "sweep, NI, Lyap")
-    casc = [sweep_first("fig12", k) for k in ("4T", "8T", "16T")]
+    casc = [sweep_first("fig12", k) for k in ("4T", "8T")]
+    casc.append(next((a for k, a, b, n in v["sweep_runs_all"]["fig12"] if k == "16T"), None))
     ch12 = next((a for k, a, b, n in sw["fig12"] if k == "chaotic" and n >= 3), None)
     pd48 = hbd(4, "period-doubling", 1.84)
     row("2^m T cascade to chaos within (1.625, 2.05)", "(1.625, 2.05)",
-        f"sweep: 2T from 2.05, 4T from {fmt(casc[0])}, 8T from {fmt(casc[1])}, 16T {fmt(casc[2])}, chaos from "
-        f"{fmt(ch12)}; HB 4T → 8T PD {fmt(pd48, 4)}, shoot {fmt(shot(4, pd48) if pd48 else None, 4)}",
+        f"sweep: 2T from 2.05, 4T from {fmt(casc[0])}, 8T from {fmt(casc[1])}, 16T at {fmt(casc[2], 4)}, chaos from "
+        f"{fmt(ch12)}; HB 4T → 8T PD {fmt(pd48, 4)}, shoot {fmt(shot(4, pd48) if pd48 else None, 4)}, "
+        f"{long_text('4T->8T near 1.84', '4T', '8T')}",
         "–", "sweep, HB, shoot, Lyap")
     wins = [(k, a, b) for k, a, b, n in sw["fig12"] if k in ("5T", "10T", "20T", "40T")]
     row("5(2^m)T windows between chaotic bands (Fig. 12)", "present",
         "; ".join(f"{k} {a:.4f}–{b:.4f}" for k, a, b in wins), "–", "sweep")
     pd3 = hb(3, "period-doubling", 1.9)
     six = sweep_first("fig17", "6T")
-    row("3T lose stability at 1.96 (→ 6T)", "1.96", f"HB (R = 36) {fmt(pd3, 4)}; shoot {fmt(shot(3, pd3), 4)}; "
-        f"sweep: 6T from {fmt(six)}", f"{pd3 - 1.96:+.3f}", "HB, shoot, sweep")
+    row("3T lose stability at 1.96 (→ 6T)", "1.96", f"HB (R = {3 * v['hb_harmonics_1T']}) {fmt(pd3, 4)}; shoot "
+        f"{fmt(shot(3, pd3), 4)}; {long_text('3T->6T near 1.96', '3T', '6T')}; the sweep flickers from {fmt(six)}",
+        f"{pd3 - 1.96:+.3f}", "HB, shoot, NI")
     hb135 = v["hb_stable_motions"]["1.35"]
     c135 = v["coexistence"]["1.35"]
     row("three stable motions at 1.35 (1T linear, 1T impact, 2T)", "3",
@@ -474,8 +573,10 @@ def table(v: dict) -> str:
     row("2T / 3T dominated by A_{1/2} / A_{1/3} (Figs. 6, 7)", "dominated",
         "share of stable HB points where the sub-harmonic is the largest line: "
         f"A_1/2 {100 * dom['2T p1']:.0f} % (p1), {100 * dom['2T p2']:.0f} % (p2) of 2T; "
-        f"A_1/3 {100 * dom['3T p1']:.0f} % (p1), {100 * dom['3T p2']:.0f} % (p2) of 3T",
-        "–", "HB")
+        f"A_1/3 {100 * dom['3T p1']:.0f} % (p1), {100 * dom['3T p2']:.0f} % (p2) of 3T; largest NI line (p1, p2): "
+        + "; ".join(f"Fig. {o['figure']} ({o['ours']}) {fmt(o['dominant_order'], 3)}" for o in v["orbits"]
+                    if o["figure"] in (9, 13, 18)),
+        "p2 of 3T: A_1 dominates", "HB, NI")
     a = v["hb_vs_ni"]
     row("HB and NI agree (Figs. 3, 4)", "agree well",
         f"{a['matched']} of {a['started']} NI runs started on stable HB orbits keep their period; largest "
@@ -483,6 +584,21 @@ def table(v: dict) -> str:
         f"{fmt(a['max_abs_mean_difference'], 4)}", "–", "HB, NI")
     head = ("| statement (Secs. 4.1, 4.2) | paper | ours | difference | methods |\n"
             "| --- | --- | --- | --- | --- |")
+    return head + "\n" + "\n".join(rows)
+
+
+def readings_table(v: dict) -> str:
+    """Period-doublings of the 1T and 2T branches under each reading of the paper."""
+    head = ("| reading | ω_n1, ω_n2 | 1T period-doublings | 1T folds above 1 | 2T period-doublings |\n"
+            "| --- | --- | --- | --- | --- |")
+    rows = []
+    for name, d in v["readings"].items():
+        if "failed" in d:
+            rows.append(f"| {name} | – | failed: {d['failed']} | – | – |")
+            continue
+        wn = ", ".join(f"{w:.4f}" for w in d["natural_frequencies"])
+        rows.append(f"| {name} | {wn} | {', '.join(f'{x:.4f}' for x in d['pd_1T'])} | "
+                    f"{', '.join(f'{x:.4f}' for x in d['folds_1T'])} | {', '.join(f'{x:.4f}' for x in d['pd_2T'])} |")
     return head + "\n" + "\n".join(rows)
 
 
@@ -495,7 +611,8 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     v = compute(args.fast)
     (out / "validation_numbers.json").write_text(json.dumps(figures._jsonable(v), indent=1))
-    text = table(figures._jsonable(v))
+    plain = figures._jsonable(v)
+    text = table(plain) + "\n\n" + readings_table(plain)
     (out / "validation_numbers.md").write_text(text + "\n")
     print(text)
     print(f"\n({v['seconds']:.0f} s; wrote {out / 'validation_numbers.json'} and {out / 'validation_numbers.md'})",

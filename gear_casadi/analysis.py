@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import numpy as np
 
@@ -309,54 +308,68 @@ def branch_from_orbit(
     period_multiple: int,
     bounds: tuple[float, float],
     harmonics: int | None = None,
+    samples: int | None = None,
     options: ContinuationOptions | None = None,
     stability="product",
     progress=None,
+    callback=None,
     compiled: bool = False,
 ) -> Branch:
     """A branch through a given orbit, traced in both directions (closed loops detected).
 
-    ``coefficients`` is an ``(N, 2R'+1)`` Fourier series with fundamental
-    ``mesh_frequency / (period_multiple * excitation_period)``, e.g. from a
-    numerically integrated steady state; it only starts Newton.
+    ``coefficients`` is an ``(N, 2R'+1)`` Fourier series (or a PeriodicOrbit) with
+    fundamental ``mesh_frequency / (period_multiple * excitation_period)``, e.g.
+    from a numerically integrated steady state; it only starts Newton.  A closed
+    loop is recognised when the branch passes through the starting orbit again,
+    moving the way it started, or when its two halves stop at one point (a
+    non-smooth turning point the corrector cannot pass).
     """
-    c = np.asarray(coefficients, dtype=float)
+    c = coefficients.coefficients if isinstance(coefficients, PeriodicOrbit) else np.asarray(coefficients, float)
     R = harmonics or (c.shape[1] - 1) // 2
     opts = options or ContinuationOptions()
-    fns = _hb(system, harmonics=R, period_multiple=period_multiple, compiled=compiled)
+    fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
     orbit = solve_orbit(system, mesh_frequency, initial=c, functions=fns, tol=opts.tol)
     if not orbit.success:
         raise ConvergenceError(f"no {period_multiple}T orbit near the given one at mesh_frequency = "
                                f"{mesh_frequency:g}: {orbit.message}")
     y0 = np.concatenate([orbit.coefficients.ravel(), [orbit.mesh_frequency]])
-    travelled = {"s": 0.0, "first": None}
+    state: dict = {}
 
     def closed(y, y_prev):
-        # closed when the branch comes back through the start, moving the same way
-        step = y - y_prev
-        length = float(np.linalg.norm(step))
-        if travelled["first"] is None:
-            travelled["first"] = step / max(length, 1e-300)
-        travelled["s"] += length
-        if travelled["s"] > 20 * opts.step:
-            # the start lies between the last two points, within a fraction of the step
-            to_start = y0 - y_prev
-            along = float(to_start @ step) / max(length**2, 1e-300)
-            miss = float(np.linalg.norm(to_start - along * step))
-            heading = float(step @ travelled["first"]) / max(length, 1e-300)
-            if -0.1 <= along <= 1.1 and miss < 0.25 * max(length, opts.step) and heading > 0.8:
-                return "closed loop: returned to the starting orbit"
+        d = y - y_prev
+        h = float(np.linalg.norm(d))
+        if h == 0.0:
+            return None
+        if "d0" not in state:
+            state["d0"], state["s"] = d / h, 0.0
+        state["s"] += h
+        if state["s"] < 10 * opts.step + 3 * h:
+            return None
+        w = y0 - y_prev
+        a = min(max(float(w @ d) / (h * h), 0.0), 1.0)
+        # the start lies on the chord just travelled, and the branch moves the way it started
+        if np.linalg.norm(w - a * d) < 0.25 * h and float(d @ state["d0"]) > 0.5 * h:
+            return "closed loop: returned to the starting orbit"
         return None
 
-    up = continue_branch(system, orbit, bounds=bounds, direction=1, options=opts, stability=stability,
-                         functions=fns, stop_condition=closed, progress=progress)
+    origin = f"{period_multiple}T through the orbit at mesh_frequency = {mesh_frequency:.6g}"
+    kw = dict(bounds=bounds, options=opts, stability=stability, functions=fns, stop_condition=closed,
+              progress=progress, callback=callback)
+    up = continue_branch(system, orbit, direction=1, **kw)
     if up.message.startswith("closed loop"):
-        return replace(up, origin=f"{period_multiple}T through the orbit at mesh_frequency = {mesh_frequency:g}")
-    travelled["s"], travelled["first"] = 0.0, None
-    down = continue_branch(system, orbit, bounds=bounds, direction=-1, options=opts, stability=stability,
-                           functions=fns, stop_condition=closed, progress=progress)
+        return replace(up, origin=origin)
+    state.clear()
+    down = continue_branch(system, orbit, direction=-1, **kw)
     joined = _join(down.reversed(), up)
-    return replace(joined, origin=f"{period_multiple}T through the orbit at mesh_frequency = {mesh_frequency:g}")
+    if not (up.success or down.success):
+        ya = np.concatenate([up.coefficients[-1].ravel(), [up.mesh_frequency[-1]]])
+        yb = np.concatenate([down.coefficients[-1].ravel(), [down.mesh_frequency[-1]]])
+        if np.linalg.norm(ya - yb) <= 0.05 * opts.max_step + 1e-3 * np.linalg.norm(ya):
+            lam_c = 0.5 * (up.mesh_frequency[-1] + down.mesh_frequency[-1])
+            joined = replace(joined, success=True,
+                             message=f"closed loop: both ends meet at a non-smooth turning point near "
+                                     f"mesh_frequency = {lam_c:.5g}")
+    return replace(joined, origin=origin)
 
 
 def branch_from_state(

@@ -885,12 +885,16 @@ def _bifurcation_figure(number: int, name: str, *, fast, out_dir, model) -> Figu
     ax.set_ylabel(r"$p_1(kP)$ (Poincaré section, $P$ = mesh period)")
     axl.set_ylabel("largest Lyapunov\nexponent per unit t", fontsize=9)
     marks = [(n, lam, kind) for n, (sw, lam, kind) in _ORBITS.items() if sw == name]
-    for n, lam, kind in marks:
+    lo, hi = float(r.mesh_frequency.min()), float(r.mesh_frequency.max())
+    last, lift = None, 0
+    for n, lam, kind in sorted(marks, key=lambda m: m[1]):
         for a in (ax, axl):
             a.axvline(lam, color="tab:red", lw=0.6, ls=":")
-        ax.annotate(f"{n}", (lam, 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2),
+        # neighbours closer than 3 % of the axis get staggered labels
+        lift = 9 - lift if last is not None and lam - last < 0.03 * (hi - lo) else 0
+        last = lam
+        ax.annotate(f"{n}", (lam, 1.0), xycoords=("data", "axes fraction"), xytext=(0, 2 + lift),
                     textcoords="offset points", fontsize=7.5, color="tab:red", ha="center", va="bottom")
-    lo, hi = float(r.mesh_frequency.min()), float(r.mesh_frequency.max())
     pad = 0.01 * (hi - lo)
     ax.set_xlim(lo - pad, hi + pad)
     finite = r.lyapunov[np.isfinite(r.lyapunov)]

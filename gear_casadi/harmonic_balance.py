@@ -31,14 +31,14 @@ g's high harmonics into the retained ones stays below the truncation error.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from . import fourier
 from .equations import MechanicalSystem
-from .errors import ConvergenceError, ParameterError
+from .errors import ParameterError
 
 __all__ = [
     "HarmonicBalanceFunctions",

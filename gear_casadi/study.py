@@ -63,8 +63,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .analysis import FrequencyResponse, _join, frequency_response
-from .continuation import ContinuationOptions, continue_branch
+from .analysis import FrequencyResponse, branch_from_orbit, frequency_response
+from .continuation import ContinuationOptions
 from .equations import MechanicalSystem, two_mesh_system
 from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
 from .fourier import harmonic_amplitudes, rms_eq14
@@ -351,50 +351,12 @@ def _on_branch(coefficients: np.ndarray, mesh_frequency: float, branches: Sequen
 
 
 def _branch_through_orbit(system, orbit, *, bounds, options: ContinuationOptions, stability, callback) -> Branch:
-    """Both directions from a converged orbit; a closed loop is recognised when the branch passes
-    through the starting orbit again in the starting direction, or when the two halves end at
-    one point (a non-smooth turning point where the corrector cannot pass)."""
-    fns = hb_functions(system, harmonics=orbit.harmonics, period_multiple=orbit.period_multiple,
-                       samples=orbit.samples or None)
-    y0 = np.concatenate([orbit.coefficients.ravel(), [orbit.mesh_frequency]])
-    state: dict[str, Any] = {}
-
-    def closed(y, y_prev):
-        d = y - y_prev
-        h = float(np.linalg.norm(d))
-        if h == 0.0:
-            return None
-        if "d0" not in state:
-            state["d0"], state["s"] = d / h, 0.0
-        state["s"] += h
-        if state["s"] < 10 * options.step + 3 * h:
-            return None
-        w = y0 - y_prev
-        a = min(max(float(w @ d) / (h * h), 0.0), 1.0)
-        # The start lies on the chord just travelled and the branch moves the way it started.
-        if np.linalg.norm(w - a * d) < 0.25 * h and float(d @ state["d0"]) > 0.5 * h:
-            return "closed loop: returned to the starting orbit"
-        return None
-
-    up = continue_branch(system, orbit, bounds=bounds, direction=1, options=options, stability=stability,
-                         functions=fns, stop_condition=closed, callback=callback)
-    origin = f"{orbit.period_multiple}T through a numerically integrated orbit at mesh_frequency = " \
-             f"{orbit.mesh_frequency:.6g}"
-    if up.message.startswith("closed loop"):
-        return replace(up, origin=origin)
-    state.clear()
-    down = continue_branch(system, orbit, bounds=bounds, direction=-1, options=options, stability=stability,
-                           functions=fns, stop_condition=closed, callback=callback)
-    joined = _join(down.reversed(), up)
-    if not (up.success or down.success):
-        ya = np.concatenate([up.coefficients[-1].ravel(), [up.mesh_frequency[-1]]])
-        yb = np.concatenate([down.coefficients[-1].ravel(), [down.mesh_frequency[-1]]])
-        if np.linalg.norm(ya - yb) <= 0.05 * options.max_step + 1e-3 * np.linalg.norm(ya):
-            lam_c = 0.5 * (up.mesh_frequency[-1] + down.mesh_frequency[-1])
-            joined = replace(joined, success=True,
-                             message=f"closed loop: both ends meet at a non-smooth turning point near "
-                                     f"mesh_frequency = {lam_c:.5g}")
-    return replace(joined, origin=origin)
+    """Both directions from a converged orbit, closed loops recognised (see branch_from_orbit)."""
+    br = branch_from_orbit(system, orbit, orbit.mesh_frequency, period_multiple=orbit.period_multiple,
+                           bounds=bounds, harmonics=orbit.harmonics, samples=orbit.samples or None,
+                           options=options, stability=stability, callback=callback)
+    return replace(br, origin=f"{orbit.period_multiple}T through a numerically integrated orbit at "
+                              f"mesh_frequency = {orbit.mesh_frequency:.6g}")
 
 
 def search_isolated_branches(
@@ -618,24 +580,26 @@ class StudyResult:
         })
 
 
-def value_label(parameter: str, value) -> str:
-    """Legend text for a value: the paper's symbol and unit where the parameter has one."""
+def value_label(parameter: str, value, *, tex: bool = True) -> str:
+    """Legend text for a value: the paper's symbol and unit where the parameter has one.
+
+    ``tex=False`` gives plain text (for terminals and file names' neighbours).
+    """
     def num(x):
         return f"{x:g}" if _is_number(x) else str(_plain(x))
 
     key = parameter.split(".")[-1]
-    if key == "input_torque":
-        return f"$T_1$ = {num(value)} N m"
-    if key == "output_torque":
-        return f"$T_4$ = {num(value)} N m"
-    if parameter == "damping_ratio":
-        return f"$\\zeta$ = {num(value)}"
-    if parameter == "stiffness_amplitude":
-        return f"$\\kappa_2^{{(1)}} = \\kappa_2^{{(2)}}$ = {num(value)}"
-    if parameter == "zeta":
-        return f"$\\zeta_{{ij}}$ = {num(value)}"
-    if parameter == "backlash":
-        return f"$b_1 = b_2$ = {num(value)}" if _is_number(value) else f"$b$ = {num(value)}"
+    symbols = {
+        "input_torque": ("$T_1$", "T1", " N m"),
+        "output_torque": ("$T_4$", "T4", " N m"),
+        "damping_ratio": ("$\\zeta$", "zeta", ""),
+        "stiffness_amplitude": ("$\\kappa_2^{(1)} = \\kappa_2^{(2)}$", "kappa2", ""),
+        "zeta": ("$\\zeta_{ij}$", "zeta_ij", ""),
+        "backlash": ("$b_1 = b_2$", "b1 = b2", ""),
+    }
+    if key in symbols and (key in ("input_torque", "output_torque") or parameter == key):
+        t, plain, unit = symbols[key]
+        return f"{t if tex else plain} = {num(value)}{unit}"
     return f"{parameter} = {num(value)}"
 
 
@@ -804,7 +768,7 @@ def run_study(
     """
     m, spec = _model_spec(model)
     kind = _kind(m, parameter)
-    if isinstance(values, (str, bytes)) or not isinstance(values, Sequence) and not isinstance(values, np.ndarray):
+    if isinstance(values, (str, bytes)) or not isinstance(values, (Sequence, np.ndarray)):
         raise ParameterError(f"values must be a sequence of values of {parameter!r}, got {values!r}")
     values = [_plain(v) for v in values]
     if not values:
@@ -812,9 +776,9 @@ def run_study(
     keys = [json.dumps(v) for v in values]
     if len(set(keys)) != len(keys):
         raise ParameterError(f"values must be distinct, got {values!r}")
-    fixed = dict(overrides or {})
-    if not isinstance(overrides or {}, Mapping):
+    if overrides is not None and not isinstance(overrides, Mapping):
         raise ParameterError(f"overrides must be a mapping of parameter -> value, got {overrides!r}")
+    fixed = dict(overrides or {})
     if parameter in fixed:
         raise ParameterError(f"parameter {parameter!r} is also in overrides; give it only once")
     for k in fixed:
@@ -927,7 +891,7 @@ def run_study(
             _save_value(out, directories[task.index], task, response, seconds, meta)
         count["done"] += 1
         if progress is not None:
-            progress.update(count["done"] / total, f"{value_label(parameter, task.value)}: "
+            progress.update(count["done"] / total, f"{value_label(parameter, task.value, tex=False)}: "
                                                    f"{len(response.branches)} branches")
 
     if progress is not None and count["done"]:
@@ -935,7 +899,7 @@ def run_study(
     if pending:
         _RUNNERS[executor](pending, finished, workers=workers, dask_address=dask_address)
 
-    failed = [f"{value_label(parameter, t.value)}: {responses[t.index].message}"
+    failed = [f"{value_label(parameter, t.value, tex=False)}: {responses[t.index].message}"
               for t in tasks if not responses[t.index].success]
     ok = not failed
     message = "all values completed" if ok else "; ".join(failed)
@@ -964,12 +928,19 @@ def _run_processes(tasks, finished, *, workers, dask_address):
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
+    from concurrent.futures.process import BrokenProcessPool
+
     pool = ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=mp.get_context("spawn"))
     try:
         futures = {pool.submit(_timed, t): t for t in tasks}
         for fut in as_completed(futures):
             r, s = fut.result()
             finished(futures[fut], r, s)
+    except BrokenProcessPool as exc:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise RuntimeError("a study worker process exited abruptly: it crashed, or the script that started "
+                           "the study lacks the `if __name__ == \"__main__\":` guard that spawned workers "
+                           "need (they import the script)") from exc
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)
         raise

@@ -43,9 +43,9 @@ import platform
 import queue as queue_module
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np

@@ -7,7 +7,6 @@ docs/validation.md explains the difference with a second method.
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from gear_casadi import load_model

@@ -8,8 +8,6 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from ..modelfile import GearTrainModel, load_model
 from ..results import jsonable as to_jsonable
 

@@ -1,0 +1,163 @@
+"""``gear-casadi study MODEL --parameter NAME --values v1,v2,...``: families of frequency responses."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from fractions import Fraction
+
+from ._common import add_model_argument, positive_float, positive_int, print_json, read_model, save_figure
+
+
+def _number(text: str) -> float:
+    """A finite number, also written as a fraction such as ``1/3``."""
+    try:
+        x = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise ValueError(text) from None
+    if not math.isfinite(x):
+        raise ValueError(text)
+    return x
+
+
+def value_list(text: str) -> list[float]:
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    try:
+        vals = [_number(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers (fractions such as 1/3 allowed), "
+                                         f"got {text!r}") from None
+    if not vals:
+        raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
+    return vals
+
+
+def assignment(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` with VALUE a number (or fraction), a JSON array, or a string."""
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key or not raw:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. backlash=1/3), got {text!r}")
+    try:
+        return key, _number(raw)
+    except ValueError:
+        pass
+    try:
+        return key, json.loads(raw)
+    except json.JSONDecodeError:
+        return key, raw
+
+
+def register(sub) -> None:
+    p = sub.add_parser("study", help="frequency responses for several values of one parameter (Figs. 22-24)",
+                       description="Frequency responses for several values of one parameter. NAME is a model-file "
+                                   "field (load.input_torque), a dimensionless coefficient (zeta, backlash, ...), "
+                                   "damping_ratio (the paper's zeta: c1, c2 scaled by zeta/0.05) or "
+                                   "stiffness_amplitude (kappa_2 of both meshes).")
+    add_model_argument(p)
+    p.add_argument("--parameter", required=True, metavar="NAME", help="the parameter to vary")
+    p.add_argument("--values", required=True, type=value_list, metavar="V1,V2,...",
+                   help="its values, comma-separated (fractions such as 1/3 allowed)")
+    p.add_argument("--set", dest="fixed", type=assignment, action="append", default=[], metavar="KEY=VALUE",
+                   help="a fixed change for every value, e.g. --set backlash=1/3 (repeatable)")
+    p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
+                   help="eta of the eta-T motion to start with (default 1)")
+    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate (default 12)")
+    p.add_argument("--from", dest="start", type=positive_float, default=4.5, metavar="LAMBDA",
+                   help="mesh frequency to start at (default 4.5: outside the resonances)")
+    p.add_argument("--to", dest="stop", type=positive_float, default=0.5, metavar="LAMBDA",
+                   help="mesh frequency to continue towards (default 0.5)")
+    p.add_argument("--switch", action="store_true",
+                   help="also follow every branch born at a period-doubling")
+    p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
+                   help="deepest period multiple followed with --switch (default 4)")
+    p.add_argument("--max-rms", type=positive_float, default=None, metavar="X",
+                   help="end a branch where an Eq. (14a) r.m.s. exceeds X")
+    p.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
+    p.add_argument("--max-step", type=positive_float, default=0.15, help="largest arclength step (default 0.15)")
+    p.add_argument("--max-points", type=positive_int, default=3000, help="points per branch at most (default 3000)")
+    p.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
+                   help="Floquet method at every point (default: product)")
+    p.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
+                   help="where the values run (default: process pool)")
+    p.add_argument("--workers", type=positive_int, default=2, help="processes (or dask workers) (default 2)")
+    p.add_argument("--dask-address", metavar="ADDR", default=None,
+                   help="scheduler of a running dask.distributed cluster (with --executor dask)")
+    p.add_argument("--out", metavar="DIR", help="write every finished curve here (CSV + JSON)")
+    p.add_argument("--resume", action="store_true", help="skip the values already finished in --out")
+    p.add_argument("--plot", metavar="FILE", help="write the two-panel figure (PNG)")
+    p.add_argument("--json", action="store_true", help="print the study as JSON on stdout")
+    p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from ..continuation import ContinuationOptions
+    from ..errors import ParameterError
+    from ..progress import TextProgress
+    from ..study import run_study
+
+    model = read_model(args)
+    if args.resume and not args.out:
+        raise ParameterError("--resume needs --out DIR (the directory of the study to resume)")
+    if args.dask_address and args.executor != "dask":
+        raise ParameterError("--dask-address needs --executor dask")
+    step = min(args.step, args.max_step)
+    opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
+    progress = TextProgress() if args.progress else None
+    try:
+        result = run_study(
+            model, parameter=args.parameter, values=args.values, start=args.start, stop=args.stop,
+            period_multiple=args.period_multiple, harmonics=args.harmonics, switch=args.switch,
+            max_period_multiple=args.max_period_multiple, overrides=dict(args.fixed), options=opts,
+            stability=None if args.stability == "none" else args.stability, max_rms=args.max_rms,
+            executor=args.executor, workers=args.workers, dask_address=args.dask_address,
+            out_dir=args.out, resume=args.resume, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    if args.out:
+        print(f"wrote {args.out}/study.json and one directory per value", file=sys.stderr)
+    if args.plot:
+        _plot(result, model, args.plot)
+    if args.json:
+        print_json(result.summary())
+    else:
+        _print_text(result, model)
+    return 0 if result.success else 1
+
+
+def _print_text(result, model) -> None:
+    print(f"model: {model.name}; parameter: {result.parameter}"
+          + (f"; fixed: {dict(result.overrides)}" if result.overrides else ""))
+    for value, response, seconds, resumed in zip(result.values, result.responses, result.elapsed, result.resumed):
+        how = "read back" if resumed else f"{seconds:.1f} s"
+        print(f"{result.parameter} = {value}: {len(response.branches)} branches ({how}); {response.message}")
+        for b in response.branches:
+            lam = b.mesh_frequency
+            pds = ", ".join(f"{p.mesh_frequency:.4f}" for p in b.period_doublings())
+            folds = ", ".join(f"{p.mesh_frequency:.4f}" for p in b.folds())
+            print(f"  {b.period_multiple}T, {len(b)} points, Lambda in [{lam.min():.4f}, {lam.max():.4f}]"
+                  + (f"; period-doublings {pds}" if pds else "") + (f"; folds {folds}" if folds else ""))
+    if not result.success:
+        print(f"warning: {result.message}", file=sys.stderr)
+
+
+def _plot(result, model, path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plotting.study import plot_study
+
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 8), sharex=True)
+    for i, ax in enumerate(axes):
+        plot_study(result, ax=ax, coordinate=i, legend=(i == 0))
+    axes[0].set_title(f"{model.name}: harmonic balance for several {result.parameter}")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
