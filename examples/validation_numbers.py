@@ -185,13 +185,13 @@ def long_checks(sweep_name, lams, fast, *, transient=4000):
     Near a period-doubling the critical multiplier is close to -1 and the sweep's 300 transient
     periods do not settle the motion; 4000 do.
     """
-    ctx = figures._context(BASELINE)
+    _, system = figures.model_and_system(BASELINE)
     sw = figures.bifurcation_sweep(sweep_name, BASELINE, fast=fast).result
     out = []
     for lam in lams:
-        sim = simulate(ctx.system, lam, transient=transient, periods=256, initial=sw.final_state[sw.at(lam)],
+        sim = simulate(system, lam, transient=transient, periods=256, initial=sw.final_state[sw.at(lam)],
                        rtol=1e-10, atol=1e-12, max_period=64)
-        ly = largest_lyapunov_exponent(ctx.system, lam, initial_state=sim.final_state, transient=0, periods=2000)
+        ly = largest_lyapunov_exponent(system, lam, initial_state=sim.final_state, transient=0, periods=2000)
         out.append({"lambda": lam, "period_multiple": sim.period_multiple, "lyapunov": ly.exponent,
                     "type": motion_label(int(sim.period_multiple or 0), ly.exponent)})
     return out
@@ -213,7 +213,7 @@ def bracket(checks, before, after):
 
 
 def readings(fast):
-    """The 1T and 2T period-doublings under each reading of the paper (PAPER-NOTES items 1-3) and at R = 6."""
+    """1T and 2T period-doublings and 1T folds under each reading of the paper (docs/model.md)."""
     from gear_casadi import load_model
 
     res = figures.resolution(fast)
@@ -231,21 +231,21 @@ def readings(fast):
     out = {}
     for name, (m, R) in cases.items():
         try:
-            fr = frequency_response(m, start=4.5, stop=1.5, harmonics=R, switch=True, max_period_multiple=2)
+            fr = frequency_response(m, start=4.5, stop=1.1, harmonics=R, switch=True, max_period_multiple=2)
         except Exception as exc:  # a reading without the structure: report, do not stop
             out[name] = {"failed": str(exc)}
             continue
         one = fr.of_period(1)[0]
-        two = [p.mesh_frequency for b in fr.of_period(2) for p in b.period_doublings()]
+        two = [p.mesh_frequency for b in fr.of_period(2) for p in b.period_doublings() if p.mesh_frequency > 1.5]
         out[name] = {"natural_frequencies": [float(w) for w in m.natural_frequencies],
                      "pd_1T": sorted(p.mesh_frequency for p in one.period_doublings()),
-                     "folds_1T": sorted(p.mesh_frequency for p in one.folds() if p.mesh_frequency > 1.0),
+                     "folds_1T": sorted(p.mesh_frequency for p in one.folds() if 1.1 < p.mesh_frequency < 1.7),
                      "pd_2T": sorted(two)}
     return out
 
 
 def orbit_row(n, fast):
-    sweep_name, lam, paper = figures._ORBITS[n]
+    sweep_name, lam, paper = figures.ORBIT_FIGURES[n]
     o = figures.orbit_study(sweep_name, lam, fast=fast, cvodes_check=True)
     sim = o.simulation
     d = {"figure": n, "lambda": lam, "paper": paper, "ours": o.kind, "period_multiple": sim.period_multiple,
@@ -255,9 +255,9 @@ def orbit_row(n, fast):
          # the largest line of each coordinate's NI spectrum, as an order of the mesh frequency
          "dominant_order": [float(sim.orders[int(np.argmax(sim.amplitudes[j]))]) for j in range(sim.n_dof)]}
     if sim.period_multiple:
-        ctx = figures._context(BASELINE)
+        _, system = figures.model_and_system(BASELINE)
         # the flow map's noise grows with the period: 1e-8 per 4 mesh periods
-        r = shoot(ctx.system, sim.final_state, lam, period_multiple=sim.period_multiple,
+        r = shoot(system, sim.final_state, lam, period_multiple=sim.period_multiple,
                   tol=1e-8 * max(1.0, sim.period_multiple / 4))
         if r.success:
             P = 2 * np.pi * sim.period_multiple / lam
@@ -280,8 +280,7 @@ def fmt(x, nd=3):
 
 def compute(fast: bool) -> dict:
     t0 = time.perf_counter()
-    ctx = figures._context(BASELINE)
-    system, model = ctx.system, ctx.model
+    model, system = figures.model_and_system(BASELINE)
     res = figures.resolution(fast)
     out: dict = {"resolution": res.name}
 
@@ -367,7 +366,7 @@ def compute(fast: bool) -> dict:
 
     # the 3T island: sweep up from 2.2605 on the 3T (its fold), and the coexistence search
     x3 = figures.bifurcation_sweep("fig17", BASELINE, fast=fast).initial_state
-    up3 = sweep(system, start=figures._ISLAND_LAMBDA, stop=2.6, step=step, initial_state=x3,
+    up3 = sweep(system, start=figures.ISLAND_MESH_FREQUENCY, stop=2.6, step=step, initial_state=x3,
                 transient=res.sweep_transient, record=res.sweep_record, prerun=res.prerun_3t)
     isl = hb.island_search
     out["island"] = {
@@ -389,7 +388,7 @@ def compute(fast: bool) -> dict:
                                 for lam in (3.9, 3.7, 3.55, 3.0, 2.6, 1.35)}
 
     # orbits of the orbit figures, and the disk-inertia reading at 2.35
-    out["orbits"] = [orbit_row(n, fast) for n in sorted(figures._ORBITS)]
+    out["orbits"] = [orbit_row(n, fast) for n in sorted(figures.ORBIT_FIGURES)]
     di = figures.orbit_study("fig8", 2.35, figures.DISK_INERTIA, fast=fast, cvodes_check=True)
     sdi = figures.bifurcation_sweep("fig8", figures.DISK_INERTIA, fast=fast).result
     win = [r for r in runs(sdi) if r[0] == "20T"]
@@ -497,12 +496,12 @@ def table(v: dict) -> str:
     row("only stable motions in (3.5, 3.92): 2T with single-sided impacts", "2T only",
         "HB at 3.55, 3.7, 3.9: " + "; ".join(",".join(f"{m['period_multiple']}T" for m in v["hb_stable_motions"][k])
                                            for k in ("3.55", "3.7", "3.9"))
-        + f"; grid at 3.7: " + ", ".join(f"{m['kind']} {100 * m['basin']:.0f} %" for m in s37),
+        + "; grid at 3.7: " + ", ".join(f"{m['kind']} {100 * m['basin']:.0f} %" for m in s37),
         "none", "HB, coexist")
     s30 = v["hb_stable_motions"]["3.0"]
     c30 = v["coexistence"]["3.0"]
     row("linear 1T and 2T coexist in (2.57, 3.5)", "(2.57, 3.5)",
-        f"HB stable at 3.0: " + ", ".join(f"{m['period_multiple']}T{' (linear)' if m['linear'] else ''}" for m in s30)
+        "HB stable at 3.0: " + ", ".join(f"{m['period_multiple']}T{' (linear)' if m['linear'] else ''}" for m in s30)
         + f"; 2T stable on ({fmt(hb(2, 'period-doubling', 2.57), 4)}, 3.924), 1T on (2.052, {fmt(pd[2], 4)}); grid "
           f"at 3.0: " + ", ".join(f"{m['kind']} ({m['crossings_per_period']} kink crossings/T)" for m in c30),
         f"{hb(2, 'period-doubling', 2.57) - 2.57:+.3f}", "HB, coexist")
@@ -589,7 +588,7 @@ def table(v: dict) -> str:
 
 def readings_table(v: dict) -> str:
     """Period-doublings of the 1T and 2T branches under each reading of the paper."""
-    head = ("| reading | ω_n1, ω_n2 | 1T period-doublings | 1T folds above 1 | 2T period-doublings |\n"
+    head = ("| reading | ω_n1, ω_n2 | 1T period-doublings | 1T folds in (1.1, 1.7) | 2T period-doublings above 1.5 |\n"
             "| --- | --- | --- | --- | --- |")
     rows = []
     for name, d in v["readings"].items():
@@ -610,8 +609,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     v = compute(args.fast)
-    (out / "validation_numbers.json").write_text(json.dumps(figures._jsonable(v), indent=1))
-    plain = figures._jsonable(v)
+    (out / "validation_numbers.json").write_text(json.dumps(figures.to_jsonable(v), indent=1))
+    plain = figures.to_jsonable(v)
     text = table(plain) + "\n\n" + readings_table(plain)
     (out / "validation_numbers.md").write_text(text + "\n")
     print(text)

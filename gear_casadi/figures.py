@@ -40,7 +40,8 @@ are done once per process and model; :func:`clear_cache` drops them.
 
 Figures 22-24 (parameter studies, Sec. 4.3) are not defined here;
 :func:`figure` dispatches to them when ``gear_casadi.study`` or
-``examples/figure_NN.py`` defines ``figure_NN``.
+``examples/figure_NN.py`` defines ``figure_NN``, or runs the script's
+``main(argv)`` with ``--fast`` and ``--out``.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ import importlib.util
 import json
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -82,6 +83,10 @@ __all__ = [
     "example_main",
     "figure",
     "harmonic_balance_study",
+    "ISLAND_MESH_FREQUENCY",
+    "model_and_system",
+    "ORBIT_FIGURES",
+    "to_jsonable",
     "ni_points",
     "orbit_study",
     "resolution",
@@ -90,12 +95,12 @@ __all__ = [
 _REPO = Path(__file__).resolve().parents[1]
 #: The baseline model of docs/model.md (omega_c = 9874 rad/s, zeta_ij of Eq. 4j-m, f2 > 0).
 BASELINE = _REPO / "models" / "al_shyyab_2005.toml"
-#: The disk-inertia reading (PAPER-NOTES item 1): I = m r^2 / 2, omega_c = omega_bar_11.
+#: The disk-inertia reading (docs/model.md): I = m r^2 / 2 from Table 1's masses, omega_c = omega_bar_11.
 DISK_INERTIA = _REPO / "models" / "al_shyyab_2005_disk_inertia.toml"
 DEFAULT_OUT = "out/figures"
 
-#: Axis label of the paper's r.m.s. (Eq. 14a has no factor 1/2: sqrt(2) x the statistical value).
 def _rms_label(i: int) -> str:
+    """Axis label of the paper's r.m.s. (Eq. 14a has no factor 1/2: sqrt(2) x the statistical value)."""
     return f"$p_{i + 1}$ r.m.s. per Eq. (14a) ($\\sqrt{{2}}\\times$ statistical)"
 
 
@@ -183,7 +188,8 @@ def resolution(fast: bool = False) -> Resolution:
 _CACHE: dict = {}
 # Range of Figs. 3-7 and the coexistence searches that feed them.
 _LAMBDA_RANGE = (0.5, 4.5)
-_ISLAND_LAMBDA = 2.2605           # where the paper shows its 3T motion (Fig. 18)
+#: Where the paper shows its 3T motion (Fig. 18); the 3T island is reached from an orbit found there.
+ISLAND_MESH_FREQUENCY = 2.2605
 _COEXISTENCE_LAMBDAS = (1.35, 2.2605)
 # p1, p2 in units of the backlash, velocities: the box of docs/ni_studies.md.
 _GRID_BOUNDS = ((-2.0, 3.0), (-1.0, 3.0), (-1.5, 1.5), (-1.5, 1.5))
@@ -217,6 +223,12 @@ def _context(model) -> _Context:
             _CACHE[key] = _Context(m, m.system(), key)
         return _CACHE[key]
     raise ParameterError(f"model must be a model file path or a GearTrainModel, got {type(model).__name__}")
+
+
+def model_and_system(model=BASELINE):
+    """The (cached) GearTrainModel and MechanicalSystem the figure functions use for ``model``."""
+    ctx = _context(model)
+    return ctx.model, ctx.system
 
 
 def _cached(ctx: _Context, what: tuple, fn: Callable[[], Any]):
@@ -272,7 +284,7 @@ def _hb_study(ctx: _Context, res: Resolution) -> HBStudy:
     branches, dropped = _distinct_branches(fr.branches)
     messages = ([] if fr.success else [fr.message]) + dropped
     R3 = 3 * res.harmonics
-    search = coexisting_motions(system, _ISLAND_LAMBDA, grid_initial_states(_GRID_BOUNDS, res.grid_points),
+    search = coexisting_motions(system, ISLAND_MESH_FREQUENCY, grid_initial_states(_GRID_BOUNDS, res.grid_points),
                                 transient=res.coexistence_transient, harmonics=R3)
     three = [m for m in search.motions if m.period_multiple == 3]
     if three:
@@ -281,13 +293,13 @@ def _hb_study(ctx: _Context, res: Resolution) -> HBStudy:
         # unstable side of the fold at 2.466, which passes close to the starting orbit.
         isl_opts = ContinuationOptions(max_step=min(res.hb_max_step, 0.03))
         try:
-            br = branch_from_orbit(system, m.fourier, _ISLAND_LAMBDA, period_multiple=3, bounds=_LAMBDA_RANGE,
+            br = branch_from_orbit(system, m.fourier, ISLAND_MESH_FREQUENCY, period_multiple=3, bounds=_LAMBDA_RANGE,
                                    harmonics=R3, options=isl_opts)
             branches.append(br)
         except Exception as exc:  # the island is one figure element; report and carry on
             messages.append(f"3T island: {exc}")
     else:
-        messages.append(f"no 3T motion found by the grid search at Lambda = {_ISLAND_LAMBDA}")
+        messages.append(f"no 3T motion found by the grid search at Lambda = {ISLAND_MESH_FREQUENCY}")
     return HBStudy(tuple(branches), search, res.harmonics, time.perf_counter() - t0, tuple(messages))
 
 
@@ -422,7 +434,7 @@ def _ni_points(ctx: _Context, res: Resolution, hb: HBStudy) -> NIPoints:
                 rows.append((float(lam), "branch", k, eta, m, sim.rms, sim.mean, hb_rms, hb_mean, ok))
     nan2 = np.full(system.n_dof, np.nan)
     for lam in _COEXISTENCE_LAMBDAS:
-        if abs(lam - _ISLAND_LAMBDA) < 1e-12:
+        if abs(lam - ISLAND_MESH_FREQUENCY) < 1e-12:
             co = hb.island_search
         else:
             co = _cached(ctx, ("coexistence", lam, res.name), lambda lam=lam: coexisting_motions(
@@ -451,7 +463,7 @@ _SWEEPS = {
     # name: (start, stop, which step, paper caption)
     "fig8": (4.0, 2.0, "sweep_step_8", "Fig. 8: bifurcation diagram, Λ swept down from 4.0 to 2.0"),
     "fig12": (2.05, 1.1, "sweep_step_12", "Fig. 12: bifurcation diagram on the upper 2T branch, Λ from 2.05 to 1.1"),
-    "fig17": (_ISLAND_LAMBDA, 1.1, "sweep_step_12",
+    "fig17": (ISLAND_MESH_FREQUENCY, 1.1, "sweep_step_12",
               "Fig. 17: bifurcation diagram of the 3T branch, Λ from 2.2605 to 1.1"),
 }
 
@@ -508,9 +520,9 @@ def _three_t_start(ctx: _Context, fast: bool) -> tuple[np.ndarray, str]:
     hb = harmonic_balance_study(ctx.model, fast=fast)
     three = [m for m in hb.island_search.motions if m.period_multiple == 3]
     if not three:
-        raise GearCasadiError(f"no 3T motion found at Lambda = {_ISLAND_LAMBDA}: cannot start the Fig. 17 sweep")
+        raise GearCasadiError(f"no 3T motion found at Lambda = {ISLAND_MESH_FREQUENCY}: cannot start the Fig. 17 sweep")
     m = max(three, key=lambda m: m.count)
-    note = (f"3T orbit of the coexistence search at Lambda = {_ISLAND_LAMBDA} (basin {100 * m.basin_share:.0f} % "
+    note = (f"3T orbit of the coexistence search at Lambda = {ISLAND_MESH_FREQUENCY} (basin {100 * m.basin_share:.0f} % "
             f"of {len(hb.island_search.initial_states)} initial states)")
     return m.orbit_state.copy(), note
 
@@ -622,13 +634,14 @@ def _save_png(fig, path: Path, dpi: int = 110) -> Path:
     return path
 
 
-def _jsonable(x):
+def to_jsonable(x):
+    """numpy arrays and scalars, tuples and paths as plain JSON types (NaN and inf -> None)."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): to_jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [to_jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return to_jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         return float(x) if math.isfinite(float(x)) else None
     if isinstance(x, (np.integer,)):
@@ -646,12 +659,12 @@ def _write_summary(data_dir: Path, ctx: _Context, number: int, fast: bool, summa
     path = data_dir / "summary.json"
     doc = {"figure": number, "model": _model_meta(ctx), "resolution": resolution(fast).as_dict(),
            "versions": versions(), "summary": summary}
-    path.write_text(json.dumps(_jsonable(doc), indent=1))
+    path.write_text(json.dumps(to_jsonable(doc), indent=1))
     return path
 
 
 def _finish(number, png, data_paths, ctx, fast, summary, t0) -> FigureResult:
-    summary = _jsonable(summary)
+    summary = to_jsonable(summary)
     js = _write_summary(png.parent / f"figure_{number:02d}", ctx, number, fast, summary)
     return FigureResult(number, png, tuple(data_paths) + (js,), summary, time.perf_counter() - t0)
 
@@ -680,7 +693,7 @@ def _hb_summary(hb: HBStudy) -> dict:
 def _write_hb_data(hb: HBStudy, data_dir: Path, ctx: _Context, fast: bool) -> list[Path]:
     meta = {"model": _model_meta(ctx), "resolution": resolution(fast).as_dict(),
             "how": "1T from Lambda = 4.5 down to 0.5 with switching at period-doublings (2T); 3T island from "
-                   f"a coexistence-search orbit at Lambda = {_ISLAND_LAMBDA}"}
+                   f"a coexistence-search orbit at Lambda = {ISLAND_MESH_FREQUENCY}"}
     return save_branches(hb.branches, data_dir, metadata=meta, stem="branch")
 
 
@@ -834,8 +847,8 @@ def figure_7(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE) -> Figu
 # ---------------------------------------------------------------------------
 # Figs. 8, 12, 17: bifurcation diagrams
 
-_ORBITS = {
-    # figure: (sweep, Lambda, the paper's motion)
+#: The orbit figures: number -> (sweep, Lambda, the motion the paper names).
+ORBIT_FIGURES = {
     9: ("fig8", 3.8, "2T"), 10: ("fig8", 2.475, "4T"), 11: ("fig8", 2.35, "chaotic"),
     13: ("fig12", 2.0, "2T"), 14: ("fig12", 1.85, "4T"), 15: ("fig12", 1.825, "8T"), 16: ("fig12", 1.65, "chaotic"),
     18: ("fig17", 2.2605, "3T"), 19: ("fig17", 1.870, "6T"), 20: ("fig17", 1.740, "12T"), 21: ("fig17", 1.720, "chaotic"),
@@ -861,7 +874,7 @@ def _write_sweep(study: SweepStudy, data_dir: Path) -> list[Path]:
     np.savez_compressed(npz, mesh_frequency=r.mesh_frequency, period_multiple=r.period_multiple,
                         lyapunov=r.lyapunov, mismatch=r.mismatch, poincare=r.poincare, final_state=r.final_state)
     js = data_dir / "sweep.json"
-    js.write_text(json.dumps(_jsonable({
+    js.write_text(json.dumps(to_jsonable({
         "format": "gear_casadi.figure_sweep/1", "arrays": "sweep.npz (mesh_frequency, period_multiple (0 = none), "
         "lyapunov (per unit time), mismatch, poincare (n_lambda, record, n_state), final_state)",
         "state_names": list(r.state_names), "options": dict(r.options), "initial_state": study.initial_state,
@@ -884,7 +897,7 @@ def _bifurcation_figure(number: int, name: str, *, fast, out_dir, model) -> Figu
     ax.set_xlabel("")
     ax.set_ylabel(r"$p_1(kP)$ (Poincaré section, $P$ = mesh period)")
     axl.set_ylabel("largest Lyapunov\nexponent per unit t", fontsize=9)
-    marks = [(n, lam, kind) for n, (sw, lam, kind) in _ORBITS.items() if sw == name]
+    marks = [(n, lam, kind) for n, (sw, lam, kind) in ORBIT_FIGURES.items() if sw == name]
     lo, hi = float(r.mesh_frequency.min()), float(r.mesh_frequency.max())
     last, lift = None, 0
     for n, lam, kind in sorted(marks, key=lambda m: m[1]):
@@ -963,7 +976,7 @@ def _write_orbit(o: OrbitStudy, data_dir: Path, stem: str = "orbit") -> list[Pat
            "sweep": o.sweep_name, "sweep_mesh_frequency": o.sweep_mesh_frequency}
     if o.lyapunov_cvodes is not None:
         doc["lyapunov_cvodes"] = {"exponent": o.lyapunov_cvodes.exponent, "periods": o.lyapunov_cvodes.periods}
-    js.write_text(json.dumps(_jsonable(doc), indent=1))
+    js.write_text(json.dumps(to_jsonable(doc), indent=1))
     return [npz, js]
 
 
@@ -996,7 +1009,7 @@ def _draw_orbit(o: OrbitStudy, title: str, system):
 
 def _orbit_figure(number: int, *, fast, out_dir, model) -> FigureResult:
     t0 = time.perf_counter()
-    name, lam, paper = _ORBITS[number]
+    name, lam, paper = ORBIT_FIGURES[number]
     ctx = _context(model)
     o = orbit_study(name, lam, ctx.model, fast=fast)
     png, data_dir = _paths(out_dir, number)
@@ -1015,7 +1028,8 @@ def _is_baseline(ctx: _Context) -> bool:
 
 
 def _disk_inertia_companion(fast: bool, out_dir, png: Path) -> tuple[dict, list[Path]]:
-    """Fig. 11 under the disk-inertia reading, which rescales every Lambda (PAPER-NOTES item 1)."""
+    """Fig. 11 under the disk-inertia reading (docs/model.md): its slightly different inertias and omega_c
+    move the periodic windows of the Fig. 8 sweep by a few 0.01 in Lambda."""
     if not DISK_INERTIA.is_file():
         return {"skipped": f"{DISK_INERTIA} not found"}, []
     ctx = _context(DISK_INERTIA)
@@ -1029,7 +1043,7 @@ def _disk_inertia_companion(fast: bool, out_dir, png: Path) -> tuple[dict, list[
 
 
 def _make_orbit_function(n: int):
-    sweep_name, lam, paper = _ORBITS[n]
+    sweep_name, lam, paper = ORBIT_FIGURES[n]
 
     def fn(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE) -> FigureResult:
         return _orbit_figure(n, fast=fast, out_dir=out_dir, model=model)
@@ -1069,7 +1083,11 @@ EXTERNAL_FIGURES = {
 
 
 def _external(number: int) -> Callable[..., Any] | None:
-    """``figure_NN`` from gear_casadi.study, else from examples/figure_NN.py, else None."""
+    """A callable ``(*, fast, out_dir, model)`` drawing figure ``number``, or None.
+
+    Looks for ``figure_NN`` in gear_casadi.study, then in examples/figure_NN.py; failing
+    that, a script's ``main(argv)`` (with ``--fast`` and ``--out DIR``) is wrapped.
+    """
     name = f"figure_{number}"
     try:
         study = importlib.import_module(".study", __package__)
@@ -1080,14 +1098,59 @@ def _external(number: int) -> Callable[..., Any] | None:
     if study is not None and callable(getattr(study, name, None)):
         return getattr(study, name)
     path = _REPO / "examples" / f"figure_{number}.py"
-    if path.is_file():
-        spec = importlib.util.spec_from_file_location(f"_gear_casadi_example_figure_{number}", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        fn = getattr(module, name, None)
-        if callable(fn):
-            return fn
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location(f"_gear_casadi_example_figure_{number}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    fn = getattr(module, name, None)
+    if callable(fn):
+        return fn
+    main = getattr(module, "main", None)
+    if callable(main):
+        return _script_figure(number, main, path)
     return None
+
+
+def _script_figure(number: int, main: Callable[..., Any], path: Path) -> Callable[..., FigureResult]:
+    """Wrap a figure script's ``main(argv)`` as a figure function."""
+
+    def fn(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE) -> FigureResult:
+        if not (isinstance(model, (str, Path)) and Path(model).resolve() == BASELINE.resolve()):
+            raise ParameterError(f"{path.name} draws the baseline model only; got model={model!r}")
+        t0 = time.perf_counter()
+        out = Path(out_dir)
+        argv = (["--fast"] if fast else []) + ["--out", str(out)]
+        status = main(argv)
+        if status:
+            raise ConvergenceError(f"examples/{path.name} {' '.join(argv)} exited with status {status}")
+        png = out / f"figure_{number:02d}.png"
+        files = sorted(p for p in out.glob(f"figure_{number:02d}*") if p != png)
+        summary: dict = {"script": str(path), "argv": argv}
+        js = out / f"figure_{number:02d}.json"
+        if js.is_file():
+            try:
+                summary.update(json.loads(js.read_text()))
+            except ValueError:
+                pass
+        return FigureResult(number, png, tuple(files), summary, time.perf_counter() - t0)
+
+    fn.__name__ = fn.__qualname__ = f"figure_{number}"
+    fn.__doc__ = f"Fig. {number}: drawn by examples/{path.name} (its main(argv) with --fast and --out)."
+    return fn
+
+
+def _accepted(fn, **kwargs) -> dict:
+    """The keyword arguments ``fn`` takes (all of them when it takes ``**kwargs``)."""
+    import inspect
+
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return kwargs
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return kwargs
+    return {k: v for k, v in kwargs.items() if k in params}
 
 
 def available_figures() -> list[int]:
@@ -1110,12 +1173,12 @@ def figure(number: int, *, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELI
         fn = _external(n)
         if fn is None:
             path = _REPO / "examples" / f"figure_{n}.py"
-            where = (f"{path} exists but defines no figure_{n}(*, fast, out_dir, model); run it directly: "
-                     f"python examples/figure_{n}.py" if path.is_file()
+            where = (f"{path} exists but defines neither figure_{n}(*, fast, out_dir, model) nor main(argv); "
+                     f"run it directly: python examples/figure_{n}.py" if path.is_file()
                      else f"it is drawn by examples/figure_{n}.py, which is not present in this checkout")
             raise FigureNotAvailable(f"Fig. {n} ({EXTERNAL_FIGURES[n]}) is not registered in gear_casadi.figures; "
                                      f"{where}")
-        return fn(fast=fast, out_dir=out_dir, model=model)
+        return fn(**_accepted(fn, fast=fast, out_dir=out_dir, model=model))
     raise ParameterError(f"the paper's figures drawn here are 3-{max(FIGURES)} (and 22-24 where defined), got {n}")
 
 

@@ -124,7 +124,7 @@ def test_fig12_starts_on_2t_and_fig17_on_3t(drawn):
 @pytest.mark.parametrize("n", ORBITS)
 def test_orbit_summary_consistent(drawn, n):
     s = drawn(n).summary
-    sweep_name, lam, paper = figures._ORBITS[n]
+    sweep_name, lam, paper = figures.ORBIT_FIGURES[n]
     assert s["mesh_frequency"] == lam and s["paper"] == paper and s["sweep"] == sweep_name
     assert s["simulation_success"]
     assert abs(s["started_from_sweep_step"] - lam) <= 0.01
@@ -204,3 +204,34 @@ def test_distinct_branches_drops_a_retraced_branch():
     kept, dropped = figures._distinct_branches([b, back, other])
     assert len(kept) == 2 and kept[1] is other
     assert len(dropped) == 1 and "second tracing" in dropped[0]
+
+
+def test_external_figures_dispatch_to_example_scripts(tmp_path, monkeypatch):
+    import sys
+
+    (tmp_path / "examples").mkdir()
+    (tmp_path / "examples" / "figure_23.py").write_text(
+        "def figure_23(*, fast=False, out_dir='x'):\n    return {'fast': fast, 'out_dir': str(out_dir)}\n")
+    (tmp_path / "examples" / "figure_24.py").write_text(
+        "import json, pathlib\n"
+        "def main(argv=None):\n"
+        "    out = pathlib.Path(argv[argv.index('--out') + 1]); out.mkdir(parents=True, exist_ok=True)\n"
+        "    (out / 'figure_24.png').write_bytes(b'png')\n"
+        "    (out / 'figure_24.json').write_text(json.dumps({'fast': '--fast' in argv}))\n"
+        "    return 0\n")
+    (tmp_path / "examples" / "figure_22.py").write_text("X = 1\n")
+    monkeypatch.setattr(figures, "_REPO", tmp_path)
+    monkeypatch.setitem(sys.modules, "gear_casadi.study", None)  # as if no study module were installed
+    assert figures.figure(23, fast=True, out_dir=tmp_path / "o") == {"fast": True, "out_dir": str(tmp_path / "o")}
+    assert figures.available_figures()[-2:] == [23, 24]
+    r = figures.figure(24, fast=True, out_dir=tmp_path / "o")  # the script's main(argv)
+    assert r.number == 24 and r.path_png == tmp_path / "o" / "figure_24.png"
+    assert r.summary["fast"] is True and r.summary["argv"] == ["--fast", "--out", str(tmp_path / "o")]
+    assert r.data_paths == (tmp_path / "o" / "figure_24.json",)
+    with pytest.raises(ParameterError, match="baseline model only"):
+        figures.figure(24, model=tmp_path / "other.toml")
+    with pytest.raises(figures.FigureNotAvailable, match="defines neither figure_22"):
+        figures.figure(22)
+    (tmp_path / "examples" / "figure_22.py").unlink()
+    with pytest.raises(figures.FigureNotAvailable, match="not present in this checkout"):
+        figures.figure(22)

@@ -45,8 +45,9 @@ def run(args) -> int:
     model = args.model or figures.BASELINE
     if args.number == "all":
         numbers = sorted(figures.FIGURES)
+        available = figures.available_figures()
         for n in sorted(figures.EXTERNAL_FIGURES):
-            if n in figures.available_figures():
+            if n in available:
                 numbers.append(n)
             else:
                 print(f"Fig. {n}: not registered here (see examples/figure_{n}.py); skipped", file=sys.stderr)
