@@ -50,7 +50,6 @@ import csv
 import importlib
 import importlib.util
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -66,7 +65,7 @@ from .harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
 from .integration import simulate
 from .lyapunov import largest_lyapunov_exponent
 from .modelfile import GearTrainModel, load_model
-from .results import Branch, save_branches, versions
+from .results import Branch, jsonable as to_jsonable, save_branches, versions
 from .sweep import motion_label, sweep
 
 __all__ = [
@@ -632,27 +631,6 @@ def _paths(out_dir, number: int) -> tuple[Path, Path]:
 def _save_png(fig, path: Path, dpi: int = 110) -> Path:
     fig.savefig(path, dpi=dpi)
     return path
-
-
-def to_jsonable(x):
-    """numpy arrays and scalars, tuples and paths as plain JSON types (NaN and inf -> None)."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return float(x) if math.isfinite(float(x)) else None
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    if isinstance(x, complex):
-        return [x.real, x.imag]
-    if isinstance(x, Path):
-        return str(x)
-    return x
 
 
 def _write_summary(data_dir: Path, ctx: _Context, number: int, fast: bool, summary: dict) -> Path:

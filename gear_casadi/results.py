@@ -280,7 +280,7 @@ def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata
 
 
 def jsonable(x):
-    """numpy arrays and scalars (and complex numbers) as plain JSON types; NaN/inf become null."""
+    """numpy arrays and scalars, complex numbers and paths as plain JSON types; NaN/inf become null."""
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -295,6 +295,8 @@ def jsonable(x):
         return float(x) if np.isfinite(x) else None
     if isinstance(x, (complex, np.complexfloating)):
         return [jsonable(x.real), jsonable(x.imag)]
+    if isinstance(x, Path):
+        return str(x)
     return x
 
 
