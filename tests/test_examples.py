@@ -1,0 +1,31 @@
+"""The example scripts that are not figures run, at reduced resolution (figures: test_figures.py, test_study.py)."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_hb_accuracy_table_shows_the_error_falling_with_harmonics(capsys):
+    assert load("hb_accuracy_table").main(["--harmonics", "6", "12"]) in (0, None)
+    out = capsys.readouterr().out
+    rows = [line.split() for line in out.splitlines() if line.strip().startswith(("6 ", "12 "))]
+    assert len(rows) >= 4  # two orbits, two R each
+    for r6, r12 in zip(rows[0::2], rows[1::2]):
+        assert float(r12[1]) < float(r6[1]) / 2  # |x_HB - x_shoot| shrinks with R
+
+
+@pytest.mark.slow
+def test_validation_numbers_fast_mode(tmp_path):
+    assert load("validation_numbers").main(["--fast", "--out", str(tmp_path)]) in (0, None)
+    assert (tmp_path / "validation_numbers.json").stat().st_size > 1000
+    assert (tmp_path / "validation_numbers.md").stat().st_size > 500
