@@ -92,3 +92,19 @@ def save_figure(fig, path: str | Path) -> None:
     p = ensure_parent(path)
     fig.savefig(p, dpi=130)
     print(f"wrote {p}", file=sys.stderr)
+
+
+def save_coordinate_panels(path, draw, title: str, n_panels: int = 2) -> None:
+    """A figure with one panel per coordinate (p1, p2, ...), drawn by ``draw(ax, coordinate, legend)``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(n_panels, 1, figsize=(7.5, 4 * n_panels), sharex=True, squeeze=False)
+    for i, ax in enumerate(axes[:, 0]):
+        draw(ax, i, i == 0)
+    axes[0, 0].set_title(title)
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from ._common import (add_model_argument, float_list, positive_float, positive_int, print_json, read_model,
-                      save_figure)
+                      save_coordinate_panels)
 
 
 def register(sub) -> None:
@@ -142,17 +142,8 @@ def _print_text(fr, model) -> None:
 
 
 def _plot(fr, model, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..plotting.branches import plot_frequency_response
 
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 8), sharex=True)
-    for i, ax in enumerate(axes):
-        plot_frequency_response(fr.branches, ax=ax, coordinate=i, legend=(i == 0))
-    axes[0].set_title(f"{model.name}: harmonic balance, R = {fr.branches[0].harmonics}")
-    fig.tight_layout()
-    save_figure(fig, path)
-    plt.close(fig)
+    save_coordinate_panels(
+        path, lambda ax, i, legend: plot_frequency_response(fr.branches, ax=ax, coordinate=i, legend=legend),
+        f"{model.name}: harmonic balance, R = {fr.branches[0].harmonics}")

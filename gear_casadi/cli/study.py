@@ -8,7 +8,8 @@ import math
 import sys
 from fractions import Fraction
 
-from ._common import add_model_argument, positive_float, positive_int, print_json, read_model, save_figure
+from ._common import (add_model_argument, positive_float, positive_int, print_json, read_model,
+                      save_coordinate_panels)
 
 
 def _number(text: str) -> float:
@@ -147,17 +148,8 @@ def _print_text(result, model) -> None:
 
 
 def _plot(result, model, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from ..plotting.study import plot_study
 
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 8), sharex=True)
-    for i, ax in enumerate(axes):
-        plot_study(result, ax=ax, coordinate=i, legend=(i == 0))
-    axes[0].set_title(f"{model.name}: harmonic balance for several {result.parameter}")
-    fig.tight_layout()
-    save_figure(fig, path)
-    plt.close(fig)
+    save_coordinate_panels(
+        path, lambda ax, i, legend: plot_study(result, ax=ax, coordinate=i, legend=legend),
+        f"{model.name}: harmonic balance for several {result.parameter}")
