@@ -91,7 +91,9 @@ def describe(branch) -> dict:
 def ni_check(system, branch, lam: float, *, transient: int) -> dict:
     """Integrate (CVODES) from the upper orbit of ``branch`` near ``lam``: what motion settles there?"""
     near = np.flatnonzero(np.abs(branch.mesh_frequency - lam) < 0.08)
-    i = int(near[np.argmax(branch.rms[near, 1])])
+    upper = near[branch.rms[near, 1] >= np.median(branch.rms[near, 1])]
+    # the upper-branch point closest to lam: its orbit is nearest to the motion sought there
+    i = int(upper[np.argmin(np.abs(branch.mesh_frequency[upper] - lam))])
     c = branch.coefficients[i]
     w = branch.mesh_frequency[i] / (branch.period_multiple * branch.excitation_period)
     x0 = np.concatenate([evaluate(c, 0.0, w), evaluate(c, 0.0, w, derivative=1)])
@@ -165,7 +167,7 @@ def main(argv=None) -> int:
     if two and two[0].period_doublings():
         pd = two[0].period_doublings()[0].mesh_frequency
         for lam in (round(pd + 0.05, 3), round(pd - 0.05, 3)):
-            checks.append(ni_check(system, two[0], lam, transient=400 if args.fast else 2000))
+            checks.append(ni_check(system, two[0], lam, transient=1500 if args.fast else 2000))
     summary = {"figure": 23, "fast": args.fast, "harmonics_1T": harmonics, "harmonics_3T": r3,
                "study": str(out / "figure_23_data"), "success": result.success, "message": result.message,
                "per_damping_ratio": per_value, "ni_checks_zeta_0.05": checks}

@@ -415,7 +415,7 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     t0, t1 = pts_t[-2], pts_t[-1]
     fold = t0[-1] * t1[-1] < 0
     if fold:
-        sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab, pts_mult[-2],
+        sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab, t0[-1], t1[-1],
                      test_needs_stability=False)
         y_sp, t_sp, m_sp, vec_sp = sp
         mu, v = _nearest(m_sp, vec_sp, 1.0)
@@ -429,14 +429,15 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     kind = _kind(mu_cross)
     if kind == "branch-point" and fold:
         return  # the +1 crossing is the fold already recorded
-    n_left = _n_unstable(m0)
+    rank = max(_n_unstable(m0), _n_unstable(m1)) - 1
 
     def test(y, t, m):
-        # bisection on the count of unstable multipliers: robust to multipliers
-        # that collide and turn complex inside the bracket
-        return 1.0 if _n_unstable(m) == n_left else -1.0
+        # the rank-th largest modulus minus one: continuous along the branch, and its
+        # sign changes exactly where the count of unstable multipliers does (also
+        # where a real pair turns complex inside the bracket)
+        return float(np.sort(np.abs(np.asarray(m)))[::-1][rank]) - 1.0
 
-    y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab, m0)
+    y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab, test(y0, t0, m0), test(y1, t1, m1))
     mu, v = _nearest(m_sp, vec_sp, mu_cross)
     kind = _kind(mu) if abs(abs(mu) - 1.0) < 0.05 else kind
     check = None
@@ -467,13 +468,16 @@ def _nearest(m, vec, target):
     return complex(m[j]), (None if vec is None else np.asarray(vec)[:, j])
 
 
-def _locate(prob, opts, y0, t0, y1, test, stab, m0, *, test_needs_stability=True):
-    """Bisection in arclength between two accepted points on the sign of ``test(y, t, m)``.
+def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=True):
+    """Locate the sign change of a continuous ``test(y, t, m)`` between two accepted points.
 
-    Stops when the bracket is narrower than ``locate_tol`` in the parameter.
-    Returns ``(y, t, multipliers, eigenvectors)`` at the last point evaluated
-    (inside the final bracket); multipliers are computed at every bisection point
-    only when the test needs them, otherwise once at the end.
+    Regula falsi with the Illinois modification in the arclength along the
+    previous tangent (superlinear, and it keeps a bracket), falling back to
+    bisection where the corrector fails; ``f0`` and ``f1`` are the test's values
+    at the two points.  Stops when the bracket is narrower than ``locate_tol``
+    in the parameter.  Returns ``(y, t, multipliers, eigenvectors)`` at the last
+    point evaluated (inside the final bracket); multipliers are computed at every
+    step only when the test needs them, otherwise once at the end.
     """
     N = prob.system.n_dof
 
@@ -491,26 +495,40 @@ def _locate(prob, opts, y0, t0, y1, test, stab, m0, *, test_needs_stability=True
         return y, prob.tangent(y, t0, J), m, vec
 
     a, b = 0.0, float(t0 @ (y1 - y0))
-    fa = test(y0, t0, m0)
-    best = None
-    ya, yb = y0, y1
-    for _ in range(60):
-        if best is not None and abs(ya[-1] - yb[-1]) <= opts.locate_tol:
+    fa, fb = float(f0), float(f1)
+    lam_a, lam_b = y0[-1], y1[-1]
+    best, side = None, 0
+    for _ in range(40):
+        if best is not None and abs(lam_a - lam_b) <= opts.locate_tol:
             break
-        s = 0.5 * (a + b)
+        s = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (min(a, b) < s < max(a, b)):
+            s = 0.5 * (a + b)
         r = at(s)
         if r is None:
-            break
+            s = 0.5 * (a + b)
+            r = at(s)
+            if r is None:
+                break
         best = r
-        if np.sign(test(r[0], r[1], r[2])) == np.sign(fa):
-            a, ya = s, r[0]
+        fs = float(test(r[0], r[1], r[2]))
+        if fs == 0.0:
+            break
+        if np.sign(fs) == np.sign(fb):
+            b, fb, lam_b = s, fs, r[0][-1]
+            if side == -1:
+                fa *= 0.5
+            side = -1
         else:
-            b, yb = s, r[0]
+            a, fa, lam_a = s, fs, r[0][-1]
+            if side == 1:
+                fb *= 0.5
+            side = 1
         if abs(b - a) < 1e-12:
             break
     if best is None:
         best = at(b) or (y1, t0, None, None)
-    if not test_needs_stability:
+    if not test_needs_stability or best[2] is None:
         best = (best[0], best[1]) + tuple(multipliers(best[0]))
     return best
 
