@@ -13,7 +13,7 @@ with y = [U; lambda], which passes folds in both directions.
 
 Every point gets its Floquet multipliers (a pluggable stability method, by
 default the cheap product method of :mod:`gear_casadi.floquet`); changes of
-stability and folds are located by bisection on the arclength to
+stability and folds are located by regula falsi (Illinois) on the arclength to
 ``|Delta Lambda| <= locate_tol`` and stored as :class:`SpecialPoint`.
 """
 
