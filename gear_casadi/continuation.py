@@ -19,6 +19,8 @@ stability and folds are located by regula falsi (Illinois) on the arclength to
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
 import time
 from dataclasses import dataclass
@@ -64,7 +66,7 @@ class ContinuationOptions:
     fold_merge : folds closer than this in arclength form one cluster: an even
         number of them cancels (a zig-zag of the piecewise-smooth branch where
         time samples cross a backlash edge), an odd number counts as one fold.
-    cross_check : at both ends of every stability change, shoot the exact orbit
+    cross_check : at every located stability change, shoot the exact orbit
         (Newton on the CVODES flow map) and compare its CVODES multipliers with
         the bulk method's; the largest difference is stored.
     """
@@ -441,12 +443,9 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     mu, v = _nearest(m_sp, vec_sp, mu_cross)
     kind = _kind(mu) if abs(abs(mu) - 1.0) < 0.05 else kind
     check = None
-    if cvodes is not None:
-        diffs = []
-        for yy, mm in ((y0, m0), (y1, m1)):
-            mc = cvodes(yy)
-            diffs.append(_multiplier_distance(mm, mc) if mc is not None else np.inf)
-        check = float(max(diffs))
+    if cvodes is not None and m_sp is not None:
+        mc = cvodes(y_sp)
+        check = float(_multiplier_distance(m_sp, mc)) if mc is not None else float("inf")
     specials.append(_special(kind, len(pts_y) - 1, prob, y_sp, mu, v, check, fns, N))
 
 
@@ -563,7 +562,10 @@ def _exact_multipliers(system, prob, fns):
         orbit = PeriodicOrbit(lam, fns.period_multiple, fns.excitation_period, u.reshape(N, -1), 0.0, 0, True, "")
         # 1e-8 sits above the flow map's own noise on long periods; the multipliers
         # of an orbit closed to 1e-8 are far more accurate than the difference checked
-        sh = shoot(system, orbit.state(0.0), lam, period_multiple=fns.period_multiple, theta=th, tol=1e-8)
+        # a failing CVODES run makes CasADi dump the integrator's inputs on stderr; the
+        # failure is already reported as an infinite check, so that dump is held back
+        with contextlib.redirect_stderr(io.StringIO()):
+            sh = shoot(system, orbit.state(0.0), lam, period_multiple=fns.period_multiple, theta=th, tol=1e-8)
         return np.asarray(sh.multipliers) if sh.success else None
 
     return method

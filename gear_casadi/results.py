@@ -35,7 +35,8 @@ class SpecialPoint:
     multiplier, eigenvector : the critical Floquet multiplier and its eigenvector
         (state space, at t = 0) at the located point.
     cross_check : largest multiplier difference between the bulk method and the
-        CVODES monodromy at the two bracketing points (None when not checked).
+        CVODES monodromy of the shot exact orbit at the located point (None when
+        not checked, inf when shooting failed).
     """
 
     kind: str
