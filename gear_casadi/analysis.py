@@ -243,15 +243,67 @@ def switch_at_period_doubling(
     br = continue_branch(system, sym, bounds=bounds, options=opts, stability=stability, functions=fns,
                          initial_tangent=phi, stop_condition=back_on_parent, progress=progress,
                          callback=callback, label=f"{eta}T: ")
-    if br.message.startswith("returned") and len(br) > 2:
+    if br.message.startswith("returned") and len(br) > 3:
+        br = _refine_approach(system, br, odd, scale, bounds, opts, stability, fns, parent)
         br = _end_on_parent(system, br, parent, point, fns, stability)
-    # The pitchfork of the 2 eta-T system at the start is the parent's
-    # period-doubling seen again (a multiplier mu^2 = +1): not a new special point.
-    keep = tuple(p for p in br.special_points
-                 if not (p.kind in ("branch-point", "fold") and abs(p.mesh_frequency - lam) < 1e-3 and p.index <= 3))
+    # The pitchforks of the 2 eta-T system where the branch leaves and rejoins its
+    # parent are the parent's period-doublings seen again (a multiplier mu^2 = +1):
+    # not new special points.
+    n = len(br)
+    rejoined = br.message.startswith("returned")
+
+    def junction(p):
+        if p.kind not in ("branch-point", "fold"):
+            return False
+        at_start = abs(p.mesh_frequency - lam) < 1e-3 and p.index <= 3
+        at_end = rejoined and abs(p.mesh_frequency - br.mesh_frequency[-1]) < 1e-3 and p.index >= n - 4
+        return at_start or at_end
+
+    keep = tuple(p for p in br.special_points if not junction(p))
     return replace(br, special_points=keep,
                    origin=f"{eta}T from the period-doubling of the {parent.period_multiple}T branch "
                           f"at mesh_frequency = {lam:.6g}")
+
+
+def _head(br: Branch, k: int) -> Branch:
+    """The first k points of a branch (and the special points among them)."""
+    return replace(
+        br, parameter_values=br.parameter_values[:k], mesh_frequency=br.mesh_frequency[:k],
+        coefficients=br.coefficients[:k], residual_norm=br.residual_norm[:k], multipliers=br.multipliers[:k],
+        stable=br.stable[:k], arclength=br.arclength[:k],
+        special_points=tuple(p for p in br.special_points if p.index < k))
+
+
+def _refine_approach(system, br: Branch, odd, scale, bounds, opts, stability, fns, parent) -> Branch:
+    """Retrace the last step before a branch rejoins its parent with short steps.
+
+    Near the junction the odd harmonics vanish like a square root, so the curve
+    turns steeply; the last full step lands on the parent and would leave a
+    long chord.  The stretch is followed again from the last point off the parent.
+    """
+    n = len(br)
+    y = [np.concatenate([br.coefficients[i].ravel(), [br.parameter_values[i]]]) for i in (n - 3, n - 2, n - 1)]
+    chord = float(np.linalg.norm(y[2] - y[1]))
+    if chord < 20 * opts.min_step:
+        return br
+    short = replace(opts, step=chord / 12, max_step=chord / 6, min_step=min(opts.min_step, chord / 1e4),
+                    max_points=60, corner_step=min(opts.corner_step, chord / 12))
+    max_odd = float(np.max(np.linalg.norm(br.coefficients.reshape(n, -1)[:, odd], axis=1)))
+
+    ref = y[1][odd]
+
+    def rejoined(yv, y_prev):
+        # back on the parent, or just through it onto the copy shifted by one parent period
+        v = yv[odd]
+        if float(np.linalg.norm(v)) < 1e-2 * max_odd or float(v @ ref) < 0:
+            return f"returned to the {parent.period_multiple}T branch at mesh_frequency = {yv[-1]:.6g}"
+        return None
+
+    tail = continue_branch(system, br.orbit(n - 2), bounds=bounds, options=short, stability=stability,
+                           functions=fns, initial_tangent=y[1] - y[0], stop_condition=rejoined)
+    if not tail.message.startswith("returned") or len(tail) < 3:
+        return br
+    return replace(_join(_head(br, n - 1), tail), message=tail.message, success=br.success)
 
 
 def _end_on_parent(system, br: Branch, parent: Branch, birth: SpecialPoint, fns, stability) -> Branch:

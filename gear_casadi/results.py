@@ -158,9 +158,10 @@ class Branch:
                 first = i
             if start is not None and (i == n - 1 or bool(self.stable[i + 1]) != stable):
                 end = changes.get(i + 1, self.parameter_values[i]) if i < n - 1 else self.parameter_values[i]
-                # a lone end point sitting on a bifurcation (|mu| ~ 1) is marginal, not a run
-                lone_end = first == i and i in (0, n - 1) and abs(mu[i] - 1.0) < 1e-2
-                if not lone_end:
+                # a run that sits on a bifurcation (|mu| ~ 1 throughout, no extent in the
+                # parameter: a branch's end on its parent's period-doubling) is marginal
+                marginal = (abs(end - start) < 1e-3 and np.all(np.abs(mu[first:i + 1] - 1.0) < 1e-2))
+                if not marginal:
                     out.append((float(start), float(end)))
                 start = None
         return out
