@@ -133,40 +133,57 @@ def frequency_response(
     main = replace(main, origin=f"{period_multiple}T from mesh_frequency = {start:g}")
     branches = [main]
     messages = [] if main.success else [main.message]
-    if switch:
-        queue = [main]
-        while queue:
-            parent = queue.pop(0)
-            if 2 * parent.period_multiple > max_period_multiple:
-                continue
-            done: set[int] = set()
-            pds = parent.period_doublings()
-            for k, sp in enumerate(pds):
-                if k in done:
-                    continue
-                done.add(k)
-                try:
-                    child = switch_at_period_doubling(system, parent, sp, bounds=bounds, options=options,
-                                                      max_harmonics=max_harmonics, compiled=compiled,
-                                                      stability=stability, progress=progress, callback=callback)
-                except ConvergenceError as exc:
-                    messages.append(str(exc))
-                    continue
-                branches.append(child)
-                if not child.success:
-                    messages.append(child.message)
-                if child.message.startswith("returned"):
-                    # the child rejoined the parent at its nearest other period-doubling:
-                    # that one would spawn the same branch again
-                    end = child.mesh_frequency[-1]
-                    others = [j for j in range(len(pds)) if j not in done]
-                    if others:
-                        j = min(others, key=lambda j: abs(pds[j].mesh_frequency - end))
-                        if abs(pds[j].mesh_frequency - end) < 0.25:
-                            done.add(j)
-                queue.append(child)
+    interrupted = main.message.startswith("interrupted")
+    if switch and not interrupted:
+        try:
+            _follow_period_doublings(system, main, branches, messages, bounds=bounds, options=options,
+                                     max_period_multiple=max_period_multiple, max_harmonics=max_harmonics,
+                                     compiled=compiled, stability=stability, progress=progress,
+                                     callback=callback)
+        except KeyboardInterrupt:
+            # a long analysis that is interrupted keeps every branch it finished
+            messages.append(f"interrupted after {len(branches)} branches")
+            return FrequencyResponse(tuple(branches), False, "; ".join(messages))
     ok = all(b.success for b in branches)
     return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed")
+
+
+def _follow_period_doublings(system, main, branches, messages, *, bounds, options, max_period_multiple,
+                             max_harmonics, compiled, stability, progress, callback):
+    """Switch at every period-doubling, breadth first, appending to ``branches`` as each finishes."""
+    queue = [main]
+    while queue:
+        parent = queue.pop(0)
+        if 2 * parent.period_multiple > max_period_multiple:
+            continue
+        done: set[int] = set()
+        pds = parent.period_doublings()
+        for k, sp in enumerate(pds):
+            if k in done:
+                continue
+            done.add(k)
+            try:
+                child = switch_at_period_doubling(system, parent, sp, bounds=bounds, options=options,
+                                                  max_harmonics=max_harmonics, compiled=compiled,
+                                                  stability=stability, progress=progress, callback=callback)
+            except ConvergenceError as exc:
+                messages.append(str(exc))
+                continue
+            branches.append(child)
+            if not child.success:
+                messages.append(child.message)
+            if child.message.startswith("interrupted"):
+                raise KeyboardInterrupt
+            if child.message.startswith("returned"):
+                # the child rejoined the parent at its nearest other period-doubling:
+                # that one would spawn the same branch again
+                end = child.mesh_frequency[-1]
+                others = [j for j in range(len(pds)) if j not in done]
+                if others:
+                    j = min(others, key=lambda j: abs(pds[j].mesh_frequency - end))
+                    if abs(pds[j].mesh_frequency - end) < 0.25:
+                        done.add(j)
+            queue.append(child)
 
 
 def switch_at_period_doubling(

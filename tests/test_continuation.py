@@ -214,3 +214,16 @@ def test_hbm_cli_period_multiple_routes(capsys):
                  "--at", "2.2605", "--start-state", "0,0,0,0"]) == 1
     err = capsys.readouterr().err
     assert "settled on" in err and "Traceback" not in err
+
+
+def test_interrupted_analysis_keeps_finished_branches(system):
+    """Ctrl-C during the branch switching returns every branch finished so far."""
+    def interrupt_in_second_branch(pt):
+        if pt.coefficients.shape[1] > 2 * 6 + 1 and pt.index == 3:  # a 2T point (twice the harmonics)
+            raise KeyboardInterrupt
+
+    fr = frequency_response(system, start=4.2, stop=3.4, harmonics=6, switch=True, max_period_multiple=2,
+                            callback=interrupt_in_second_branch)
+    assert not fr.success and "interrupted" in fr.message
+    assert fr.branches[0].period_multiple == 1 and fr.branches[0].success
+    assert len(fr.branches) == 2 and not fr.branches[1].success  # the 2T branch, cut short
