@@ -8,8 +8,10 @@ counted.
 
     python benchmarks/bench_hbm.py [--repeat 3]
 
-The continuation runs twice: with the harmonic-balance equations in CasADi's
-virtual machine and compiled to C (``compiled=True``).
+The continuation runs with the harmonic-balance equations in CasADi's virtual
+machine and compiled to C (``compiled=True``), and compiled once more without the
+shooting cross-checks at the special points (stability is still computed at
+every point and every special point located).
 """
 
 from __future__ import annotations
@@ -23,14 +25,16 @@ import numpy as np
 
 from gear_casadi import load_model
 from gear_casadi.analysis import frequency_response
+from gear_casadi.continuation import ContinuationOptions
 from gear_casadi.harmonic_balance import hb_functions, residual_norm, solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def continuation_run(system, compiled=False):
+def continuation_run(system, compiled=False, cross_check=True):
     t0 = time.perf_counter()
-    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, compiled=compiled)
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, compiled=compiled,
+                            options=ContinuationOptions(cross_check=cross_check))
     return time.perf_counter() - t0, fr.branches[0]
 
 
@@ -71,6 +75,8 @@ def main(argv=None):
               f"({1e3 * best[compiled] / n:.2f} ms/point)")
     t_cont = best[True]
     print(f"ratio VM / compiled: {best[False] / best[True]:.2f}")
+    times = [continuation_run(system, True, cross_check=False)[0] for _ in range(args.repeat)]
+    print(f"compiled, without the shooting cross-checks of the special points: best {min(times):.3f} s")
     for p in br.special_points:
         print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.4f}  |mu| = {abs(p.multiplier):.4f}")
     grid = np.sort(br.mesh_frequency)

@@ -1107,6 +1107,9 @@ def default_cache_dir() -> Path:
 _CACHE_PREFIX = "gear_casadi_hb"
 
 
+_LOADED: dict = {}
+
+
 def compiled_hb_functions(
     model_or_system,
     *,
@@ -1145,6 +1148,12 @@ def compiled_hb_functions(
         raise ParameterError(f"cache_dir: expected a directory, got the file {str(cache)!r}")
     if hb is None:
         hb = _build_hb(system, harmonics, period_multiple, samples)
+    # Within one process the same in-memory functions map to the same library:
+    # skip regenerating the source (tens of ms) just to find the cache entry again.
+    memo_key = (id(hb), str(cache.resolve()), compiler, tuple(cflags))
+    hit = _LOADED.get(memo_key)
+    if hit is not None and hit[0] is hb and hit[2].is_file():
+        return hit[1]
     plan = describe(system, name=_CACHE_PREFIX, functions=("hb_residual", "hb_jacobian"), hb=hb)
     cache.mkdir(parents=True, exist_ok=True)
 
@@ -1173,8 +1182,11 @@ def compiled_hb_functions(
     loaded = load(entry)
     residual, jacobian = loaded["hb_residual"], loaded["hb_jacobian"]
     if dataclasses.is_dataclass(hb) and not isinstance(hb, type):
-        return dataclasses.replace(hb, residual=residual, jacobian=jacobian)
-    return CompiledHarmonicBalanceFunctions(
-        residual=residual, jacobian=jacobian, harmonics=plan.harmonics, period_multiple=plan.period_multiple,
-        samples=plan.samples, library=library,
-    )
+        compiled = dataclasses.replace(hb, residual=residual, jacobian=jacobian)
+    else:
+        compiled = CompiledHarmonicBalanceFunctions(
+            residual=residual, jacobian=jacobian, harmonics=plan.harmonics, period_multiple=plan.period_multiple,
+            samples=plan.samples, library=library,
+        )
+    _LOADED[memo_key] = (hb, compiled, library)  # hb kept alive so its id is not reused
+    return compiled
