@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from gear_casadi import load_model
-from gear_casadi.floquet import FloquetSolver, monodromy_from_state, period_of
+from gear_casadi.floquet import FloquetSolver, monodromy_from_state, multiplier_distance, period_of
 from gear_casadi.harmonic_balance import solve_orbit
 from gear_casadi.integration import simulate
 from gear_casadi.shooting import shoot
@@ -48,16 +48,6 @@ def per_call(fn, repeat: int) -> float:
             fn()
         times.append((time.perf_counter() - t0) / batch)
     return statistics.median(times)
-
-
-def match(a, b) -> float:
-    b = list(b)
-    d = 0.0
-    for mu in a:
-        j = int(np.argmin(np.abs(np.array(b) - mu)))
-        d = max(d, abs(b[j] - mu))
-        b.pop(j)
-    return d
 
 
 def scipy_monodromy(system, x0, lam, eta):
@@ -114,8 +104,8 @@ def main(argv=None) -> int:
         tp = per_call(lambda: prod.compute(orb.coefficients, lam), args.repeat)
         tc = per_call(lambda: cvod.compute(orb.coefficients, lam), max(5, args.repeat // 50))
         print(f"{label:20s} {lam:6.2f} {rp.steps:4d} {tp * 1e3:7.3f}ms {tc * 1e3:7.2f}ms {tc / tp:6.1f} "
-              f"{match(rp.multipliers, rc.multipliers):13.1e} {match(rp.multipliers, fine.multipliers):10.1e} "
-              f"{match(rp.multipliers, true.multipliers):9.1e} {match(rc.multipliers, true.multipliers):11.1e}")
+              f"{multiplier_distance(rp.multipliers, rc.multipliers):13.1e} {multiplier_distance(rp.multipliers, fine.multipliers):10.1e} "
+              f"{multiplier_distance(rp.multipliers, true.multipliers):9.1e} {multiplier_distance(rc.multipliers, true.multipliers):11.1e}")
 
     print()
     print("CVODES monodromy settings on the shot 2T orbit at Lambda = 3.8 (contact loss), "
@@ -126,7 +116,7 @@ def main(argv=None) -> int:
     for integrator, tol in (("bdf", 1e-8), ("bdf", 1e-10), ("bdf", 1e-12), ("adams", 1e-10), ("adams", 1e-12)):
         r = monodromy_from_state(system, sh.x0, 3.8, 2, tol=tol, integrator=integrator)
         t = per_call(lambda: monodromy_from_state(system, sh.x0, 3.8, 2, tol=tol, integrator=integrator), 10)
-        print(f"  {integrator:5s} tol {tol:.0e}: |mu - mu_ref| = {match(r.multipliers, mu_ref):.1e}, "
+        print(f"  {integrator:5s} tol {tol:.0e}: |mu - mu_ref| = {multiplier_distance(r.multipliers, mu_ref):.1e}, "
               f"{t * 1e3:6.2f} ms per monodromy")
     return 0
 

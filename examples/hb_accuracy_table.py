@@ -25,25 +25,14 @@ import argparse
 import time
 from pathlib import Path
 
-import numpy as np
 
 from gear_casadi import load_model
-from gear_casadi.floquet import floquet_multipliers
+from gear_casadi.floquet import floquet_multipliers, multiplier_distance
 from gear_casadi.harmonic_balance import solve_orbit
 from gear_casadi.integration import simulate
 from gear_casadi.shooting import orbit_distance, shoot
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
-
-
-def match(a, b) -> float:
-    b = list(b)
-    d = 0.0
-    for mu in a:
-        j = int(np.argmin(np.abs(np.array(b) - mu)))
-        d = max(d, abs(b[j] - mu))
-        b.pop(j)
-    return d
 
 
 def main(argv=None) -> int:
@@ -76,7 +65,7 @@ def main(argv=None) -> int:
             mu = floquet_multipliers(system, orb.coefficients, lam, eta)
             ratio = "" if prev is None else f"{prev / d.absolute:6.1f}"
             print(f"  {R:4d} {d.absolute:17.2e} {ratio:>6s} {d.displacement:10.2e} "
-                  f"{match(mu.multipliers, sh.multipliers):18.1e} {t_hb * 1e3:7.0f}ms")
+                  f"{multiplier_distance(mu.multipliers, sh.multipliers):18.1e} {t_hb * 1e3:7.0f}ms")
             prev = d.absolute
         print()
     return 0

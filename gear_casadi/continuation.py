@@ -37,6 +37,7 @@ from .harmonic_balance import (
     newton_solve,
     residual_norm,
 )
+from .floquet import multiplier_distance
 from .results import Branch, SpecialPoint
 
 __all__ = ["ContinuationOptions", "ContinuationPoint", "continue_branch", "StabilityMethod"]
@@ -445,19 +446,8 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     check = None
     if cvodes is not None and m_sp is not None:
         mc = cvodes(y_sp)
-        check = float(_multiplier_distance(m_sp, mc)) if mc is not None else float("inf")
+        check = float(multiplier_distance(m_sp, mc)) if mc is not None else float("inf")
     specials.append(_special(kind, len(pts_y) - 1, prob, y_sp, mu, v, check, fns, N))
-
-
-def _multiplier_distance(a, b):
-    """Largest distance between two multiplier sets matched greedily."""
-    b = list(b)
-    worst = 0.0
-    for mu in a:
-        j = int(np.argmin([abs(mu - x) for x in b]))
-        worst = max(worst, abs(mu - b[j]))
-        b.pop(j)
-    return worst
 
 
 def _nearest(m, vec, target):

@@ -77,6 +77,7 @@ __all__ = [
     "StabilityChange",
     "critical_multiplier",
     "crossing_distance",
+    "multiplier_distance",
     "floquet_multipliers",
     "monodromy_from_state",
     "multiplier_kind",
@@ -237,6 +238,21 @@ def _from_monodromy(M: np.ndarray, method: str, **kw) -> FloquetResult:
 # ---------------------------------------------------------------------------
 # Classification of multipliers and of stability changes
 # ---------------------------------------------------------------------------
+
+def multiplier_distance(a, b) -> float:
+    """Largest distance between two multiplier sets, matched greedily nearest first.
+
+    Takes two equally long sequences of complex multipliers; returns the worst
+    ``|a_i - b_j|`` over the matched pairs.
+    """
+    rest = list(b)
+    worst = 0.0
+    for mu in a:
+        j = int(np.argmin([abs(mu - x) for x in rest]))
+        worst = max(worst, abs(mu - rest[j]))
+        rest.pop(j)
+    return worst
+
 
 def multiplier_kind(mu: complex, *, real_tol: float = REAL_TOLERANCE) -> str:
     """Crossing type of a multiplier: :data:`FOLD`, :data:`PERIOD_DOUBLING` or :data:`NEIMARK_SACKER`.
