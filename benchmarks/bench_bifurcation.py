@@ -18,9 +18,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from gear_casadi import load_model
-from gear_casadi.fixed_step import fixed_step_integrator
-from gear_casadi.lyapunov import cvodes_poincare_samples
-from gear_casadi.sweep import sweep
+from gear_casadi.ni.fixed_step import fixed_step_integrator
+from gear_casadi.ni.lyapunov import cvodes_poincare_samples
+from gear_casadi.ni.sweep import sweep
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 PROBES = (3.8, 3.0, 2.475, 2.3)

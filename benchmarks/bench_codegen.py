@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from gear_casadi import codegen, load_model
-from gear_casadi.continuation import ContinuationOptions, continue_branch
-from gear_casadi.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.periodic.compiled import compiled_hb_functions
+from gear_casadi.periodic.continuation import ContinuationOptions, continue_branch
+from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 
@@ -73,11 +74,11 @@ def main(argv=None) -> int:
             source_size = result.source.stat().st_size
 
             t0 = time.perf_counter()
-            compiled = codegen.compiled_hb_functions(system, harmonics=R, period_multiple=1,
+            compiled = compiled_hb_functions(system, harmonics=R, period_multiple=1,
                                                      cache_dir=Path(tmp) / "cache", cflags=cflags)
             t_cold = time.perf_counter() - t0
             t0 = time.perf_counter()
-            codegen.compiled_hb_functions(system, harmonics=R, period_multiple=1, cache_dir=Path(tmp) / "cache",
+            compiled_hb_functions(system, harmonics=R, period_multiple=1, cache_dir=Path(tmp) / "cache",
                                           cflags=cflags)
             t_warm = time.perf_counter() - t0
             hb_lib = next((Path(tmp) / "cache").glob("hb-*/lib*.so"))

@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from gear_casadi import load_model
-from gear_casadi.floquet import FloquetSolver, monodromy_from_state, multiplier_distance, period_of
-from gear_casadi.harmonic_balance import solve_orbit
-from gear_casadi.integration import simulate
-from gear_casadi.shooting import shoot
+from gear_casadi.stability.floquet import FloquetSolver, monodromy_from_state, multiplier_distance, period_of
+from gear_casadi.periodic.harmonic_balance import solve_orbit
+from gear_casadi.ni.integration import simulate
+from gear_casadi.stability.shooting import shoot
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 

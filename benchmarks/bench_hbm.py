@@ -24,9 +24,9 @@ import gear_casadi  # noqa: F401  (first: it pins OpenBLAS to one thread before 
 import numpy as np
 
 from gear_casadi import load_model
-from gear_casadi.analysis import frequency_response
-from gear_casadi.continuation import ContinuationOptions
-from gear_casadi.harmonic_balance import hb_functions, residual_norm, solve_orbit
+from gear_casadi.periodic.analysis import frequency_response
+from gear_casadi.periodic.continuation import ContinuationOptions
+from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm, solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
 

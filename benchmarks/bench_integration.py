@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gear_casadi import load_model  # noqa: E402
-from gear_casadi.integration import DEFAULT_ATOL, DEFAULT_RTOL, flow_map, simulate, trajectory_map  # noqa: E402
+from gear_casadi.ni.integration import DEFAULT_ATOL, DEFAULT_RTOL, flow_map, simulate, trajectory_map  # noqa: E402
 
 LAMBDA = 3.8
 SAMPLES = 64

@@ -22,9 +22,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from gear_casadi.continuation import ContinuationOptions  # noqa: E402
+from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.plotting.study import plot_study  # noqa: E402
-from gear_casadi.study import run_study  # noqa: E402
+from gear_casadi.studies.study import run_study  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 TORQUES = (50.0, 100.0, 150.0)

@@ -29,11 +29,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from gear_casadi import load_model  # noqa: E402
-from gear_casadi.continuation import ContinuationOptions  # noqa: E402
-from gear_casadi.fourier import evaluate  # noqa: E402
-from gear_casadi.integration import simulate  # noqa: E402
+from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
+from gear_casadi.periodic.fourier import evaluate  # noqa: E402
+from gear_casadi.ni.integration import simulate  # noqa: E402
 from gear_casadi.plotting.study import plot_study  # noqa: E402
-from gear_casadi.study import IslandSearch, apply_overrides, run_study  # noqa: E402
+from gear_casadi.studies.study import IslandSearch, apply_overrides, run_study  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 ZETAS = (0.075, 0.05, 0.03, 0.02)

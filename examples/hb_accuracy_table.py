@@ -8,7 +8,7 @@ R harmonics from the simulation's Fourier series, and the table prints
 
 * |x_HB - x_shoot|: the largest difference over one period of all states
   (positions and velocities) between the HB series and the orbit shot from the
-  series' x(0) (:func:`gear_casadi.shooting.orbit_distance`), and that of the
+  series' x(0) (:func:`gear_casadi.stability.shooting.orbit_distance`), and that of the
   positions alone;
 * the convergence ratio to the previous R;
 * |mu_HB - mu_true|: product-method multipliers of the HB orbit against the
@@ -27,10 +27,10 @@ from pathlib import Path
 
 
 from gear_casadi import load_model
-from gear_casadi.floquet import floquet_multipliers, multiplier_distance
-from gear_casadi.harmonic_balance import solve_orbit
-from gear_casadi.integration import simulate
-from gear_casadi.shooting import orbit_distance, shoot
+from gear_casadi.stability.floquet import floquet_multipliers, multiplier_distance
+from gear_casadi.periodic.harmonic_balance import solve_orbit
+from gear_casadi.ni.integration import simulate
+from gear_casadi.stability.shooting import orbit_distance, shoot
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 

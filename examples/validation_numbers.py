@@ -11,17 +11,17 @@ Methods, each independent of the others:
 
 * HB      harmonic balance with pseudo-arclength continuation; Floquet multipliers by the
           product method at every point; special points located to 1e-4 in Lambda
-          (gear_casadi.analysis.frequency_response, branch_from_orbit);
+          (gear_casadi.periodic.analysis.frequency_response, branch_from_orbit);
 * shoot   Newton shooting on the CVODES flow map (tolerance 1e-11) with CVODES monodromy
-          matrices (gear_casadi.shooting.shoot); a bifurcation is bracketed by stepping Lambda
+          matrices (gear_casadi.stability.shooting.shoot); a bifurcation is bracketed by stepping Lambda
           by 0.0025 along the shot orbit from the stable side and located by linear
           interpolation of |mu_max| - 1;
 * sweep   NI bifurcation sweeps on the compiled fixed-step RK4 loop, each step from the previous
-          final state (gear_casadi.sweep; the gallery's Figs. 8, 12, 17 and short extra sweeps);
-* NI      CVODES integration at rtol 1e-10 with period detection (gear_casadi.integration.simulate);
+          final state (gear_casadi.ni.sweep; the gallery's Figs. 8, 12, 17 and short extra sweeps);
+* NI      CVODES integration at rtol 1e-10 with period detection (gear_casadi.ni.integration.simulate);
 * Lyap    largest Lyapunov exponent (fixed-step tangent, 4000 periods; CVODES variational
-          equations, 1000 periods) (gear_casadi.lyapunov);
-* coexist grids of initial states integrated to their attractors (gear_casadi.coexistence).
+          equations, 1000 periods) (gear_casadi.ni.lyapunov);
+* coexist grids of initial states integrated to their attractors (gear_casadi.ni.coexistence).
 """
 
 from __future__ import annotations
@@ -34,14 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_casadi import figures
-from gear_casadi.analysis import frequency_response
-from gear_casadi.coexistence import coexisting_motions, grid_initial_states
-from gear_casadi.fourier import evaluate
-from gear_casadi.integration import simulate
-from gear_casadi.lyapunov import largest_lyapunov_exponent
-from gear_casadi.shooting import shoot
-from gear_casadi.sweep import motion_label, sweep
+from gear_casadi.paper import figures
+from gear_casadi.periodic.analysis import frequency_response
+from gear_casadi.ni.coexistence import coexisting_motions, grid_initial_states
+from gear_casadi.periodic.fourier import evaluate
+from gear_casadi.ni.integration import simulate
+from gear_casadi.ni.lyapunov import largest_lyapunov_exponent
+from gear_casadi.stability.shooting import shoot
+from gear_casadi.ni.sweep import motion_label, sweep
 
 BASELINE = figures.BASELINE
 GRID_BOUNDS = ((-2.0, 3.0), (-1.0, 3.0), (-1.5, 1.5), (-1.5, 1.5))

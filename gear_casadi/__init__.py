@@ -15,15 +15,15 @@ import os as _os
 _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
-from .modelfile import GearTrainModel, load_model, parse_model
-from .equations import MechanicalSystem, two_mesh_system
-from .harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
-from .continuation import ContinuationOptions, continue_branch
-from .analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
-from .integration import SimulationResult, simulate
+from .model.modelfile import GearTrainModel, load_model, parse_model
+from .model.system import MechanicalSystem, two_mesh_system
+from .periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
+from .periodic.continuation import ContinuationOptions, continue_branch
+from .periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
+from .ni.integration import SimulationResult, simulate
 from .results import Branch, SpecialPoint, load_branch, save_branches
 
-__version__ = "0.1.0"
+from ._version import __version__
 
 __all__ = [
     "Branch", "ContinuationOptions", "ConvergenceError", "FrequencyResponse", "GearCasadiError",

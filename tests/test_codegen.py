@@ -12,10 +12,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gear_casadi import codegen, load_model, parse_model
+from gear_casadi import codegen, load_model, native, parse_model
+from gear_casadi.periodic.compiled import compiled_hb_functions
 from gear_casadi.cli import main
 from gear_casadi.errors import GearCasadiError, ParameterError
-from gear_casadi.harmonic_balance import HarmonicBalanceFunctions, hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import HarmonicBalanceFunctions, hb_functions, solve_orbit
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 R = 2  # small, to keep compilation fast
@@ -287,12 +288,12 @@ def test_load_refuses_a_library_rebuilt_in_place(model, tmp_path):
 @needs_gcc
 def test_compiled_hb_functions_are_cached_and_drive_the_solvers(system, tmp_path, monkeypatch):
     cache = tmp_path / "cache"
-    fns = codegen.compiled_hb_functions(system, harmonics=R, period_multiple=2, cache_dir=cache)
+    fns = compiled_hb_functions(system, harmonics=R, period_multiple=2, cache_dir=cache)
     assert isinstance(fns, HarmonicBalanceFunctions)
     assert (fns.harmonics, fns.period_multiple) == (R, 2)
     assert "External" in str(fns.residual) and "External" in str(fns.jacobian)
     entries = sorted(p.name for p in cache.iterdir())
-    assert len(entries) == 1 and entries[0].startswith("hb-")
+    assert len(entries) == 1 and entries[0].startswith("hb_") and entries[0].endswith(".so")
 
     ref = hb_functions(system, harmonics=R, period_multiple=2)
     u = np.linspace(-0.5, 1.5, ref.n_unknowns)
@@ -303,9 +304,9 @@ def test_compiled_hb_functions_are_cached_and_drive_the_solvers(system, tmp_path
     def no_build(*args, **kwargs):
         raise AssertionError("cache miss: build() was called")
 
-    monkeypatch.setattr(codegen, "build", no_build)
+    monkeypatch.setattr(native.subprocess, "run", no_build)
     other = system.with_parameters(force=[0.05, 0.2])
-    again = codegen.compiled_hb_functions(other, harmonics=R, period_multiple=2, cache_dir=cache)
+    again = compiled_hb_functions(other, harmonics=R, period_multiple=2, cache_dir=cache)
     assert sorted(p.name for p in cache.iterdir()) == entries
 
     orbit_c = solve_orbit(other, 1.2, harmonics=R, period_multiple=2, functions=again)
@@ -314,11 +315,14 @@ def test_compiled_hb_functions_are_cached_and_drive_the_solvers(system, tmp_path
     _close(orbit_c.coefficients, orbit_m.coefficients, rtol=1e-10)
 
 
-def test_default_cache_dir_follows_xdg(monkeypatch, tmp_path):
+def test_cache_directory_follows_xdg(monkeypatch, tmp_path):
+    monkeypatch.delenv("GEAR_CASADI_CACHE", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    assert codegen.default_cache_dir() == tmp_path / "gear_casadi"
+    assert native.cache_directory() == tmp_path / "gear_casadi"
     monkeypatch.delenv("XDG_CACHE_HOME")
-    assert codegen.default_cache_dir() == Path.home() / ".cache" / "gear_casadi"
+    assert native.cache_directory() == Path.home() / ".cache" / "gear_casadi"
+    monkeypatch.setenv("GEAR_CASADI_CACHE", str(tmp_path / "own"))
+    assert native.cache_directory() == tmp_path / "own"
 
 
 # ---------------------------------------------------------------------------

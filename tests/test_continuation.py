@@ -6,13 +6,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gear_casadi.analysis import branch_from_orbit, frequency_response, switch_at_period_doubling
+from gear_casadi.periodic.analysis import branch_from_orbit, frequency_response, switch_at_period_doubling
 from gear_casadi.cli import main
-from gear_casadi.continuation import ContinuationOptions, continue_branch
+from gear_casadi.periodic.continuation import ContinuationOptions, continue_branch
 from gear_casadi.errors import ParameterError
-from gear_casadi.harmonic_balance import hb_functions, solve_orbit
-from gear_casadi.integration import simulate
-from gear_casadi.modelfile import load_model
+from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.ni.integration import simulate
+from gear_casadi.model.modelfile import load_model
 from gear_casadi.results import load_branch, save_branches
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""The figure gallery (gear_casadi.figures) in fast mode: every figure 3-21 is drawn and sane.
+"""The figure gallery (gear_casadi.paper.figures) in fast mode: every figure 3-21 is drawn and sane.
 
 Computations shared between figures (HB branches, sweeps) are cached per process, so the whole
 module draws 19 figures in about 25 s on 2 cores.
@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from gear_casadi import figures
+from gear_casadi.paper import figures
 from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
 
@@ -173,7 +173,7 @@ def test_cli_rejects_bad_numbers(arg, capsys):
 def test_figures_22_to_24_point_at_their_scripts(capsys, tmp_path):
     for n in (22, 23, 24):
         if n in figures.available_figures():
-            continue  # defined by examples/figure_NN.py or gear_casadi.study in this checkout
+            continue  # defined by examples/figure_NN.py or gear_casadi.studies.study in this checkout
         with pytest.raises(figures.FigureNotAvailable, match=f"examples/figure_{n}.py"):
             figures.figure(n, fast=True, out_dir=tmp_path)
         assert main(["figure", str(n), "--fast", "--out", str(tmp_path)]) == 2
@@ -194,7 +194,7 @@ def test_figure_rejects_bad_arguments(tmp_path):
 def test_distinct_branches_drops_a_retraced_branch():
     from dataclasses import replace
 
-    from gear_casadi.analysis import frequency_response
+    from gear_casadi.periodic.analysis import frequency_response
     from gear_casadi import load_model
 
     system = load_model(figures.BASELINE).system()
@@ -221,7 +221,7 @@ def test_external_figures_dispatch_to_example_scripts(tmp_path, monkeypatch):
         "    return 0\n")
     (tmp_path / "examples" / "figure_22.py").write_text("X = 1\n")
     monkeypatch.setattr(figures, "_REPO", tmp_path)
-    monkeypatch.setitem(sys.modules, "gear_casadi.study", None)  # as if no study module were installed
+    monkeypatch.setitem(sys.modules, "gear_casadi.studies.study", None)  # as if no study module were installed
     assert figures.figure(23, fast=True, out_dir=tmp_path / "o") == {"fast": True, "out_dir": str(tmp_path / "o")}
     assert figures.available_figures()[-2:] == [23, 24]
     r = figures.figure(24, fast=True, out_dir=tmp_path / "o")  # the script's main(argv)

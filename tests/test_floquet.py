@@ -14,10 +14,11 @@ from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from gear_casadi import fourier, load_model
-from gear_casadi.equations import MechanicalSystem, ParameterLayout
+from gear_casadi import load_model
+from gear_casadi.periodic import fourier
+from gear_casadi.model.system import MechanicalSystem, ParameterLayout
 from gear_casadi.errors import ParameterError
-from gear_casadi.floquet import (
+from gear_casadi.stability.floquet import (
     FOLD,
     NEIMARK_SACKER,
     PERIOD_DOUBLING,
@@ -33,7 +34,7 @@ from gear_casadi.floquet import (
     stability_change,
     crossing_distance,
 )
-from gear_casadi.shooting import shoot
+from gear_casadi.stability.shooting import shoot
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 
@@ -109,7 +110,7 @@ def eigs(M):
 
 def orbit_coefficients(system, x0, lam, period_multiple, harmonics, samples=2048):
     """Fourier coefficients of the trajectory from x0 over one period (tight CVODES)."""
-    from gear_casadi.floquet import _parameters, _period_integrator
+    from gear_casadi.stability.floquet import _parameters, _period_integrator
     P = period_of(system, lam, period_multiple)
     F = _period_integrator(system.rhs, system.n_state, system.layout.size, 1e-12, "adams", samples)
     X = np.array(F(x0=x0, p=_parameters(lam, system.theta, P))["xf"])
@@ -126,7 +127,7 @@ def baseline():
 def contact_loss_orbit(baseline):
     """The stable 2T motion at Lambda = 3.8 (mesh 2 loses contact twice per period),
     from a long simulation from rest refined by shooting."""
-    from gear_casadi.integration import simulate
+    from gear_casadi.ni.integration import simulate
     sim = simulate(baseline, 3.8, transient=400, periods=8)
     assert sim.period_multiple == 2
     sh = shoot(baseline, sim.poincare[-1], 3.8, period_multiple=2)
@@ -326,7 +327,7 @@ def test_without_kink_splitting_accuracy_drops(baseline, contact_loss_orbit):
 
 
 def test_hb_orbit_methods_agree_to_truncation_error(baseline, contact_loss_orbit):
-    from gear_casadi.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.harmonic_balance import solve_orbit
     lam, eta = 3.8, 2
     gaps = {}
     for R in (6, 24):

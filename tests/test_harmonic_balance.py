@@ -6,15 +6,15 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gear_casadi import fourier
+from gear_casadi.periodic import fourier
 from gear_casadi.errors import ParameterError
-from gear_casadi.harmonic_balance import (
+from gear_casadi.periodic.harmonic_balance import (
     default_samples,
     embed_coefficients,
     hb_functions,
     solve_orbit,
 )
-from gear_casadi.modelfile import load_model, parse_model
+from gear_casadi.model.modelfile import load_model, parse_model
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = ROOT / "models" / "al_shyyab_2005.toml"
@@ -181,7 +181,7 @@ def test_rational_frequency_ratio_uses_the_common_period():
     # kappa_2 oscillates at n Lambda = 3/2 Lambda: harmonic 3 of the common fundamental Lambda/2
     amps = orbit.amplitudes
     assert amps[1, 2] > 1e-3 and amps[1, 2] > 2 * amps[1, 0]  # odd harmonics of Lambda/2 are real content
-    from gear_casadi.integration import simulate
+    from gear_casadi.ni.integration import simulate
 
     sim = simulate(system, 0.7, initial=orbit.state(0.0), transient=40, periods=16)
     assert sim.period_multiple == 1  # one common excitation period

@@ -21,7 +21,7 @@ import pytest  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
 from gear_casadi import ParameterError, load_model, parse_model  # noqa: E402
-from gear_casadi.integration import SimulationResult, flow_map, simulate, trajectory_map  # noqa: E402
+from gear_casadi.ni.integration import SimulationResult, flow_map, simulate, trajectory_map  # noqa: E402
 from gear_casadi.plotting.orbit import plot_orbit  # noqa: E402
 
 BASELINE = "models/al_shyyab_2005.toml"

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from gear_casadi import load_model
-from gear_casadi.equations import MechanicalSystem, ParameterLayout
+from gear_casadi.model.system import MechanicalSystem, ParameterLayout
 from gear_casadi.errors import ParameterError
-from gear_casadi.fixed_step import fixed_step_integrator
-from gear_casadi.lyapunov import (
+from gear_casadi.ni.fixed_step import fixed_step_integrator
+from gear_casadi.ni.lyapunov import (
     cvodes_poincare_samples, default_tangent, exponent_from_growth, largest_lyapunov_exponent,
 )
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from gear_casadi import load_model
-from gear_casadi.analysis import frequency_response
+from gear_casadi.periodic.analysis import frequency_response
 
 ROOT = Path(__file__).resolve().parents[1]
 

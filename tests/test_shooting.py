@@ -12,9 +12,9 @@ from scipy.integrate import solve_ivp
 
 from gear_casadi import load_model
 from gear_casadi.errors import ParameterError
-from gear_casadi.floquet import PERIOD_DOUBLING, multiplier_kind, period_of
-from gear_casadi.integration import simulate
-from gear_casadi.shooting import orbit_distance, shoot
+from gear_casadi.stability.floquet import PERIOD_DOUBLING, multiplier_kind, period_of
+from gear_casadi.ni.integration import simulate
+from gear_casadi.stability.shooting import orbit_distance, shoot
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 
@@ -80,7 +80,7 @@ def test_shooting_finds_the_unstable_1T_orbit(baseline):
 
 def test_1T_instability_range_matches_the_paper(baseline):
     # Sec. 4.1: the 1T motion is unstable within Lambda in (3.5, 3.92), a period doubling
-    from gear_casadi.floquet import monodromy_from_state, stability_change
+    from gear_casadi.stability.floquet import monodromy_from_state, stability_change
     guess = np.concatenate([baseline.static_guess, [0.0, 0.0]])
     res = {}
     for lam in (3.48, 3.53, 3.90, 3.95):
@@ -103,7 +103,7 @@ def test_shooting_reports_failure_instead_of_raising(baseline):
 
 
 def test_orbit_distance_of_harmonic_balance_orbits(baseline):
-    from gear_casadi.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.harmonic_balance import solve_orbit
     lam = 3.8
     sim = simulate(baseline, lam, transient=400, periods=8)
     sh = shoot(baseline, sim.poincare[-1], lam, period_multiple=2)
@@ -121,7 +121,7 @@ def test_orbit_distance_of_harmonic_balance_orbits(baseline):
 
 
 def test_orbit_distance_without_contact_loss_is_at_integration_level(baseline):
-    from gear_casadi.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.harmonic_balance import solve_orbit
     # 1T at Lambda = 3.0 stays in contact: the orbit is smooth and HB is exact to rounding
     orb = solve_orbit(baseline, 3.0, harmonics=12)
     assert orb.success

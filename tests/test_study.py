@@ -16,9 +16,9 @@ import pytest  # noqa: E402
 
 from gear_casadi import load_model  # noqa: E402
 from gear_casadi.cli import main  # noqa: E402
-from gear_casadi.continuation import ContinuationOptions  # noqa: E402
+from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.errors import ParameterError  # noqa: E402
-from gear_casadi.study import IslandSearch, apply_overrides, load_study, run_study  # noqa: E402
+from gear_casadi.studies.study import IslandSearch, apply_overrides, load_study, run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = str(ROOT / "models" / "al_shyyab_2005.toml")

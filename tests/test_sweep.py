@@ -10,8 +10,8 @@ import pytest
 
 from gear_casadi import load_model
 from gear_casadi.errors import ParameterError
-from gear_casadi.lyapunov import cvodes_poincare_samples
-from gear_casadi.sweep import classify_poincare, load_sweep, mesh_frequency_grid, sweep
+from gear_casadi.ni.lyapunov import cvodes_poincare_samples
+from gear_casadi.ni.sweep import classify_poincare, load_sweep, mesh_frequency_grid, sweep
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 SHORT = dict(transient=40, record=16)

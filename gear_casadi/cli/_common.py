@@ -8,7 +8,7 @@ import math
 import sys
 from pathlib import Path
 
-from ..modelfile import GearTrainModel, load_model
+from ..model.modelfile import GearTrainModel, load_model
 from ..results import jsonable as to_jsonable
 
 

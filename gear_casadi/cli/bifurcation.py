@@ -5,8 +5,8 @@ from __future__ import annotations
 import sys
 
 from ..errors import ParameterError
-from ..fixed_step import DEFAULT_STEPS_PER_PERIOD
-from ..sweep import TextProgress, motion_label, sweep
+from ..ni.fixed_step import DEFAULT_STEPS_PER_PERIOD
+from ..ni.sweep import TextProgress, motion_label, sweep
 from ._common import (
     add_model_argument, finite_float, float_list, nonnegative_int, positive_float, positive_int, print_json,
     read_model, save_figure,

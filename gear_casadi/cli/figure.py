@@ -39,7 +39,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from .. import figures
+    from ..paper import figures
 
     out = args.out or figures.DEFAULT_OUT
     model = args.model or figures.BASELINE

@@ -45,7 +45,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..continuation import ContinuationOptions
+    from ..periodic.continuation import ContinuationOptions
     from ..progress import TextProgress
     from ..results import save_branches
 
@@ -78,7 +78,7 @@ def run(args) -> int:
 
 
 def _analyse(model, args, opts, progress):
-    from ..analysis import FrequencyResponse, branch_from_state, frequency_response
+    from ..periodic.analysis import FrequencyResponse, branch_from_state, frequency_response
     from ..errors import ParameterError
 
     stability = None if args.stability == "none" else args.stability

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 
 from ..errors import ParameterError
-from ..integration import (
+from ..ni.integration import (
     DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
 )
 from ..progress import TextProgress

@@ -96,10 +96,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..continuation import ContinuationOptions
+    from ..periodic.continuation import ContinuationOptions
     from ..errors import ParameterError
     from ..progress import TextProgress
-    from ..study import run_study
+    from ..studies.study import run_study
 
     model = read_model(args)
     if args.resume and not args.out:

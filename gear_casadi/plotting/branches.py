@@ -6,7 +6,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .. import fourier
+from ..periodic import fourier
 
 __all__ = ["plot_frequency_response", "PERIOD_COLOURS"]
 

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
 from .floquet import (
     CVODES_METHOD,
     CVODES_TOL,

@@ -35,12 +35,7 @@ than 1e-6 on impacting and to ~1e-9 on non-impacting periodic orbits.
 
 from __future__ import annotations
 
-import hashlib
-import os
-import shutil
-import subprocess
 import sys
-import tempfile
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,31 +43,20 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
+from ..native import CompilerError, compile_functions, find_compiler
 
 __all__ = [
     "DEFAULT_STEPS_PER_PERIOD",
     "FixedStepIntegrator",
     "TangentRun",
-    "cache_directory",
     "fixed_step_integrator",
 ]
 
 DEFAULT_STEPS_PER_PERIOD = 128
 _BLOCKS = (64, 8, 1)  # mapaccum block lengths; any period count is a sum of these
 _BACKENDS = ("auto", "c", "vm")
-_COMPILE_FLAGS = ("-O2", "-shared", "-fPIC")
-
-
-def cache_directory() -> Path:
-    """Directory of compiled libraries: $GEAR_CASADI_CACHE, $XDG_CACHE_HOME/gear_casadi or ~/.cache/gear_casadi."""
-    env = os.environ.get("GEAR_CASADI_CACHE")
-    if env:
-        return Path(env).expanduser()
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
-    return base / "gear_casadi"
 
 
 @dataclass(frozen=True)
@@ -258,16 +242,14 @@ def fixed_step_integrator(
     library = None
     used = "vm"
     if backend in ("auto", "c"):
-        compiler = shutil.which(os.environ.get("CC", "gcc"))
-        if compiler is None:
+        if find_compiler() is None:
             if backend == "c":
                 raise ParameterError("backend='c' needs a C compiler (gcc) on PATH; use backend='vm'")
         else:
             try:
-                library = _compile(functions, compiler)
-                functions = {name: ca.external(f"fs_{name}", str(library)) for name in functions}
+                functions, library = compile_functions(functions, stem="fixed_step")
                 used = "c"
-            except (OSError, subprocess.CalledProcessError, RuntimeError) as exc:
+            except (CompilerError, RuntimeError) as exc:
                 if backend == "c":
                     raise ParameterError(f"compiling the fixed-step integrator failed: {exc}") from exc
                 library = None
@@ -356,40 +338,3 @@ def _build_functions(system: MechanicalSystem, S: int) -> dict[str, ca.Function]
         out[f"map{b}"] = map1.mapaccum(f"fs_map{b}", b)
         out[f"tan{b}"] = tan1.mapaccum(f"fs_tan{b}", b, 2)
     return out
-
-
-def _compile(functions: dict[str, ca.Function], compiler: str) -> Path:
-    """Generate C, compile it once per source hash, return the library path."""
-    with tempfile.TemporaryDirectory(prefix="gear_casadi_cg_") as tmp:
-        cg = ca.CodeGenerator("fixed_step.c", {"with_header": False})
-        for f in functions.values():
-            cg.add(f)
-        cg.generate(tmp + os.sep)
-        source = (Path(tmp) / "fixed_step.c").read_text()
-    digest = hashlib.sha256(
-        (source + "\n" + " ".join(_COMPILE_FLAGS) + "\n" + ca.__version__).encode()
-    ).hexdigest()[:20]
-    cache = cache_directory()
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-        probe = cache / f".probe-{os.getpid()}"
-        probe.write_text("")
-        probe.unlink()
-    except OSError:
-        cache = Path(tempfile.gettempdir()) / "gear_casadi_cache"
-        cache.mkdir(parents=True, exist_ok=True)
-    lib = cache / f"fixed_step_{digest}.so"
-    if lib.exists():
-        return lib
-    # Compile next to the target and rename atomically: concurrent processes may race here.
-    src = cache / f"fixed_step_{digest}.{os.getpid()}.c"
-    tmp_lib = cache / f"fixed_step_{digest}.{os.getpid()}.so"
-    src.write_text(source)
-    try:
-        subprocess.run([compiler, *_COMPILE_FLAGS, str(src), "-o", str(tmp_lib), "-lm"],
-                       check=True, capture_output=True, text=True)
-        os.replace(tmp_lib, lib)
-    finally:
-        src.unlink(missing_ok=True)
-        tmp_lib.unlink(missing_ok=True)
-    return lib

@@ -57,16 +57,17 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .analysis import branch_from_orbit, frequency_response
-from .coexistence import coexisting_motions, grid_initial_states
-from .continuation import ContinuationOptions
-from .errors import ConvergenceError, GearCasadiError, ParameterError
-from .harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
-from .integration import simulate
-from .lyapunov import largest_lyapunov_exponent
-from .modelfile import GearTrainModel, load_model
-from .results import Branch, jsonable as to_jsonable, save_branches, versions
-from .sweep import motion_label, sweep
+from ..periodic.analysis import branch_from_orbit, frequency_response
+from ..ni.coexistence import coexisting_motions, grid_initial_states
+from ..periodic.continuation import ContinuationOptions
+from ..errors import ConvergenceError, GearCasadiError, ParameterError
+from ..periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
+from ..ni.integration import simulate
+from ..ni.lyapunov import largest_lyapunov_exponent
+from ..model.catalogue import shipped_model_path
+from ..model.modelfile import GearTrainModel, load_model
+from ..results import Branch, jsonable as to_jsonable, save_branches, versions
+from ..ni.sweep import motion_label, sweep
 
 __all__ = [
     "BASELINE",
@@ -91,11 +92,14 @@ __all__ = [
     "resolution",
 ] + [f"figure_{n}" for n in range(3, 22)]
 
-_REPO = Path(__file__).resolve().parents[1]
+
+# The source checkout (examples/ holds the scripts of Figs. 22-24).
+_REPO = Path(__file__).resolve().parents[2]
+
 #: The baseline model of docs/model.md (omega_c = 9874 rad/s, zeta_ij of Eq. 4j-m, f2 > 0).
-BASELINE = _REPO / "models" / "al_shyyab_2005.toml"
+BASELINE = shipped_model_path("al_shyyab_2005")
 #: The disk-inertia reading (docs/model.md): I = m r^2 / 2 from Table 1's masses, omega_c = omega_bar_11.
-DISK_INERTIA = _REPO / "models" / "al_shyyab_2005_disk_inertia.toml"
+DISK_INERTIA = shipped_model_path("al_shyyab_2005_disk_inertia")
 DEFAULT_OUT = "out/figures"
 
 def _rms_label(i: int) -> str:
@@ -678,7 +682,7 @@ def _write_hb_data(hb: HBStudy, data_dir: Path, ctx: _Context, fast: bool) -> li
 def _style_legend(ax, branches, *, ni: bool, loc="upper left"):
     from matplotlib.lines import Line2D
 
-    from .plotting.branches import PERIOD_COLOURS
+    from ..plotting.branches import PERIOD_COLOURS
 
     etas = sorted({b.period_multiple for b in branches})
     handles = [Line2D([], [], color=PERIOD_COLOURS.get(e, "tab:gray"), lw=1.8, label=f"{e}T (HB)") for e in etas]
@@ -702,7 +706,7 @@ def _visible_range(branches, quantity, coordinate, xlim) -> tuple[float, float]:
 
 
 def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=None) -> FigureResult:
-    from .plotting.branches import plot_frequency_response
+    from ..plotting.branches import plot_frequency_response
 
     t0 = time.perf_counter()
     ctx = _context(model)
@@ -752,7 +756,7 @@ def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=N
 
 
 def _amplitude_figure(number: int, coordinate: int, *, fast, out_dir, model) -> FigureResult:
-    from .plotting.branches import plot_frequency_response
+    from ..plotting.branches import plot_frequency_response
 
     t0 = time.perf_counter()
     ctx = _context(model)
@@ -861,7 +865,7 @@ def _write_sweep(study: SweepStudy, data_dir: Path) -> list[Path]:
 
 
 def _bifurcation_figure(number: int, name: str, *, fast, out_dir, model) -> FigureResult:
-    from .plotting.bifurcation import plot_bifurcation, plot_lyapunov
+    from ..plotting.bifurcation import plot_bifurcation, plot_lyapunov
 
     t0 = time.perf_counter()
     ctx = _context(model)
@@ -970,7 +974,7 @@ def _orbit_summary(o: OrbitStudy, paper: str) -> dict:
 
 
 def _draw_orbit(o: OrbitStudy, title: str, system):
-    from .plotting.orbit import plot_orbit
+    from ..plotting.orbit import plot_orbit
 
     fig = _new_figure((10.0, 7.5))
     b = float(system.theta[system.layout.slice("backlash")][0]) if "backlash" in dict(system.layout.entries) else 1.0
@@ -1068,9 +1072,9 @@ def _external(number: int) -> Callable[..., Any] | None:
     """
     name = f"figure_{number}"
     try:
-        study = importlib.import_module(".study", __package__)
+        study = importlib.import_module("..studies.study", __package__)
     except ModuleNotFoundError as exc:
-        if exc.name != f"{__package__}.study":
+        if exc.name != "gear_casadi.studies.study":
             raise
         study = None
     if study is not None and callable(getattr(study, name, None)):

@@ -17,7 +17,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from . import fourier
+from ..periodic import fourier
+from .._version import __version__
+from ..periodic.harmonic_balance import PeriodicOrbit
 
 __all__ = ["Branch", "SpecialPoint", "jsonable", "load_branch", "save_branches", "versions"]
 
@@ -128,8 +130,6 @@ class Branch:
         return self.special("neimark-sacker")
 
     def orbit(self, i: int):
-        from .harmonic_balance import PeriodicOrbit
-
         return PeriodicOrbit(float(self.mesh_frequency[i]), self.period_multiple, self.excitation_period,
                              self.coefficients[i].copy(), float(self.residual_norm[i]), 0, True, "", self.samples)
 
@@ -210,8 +210,6 @@ def _replace_index(p: SpecialPoint, index: int) -> SpecialPoint:
 def versions() -> dict[str, str]:
     import casadi
     import matplotlib
-
-    from . import __version__
 
     return {"gear_casadi": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
             "matplotlib": matplotlib.__version__, "python": platform.python_version()}

@@ -33,10 +33,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
-from .fourier import coefficients_from_samples, rms_eq14
+from ..periodic.fourier import coefficients_from_samples, rms_eq14
 from .lyapunov import default_tangent
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
 

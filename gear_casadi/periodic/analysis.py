@@ -19,16 +19,18 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .continuation import ContinuationOptions, continue_branch
-from .equations import MechanicalSystem
-from .errors import ConvergenceError, ParameterError
+from .compiled import compiled_hb_functions
+from .continuation import ContinuationOptions, _stability_method, continue_branch
+from ..model.system import MechanicalSystem
+from ..errors import ConvergenceError, ParameterError
+from ..ni.integration import simulate
 from .harmonic_balance import (
     PeriodicOrbit,
     embed_coefficients,
     hb_functions,
     solve_orbit,
 )
-from .results import Branch, SpecialPoint
+from ..results import Branch, SpecialPoint
 
 __all__ = [
     "FrequencyResponse",
@@ -66,8 +68,6 @@ def _as_system(model_or_system) -> MechanicalSystem:
 def _hb(system, *, harmonics, period_multiple, samples=None, compiled=False):
     """The harmonic-balance functions, in CasADi's virtual machine or compiled to C (cached)."""
     if compiled:
-        from .codegen import compiled_hb_functions
-
         return compiled_hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     return hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
 
@@ -342,8 +342,6 @@ def _end_on_parent(system, br: Branch, parent: Branch, birth: SpecialPoint, fns,
         return br
     mult = br.multipliers[-1]
     if stability is not None and np.all(np.isfinite(np.abs(br.multipliers))):
-        from .continuation import _stability_method
-
         m, _ = _stability_method(system, fns, stability)(orbit.coefficients, orbit.mesh_frequency, system.theta)
         mult = np.asarray(m, dtype=complex)
     n = len(br) - 1
@@ -465,8 +463,6 @@ def branch_from_state(
     ConvergenceError
         If the integration does not settle on a ``period_multiple``-T motion.
     """
-    from .integration import simulate
-
     sim = simulate(system, mesh_frequency, initial=state, transient=transient,
                    periods=max(16, 2 * period_multiple * system.excitation_period))
     if sim.period_multiple != period_multiple:

@@ -28,8 +28,9 @@ from typing import Callable
 
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
+from ..stability.shooting import shoot
 from .harmonic_balance import (
     HarmonicBalanceFunctions,
     PeriodicOrbit,
@@ -37,8 +38,8 @@ from .harmonic_balance import (
     newton_solve,
     residual_norm,
 )
-from .floquet import multiplier_distance
-from .results import Branch, SpecialPoint
+from ..stability.floquet import FloquetSolver, multiplier_distance
+from ..results import Branch, SpecialPoint
 
 __all__ = ["ContinuationOptions", "ContinuationPoint", "continue_branch", "StabilityMethod"]
 
@@ -543,8 +544,6 @@ def _exact_multipliers(system, prob, fns):
     series' x(0) would drift away from it over a long period, so the monodromy is
     not taken along that drifting trajectory.  Returns None when shooting fails.
     """
-    from .shooting import shoot
-
     N = system.n_dof
 
     def method(y):
@@ -568,8 +567,6 @@ def _stability_method(system, fns, stability):
         return stability
     if stability not in ("product", "cvodes"):
         raise ParameterError(f"stability must be 'product', 'cvodes', a callable or None, got {stability!r}")
-    from .floquet import FloquetSolver
-
     solver = FloquetSolver(system, period_multiple=fns.period_multiple, harmonics=fns.harmonics, method=stability)
 
     def method(coeffs, lam, th):

@@ -50,8 +50,9 @@ from typing import Any, Mapping
 import casadi as ca
 import numpy as np
 
-from .equations import MechanicalSystem, ParameterLayout
-from .errors import ConvergenceError, ParameterError
+from ..model.system import MechanicalSystem, ParameterLayout
+from ..errors import ConvergenceError, ParameterError
+from .._version import __version__
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from .lyapunov import default_tangent
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
@@ -362,8 +363,6 @@ def _run_chunk(integ, grid, indices, x, w, opts, theta, first_prerun, emit):
 # storage
 
 def _versions():
-    from . import __version__
-
     return {"gear_casadi": __version__, "casadi": ca.__version__, "numpy": np.__version__,
             "python": platform.python_version()}
 

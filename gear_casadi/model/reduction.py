@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .modelfile import DimensionalParameters, DimensionlessParameters
+from .parameters import DimensionalParameters, DimensionlessParameters
 
 __all__ = ["Reduction", "reduce_dimensional"]
 

@@ -19,9 +19,8 @@ replaced (e.g. building with another compiler):
 4. :func:`load` -- ``casadi.external`` Functions with the names, inputs and
    outputs of the in-memory ones.
 
-:func:`generate_code` runs steps 1-2; :func:`compiled_hb_functions` runs all
-four behind a disk cache and hands the solvers compiled harmonic-balance
-functions.
+:func:`generate_code` runs steps 1-2.  (The solvers' own compiled functions,
+behind a disk cache, are :mod:`gear_casadi.native`; this module is the export.)
 
 Nothing from a model file reaches C source except the model name, and that
 only through :func:`c_identifier`; everything else written into C is numbers
@@ -47,22 +46,21 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import GearCasadiError, ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import GearCasadiError, ParameterError
+from ..native import CompilerError
+from ..periodic.harmonic_balance import hb_functions
 
 __all__ = [
     "CodegenPlan",
     "CodegenResult",
     "CompilerError",
-    "CompiledHarmonicBalanceFunctions",
     "ExamplePoint",
     "ExportedFunction",
     "ThetaEntry",
     "FUNCTION_ROLES",
     "build",
     "c_identifier",
-    "compiled_hb_functions",
-    "default_cache_dir",
     "describe",
     "generate",
     "generate_code",
@@ -119,10 +117,6 @@ _DRIVER_INPUTS = {
     "theta": "theta_default",
     "coefficients": "example_coefficients",
 }
-
-
-class CompilerError(GearCasadiError):
-    """The C compiler is missing or rejected the generated code."""
 
 
 # ---------------------------------------------------------------------------
@@ -229,22 +223,6 @@ class CodegenResult:
     def files(self) -> tuple[Path, ...]:
         return (self.source, self.header, self.defaults_header, self.driver, self.makefile, self.readme,
                 self.manifest)
-
-
-@dataclass(frozen=True)
-class CompiledHarmonicBalanceFunctions:
-    """Compiled harmonic-balance functions, for solvers that take HarmonicBalanceFunctions.
-
-    Used only when the in-memory functions object is not a dataclass (then
-    :func:`compiled_hb_functions` returns a copy of that object instead).
-    """
-
-    residual: ca.Function
-    jacobian: ca.Function
-    harmonics: int
-    period_multiple: int
-    samples: int
-    library: Path
 
 
 # ---------------------------------------------------------------------------
@@ -406,8 +384,6 @@ def _build_hb(system: MechanicalSystem, harmonics, period_multiple, samples):
         Q = _positive_int(samples, "samples")
         if Q <= 2 * R:
             raise ParameterError(f"samples: expected more than 2*harmonics = {2 * R}, got {Q}")
-    from .harmonic_balance import hb_functions
-
     return hb_functions(system, harmonics=R, period_multiple=eta, samples=Q)
 
 
@@ -1088,105 +1064,3 @@ def load(out_dir, *, library=None) -> dict[str, ca.Function]:
             raise ParameterError(f"library: {symbol} in {key!r} does not match {MANIFEST_NAME}; rebuild it")
         functions[entry["role"]] = f
     return functions
-
-
-# ---------------------------------------------------------------------------
-# Compiled functions for the solvers
-# ---------------------------------------------------------------------------
-
-def default_cache_dir() -> Path:
-    """``$XDG_CACHE_HOME/gear_casadi``, or ``~/.cache/gear_casadi``."""
-    base = os.environ.get("XDG_CACHE_HOME")
-    root = Path(base) if base and os.path.isabs(base) else Path.home() / ".cache"
-    return root / "gear_casadi"
-
-
-# A fixed prefix makes the source (and so the cache key) depend only on the
-# structure of the equations, not on the model's name: models that differ in
-# parameter values only share one library.
-_CACHE_PREFIX = "gear_casadi_hb"
-
-
-_LOADED: dict = {}
-
-
-def compiled_hb_functions(
-    model_or_system,
-    *,
-    harmonics: int,
-    period_multiple: int,
-    samples: int | None = None,
-    cache_dir=None,
-    compiler: str = "gcc",
-    cflags: Sequence[str] = DEFAULT_CFLAGS,
-    hb=None,
-):
-    """Harmonic-balance functions compiled to C, for any solver that takes HarmonicBalanceFunctions.
-
-    Generates the residual and Jacobian, compiles them unless a library built
-    from identical source (and compiler, flags and CasADi version) is in the
-    cache, and loads it.
-
-    Takes: a GearTrainModel or MechanicalSystem; ``harmonics``,
-    ``period_multiple``, ``samples`` as for
-    ``gear_casadi.harmonic_balance.hb_functions``; ``cache_dir`` (default
-    :func:`default_cache_dir`); ``compiler``, ``cflags`` as for :func:`build`;
-    ``hb``, already built in-memory functions to compile instead.
-    Returns: a copy of the in-memory HarmonicBalanceFunctions with ``residual``
-    and ``jacobian`` replaced by the compiled ones (a
-    :class:`CompiledHarmonicBalanceFunctions` if that object is not a dataclass).
-    The compiled functions have the same inputs and outputs but no derivatives.
-    Raises: ParameterError for bad arguments; CompilerError if compiling fails.
-    """
-    system, _ = _system_and_name(model_or_system)
-    if isinstance(cflags, str) or not all(isinstance(f, str) for f in cflags):
-        raise ParameterError(f"cflags: expected a sequence of strings, got {cflags!r}")
-    if cache_dir is not None and not isinstance(cache_dir, (str, os.PathLike)):
-        raise ParameterError(f"cache_dir: expected a path, got {type(cache_dir).__name__}")
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    if cache.exists() and not cache.is_dir():
-        raise ParameterError(f"cache_dir: expected a directory, got the file {str(cache)!r}")
-    if hb is None:
-        hb = _build_hb(system, harmonics, period_multiple, samples)
-    # Within one process the same in-memory functions map to the same library:
-    # skip regenerating the source (tens of ms) just to find the cache entry again.
-    memo_key = (id(hb), str(cache.resolve()), compiler, tuple(cflags))
-    hit = _LOADED.get(memo_key)
-    if hit is not None and hit[0] is hb and hit[2].is_file():
-        return hit[1]
-    plan = describe(system, name=_CACHE_PREFIX, functions=("hb_residual", "hb_jacobian"), hb=hb)
-    cache.mkdir(parents=True, exist_ok=True)
-
-    tmp = Path(tempfile.mkdtemp(dir=cache, prefix=".build-"))
-    try:
-        result = generate(plan, tmp)
-        key = hashlib.sha256("\0".join(
-            [result.source_sha256, compiler, *cflags, *GENERATED_CODE_WARNINGS, ca.__version__]
-        ).encode("utf-8")).hexdigest()[:24]
-        entry = cache / f"hb-{key}"
-        library = entry / _library_name(plan.prefix)
-        if not library.is_file():
-            build(tmp, compiler=compiler, cflags=cflags)
-            # A rename is atomic: when several processes build the same entry
-            # at once, one wins and the others drop their copy.  An entry
-            # without a library is what an interrupted build leaves behind.
-            if entry.exists() and not library.is_file():
-                shutil.rmtree(entry, ignore_errors=True)
-            try:
-                os.rename(tmp, entry)
-            except OSError:
-                if not library.is_file():
-                    raise
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    loaded = load(entry)
-    residual, jacobian = loaded["hb_residual"], loaded["hb_jacobian"]
-    if dataclasses.is_dataclass(hb) and not isinstance(hb, type):
-        compiled = dataclasses.replace(hb, residual=residual, jacobian=jacobian)
-    else:
-        compiled = CompiledHarmonicBalanceFunctions(
-            residual=residual, jacobian=jacobian, harmonics=plan.harmonics, period_multiple=plan.period_multiple,
-            samples=plan.samples, library=library,
-        )
-    _LOADED[memo_key] = (hb, compiled, library)  # hb kept alive so its id is not reused
-    return compiled

@@ -33,9 +33,9 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from . import fourier
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..periodic import fourier
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
 
 __all__ = [

@@ -61,8 +61,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
 
 __all__ = [
     "CriticalMultiplier",

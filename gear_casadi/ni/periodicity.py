@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ParameterError
+from ..errors import ParameterError
 
 __all__ = ["PeriodDetection", "detect_period_multiple", "DEFAULT_PERIOD_RTOL", "DEFAULT_PERIOD_ATOL"]
 

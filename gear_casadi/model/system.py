@@ -27,8 +27,8 @@ from typing import Mapping
 import casadi as ca
 import numpy as np
 
-from .errors import ParameterError
-from .modelfile import DimensionlessParameters
+from ..errors import ParameterError
+from .parameters import DimensionlessParameters
 
 __all__ = ["MechanicalSystem", "ParameterLayout", "dead_zone", "two_mesh_system"]
 

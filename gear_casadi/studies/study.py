@@ -63,14 +63,15 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .analysis import FrequencyResponse, branch_from_orbit, frequency_response
-from .continuation import ContinuationOptions
-from .equations import MechanicalSystem, two_mesh_system
-from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
-from .fourier import harmonic_amplitudes, rms_eq14
-from .harmonic_balance import hb_functions, solve_orbit
-from .modelfile import GearTrainModel, load_model, parse_model
-from .results import Branch, load_branch, save_branches, versions
+from ..periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response
+from ..periodic.continuation import ContinuationOptions
+from ..model.system import MechanicalSystem, two_mesh_system
+from ..errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
+from ..ni.coexistence import coexisting_motions, random_initial_states
+from ..periodic.fourier import harmonic_amplitudes, rms_eq14
+from ..periodic.harmonic_balance import hb_functions, solve_orbit
+from ..model.modelfile import GearTrainModel, load_model, parse_model
+from ..results import Branch, load_branch, save_branches, versions
 
 __all__ = [
     "CONVENIENCE_PARAMETERS",
@@ -381,8 +382,6 @@ def search_isolated_branches(
     Returns the new branches and one message per orbit that could not be
     followed.
     """
-    from .coexistence import coexisting_motions, random_initial_states
-
     lo, hi = float(min(bounds)), float(max(bounds))
     trace_bounds = search.bounds or (lo, hi)
     eta = search.period_multiple

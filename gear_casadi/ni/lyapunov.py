@@ -33,8 +33,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .equations import MechanicalSystem
-from .errors import ConvergenceError, ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ConvergenceError, ParameterError
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 
 __all__ = [

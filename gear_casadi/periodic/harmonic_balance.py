@@ -37,8 +37,8 @@ import casadi as ca
 import numpy as np
 
 from . import fourier
-from .equations import MechanicalSystem
-from .errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ParameterError
 
 __all__ = [
     "HarmonicBalanceFunctions",

@@ -1,0 +1,341 @@
+"""Declarative model files: reading, validating and overriding them.
+
+A model file is TOML in one of two forms (docs/model.md describes every key):
+
+* **dimensional** -- the paper's Table 1: gears, meshes, load and scales in SI
+  units, reduced to Eq. (5) by :mod:`gear_casadi.reduction` exactly as Eq. (4)
+  prescribes;
+* **dimensionless** -- the coefficients of Eq. (5) directly, as the paper's
+  parameter studies are posed.
+
+The whole document is validated before anything numerical is built; every
+problem is reported as :class:`~gear_casadi.errors.ModelFileError` naming the
+file, the dotted field and what was expected.
+"""
+
+from __future__ import annotations
+
+import copy
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import ModelFileError
+from .parameters import DimensionalParameters, DimensionlessParameters
+from .reduction import Reduction, reduce_dimensional
+from .system import MechanicalSystem, two_mesh_system
+from .validation import _Key, _Validator, _did_you_mean, _plain, _show, _is_number
+
+__all__ = [
+    "DimensionalParameters",
+    "DimensionlessParameters",
+    "GearTrainModel",
+    "OUTPUT_TORQUE_SIGNS",
+    "load_model",
+    "parse_model",
+]
+
+
+_PAIRS_PER_MESH = "per mesh, [cos, sin] pairs for h = 1, 2, ..."
+_DIMENSIONAL_SCHEMA: dict[str, dict[str, _Key]] = {
+    "model": {
+        "name": _Key(True, "the model's name"),
+        "description": _Key(False, "a free-text description"),
+    },
+    "gears": {
+        "base_radius": _Key(True, "base-circle radii r1..r4 in m"),
+        "inertia": _Key(False, "polar inertias I1..I4 in kg m^2"),
+        "mass": _Key(False, "masses m1..m4 in kg"),
+    },
+    "meshes": {
+        "mean_stiffness": _Key(True, "mean mesh stiffnesses k1m, k2m in N/m"),
+        "damping": _Key(True, "mesh damping coefficients c1, c2 in N s/m"),
+        "half_backlash": _Key(True, "half backlashes b1, b2 in m"),
+        "stiffness_harmonics": _Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
+        "frequency_ratio": _Key(True, "n = Z2/Z3"),
+        "transmission_error_harmonics": _Key(False, f"e_i(t) in m {_PAIRS_PER_MESH}"),
+    },
+    "load": {
+        "input_torque": _Key(True, "mean T1 in N m"),
+        "output_torque": _Key(False, "mean T4 in N m"),
+        "output_torque_sign": _Key(False, "sign of T4 from static equilibrium"),
+        "input_torque_harmonics": _Key(False, "alternating T1 in N m, [cos, sin] pairs for l = 1, 2, ..."),
+        "output_torque_harmonics": _Key(False, "alternating T4 in N m, [cos, sin] pairs for l = 1, 2, ..."),
+    },
+    "scales": {
+        "length": _Key(True, "characteristic length b_c in m"),
+        "frequency": _Key(False, "characteristic frequency omega_c in rad/s"),
+    },
+}
+_DIMENSIONLESS_SCHEMA: dict[str, dict[str, _Key]] = {
+    "model": _DIMENSIONAL_SCHEMA["model"],
+    "dimensionless": {
+        "omega_squared": _Key(True, "omega_ij^2 of Eq. (5a)"),
+        "zeta": _Key(True, "zeta_ij of Eq. (5a)"),
+        "force": _Key(True, "mean forces f_1^(1), f_1^(2) of Eq. (6c,d)"),
+        "backlash": _Key(True, "half backlashes b1, b2"),
+        "stiffness_harmonics": _Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
+        "frequency_ratio": _Key(True, "n = Z2/Z3"),
+        "force_harmonics": _Key(False, "alternating f_i per mesh, [cos, sin] pairs for l = 1, 2, ..., Eq. (6c,d)"),
+        "transmission_error_harmonics": _Key(False, f"e_i(t) / b_c {_PAIRS_PER_MESH}"),
+    },
+}
+_DIMENSIONAL_TABLES = ("gears", "meshes", "load", "scales")
+
+#: Accepted values of ``load.output_torque_sign``: "paper" gives T4 the sign the
+#: paper's results use (f2 > 0); "equation-2" the sign that the convention of
+#: Eq. (2) implies for static equilibrium (f2 < 0).
+OUTPUT_TORQUE_SIGNS = ("paper", "equation-2")
+
+@dataclass(frozen=True)
+class GearTrainModel:
+    """A validated gear-train model.
+
+    Build one with :func:`load_model` (from a file) or :func:`parse_model`
+    (from a mapping).  ``parameters`` always holds the dimensionless
+    coefficients that the solvers use; ``dimensional`` and ``reduction`` are
+    set for models given in dimensional form.
+    """
+
+    name: str
+    form: str  # "dimensional" or "dimensionless"
+    parameters: DimensionlessParameters
+    dimensional: DimensionalParameters | None = None
+    reduction: Any = None  # gear_casadi.reduction.Reduction for dimensional models
+    source: str | None = None
+    document: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    description: str = ""
+
+    @property
+    def natural_frequencies(self) -> np.ndarray:
+        """The dimensionless natural frequencies omega_n1 < omega_n2 (see DimensionlessParameters)."""
+        return self.parameters.natural_frequencies
+
+    def system(self):
+        """The model's equations of motion as a :class:`~gear_casadi.equations.MechanicalSystem`."""
+        return two_mesh_system(self.parameters)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> "GearTrainModel":
+        """A new model with some fields of the document replaced, validated again.
+
+        Takes a mapping whose keys are dotted paths into the model file
+        (``"load.input_torque"``, ``"dimensionless.zeta"``) or bare keys that
+        name one field of the model's form unambiguously (``"input_torque"``).
+        Values are in the units of the file; numpy arrays and scalars and
+        Fractions are accepted, and ``None`` removes an optional key (e.g.
+        ``{"load.output_torque": 25.0, "load.output_torque_sign": None}``).
+
+        Returns the re-validated model (same ``source``).  Raises
+        ModelFileError for a key that is not a field of this form, or for a
+        value that fails validation (the message then says it came from an
+        override).
+        """
+        if not isinstance(overrides, Mapping):
+            raise ModelFileError(
+                self.source, None,
+                f"overrides: expected a mapping of field -> value, got {type(overrides).__name__}",
+            )
+        doc = copy.deepcopy(dict(self.document))
+        touched = set()
+        for key, value in overrides.items():
+            table, name = self._resolve_field(key)
+            touched.add(f"{table}.{name}")
+            body = dict(doc.get(table, {}))
+            if value is None:
+                body.pop(name, None)
+            else:
+                body[name] = _plain(value)
+            doc[table] = body
+        try:
+            return parse_model(doc, source=self.source)
+        except ModelFileError as exc:
+            if exc.field in touched:
+                raise ModelFileError(exc.path, exc.field, f"{exc.detail} (set by an override)") from None
+            raise
+
+    def _resolve_field(self, key: str) -> tuple[str, str]:
+        schema = _DIMENSIONAL_SCHEMA if self.form == "dimensional" else _DIMENSIONLESS_SCHEMA
+        if isinstance(key, str):
+            if "." in key:
+                table, name = key.split(".", 1)
+                if table in schema and name in schema[table]:
+                    return table, name
+            else:
+                hits = [(t, key) for t, keys in schema.items() if key in keys and t != "model"]
+                if len(hits) == 1:
+                    return hits[0]
+        known = [f"{t}.{k}" for t, keys in schema.items() for k in keys]
+        hint = _did_you_mean(str(key), known + [k.split(".", 1)[1] for k in known if not k.startswith("model.")])
+        raise ModelFileError(
+            self.source, str(key),
+            f"not a field of a {self.form} model{hint}; expected one of {', '.join(known)}",
+        )
+
+
+# ---------------------------------------------------------------------------
+# Reading
+# ---------------------------------------------------------------------------
+
+def load_model(path: str | Path) -> GearTrainModel:
+    """Read and validate a model file.
+
+    Takes the path of a TOML model file; returns the validated model.
+
+    Raises
+    ------
+    ModelFileError
+        If the file cannot be read, is not UTF-8 or not valid TOML, or fails
+        validation; ``path``, ``field`` and ``detail`` say where and why.
+    """
+    p = Path(path)
+    src = str(path)
+    try:
+        data = p.read_bytes()
+    except FileNotFoundError:
+        raise ModelFileError(src, None, "no such file; expected the path of a TOML model file") from None
+    except IsADirectoryError:
+        raise ModelFileError(src, None, "is a directory; expected the path of a TOML model file") from None
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise ModelFileError(src, None, f"cannot be read ({reason}); expected a readable TOML model file") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelFileError(
+            src, None, f"expected UTF-8 text (TOML), got an undecodable byte at offset {exc.start}",
+        ) from None
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        detail = " ".join(str(exc).split())  # the CLI prints one line per error
+        raise ModelFileError(src, None, f"expected valid TOML, got a syntax error: {detail}") from None
+    return parse_model(doc, source=src)
+
+
+def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTrainModel:
+    """Validate a model document (the parsed TOML) and build the model.
+
+    Takes the document as a mapping of tables and, keyword-only, the
+    ``source`` to name in messages.  Returns the model; a dimensional one is
+    reduced to Eq. (5) on the way.  Raises ModelFileError on the first
+    problem found.
+    """
+    if not isinstance(doc, Mapping):
+        raise ModelFileError(source, None, f"expected a table at the top level, got {type(doc).__name__}")
+    v = _Validator(source)
+    dim_tables = [t for t in _DIMENSIONAL_TABLES if t in doc]
+    has_dim = bool(dim_tables)
+    has_nondim = "dimensionless" in doc
+    if has_dim and has_nondim:
+        found = ", ".join(f"[{t}]" for t in dim_tables)
+        raise ModelFileError(
+            source, "dimensionless",
+            f"expected either the dimensional form ([gears], [meshes], [load], [scales]) or the "
+            f"dimensionless form ([dimensionless]), got [dimensionless] together with {found}",
+        )
+    if not has_dim and not has_nondim:
+        raise ModelFileError(
+            source, None,
+            "expected the tables [gears], [meshes], [load], [scales] (dimensional form) "
+            "or [dimensionless] (dimensionless form), found neither",
+        )
+    schema = _DIMENSIONAL_SCHEMA if has_dim else _DIMENSIONLESS_SCHEMA
+    v.check_tables(doc, schema)
+    name = v.string(doc["model"], "model.name")
+    description = v.string(doc["model"], "model.description", required=False) or ""
+    if has_dim:
+        dim = _parse_dimensional(doc, v)
+        reduction = reduce_dimensional(dim)
+        return GearTrainModel(
+            name=name, form="dimensional", parameters=reduction.parameters,
+            dimensional=dim, reduction=reduction, source=source,
+            document=copy.deepcopy(dict(doc)), description=description,
+        )
+    params = _parse_dimensionless(doc, v)
+    return GearTrainModel(
+        name=name, form="dimensionless", parameters=params, source=source,
+        document=copy.deepcopy(dict(doc)), description=description,
+    )
+
+
+def _parse_dimensional(doc: Mapping[str, Any], v: "_Validator") -> DimensionalParameters:
+    gears, meshes, load, scales = doc["gears"], doc["meshes"], doc["load"], doc["scales"]
+    radius = v.vector(gears, "gears.base_radius", 4, positive=True)
+    if "inertia" in gears:
+        inertia = v.vector(gears, "gears.inertia", 4, positive=True)
+        source = "given"
+        if "mass" in gears:
+            v.vector(gears, "gears.mass", 4, positive=True)  # informational, still checked
+    elif "mass" in gears:
+        mass = v.vector(gears, "gears.mass", 4, positive=True)
+        inertia = 0.5 * mass * radius**2  # solid disks
+        source = "solid-disk"
+    else:
+        raise ModelFileError(
+            v.source, "gears.inertia",
+            "missing required key; expected 4 polar inertias I1..I4 in kg m^2 "
+            "(or gears.mass, 4 masses in kg, for solid disks I = m r^2 / 2)",
+        )
+    stiffness = v.vector(meshes, "meshes.mean_stiffness", 2, positive=True)
+    damping = v.vector(meshes, "meshes.damping", 2, nonnegative=True)
+    half_backlash = v.vector(meshes, "meshes.half_backlash", 2, positive=True)
+    kappa = v.stiffness_harmonics(meshes, "meshes.stiffness_harmonics")
+    ratio = v.ratio(meshes, "meshes.frequency_ratio")
+    te = v.harmonics_per_mesh(meshes, "meshes.transmission_error_harmonics", required=False)
+    t_in = v.number(load, "load.input_torque")
+    t_out = v.number(load, "load.output_torque", required=False)
+    sign = v.choice(load, "load.output_torque_sign", OUTPUT_TORQUE_SIGNS, default="paper")
+    if t_out is not None and "output_torque_sign" in load:
+        raise ModelFileError(
+            v.source, "load.output_torque_sign",
+            "expected either load.output_torque (T4 given) or load.output_torque_sign "
+            "(T4 from static equilibrium), got both; remove one",
+        )
+    tin_h = v.harmonics_list(load, "load.input_torque_harmonics")
+    tout_h = v.harmonics_list(load, "load.output_torque_harmonics")
+    length = v.number(scales, "scales.length", positive=True)
+    freq = v.number(scales, "scales.frequency", positive=True, required=False)
+    return DimensionalParameters(
+        base_radius=radius, inertia=inertia, inertia_source=source,
+        mean_stiffness=stiffness, damping=damping, half_backlash=half_backlash,
+        stiffness_harmonics=kappa, frequency_ratio=ratio, transmission_error_harmonics=te,
+        input_torque=t_in, output_torque=t_out, output_torque_sign=sign,
+        input_torque_harmonics=tin_h, output_torque_harmonics=tout_h,
+        length_scale=length, frequency_scale=freq,
+    )
+
+
+def _parse_dimensionless(doc: Mapping[str, Any], v: "_Validator") -> DimensionlessParameters:
+    d = doc["dimensionless"]
+    om2 = v.matrix(d, "dimensionless.omega_squared", positive=True)
+    det = float(np.linalg.det(om2))
+    # Eq. (4f-i) makes omega^2 = B diag(k1m, k2m) / omega_c^2 with B symmetric
+    # positive definite, so det > 0 always; otherwise a natural frequency is
+    # imaginary and the "gear train" has no static equilibrium.
+    if not det > 0:
+        v.fail(
+            "dimensionless.omega_squared",
+            "expected omega_11^2 omega_22^2 > omega_12^2 omega_21^2 (a positive-definite stiffness, "
+            f"as Eq. (4f-i) always gives), got {_show(d['omega_squared'])} with determinant {det:.6g}",
+        )
+    if _is_number(d["zeta"]):
+        z = v.number(d, "dimensionless.zeta", nonnegative=True)
+        zeta = np.full((2, 2), z)
+    else:
+        zeta = v.matrix(d, "dimensionless.zeta", nonnegative=True, scalar_ok=True)
+    force = v.vector(d, "dimensionless.force", 2)
+    backlash = v.vector(d, "dimensionless.backlash", 2, positive=True)
+    kappa = v.stiffness_harmonics(d, "dimensionless.stiffness_harmonics")
+    ratio = v.ratio(d, "dimensionless.frequency_ratio")
+    fh = v.harmonics_per_mesh(d, "dimensionless.force_harmonics", required=False)
+    te = v.harmonics_per_mesh(d, "dimensionless.transmission_error_harmonics", required=False)
+    return DimensionlessParameters(
+        omega_squared=om2, zeta=zeta, force=force, backlash=backlash,
+        stiffness_harmonics=kappa, frequency_ratio=ratio,
+        force_harmonics=fh, transmission_error_harmonics=te,
+    )
+
+

@@ -1,0 +1,2 @@
+"""Numerical integration: CVODES and fixed-step integrators, period detection, Lyapunov exponents,
+coexisting motions and brute-force bifurcation sweeps."""

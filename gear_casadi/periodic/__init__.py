@@ -1,0 +1,1 @@
+"""Periodic motions: Fourier series, harmonic balance (AFT), continuation and frequency-response analysis."""

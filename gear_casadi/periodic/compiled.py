@@ -1,0 +1,70 @@
+"""Harmonic-balance functions compiled to C, for any solver that takes HarmonicBalanceFunctions.
+
+The residual and Jacobian graphs of :func:`~gear_casadi.periodic.harmonic_balance.hb_functions`
+are generated to C, compiled once per structure (:mod:`gear_casadi.native` keys the cache by
+the generated source) and loaded with ``casadi.external``.  The library takes Lambda and theta
+as inputs, so models that differ in parameter values only share it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Sequence
+
+from ..errors import ParameterError
+from ..model.system import MechanicalSystem
+from ..native import DEFAULT_CFLAGS, compile_functions
+from .harmonic_balance import HarmonicBalanceFunctions, hb_functions
+
+__all__ = ["compiled_hb_functions"]
+
+# Within one process the same in-memory functions map to the same library: skip
+# regenerating the source (tens of ms) just to find the cache entry again.
+_LOADED: dict = {}
+
+
+def _positive_int(value, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ParameterError(f"{name}: expected a positive integer, got {value!r}")
+    return value
+
+
+def compiled_hb_functions(
+    system: MechanicalSystem,
+    *,
+    harmonics: int,
+    period_multiple: int,
+    samples: int | None = None,
+    cache_dir=None,
+    compiler: str | None = None,
+    cflags: Sequence[str] = DEFAULT_CFLAGS,
+    hb: HarmonicBalanceFunctions | None = None,
+) -> HarmonicBalanceFunctions:
+    """A copy of the harmonic-balance functions with ``residual`` and ``jacobian`` compiled.
+
+    Takes the system; ``harmonics``, ``period_multiple``, ``samples`` as for ``hb_functions``;
+    ``cache_dir``, ``compiler``, ``cflags`` as for :func:`gear_casadi.native.compile_functions`;
+    ``hb``, in-memory functions already built (then the three sizes are theirs).  Returns the
+    functions object with the compiled residual and Jacobian (same inputs and outputs, no
+    derivatives).  Raises ParameterError for bad arguments, CompilerError if compiling fails.
+    """
+    if not isinstance(system, MechanicalSystem):
+        raise ParameterError(f"system: expected a MechanicalSystem, got {type(system).__name__}")
+    if hb is None:
+        R = _positive_int(harmonics, "harmonics")
+        eta = _positive_int(period_multiple, "period_multiple")
+        if samples is not None and _positive_int(samples, "samples") <= 2 * R:
+            raise ParameterError(f"samples: expected more than 2*harmonics = {2 * R}, got {samples}")
+        hb = hb_functions(system, harmonics=R, period_multiple=eta, samples=samples)
+    key = (id(hb), str(Path(cache_dir).resolve()) if cache_dir is not None else None, compiler, tuple(cflags))
+    hit = _LOADED.get(key)
+    if hit is not None and hit[0] is hb and hit[2].is_file():
+        return hit[1]
+    loaded, library = compile_functions(
+        {"residual": hb.residual, "jacobian": hb.jacobian}, stem="hb", cache_dir=cache_dir,
+        compiler=compiler, cflags=cflags,
+    )
+    compiled = dataclasses.replace(hb, residual=loaded["residual"], jacobian=loaded["jacobian"])
+    _LOADED[key] = (hb, compiled, library)  # hb kept alive so its id is not reused
+    return compiled

@@ -1,0 +1,1 @@
+"""Stability of periodic motions: Floquet multipliers and shooting on the exact flow map."""

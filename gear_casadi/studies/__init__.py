@@ -1,0 +1,1 @@
+"""Parameter studies: families of frequency-response curves over a model parameter."""
