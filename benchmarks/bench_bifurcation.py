@@ -29,10 +29,9 @@ PROBES = (3.8, 3.0, 2.475, 2.3)
 def numpy_rhs(system, lam):
     """Eq. (5a) in plain numpy (K = 1, constant forces): a fair scipy baseline without CasADi call overhead."""
     prm = system.layout.unpack(system.theta)
-    om2, zeta, f0, b = prm["omega_squared"], prm["zeta"], prm["force"], prm["backlash"]
-    C = 2 * zeta * np.sqrt(om2)
+    om2, C, f0, b = prm["stiffness_matrix"], prm["damping_matrix"], prm["force"], prm["backlash"]
     kc = prm["stiffness_harmonics"][:, 0, :]  # (mesh, [cos, sin]) of the first harmonic
-    n = float(prm["frequency_ratio"])
+    n = float(prm["frequency_ratio"][1])
     # Check it against the CasADi right-hand side once.
     x = np.array([1.3, -0.4, 0.2, -0.1])
     ref = np.asarray(system.rhs(x, 0.7, lam, system.theta)).ravel()

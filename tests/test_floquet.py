@@ -360,7 +360,7 @@ def test_solver_is_reusable_and_cached(baseline, contact_loss_orbit):
     b = floquet_multipliers(baseline, C, 3.8, 2)
     assert_allclose(a.multipliers, b.multipliers, rtol=0, atol=0)
     # a different theta goes through the same solver and changes the answer
-    c = floquet_multipliers(baseline, C, 3.8, 2, theta=baseline.with_parameters(zeta=0.5 * baseline.parameter("zeta")).theta)
+    c = floquet_multipliers(baseline, C, 3.8, 2, theta=baseline.with_parameters(damping_matrix=0.5 * baseline.parameter("damping_matrix")).theta)
     assert match_distance(a.multipliers, c.multipliers) > 1e-3
 
 

@@ -146,7 +146,7 @@ def test_default_samples_and_argument_checks():
 def test_functions_are_built_once_per_structure():
     system = load_model(BASELINE).system()
     a = hb_functions(system, harmonics=6)
-    b = hb_functions(system.with_parameters(zeta=np.full((2, 2), 0.05)), harmonics=6)
+    b = hb_functions(system.with_parameters(damping_matrix=np.full((2, 2), 0.05)), harmonics=6)
     assert a is b  # parameters are inputs, not constants of the graph
 
 

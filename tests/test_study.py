@@ -108,11 +108,12 @@ def test_overrides_broadcast_and_convenience_names():
     model = load_model(MODEL)
     base = model.system()
     s = apply_overrides(model, {"zeta": 0.05, "backlash": 1 / 3})
-    np.testing.assert_array_equal(s.parameter("zeta"), np.full((2, 2), 0.05))
+    # D = 2 zeta_ij omega_ij (Eq. 5a)
+    np.testing.assert_allclose(s.parameter("damping_matrix"), 0.1 * np.sqrt(s.parameter("stiffness_matrix")), rtol=1e-14)
     np.testing.assert_array_equal(s.parameter("backlash"), [1 / 3, 1 / 3])
     # the paper's zeta scales Table 1's c1, c2 (the zeta = 0.05 values), hence every zeta_ij
     s = apply_overrides(model, {"damping_ratio": 0.02})
-    np.testing.assert_allclose(s.parameter("zeta"), base.parameter("zeta") * 0.4, rtol=1e-12)
+    np.testing.assert_allclose(s.parameter("damping_matrix"), base.parameter("damping_matrix") * 0.4, rtol=1e-12)
     s = apply_overrides(model, {"stiffness_amplitude": 0.2})
     np.testing.assert_array_equal(s.parameter("stiffness_harmonics")[:, 0], [[0.2, 0.0], [0.2, 0.0]])
     s = apply_overrides(model, {"load.input_torque": 50.0})
@@ -121,11 +122,11 @@ def test_overrides_broadcast_and_convenience_names():
     # model-file fields first, then the rest: backlash survives a changed damping
     s = apply_overrides(model, [("backlash", 0.5), ("meshes.damping", [5442.0, 2720.0])])
     np.testing.assert_array_equal(s.parameter("backlash"), [0.5, 0.5])
-    np.testing.assert_allclose(s.parameter("zeta"), base.parameter("zeta") * 2, rtol=1e-12)
+    np.testing.assert_allclose(s.parameter("damping_matrix"), base.parameter("damping_matrix") * 2, rtol=1e-12)
     # a dimensionless model file: damping_ratio scales its zeta_ij
     nd = load_model(MODEL_DIMENSIONLESS)
     s = apply_overrides(nd, {"damping_ratio": 0.1})
-    np.testing.assert_allclose(s.parameter("zeta"), nd.system().parameter("zeta") * 2, rtol=1e-12)
+    np.testing.assert_allclose(s.parameter("damping_matrix"), nd.system().parameter("damping_matrix") * 2, rtol=1e-12)
 
 
 @pytest.mark.parametrize("overrides, match", [

@@ -12,14 +12,21 @@ switching surfaces (where the right-hand side is continuous but not smooth).
 serves a whole frequency sweep or parameter study; :class:`ParameterLayout`
 maps names to slices of it.
 
-:func:`two_mesh_system` builds the paper's two-mesh, three-shaft train,
-Eq. (5a)-(6d).  A longer chain, a flexible shaft or a planetary stage is a new
-builder returning the same interface.
+:func:`build_system` builds every model from the general dimensionless form of
+:class:`~gear_casadi.model.parameters.SystemParameters`,
+
+    q'' + D Gamma q' + W diag(kappa(t)) g(Gamma q) = f(t),
+
+which every model form reduces to: the paper's two-mesh train of Eq. (5a)-(6d)
+(W = omega_ij^2, D = 2 zeta_ij omega_ij; :func:`two_mesh_system`) and any train
+declared as a topology (:mod:`gear_casadi.model.topology`).  No equation is typed
+in per topology.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
 from typing import Mapping
@@ -28,9 +35,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
-from .parameters import DimensionlessParameters
+from .parameters import DimensionlessParameters, SystemParameters
 
-__all__ = ["MechanicalSystem", "ParameterLayout", "dead_zone", "two_mesh_system"]
+__all__ = ["MechanicalSystem", "ParameterLayout", "build_system", "dead_zone", "system_layout", "two_mesh_system"]
 
 
 @dataclass(frozen=True)
@@ -111,6 +118,8 @@ class MechanicalSystem:
     switching: ca.Function
     forcing_scale: float = 1.0  # typical size of the right-hand side, for scaled residual norms
     static_guess: np.ndarray | None = None  # a static configuration p, to start Newton from
+    element_names: tuple[str, ...] = ()  # the meshes and couplings whose deflections carry the dead zones
+    element_force: ca.Function | None = None  # (p, v, t, mesh_frequency, theta) -> element forces / (k_e s_e)
 
     def __post_init__(self):
         if self.static_guess is None:
@@ -138,11 +147,13 @@ class MechanicalSystem:
             d[k] = arr
         changes = {"theta": self.layout.pack(d)}
         if "frequency_ratio" in values:
-            ratio = Fraction(float(d["frequency_ratio"])).limit_denominator(64)
-            if abs(float(ratio) - float(d["frequency_ratio"])) > 1e-12:
-                raise ParameterError(
-                    f"frequency_ratio must be a ratio of integers up to 64, got {float(d['frequency_ratio'])!r}")
-            changes["excitation_period"] = ratio.denominator
+            period = 1
+            for x in np.atleast_1d(d["frequency_ratio"]):
+                ratio = Fraction(float(x)).limit_denominator(64)
+                if abs(float(ratio) - float(x)) > 1e-12:
+                    raise ParameterError(f"frequency_ratio must hold ratios of integers up to 64, got {float(x)!r}")
+                period = math.lcm(period, ratio.denominator)
+            changes["excitation_period"] = period
         return replace(self, **changes)
 
 
@@ -151,108 +162,123 @@ def dead_zone(p, b):
     return p - ca.fmin(ca.fmax(p, -b), b)
 
 
-def _two_mesh_layout(K: int, L: int, M: int) -> ParameterLayout:
+def system_layout(N: int, E: int, K: int, L: int, M: int) -> ParameterLayout:
+    """The theta layout of a system with N coordinates, E elements and K, L, M harmonics."""
     return ParameterLayout((
-        ("omega_squared", (2, 2)),
-        ("zeta", (2, 2)),
-        ("force", (2,)),
-        ("backlash", (2,)),
-        ("frequency_ratio", ()),
-        ("stiffness_harmonics", (2, K, 2)),
-        ("force_harmonics", (2, L, 2)),
-        ("transmission_error_harmonics", (2, M, 2)),
+        ("stiffness_matrix", (N, E)),
+        ("damping_matrix", (N, E)),
+        ("force", (N,)),
+        ("backlash", (E,)),
+        ("frequency_ratio", (E,)),
+        ("stiffness_harmonics", (E, K, 2)),
+        ("force_harmonics", (N, L, 2)),
+        ("transmission_error_harmonics", (E, M, 2)),
+        ("element_damping", (E,)),
     ))
 
 
-@functools.lru_cache(maxsize=32)
-def _two_mesh_functions(K: int, L: int, M: int):
-    """Build the CasADi Functions once per structural size (K, L, M)."""
-    layout = _two_mesh_layout(K, L, M)
-    p = ca.SX.sym("p", 2)
-    v = ca.SX.sym("v", 2)
+def _fourier_sum(coeffs, h_count: int, w, t):
+    """sum_h [c_h cos(h w t) + s_h sin(h w t)] for flat coefficients [c_1, s_1, c_2, ...]."""
+    total = 0
+    for h in range(h_count):
+        wh = (h + 1) * w
+        total = total + coeffs[2 * h] * ca.cos(wh * t) + coeffs[2 * h + 1] * ca.sin(wh * t)
+    return total
+
+
+@functools.lru_cache(maxsize=64)
+def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None):
+    """Build the CasADi Functions once per structure (sizes and element map)."""
+    layout = system_layout(N, E, K, L, M)
+    p = ca.SX.sym("p", N)
+    v = ca.SX.sym("v", N)
     t = ca.SX.sym("t")
     lam = ca.SX.sym("mesh_frequency")
     theta = ca.SX.sym("theta", layout.size)
     th = layout.split(theta)
+    W = ca.reshape(th["stiffness_matrix"], E, N).T  # row-major (N, E)
+    D = ca.reshape(th["damping_matrix"], E, N).T
+    b = th["backlash"]
+    G = None if gamma is None else ca.DM(np.array(gamma, dtype=float).reshape(E, N))
+    delta = p if G is None else ca.mtimes(G, p)
+    delta_dot = v if G is None else ca.mtimes(G, v)
 
-    om2 = ca.reshape(th["omega_squared"], 2, 2).T  # row-major -> [[w11^2, w12^2], [w21^2, w22^2]]
-    zeta = ca.reshape(th["zeta"], 2, 2).T
-    n = th["frequency_ratio"]
-    mesh_freq = [lam, n * lam]  # Lambda_1 = Lambda, Lambda_2 = n Lambda (Eq. 6a,b)
-
-    def coeffs(name, i, h):
-        base = (i * (K if name == "stiffness_harmonics" else L if name == "force_harmonics" else M) + h) * 2
-        return th[name][base], th[name][base + 1]
-
-    # Eq. (6a,b): kappa_i = 1 + sum_h [c cos(h Lambda_i t) + s sin(h Lambda_i t)]
-    kappa = []
-    for i in range(2):
-        k = 1
-        for h in range(K):
-            c, s = coeffs("stiffness_harmonics", i, h)
-            w = (h + 1) * mesh_freq[i]
-            k = k + c * ca.cos(w * t) + s * ca.sin(w * t)
-        kappa.append(k)
-    # Eq. (6c,d): both forces at multiples of Lambda, as the paper writes them;
-    # transmission errors at multiples of their own mesh frequency enter as e''.
-    force = []
-    for i in range(2):
-        f = th["force"][i]
-        for ell in range(L):
-            c, s = coeffs("force_harmonics", i, ell)
-            w = (ell + 1) * lam
-            f = f + c * ca.cos(w * t) + s * ca.sin(w * t)
+    kappa, error = [], []
+    for e in range(E):
+        w_e = th["frequency_ratio"][e] * lam  # the element's own (mesh) frequency
+        kappa.append(1 + _fourier_sum(th["stiffness_harmonics"][2 * K * e: 2 * K * (e + 1)], K, w_e, t))
+        # e'' of e(t) = sum_h [c cos(h w t) + s sin(h w t)] is -sum_h (h w)^2 [...]
+        te = th["transmission_error_harmonics"][2 * M * e: 2 * M * (e + 1)]
+        e_dd = 0
         for h in range(M):
-            c, s = coeffs("transmission_error_harmonics", i, h)
-            w = (h + 1) * mesh_freq[i]
-            f = f - w**2 * (c * ca.cos(w * t) + s * ca.sin(w * t))
+            wh = (h + 1) * w_e
+            e_dd = e_dd - wh**2 * (te[2 * h] * ca.cos(wh * t) + te[2 * h + 1] * ca.sin(wh * t))
+        error.append(e_dd)
+    g = ca.vertcat(*[dead_zone(delta[e], b[e]) for e in range(E)])
+    kg = ca.vertcat(*[kappa[e] * g[e] for e in range(E)])
+    force = []
+    for i in range(N):
+        f = th["force"][i] + _fourier_sum(th["force_harmonics"][2 * L * i: 2 * L * (i + 1)], L, lam, t)
+        if G is None:
+            f = f + error[i]  # in a tree train the coordinate is the deflection, error included
         force.append(f)
-
-    g = [dead_zone(p[i], th["backlash"][i]) for i in range(2)]
-    omega = ca.sqrt(om2)
-    a = []
-    for i in range(2):  # Eq. (5a), row i
-        damping = sum(2 * zeta[i, j] * omega[i, j] * v[j] for j in range(2))
-        elastic = sum(om2[i, j] * kappa[j] * g[j] for j in range(2))
-        a.append(force[i] - damping - elastic)
-    a = ca.vertcat(*a)
+    a = ca.vertcat(*force) - ca.mtimes(D, delta_dot) - ca.mtimes(W, kg)
 
     acc = ca.Function("acceleration", [p, v, t, lam, theta], [a],
                       ["p", "v", "t", "mesh_frequency", "theta"], ["a"])
-    x = ca.SX.sym("x", 4)
-    xdot = ca.vertcat(x[2:], acc(x[:2], x[2:], t, lam, theta))
+    x = ca.SX.sym("x", 2 * N)
+    xdot = ca.vertcat(x[N:], acc(x[:N], x[N:], t, lam, theta))
     rhs = ca.Function("rhs", [x, t, lam, theta], [xdot], ["x", "t", "mesh_frequency", "theta"], ["xdot"])
     jac = ca.Function("rhs_jacobian", [x, t, lam, theta], [ca.jacobian(xdot, x)],
                       ["x", "t", "mesh_frequency", "theta"], ["A"])
-    b = th["backlash"]
-    sw = ca.Function("switching", [p, theta], [ca.vertcat(p[0] - b[0], p[0] + b[0], p[1] - b[1], p[1] + b[1])],
+    sw = ca.Function("switching", [p, theta],
+                     [ca.vertcat(*[s for e in range(E) for s in (delta[e] - b[e], delta[e] + b[e])])],
                      ["p", "theta"], ["s"])
-    return layout, acc, rhs, jac, sw
+    # Element forces relative to k_e s_e: kappa g + (c omega_c / k) delta' (the dynamic mesh force).
+    fe = ca.Function("element_force", [p, v, t, lam, theta],
+                     [kg + th["element_damping"] * delta_dot], ["p", "v", "t", "mesh_frequency", "theta"], ["force"])
+    return layout, acc, rhs, jac, sw, fe
+
+
+def build_system(params: SystemParameters, *, name: str = "gear train") -> MechanicalSystem:
+    """The equations of motion of ``params`` (general form, see SystemParameters) as a MechanicalSystem.
+
+    The graphs are built once per structure (N, E, K, L, M and the element map) and cached;
+    every coefficient is an entry of theta.  Raises ParameterError for inconsistent shapes.
+    """
+    N, E = params.n_dof, params.n_elements
+    K = params.stiffness_harmonics.shape[1]
+    L = params.force_harmonics.shape[1]
+    M = params.transmission_error_harmonics.shape[1]
+    if params.element_map is not None and M and np.any(params.transmission_error_harmonics):
+        raise ParameterError("transmission errors need every element to be a coordinate (element_map None)")
+    gamma = None if params.element_map is None else tuple(np.asarray(params.element_map, dtype=float).ravel())
+    layout, acc, rhs, jac, sw, fe = _system_functions(N, E, K, L, M, gamma)
+    theta = layout.pack({
+        "stiffness_matrix": params.stiffness_matrix,
+        "damping_matrix": params.damping_matrix,
+        "force": params.force,
+        "backlash": params.backlash,
+        "frequency_ratio": np.array([float(r) for r in params.frequency_ratios]),
+        "stiffness_harmonics": params.stiffness_harmonics,
+        "force_harmonics": params.force_harmonics,
+        "transmission_error_harmonics": params.transmission_error_harmonics,
+        "element_damping": params.element_damping,
+    })
+    W = np.asarray(params.stiffness_matrix, dtype=float)
+    scale = float(max(1e-3, np.max(np.abs(params.force)), np.max(np.abs(W) * params.backlash[None, :])))
+    # Every element in contact on the flank its static load presses: Gamma q = g + b sign(g).
+    g_static = params.static_deflection()
+    target = g_static + np.sign(g_static) * params.backlash
+    static = target if params.element_map is None else np.linalg.lstsq(params.gamma, target, rcond=None)[0]
+    return MechanicalSystem(
+        name=name, n_dof=N, coordinate_names=tuple(params.coordinate_names), layout=layout, theta=theta,
+        excitation_period=params.excitation_period, acceleration=acc, rhs=rhs, rhs_jacobian=jac,
+        switching=sw, forcing_scale=scale, static_guess=static,
+        element_names=tuple(params.element_names), element_force=fe,
+    )
 
 
 def two_mesh_system(params: DimensionlessParameters, *, name: str = "two-mesh gear train") -> MechanicalSystem:
     """The paper's system, Eq. (5a): coordinates p1, p2 (relative mesh displacements)."""
-    K = params.stiffness_harmonics.shape[1]
-    L = params.force_harmonics.shape[1]
-    M = params.transmission_error_harmonics.shape[1]
-    layout, acc, rhs, jac, sw = _two_mesh_functions(K, L, M)
-    n: Fraction = params.frequency_ratio
-    theta = layout.pack({
-        "omega_squared": params.omega_squared,
-        "zeta": params.zeta,
-        "force": params.force,
-        "backlash": params.backlash,
-        "frequency_ratio": float(n),
-        "stiffness_harmonics": params.stiffness_harmonics,
-        "force_harmonics": params.force_harmonics,
-        "transmission_error_harmonics": params.transmission_error_harmonics,
-    })
-    scale = float(max(1e-3, np.max(np.abs(params.force)), np.max(params.omega_squared * params.backlash[None, :])))
-    # Gears in contact on the loaded flank: omega^2 (p - b sign(f)) = f.
-    g_static = np.linalg.solve(params.omega_squared, params.force)
-    static = g_static + np.sign(g_static) * params.backlash
-    return MechanicalSystem(
-        name=name, n_dof=2, coordinate_names=("p1", "p2"), layout=layout, theta=theta,
-        excitation_period=n.denominator, acceleration=acc, rhs=rhs, rhs_jacobian=jac,
-        switching=sw, forcing_scale=scale, static_guess=static,
-    )
+    return build_system(params.system_parameters(), name=name)
