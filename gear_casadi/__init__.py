@@ -1,9 +1,10 @@
 """gear_casadi: non-linear dynamics of gear trains on CasADi.
 
-Declarative model files (:func:`load_model`), the paper's equations as CasADi
-graphs (:mod:`gear_casadi.equations`), numerical integration with CVODES
+Declarative model files (:func:`load_model`) or trains declared in Python (:class:`GearTrain`),
+the equations of motion derived as CasADi
+graphs (:mod:`gear_casadi.model.system`), numerical integration with CVODES
 (:func:`simulate`), harmonic balance with continuation and Floquet stability
-(:mod:`gear_casadi.harmonic_balance`, :mod:`gear_casadi.continuation`).
+(:mod:`gear_casadi.periodic`, :mod:`gear_casadi.stability`).
 """
 
 import os as _os
@@ -16,7 +17,9 @@ _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
 from .model.modelfile import GearTrainModel, load_model, parse_model
-from .model.system import MechanicalSystem, two_mesh_system
+from .model.declaration import Coupling, Gear, GearTrain, Mesh, Shaft
+from .model.catalogue import shipped_model_path, shipped_models
+from .model.system import MechanicalSystem, build_system, two_mesh_system
 from .periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
 from .periodic.continuation import ContinuationOptions, continue_branch
 from .periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
@@ -26,7 +29,8 @@ from .results import Branch, SpecialPoint, load_branch, save_branches
 from ._version import __version__
 
 __all__ = [
-    "Branch", "ContinuationOptions", "ConvergenceError", "FrequencyResponse", "GearCasadiError",
+    "Branch", "ContinuationOptions", "Coupling", "Gear", "GearTrain", "Mesh", "Shaft", "build_system",
+    "shipped_model_path", "shipped_models", "ConvergenceError", "FrequencyResponse", "GearCasadiError",
     "GearTrainModel", "MechanicalSystem", "ModelFileError", "ParameterError", "PeriodicOrbit",
     "SimulationResult", "SpecialPoint", "branch_from_orbit", "continue_branch", "frequency_response",
     "hb_functions", "load_branch", "load_model", "parse_model", "save_branches", "simulate",

@@ -113,8 +113,10 @@ def assert_model_error(path: Path, field: str | None, fragment: str) -> ModelFil
 def test_shipped_models_load(name):
     model = load_model(MODELS / name)
     assert model.source == str(MODELS / name)
-    assert model.parameters.omega_squared.shape == (2, 2)
-    assert np.all(np.isfinite(model.natural_frequencies))
+    N = model.n_dof
+    assert model.system_parameters.stiffness_matrix.shape == (N, N)
+    assert len(model.natural_frequencies) == N and np.all(np.isfinite(model.natural_frequencies))
+    assert model.system().n_dof == N
 
 
 @pytest.mark.parametrize("base", [BASE_DIMENSIONAL, BASE_DIMENSIONLESS], ids=["dimensional", "dimensionless"])
@@ -351,7 +353,7 @@ def test_bad_document(tmp_path, capsys, case):
 
 def test_neither_form(tmp_path, capsys):
     path = write(tmp_path, {"model": {"name": "empty"}})
-    assert_one_line_error(capsys, path, None, "found neither")
+    assert_one_line_error(capsys, path, None, "found none")
     assert_model_error(path, None, "[dimensionless] (dimensionless form)")
 
 

@@ -253,9 +253,9 @@ def test_override_dimensionless_with_numpy_and_fraction():
 
 
 @pytest.mark.parametrize("key, fragment", [
-    ("load.torque", "not a field of a dimensional model"),
+    ("load.torque", "not a field of this dimensional model"),
     ("input_torqe", "did you mean 'input_torque'"),
-    ("dimensionless.zeta", "not a field of a dimensional model"),
+    ("dimensionless.zeta", "not a field of this dimensional model"),
     ("gear.inertia", "did you mean 'gears.inertia'"),
     ("", "not a field"),
 ])

@@ -25,8 +25,11 @@ import numpy as np
 
 from ..errors import ModelFileError
 from .parameters import DimensionalParameters, DimensionlessParameters
+from .parameters import SystemParameters
 from .reduction import Reduction, reduce_dimensional
-from .system import MechanicalSystem, two_mesh_system
+from .system import MechanicalSystem, build_system, two_mesh_system
+from .topology import KEYS as TOPOLOGY_KEYS
+from .topology import TopologyReduction, is_topology_document, reduce_topology
 from .validation import _Key, _Validator, _did_you_mean, _plain, _show, _is_number
 
 __all__ = [
@@ -94,44 +97,83 @@ OUTPUT_TORQUE_SIGNS = ("paper", "equation-2")
 class GearTrainModel:
     """A validated gear-train model.
 
-    Build one with :func:`load_model` (from a file) or :func:`parse_model`
-    (from a mapping).  ``parameters`` always holds the dimensionless
-    coefficients that the solvers use; ``dimensional`` and ``reduction`` are
-    set for models given in dimensional form.
+    Build one with :func:`load_model` (from a file), :func:`parse_model` (from a mapping)
+    or :class:`gear_casadi.GearTrain` (in Python).  ``system_parameters`` always holds the
+    general dimensionless coefficients the solvers use (SystemParameters); ``parameters``
+    the Eq. (5) coefficients of the two-mesh forms (None for a topology); ``reduction``
+    every derived SI quantity of a dimensional or topology model (None for the
+    dimensionless form).
     """
 
     name: str
-    form: str  # "dimensional" or "dimensionless"
-    parameters: DimensionlessParameters
+    form: str  # "dimensional", "dimensionless" or "topology"
+    system_parameters: SystemParameters
+    parameters: DimensionlessParameters | None = None
     dimensional: DimensionalParameters | None = None
-    reduction: Any = None  # gear_casadi.reduction.Reduction for dimensional models
+    reduction: Reduction | TopologyReduction | None = None
     source: str | None = None
     document: Mapping[str, Any] = field(default_factory=dict, repr=False)
     description: str = ""
 
     @property
     def natural_frequencies(self) -> np.ndarray:
-        """The dimensionless natural frequencies omega_n1 < omega_n2 (see DimensionlessParameters)."""
-        return self.parameters.natural_frequencies
+        """The dimensionless natural frequencies of the linear time-invariant system, ascending."""
+        return self.system_parameters.natural_frequencies
 
-    def system(self):
-        """The model's equations of motion as a :class:`~gear_casadi.equations.MechanicalSystem`."""
-        return two_mesh_system(self.parameters)
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        return tuple(self.system_parameters.coordinate_names)
+
+    @property
+    def n_dof(self) -> int:
+        return self.system_parameters.n_dof
+
+    @property
+    def element_kinds(self) -> tuple[str, ...]:
+        """"mesh" or "coupling" per element (the two-mesh forms have two meshes)."""
+        if self.form == "topology":
+            return self.reduction.element_kinds
+        return ("mesh", "mesh")
+
+    @property
+    def element_force_scale(self) -> np.ndarray | None:
+        """k_e s_e: N (or N m) per unit of dimensionless element force; None for the dimensionless form."""
+        if self.form == "topology":
+            return self.reduction.element_force_scale
+        if self.form == "dimensional":
+            return self.dimensional.mean_stiffness * self.dimensional.length_scale
+        return None
+
+    @property
+    def static_element_force(self) -> np.ndarray | None:
+        """Static mesh (coupling) forces in N (N m), kappa = 1, all in contact; None without units."""
+        if self.form == "topology":
+            return self.reduction.static_element_force
+        if self.form == "dimensional":
+            return self.reduction.static_mesh_force
+        return None
+
+    def system(self) -> MechanicalSystem:
+        """The model's equations of motion as a :class:`~gear_casadi.model.system.MechanicalSystem`."""
+        if self.parameters is not None:
+            return two_mesh_system(self.parameters)
+        return build_system(self.system_parameters, name=self.name)
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "GearTrainModel":
         """A new model with some fields of the document replaced, validated again.
 
         Takes a mapping whose keys are dotted paths into the model file
-        (``"load.input_torque"``, ``"dimensionless.zeta"``) or bare keys that
-        name one field of the model's form unambiguously (``"input_torque"``).
-        Values are in the units of the file; numpy arrays and scalars and
-        Fractions are accepted, and ``None`` removes an optional key (e.g.
-        ``{"load.output_torque": 25.0, "load.output_torque_sign": None}``).
+        (``"load.input_torque"``, ``"dimensionless.zeta"``; in a topology model the element
+        is named: ``"mesh.m1.mean_stiffness"``, ``"shaft.input.torque"``,
+        ``"coupling.s23.stiffness"``, ``"scales.length"``) or, in the two-mesh forms, bare
+        keys that name one field unambiguously (``"input_torque"``).  Values are in the
+        units of the file; numpy arrays and scalars and Fractions are accepted, and
+        ``None`` removes an optional key (e.g. ``{"load.output_torque": 25.0,
+        "load.output_torque_sign": None}``).
 
-        Returns the re-validated model (same ``source``).  Raises
-        ModelFileError for a key that is not a field of this form, or for a
-        value that fails validation (the message then says it came from an
-        override).
+        Returns the re-validated model (same ``source``).  Raises ModelFileError for a key
+        that is not a field of this model, or for a value that fails validation (the
+        message then says it came from an override).
         """
         if not isinstance(overrides, Mapping):
             raise ModelFileError(
@@ -141,14 +183,22 @@ class GearTrainModel:
         doc = copy.deepcopy(dict(self.document))
         touched = set()
         for key, value in overrides.items():
-            table, name = self._resolve_field(key)
-            touched.add(f"{table}.{name}")
-            body = dict(doc.get(table, {}))
-            if value is None:
-                body.pop(name, None)
+            path = self._resolve_field(key)
+            touched.add(".".join(path))
+            if len(path) == 2:
+                table, name = path
+                body = dict(doc.get(table, {}))
+                target = body
+                doc[table] = body
             else:
-                body[name] = _plain(value)
-            doc[table] = body
+                table, element, name = path
+                rows = [dict(row) for row in doc[table]]
+                target = next(row for row in rows if row.get("name") == element)
+                doc[table] = rows
+            if value is None:
+                target.pop(name, None)
+            else:
+                target[name] = _plain(value)
         try:
             return parse_model(doc, source=self.source)
         except ModelFileError as exc:
@@ -156,22 +206,33 @@ class GearTrainModel:
                 raise ModelFileError(exc.path, exc.field, f"{exc.detail} (set by an override)") from None
             raise
 
-    def _resolve_field(self, key: str) -> tuple[str, str]:
+    def fields(self) -> tuple[str, ...]:
+        """Every field an override or a study can set, as dotted paths."""
+        if self.form == "topology":
+            out = []
+            for table in ("shaft", "gear", "mesh", "coupling"):
+                for row in self.document.get(table, []):
+                    out += [f"{table}.{row['name']}.{k}" for k in TOPOLOGY_KEYS[table] if k != "name"]
+            return tuple(out) + ("load.balance", "scales.length", "scales.frequency")
         schema = _DIMENSIONAL_SCHEMA if self.form == "dimensional" else _DIMENSIONLESS_SCHEMA
+        return tuple(f"{t}.{k}" for t, keys in schema.items() for k in keys)
+
+    def _resolve_field(self, key: str) -> tuple[str, ...]:
+        """The document path of ``key``: (table, key) or, in a topology, (table, element, key)."""
+        known = self.fields()
         if isinstance(key, str):
-            if "." in key:
-                table, name = key.split(".", 1)
-                if table in schema and name in schema[table]:
-                    return table, name
-            else:
-                hits = [(t, key) for t, keys in schema.items() if key in keys and t != "model"]
+            if key in known:
+                return tuple(key.split(".", 2)) if self.form == "topology" and key.count(".") == 2 else tuple(key.split(".", 1))
+            if "." not in key and self.form != "topology":
+                hits = [k for k in known if k.split(".", 1)[1] == key and not k.startswith("model.")]
                 if len(hits) == 1:
-                    return hits[0]
-        known = [f"{t}.{k}" for t, keys in schema.items() for k in keys]
-        hint = _did_you_mean(str(key), known + [k.split(".", 1)[1] for k in known if not k.startswith("model.")])
+                    return tuple(hits[0].split(".", 1))
+        bare = [k.split(".", 1)[1] for k in known if not k.startswith("model.")] if self.form != "topology" else []
+        hint = _did_you_mean(str(key), list(known) + bare)
+        shown = ", ".join(known) if len(known) <= 40 else ", ".join(known[:40]) + ", ..."
         raise ModelFileError(
             self.source, str(key),
-            f"not a field of a {self.form} model{hint}; expected one of {', '.join(known)}",
+            f"not a field of this {self.form} model{hint}; expected one of {shown}",
         )
 
 
@@ -226,6 +287,8 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
     if not isinstance(doc, Mapping):
         raise ModelFileError(source, None, f"expected a table at the top level, got {type(doc).__name__}")
     v = _Validator(source)
+    if is_topology_document(doc):
+        return _parse_topology(doc, v)
     dim_tables = [t for t in _DIMENSIONAL_TABLES if t in doc]
     has_dim = bool(dim_tables)
     has_nondim = "dimensionless" in doc
@@ -239,8 +302,8 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
     if not has_dim and not has_nondim:
         raise ModelFileError(
             source, None,
-            "expected the tables [gears], [meshes], [load], [scales] (dimensional form) "
-            "or [dimensionless] (dimensionless form), found neither",
+            "expected the tables [gears], [meshes], [load], [scales] (dimensional form), "
+            "[dimensionless] (dimensionless form) or [[shaft]], [[gear]], [[mesh]] (topology form), found none",
         )
     schema = _DIMENSIONAL_SCHEMA if has_dim else _DIMENSIONLESS_SCHEMA
     v.check_tables(doc, schema)
@@ -250,13 +313,30 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
         dim = _parse_dimensional(doc, v)
         reduction = reduce_dimensional(dim)
         return GearTrainModel(
-            name=name, form="dimensional", parameters=reduction.parameters,
-            dimensional=dim, reduction=reduction, source=source,
+            name=name, form="dimensional", system_parameters=reduction.parameters.system_parameters(),
+            parameters=reduction.parameters, dimensional=dim, reduction=reduction, source=source,
             document=copy.deepcopy(dict(doc)), description=description,
         )
     params = _parse_dimensionless(doc, v)
     return GearTrainModel(
-        name=name, form="dimensionless", parameters=params, source=source,
+        name=name, form="dimensionless", system_parameters=params.system_parameters(), parameters=params,
+        source=source, document=copy.deepcopy(dict(doc)), description=description,
+    )
+
+
+def _parse_topology(doc: Mapping[str, Any], v: _Validator) -> GearTrainModel:
+    if "model" not in doc or not isinstance(doc["model"], Mapping):
+        v.fail("model", "missing table; expected [model] with the key name")
+    for key in doc["model"]:
+        if key not in _DIMENSIONAL_SCHEMA["model"]:
+            v.fail(f"model.{key}", f"unknown key{_did_you_mean(str(key), _DIMENSIONAL_SCHEMA['model'])}; "
+                                   f"expected one of {', '.join(_DIMENSIONAL_SCHEMA['model'])}")
+    v._schema = {"model": _DIMENSIONAL_SCHEMA["model"]}
+    name = v.string(doc["model"], "model.name")
+    description = v.string(doc["model"], "model.description", required=False) or ""
+    params, reduction = reduce_topology(doc, v)
+    return GearTrainModel(
+        name=name, form="topology", system_parameters=params, reduction=reduction, source=v.source,
         document=copy.deepcopy(dict(doc)), description=description,
     )
 

@@ -1,0 +1,167 @@
+"""Gear trains declared in Python: the same elements as the topology form of a model file.
+
+::
+
+    import gear_casadi as gc
+
+    train = gc.GearTrain(
+        name="gear pair",
+        shafts=[gc.Shaft("input", torque=100.0), gc.Shaft("output", torque=-50.0)],
+        gears=[gc.Gear("pinion", shaft="input", teeth=25, base_radius=0.05, inertia=0.0046),
+               gc.Gear("wheel", shaft="output", teeth=50, base_radius=0.10, inertia=0.074)],
+        meshes=[gc.Mesh("mesh", gears=("pinion", "wheel"), mean_stiffness=5e8, damping_ratio=0.05,
+                        half_backlash=30e-6, stiffness_harmonics=[(0.3, 0.0)])],
+        length_scale=30e-6,
+    )
+    model = train.model()          # validated as a whole, exactly as a model file is
+
+A train is plain data: :meth:`GearTrain.document` is the TOML document it stands for, and
+:meth:`GearTrain.model` validates it with the model-file reader, so a Python-built train
+and a file give the same errors and the same equations.  Scripts build families of trains
+with :func:`dataclasses.replace`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from .modelfile import GearTrainModel, parse_model
+
+__all__ = ["Coupling", "Gear", "GearTrain", "Mesh", "Shaft"]
+
+
+def _pairs(x) -> list[list[float]]:
+    return [[float(c), float(s)] for c, s in np.asarray(x, dtype=float).reshape(-1, 2)] if len(x) else []
+
+
+def _plain_number(x):
+    return x.item() if isinstance(x, np.generic) else x
+
+
+@dataclass(frozen=True)
+class Shaft:
+    """A rigid body turning as one: its own inertia (kg m^2, besides its gears'), mean torque (N m, in
+    its running direction: > 0 drives, < 0 loads), torque harmonics ([cos, sin] N m per harmonic of the
+    reference mesh frequency) and whether it is held at rest."""
+
+    name: str
+    inertia: float = 0.0
+    torque: float = 0.0
+    torque_harmonics: Sequence[Sequence[float]] = ()
+    fixed: bool = False
+
+    def document(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name, "inertia": _plain_number(self.inertia),
+                               "torque": _plain_number(self.torque)}
+        if len(self.torque_harmonics):
+            out["torque_harmonics"] = _pairs(self.torque_harmonics)
+        if self.fixed:
+            out["fixed"] = bool(self.fixed)
+        return out
+
+
+@dataclass(frozen=True)
+class Gear:
+    """A gear on a shaft: teeth, base radius (m), polar inertia (kg m^2)."""
+
+    name: str
+    shaft: str
+    teeth: int
+    base_radius: float
+    inertia: float
+
+    def document(self) -> dict[str, Any]:
+        return {"name": self.name, "shaft": self.shaft, "teeth": _plain_number(self.teeth),
+                "base_radius": _plain_number(self.base_radius), "inertia": _plain_number(self.inertia)}
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """A mesh between two gears, driver first: mean stiffness (N/m), damping (N s/m) or damping ratio,
+    half backlash (m), stiffness and transmission-error harmonics per harmonic of its own mesh frequency,
+    and a phase (its stiffness and error delayed by phase x its mesh period)."""
+
+    name: str
+    gears: tuple[str, str]
+    mean_stiffness: float
+    half_backlash: float
+    damping: float | None = None
+    damping_ratio: float | None = None
+    stiffness_harmonics: Sequence[Sequence[float]] = ()
+    transmission_error_harmonics: Sequence[Sequence[float]] = ()
+    phase: float = 0.0
+
+    def document(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name, "gears": list(self.gears),
+                               "mean_stiffness": _plain_number(self.mean_stiffness),
+                               "half_backlash": _plain_number(self.half_backlash)}
+        if self.damping is not None:
+            out["damping"] = _plain_number(self.damping)
+        if self.damping_ratio is not None:
+            out["damping_ratio"] = _plain_number(self.damping_ratio)
+        out["stiffness_harmonics"] = _pairs(self.stiffness_harmonics)
+        if len(self.transmission_error_harmonics):
+            out["transmission_error_harmonics"] = _pairs(self.transmission_error_harmonics)
+        if self.phase:
+            out["phase"] = _plain_number(self.phase)
+        return out
+
+
+@dataclass(frozen=True)
+class Coupling:
+    """Torsional flexibility between two shafts: stiffness (N m/rad), damping (N m s/rad), half
+    clearance (rad; 0 = none)."""
+
+    name: str
+    shafts: tuple[str, str]
+    stiffness: float
+    damping: float = 0.0
+    half_backlash: float = 0.0
+
+    def document(self) -> dict[str, Any]:
+        return {"name": self.name, "shafts": list(self.shafts), "stiffness": _plain_number(self.stiffness),
+                "damping": _plain_number(self.damping), "half_backlash": _plain_number(self.half_backlash)}
+
+
+@dataclass(frozen=True)
+class GearTrain:
+    """A gear train: shafts, gears, meshes (the first is the reference mesh) and couplings.
+
+    ``balance`` names the shaft whose mean torque balances the train; ``length_scale`` is b_c
+    (m) and ``frequency_scale`` omega_c (rad/s; None: that of the reference mesh).
+    """
+
+    name: str
+    shafts: Sequence[Shaft]
+    gears: Sequence[Gear]
+    meshes: Sequence[Mesh]
+    couplings: Sequence[Coupling] = ()
+    length_scale: float = 30e-6
+    frequency_scale: float | None = None
+    balance: str | None = None
+    description: str = ""
+    source: str | None = field(default=None, compare=False)
+
+    def document(self) -> dict[str, Any]:
+        """The model-file document (a TOML-like mapping) this train stands for."""
+        doc: dict[str, Any] = {"model": {"name": self.name}}
+        if self.description:
+            doc["model"]["description"] = self.description
+        doc["shaft"] = [s.document() for s in self.shafts]
+        doc["gear"] = [g.document() for g in self.gears]
+        doc["mesh"] = [m.document() for m in self.meshes]
+        if self.couplings:
+            doc["coupling"] = [c.document() for c in self.couplings]
+        if self.balance is not None:
+            doc["load"] = {"balance": self.balance}
+        doc["scales"] = {"length": _plain_number(self.length_scale)}
+        if self.frequency_scale is not None:
+            doc["scales"]["frequency"] = _plain_number(self.frequency_scale)
+        return doc
+
+    def model(self) -> GearTrainModel:
+        """The validated model; raises ModelFileError naming the element, exactly as for a file."""
+        return parse_model(self.document(), source=self.source or f"GearTrain {self.name!r}")

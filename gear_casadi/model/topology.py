@@ -1,0 +1,697 @@
+"""Gear trains declared as a topology: shafts, gears, meshes and shaft couplings.
+
+A topology model file (docs/model.md, "Topology form") names its elements::
+
+    [[shaft]]    a rigid body turning as one (inertia, torque, torque harmonics, fixed)
+    [[gear]]     on a shaft (teeth, base radius, inertia)
+    [[mesh]]     between two gears on different shafts, driver first (stiffness, damping,
+                 backlash, stiffness and transmission-error harmonics, phase)
+    [[coupling]] torsional flexibility between two shafts (stiffness, damping, clearance)
+    [load]       balance = "shaft": that shaft's mean torque balances the train
+    [scales]     length b_c, frequency omega_c
+
+and this module derives its equations; nothing is typed in per topology.
+
+Conventions
+-----------
+* Every shaft's rotation theta is measured in its own running direction.  A mesh
+  deflection is ``delta = r_driver theta_driver - r_driven theta_driven + e(t)``, positive
+  when the driver's flank is compressed; a coupling twist is ``theta_a - theta_b``.
+* Kinematics from the tooth counts: across a mesh ``Z_a Omega_a = Z_b Omega_b`` (the mesh
+  frequency), across a coupling ``Omega_a = Omega_b``; a fixed shaft is at rest.  Speeds
+  are reported relative to the driver shaft of the reference (first) mesh, and each mesh
+  frequency relative to the reference mesh's, as exact fractions.
+* Coordinates are the deflections of the meshes and couplings.  For a train whose
+  elements form a tree over its shafts (fixed shafts are one ground node) they are
+  independent, and with inertias J and the deflection matrix R (delta = R theta)::
+
+      q'' + R J^-1 R^T (C q' + K(t) g(q)) = R J^-1 T + e''(t)
+
+  For the paper's train this is exactly Eq. (2), and in dimensionless form Eq. (4)-(5).
+  A train with a closed loop (two torque paths) is rejected for now.
+* Dimensionless form as Eq. (5): time by omega_c, mesh deflections by b_c, coupling twists
+  by ``b_c / r_ref`` (r_ref the base radius of the reference mesh's driver gear: a twist of
+  one unit moves that gear's base circle by b_c).
+* Torques: with ``balance`` the named shaft's mean torque makes the torques do no net work
+  at the running speeds (sum T Omega = 0).  Without it the torques are taken as given; an
+  imbalance accelerates the whole train as a rigid body, which drops out of the relative
+  coordinates (the paper's published results are such a reading, see docs/model.md).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from fractions import Fraction
+from typing import Any, Mapping
+
+import numpy as np
+
+from .parameters import SystemParameters
+from .validation import _MAX_RATIO_TERM, _Validator, _did_you_mean, _show
+
+__all__ = ["TOPOLOGY_TABLES", "TopologyReduction", "fraction_text", "is_topology_document", "reduce_topology"]
+
+#: The tables of the topology form; [[shaft]], [[gear]] and [[mesh]] are arrays of tables.
+TOPOLOGY_TABLES = ("model", "shaft", "gear", "mesh", "coupling", "load", "scales")
+_ARRAYS = ("shaft", "gear", "mesh", "coupling")
+
+# The keys of each element, with their meaning (quoted in messages).
+SHAFT_KEYS = {
+    "name": "the shaft's name",
+    "inertia": "inertia in kg m^2 besides its gears' own (default 0)",
+    "torque": "mean torque in N m in the shaft's running direction (> 0 drives, < 0 loads; default 0)",
+    "torque_harmonics": "alternating torque in N m, [cos, sin] pairs per harmonic of the reference mesh frequency",
+    "fixed": "true if the shaft is held at rest (a housing, a brake); default false",
+}
+GEAR_KEYS = {
+    "name": "the gear's name",
+    "shaft": "the name of the shaft the gear sits on",
+    "teeth": "number of teeth, a positive integer",
+    "base_radius": "base-circle radius in m",
+    "inertia": "polar inertia in kg m^2",
+}
+MESH_KEYS = {
+    "name": "the mesh's name (its coordinate's name)",
+    "gears": "the two gears in mesh, driver first",
+    "mean_stiffness": "mean mesh stiffness in N/m",
+    "damping": "mesh damping in N s/m (or damping_ratio)",
+    "damping_ratio": "c / (2 sqrt(k m)) with m of the two gears' own inertias (or damping)",
+    "half_backlash": "half the backlash in m (0 = none)",
+    "stiffness_harmonics": "kappa(t) - 1, [cos, sin] pairs per harmonic of this mesh's frequency",
+    "transmission_error_harmonics": "e(t) in m, [cos, sin] pairs per harmonic of this mesh's frequency",
+    "phase": "delay of this mesh's stiffness and error, in its mesh periods",
+}
+COUPLING_KEYS = {
+    "name": "the coupling's name (its coordinate's name)",
+    "shafts": "the two coupled shafts",
+    "stiffness": "torsional stiffness in N m/rad",
+    "damping": "torsional damping in N m s/rad (default 0)",
+    "half_backlash": "half the clearance in rad (spline play; default 0 = none)",
+}
+LOAD_KEYS = {"balance": "the shaft whose mean torque balances the train (optional)"}
+SCALES_KEYS = {
+    "length": "characteristic length b_c in m",
+    "frequency": "characteristic frequency omega_c in rad/s (default sqrt(k_m / m_eq) of the reference mesh)",
+}
+KEYS = {"shaft": SHAFT_KEYS, "gear": GEAR_KEYS, "mesh": MESH_KEYS, "coupling": COUPLING_KEYS,
+        "load": LOAD_KEYS, "scales": SCALES_KEYS}
+REQUIRED = {"shaft": ("name",), "gear": ("name", "shaft", "teeth", "base_radius", "inertia"),
+            "mesh": ("name", "gears", "mean_stiffness", "half_backlash"),
+            "coupling": ("name", "shafts", "stiffness"), "scales": ("length",)}
+
+# Teeth and base radii of a mesh must agree to this relative tolerance (r_a / r_b = Z_a / Z_b).
+_RADIUS_RTOL = 1e-6
+# A power balance below this fraction of the largest shaft power counts as balanced.
+_BALANCE_RTOL = 1e-9
+
+
+def is_topology_document(doc: Mapping[str, Any]) -> bool:
+    """Whether a parsed model document is in the topology form (has [[shaft]], [[gear]] or [[mesh]])."""
+    return any(k in doc for k in ("shaft", "gear", "mesh", "coupling"))
+
+
+@dataclass(frozen=True)
+class TopologyReduction:
+    """Every derived quantity of a topology model, in SI units, for reporting and checks.
+
+    Element quantities are ordered like the coordinates (meshes, then couplings, each in
+    file order); shaft quantities like the file's [[shaft]] list.
+    """
+
+    shaft_names: tuple[str, ...]
+    free_shafts: tuple[str, ...]  # the shafts that move (columns of R, rows of J)
+    shaft_speeds: tuple[Fraction, ...]  # per shaft, relative to the reference mesh's driver shaft
+    shaft_inertia: np.ndarray  # per free shaft, its own plus its gears', kg m^2
+    shaft_torque: np.ndarray  # per shaft, mean N m as used (balance applied); 0 for fixed shafts
+    balance_shaft: str | None
+    balanced: bool
+    net_power: float  # sum T Omega per unit running speed of the reference driver shaft, N m
+    element_names: tuple[str, ...]
+    element_kinds: tuple[str, ...]  # "mesh" or "coupling"
+    deflection_matrix: np.ndarray  # R: (elements, free shafts), m (meshes) or 1 (couplings)
+    element_stiffness: np.ndarray  # k_m in N/m, or N m/rad
+    element_damping: np.ndarray  # c in N s/m, or N m s/rad
+    element_scale: np.ndarray  # b_c (m) for meshes, b_c / r_ref (rad) for couplings
+    mesh_frequency_ratios: tuple[Fraction, ...]  # per element (0 for couplings)
+    characteristic_frequency: float  # omega_c, rad/s
+    characteristic_frequency_source: str  # "model file" or "reference mesh"
+    characteristic_length: float  # b_c, m
+    twist_scale: float  # b_c / r_ref, rad
+    static_element_force: np.ndarray  # N (meshes) or N m (couplings), kappa = 1, all in contact
+    natural_frequencies: np.ndarray  # dimensionless
+
+    @property
+    def natural_frequencies_rad_s(self) -> np.ndarray:
+        return self.natural_frequencies * self.characteristic_frequency
+
+    @property
+    def element_force_scale(self) -> np.ndarray:
+        """k_e s_e: the force (N or N m) of one dimensionless unit of element force."""
+        return self.element_stiffness * self.element_scale
+
+
+# ---------------------------------------------------------------------------
+# Reading the document
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Shaft:
+    name: str
+    inertia: float
+    torque: float
+    torque_harmonics: np.ndarray
+    fixed: bool
+    field: str
+
+
+@dataclass(frozen=True)
+class _Gear:
+    name: str
+    shaft: str
+    teeth: int
+    base_radius: float
+    inertia: float
+    field: str
+
+
+@dataclass(frozen=True)
+class _Element:
+    kind: str  # "mesh" or "coupling"
+    name: str
+    ends: tuple[str, str]  # gears (mesh) or shafts (coupling)
+    stiffness: float
+    damping: float | None
+    damping_ratio: float | None
+    half_backlash: float
+    stiffness_harmonics: np.ndarray
+    error_harmonics: np.ndarray
+    phase: float
+    field: str
+
+
+class _Reader:
+    """Field checks for arrays of tables; fields are named ``mesh.m1.gears`` (or ``mesh[2]``)."""
+
+    def __init__(self, v: _Validator):
+        self.v = v
+
+    def fail(self, field: str, message: str):
+        self.v.fail(field, message)
+
+    def entries(self, doc, table: str, *, required: bool):
+        if table not in doc:
+            if required:
+                self.fail(table, f"missing; expected at least one [[{table}]] table with the keys "
+                                 f"{', '.join(KEYS[table])}")
+            return []
+        val = doc[table]
+        if isinstance(val, Mapping):
+            self.fail(table, f"expected an array of tables [[{table}]] (double brackets), got a single [{table}] table")
+        if not isinstance(val, list) or not all(isinstance(x, Mapping) for x in val):
+            self.fail(table, f"expected an array of tables [[{table}]], got {_show(val)}")
+        if required and not val:
+            self.fail(table, f"expected at least one [[{table}]] table")
+        return val
+
+    def named(self, table: str, body: Mapping, index: int, seen: dict[str, str]) -> tuple[str, str]:
+        """The element's name and its field prefix, after checking its keys."""
+        where = f"{table}[{index}]"
+        name = body.get("name")
+        if "name" not in body:
+            self.fail(f"{where}.name", f"missing; every [[{table}]] needs a name ({KEYS[table]['name']})")
+        if not isinstance(name, str) or not name.strip():
+            self.fail(f"{where}.name", f"expected a non-empty string, got {_show(name)}")
+        if name.strip() != name or any(c in name for c in "\n\r\t\x1b") or "." in name:
+            self.fail(f"{where}.name", f"expected a name without dots, control characters or surrounding "
+                                       f"blanks, got {name!r}")
+        prefix = f"{table}.{name}"
+        if name in seen:
+            self.fail(f"{where}.name", f"two {seen[name]}s are named {name!r}; names must be unique "
+                                       + ("among the meshes and couplings (they name the coordinates)"
+                                          if table in ("mesh", "coupling") else f"among the {table}s"))
+        seen[name] = table
+        for key in body:
+            if key not in KEYS[table]:
+                hint = _did_you_mean(str(key), KEYS[table])
+                self.fail(f"{prefix}.{key}", f"unknown key{hint}; expected one of {', '.join(KEYS[table])}")
+        for key in REQUIRED[table]:
+            if key not in body:
+                self.fail(f"{prefix}.{key}", f"missing required key; expected {KEYS[table][key]}")
+        return name, prefix
+
+    def number(self, body, field, key, table, *, default=None, positive=False, nonnegative=False):
+        if key not in body:
+            return default
+        x = body[key]
+        problem = _Validator._problem(x, positive, nonnegative)
+        if problem:
+            what = _Validator._what(positive, nonnegative)
+            self.fail(f"{field}.{key}", f"expected a {what} ({KEYS[table][key]}), got {_show(x)}")
+        return float(x)
+
+    def boolean(self, body, field, key, table, default=False) -> bool:
+        if key not in body:
+            return default
+        x = body[key]
+        if not isinstance(x, bool):
+            self.fail(f"{field}.{key}", f"expected true or false ({KEYS[table][key]}), got {_show(x)}")
+        return x
+
+    def pairs(self, body, field, key, table) -> np.ndarray:
+        if key not in body:
+            return np.zeros((0, 2))
+        val = body[key]
+        what = f"a list of [cos, sin] pairs of finite numbers ({KEYS[table][key]})"
+        self.v._pairs(f"{field}.{key}", val, what, val, "")
+        return np.array(val, dtype=float).reshape(len(val), 2)
+
+    def names(self, body, field, key, table, known: Mapping[str, Any], what: str) -> tuple[str, str]:
+        val = body[key]
+        if not (isinstance(val, list) and len(val) == 2 and all(isinstance(x, str) for x in val)):
+            self.fail(f"{field}.{key}", f"expected two {what} names [a, b] ({KEYS[table][key]}), got {_show(val)}")
+        for x in val:
+            if x not in known:
+                hint = _did_you_mean(x, known)
+                self.fail(f"{field}.{key}", f"unknown {what} {x!r}{hint}; the {what}s are {', '.join(known) or 'none'}")
+        return val[0], val[1]
+
+
+def _check_stiffness_positive(r: _Reader, field: str, kappa: np.ndarray) -> None:
+    """Reject harmonics for which kappa(t) = 1 + sum_h [...] can reach zero or below.
+
+    A certain test, not sampling alone: sum_h |A_h| < 1 proves kappa > 0; otherwise the
+    minimum over N samples of the period, less the largest change between samples
+    (|kappa'| <= sum_h h |A_h|, times half the spacing), bounds the true minimum from below;
+    N grows until the bound proves kappa > 0, or a sample proves it is not.
+    """
+    if not len(kappa):
+        return
+    amp = np.hypot(kappa[:, 0], kappa[:, 1])
+    if amp.sum() < 1.0:
+        return
+    h = np.arange(1, len(kappa) + 1)
+    slope = float((h * amp).sum())
+    n = 64 * len(kappa)
+    while True:
+        theta = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+        curve = 1.0 + kappa[:, 0] @ np.cos(np.outer(h, theta)) + kappa[:, 1] @ np.sin(np.outer(h, theta))
+        lowest = float(curve.min())
+        if not lowest > 0:
+            r.fail(field, f"expected harmonics that keep the mesh stiffness kappa(t) = 1 + sum(...) positive, "
+                          f"got {_show(kappa.tolist())}: kappa falls to {lowest:.4g}")
+        if lowest - slope * np.pi / n > 0:
+            return
+        if n >= 2**22:
+            r.fail(field, f"expected harmonics that keep the mesh stiffness kappa(t) positive, got "
+                          f"{_show(kappa.tolist())}: its minimum {lowest:.3g} is too close to 0 to be told from it")
+        n *= 4
+
+
+def _read(doc: Mapping[str, Any], v: _Validator):
+    r = _Reader(v)
+    for table in doc:
+        if table not in TOPOLOGY_TABLES:
+            hint = _did_you_mean(str(table), TOPOLOGY_TABLES)
+            extra = ""
+            if table in ("gears", "meshes", "dimensionless"):
+                extra = "; the two-mesh forms ([gears], [meshes], [dimensionless]) cannot be mixed with [[shaft]]/[[gear]]/[[mesh]]"
+            r.fail(str(table), f"unknown table{hint}{extra}; a topology model has "
+                               f"{', '.join(f'[[{t}]]' if t in _ARRAYS else f'[{t}]' for t in TOPOLOGY_TABLES)}")
+    for table in ("load", "scales"):
+        if table in doc:
+            if not isinstance(doc[table], Mapping):
+                r.fail(table, f"expected a table [{table}], got {_show(doc[table])}")
+            for key in doc[table]:
+                if key not in KEYS[table]:
+                    hint = _did_you_mean(str(key), KEYS[table])
+                    r.fail(f"{table}.{key}", f"unknown key{hint}; expected one of {', '.join(KEYS[table])}")
+    if "scales" not in doc:
+        r.fail("scales", "missing table; expected [scales] with length (b_c in m) and optionally frequency")
+    shaft_names: dict[str, str] = {}
+    gear_names: dict[str, str] = {}
+    element_names: dict[str, str] = {}  # meshes and couplings name the coordinates: one namespace
+
+    shafts: dict[str, _Shaft] = {}
+    for i, body in enumerate(r.entries(doc, "shaft", required=True)):
+        name, f = r.named("shaft", body, i, shaft_names)
+        shafts[name] = _Shaft(
+            name=name, inertia=r.number(body, f, "inertia", "shaft", default=0.0, nonnegative=True),
+            torque=r.number(body, f, "torque", "shaft", default=0.0),
+            torque_harmonics=r.pairs(body, f, "torque_harmonics", "shaft"),
+            fixed=r.boolean(body, f, "fixed", "shaft"), field=f,
+        )
+    gears: dict[str, _Gear] = {}
+    for i, body in enumerate(r.entries(doc, "gear", required=True)):
+        name, f = r.named("gear", body, i, gear_names)
+        shaft = body["shaft"]
+        if not isinstance(shaft, str) or shaft not in shafts:
+            hint = _did_you_mean(str(shaft), shafts) if isinstance(shaft, str) else ""
+            r.fail(f"{f}.shaft", f"unknown shaft {_show(shaft)}{hint}; a gear sits on one of the shafts "
+                                 f"{', '.join(shafts)}")
+        teeth = body["teeth"]
+        if isinstance(teeth, bool) or not isinstance(teeth, int) or teeth < 1:
+            r.fail(f"{f}.teeth", f"expected a positive integer number of teeth, got {_show(teeth)}")
+        gears[name] = _Gear(
+            name=name, shaft=shaft, teeth=teeth,
+            base_radius=r.number(body, f, "base_radius", "gear", positive=True),
+            inertia=r.number(body, f, "inertia", "gear", nonnegative=True), field=f,
+        )
+    elements: list[_Element] = []
+    pairs_seen: dict[frozenset, str] = {}
+    for i, body in enumerate(r.entries(doc, "mesh", required=True)):
+        name, f = r.named("mesh", body, i, element_names)
+        a, b = r.names(body, f, "gears", "mesh", gears, "gear")
+        if a == b:
+            r.fail(f"{f}.gears", f"expected two different gears, got {a!r} twice")
+        ga, gb = gears[a], gears[b]
+        if ga.shaft == gb.shaft:
+            r.fail(f"{f}.gears", f"gears {a!r} and {b!r} are both on shaft {ga.shaft!r}; a mesh joins gears "
+                                 "on different shafts")
+        key = frozenset((a, b))
+        if key in pairs_seen:
+            r.fail(f"{f}.gears", f"gears {a!r} and {b!r} already mesh in {pairs_seen[key]!r}; "
+                                 "a pair of gears has one mesh")
+        pairs_seen[key] = name
+        ratio_r, ratio_z = ga.base_radius / gb.base_radius, ga.teeth / gb.teeth
+        if abs(ratio_r - ratio_z) > _RADIUS_RTOL * ratio_z:
+            r.fail(f"{f}.gears", f"teeth and base radii disagree: {a!r} has {ga.teeth} teeth on r = "
+                                 f"{ga.base_radius:g} m and {b!r} {gb.teeth} on r = {gb.base_radius:g} m, so "
+                                 f"r_a/r_b = {ratio_r:.9g} but Z_a/Z_b = {ratio_z:.9g}; in mesh they must be equal "
+                                 "(the same base pitch)")
+        has_c, has_z = "damping" in body, "damping_ratio" in body
+        if has_c == has_z:
+            r.fail(f"{f}.damping", "expected exactly one of damping (N s/m) and damping_ratio, got "
+                                   + ("both" if has_c else "neither"))
+        kappa = r.pairs(body, f, "stiffness_harmonics", "mesh")
+        _check_stiffness_positive(r, f"{f}.stiffness_harmonics", kappa)
+        elements.append(_Element(
+            kind="mesh", name=name, ends=(a, b),
+            stiffness=r.number(body, f, "mean_stiffness", "mesh", positive=True),
+            damping=r.number(body, f, "damping", "mesh", nonnegative=True),
+            damping_ratio=r.number(body, f, "damping_ratio", "mesh", nonnegative=True),
+            half_backlash=r.number(body, f, "half_backlash", "mesh", nonnegative=True),
+            stiffness_harmonics=kappa, error_harmonics=r.pairs(body, f, "transmission_error_harmonics", "mesh"),
+            phase=r.number(body, f, "phase", "mesh", default=0.0), field=f,
+        ))
+    for i, body in enumerate(r.entries(doc, "coupling", required=False)):
+        name, f = r.named("coupling", body, i, element_names)
+        a, b = r.names(body, f, "shafts", "coupling", shafts, "shaft")
+        if a == b:
+            r.fail(f"{f}.shafts", f"couples shaft {a!r} to itself; expected two different shafts")
+        elements.append(_Element(
+            kind="coupling", name=name, ends=(a, b),
+            stiffness=r.number(body, f, "stiffness", "coupling", positive=True),
+            damping=r.number(body, f, "damping", "coupling", default=0.0, nonnegative=True), damping_ratio=None,
+            half_backlash=r.number(body, f, "half_backlash", "coupling", default=0.0, nonnegative=True),
+            stiffness_harmonics=np.zeros((0, 2)), error_harmonics=np.zeros((0, 2)), phase=0.0, field=f,
+        ))
+    load = doc.get("load", {})
+    balance = load.get("balance")
+    if "balance" in load:
+        if not isinstance(balance, str) or balance not in shafts:
+            hint = _did_you_mean(str(balance), shafts) if isinstance(balance, str) else ""
+            r.fail("load.balance", f"unknown shaft {_show(balance)}{hint}; expected one of {', '.join(shafts)}")
+        if shafts[balance].fixed:
+            r.fail("load.balance", f"shaft {balance!r} is fixed: it does not turn, so its torque does no work and "
+                                   "cannot balance the train; name a shaft that turns")
+    scales = doc["scales"]
+    length = v.number(scales, "scales.length", positive=True)
+    frequency = v.number(scales, "scales.frequency", positive=True, required=False)
+    return r, shafts, gears, elements, balance, length, frequency
+
+
+# ---------------------------------------------------------------------------
+# Graph, kinematics and reduction
+# ---------------------------------------------------------------------------
+
+def _element_shafts(e: _Element, gears: Mapping[str, _Gear]) -> tuple[str, str]:
+    if e.kind == "mesh":
+        return gears[e.ends[0]].shaft, gears[e.ends[1]].shaft
+    return e.ends
+
+
+def _check_graph(r: _Reader, shafts, gears, elements) -> None:
+    """Every shaft connected, nothing free to move excluded, no closed loop (fixed shafts are one node)."""
+    if all(s.fixed for s in shafts.values()):
+        r.fail("shaft", "every shaft is fixed: nothing is free to move; at least one shaft needs fixed = false")
+    node = {n: ("ground" if s.fixed else n) for n, s in shafts.items()}
+    touched = {n: False for n in shafts}
+    for e in elements:
+        for s in _element_shafts(e, gears):
+            touched[s] = True
+    for n, used in touched.items():
+        if not used:
+            on = [g.name for g in gears.values() if g.shaft == n]
+            detail = f" (its gears {', '.join(map(repr, on))} are in no mesh)" if on else ""
+            r.fail(shafts[n].field, f"shaft {n!r} is connected to nothing{detail}; every shaft needs a gear in a "
+                                    "mesh or a coupling")
+    parent: dict[str, str] = {}
+
+    def root(x):
+        while parent.get(x, x) != x:
+            x = parent[x]
+        return x
+
+    adjacency: dict[str, list[tuple[str, str]]] = {}
+    for e in elements:
+        a, b = (node[s] for s in _element_shafts(e, gears))
+        if a == b == "ground":
+            r.fail(e.field, f"{e.kind} {e.name!r} joins two fixed shafts: nothing in it can move")
+        ra, rb = root(a), root(b)
+        if ra == rb:
+            path = _path(adjacency, a, b)
+            loop = " -> ".join(path + [a]) if path else f"{a} -> {b}"
+            r.fail(e.field, f"{e.kind} {e.name!r} closes a loop through the shafts {loop}: a train with two torque "
+                            "paths (a closed loop, e.g. a planetary stage or a split-torque train) is not supported "
+                            "yet; the meshes and couplings must form a tree over the shafts")
+        parent[ra] = rb
+        adjacency.setdefault(a, []).append((b, e.name))
+        adjacency.setdefault(b, []).append((a, e.name))
+    roots = {root(node[n]) for n in shafts}
+    if len(roots) > 1:
+        first = _element_shafts(elements[0], gears)[0]
+        apart = [n for n in shafts if root(node[n]) != root(node[first])]
+        r.fail(shafts[apart[0]].field, f"shaft {apart[0]!r} is not connected to the reference mesh "
+                                       f"{elements[0].name!r} through meshes and couplings (neither are "
+                                       f"{', '.join(map(repr, apart[1:])) or 'any others'}); one model is one train")
+
+
+def _path(adjacency, start, goal) -> list[str]:
+    """Nodes from start to goal in the tree built so far (for a loop message)."""
+    prev = {start: None}
+    queue = deque([start])
+    while queue:
+        x = queue.popleft()
+        if x == goal:
+            break
+        for y, _ in adjacency.get(x, []):
+            if y not in prev:
+                prev[y] = x
+                queue.append(y)
+    if goal not in prev:
+        return []
+    out = []
+    x = goal
+    while x is not None:
+        out.append(x)
+        x = prev[x]
+    return out[::-1]
+
+
+def _speeds(r: _Reader, shafts, gears, elements) -> dict[str, Fraction]:
+    """Running speeds relative to the reference mesh's driver shaft, from the tooth counts."""
+    ref = elements[0]
+    start = gears[ref.ends[0]].shaft
+    speed: dict[str, Fraction] = {start: Fraction(1)}
+    via: dict[str, str] = {start: "the reference"}
+    queue = deque([start])
+    while queue:
+        s = queue.popleft()
+        for e in elements:
+            sa, sb = _element_shafts(e, gears)
+            if s not in (sa, sb):
+                continue
+            other = sb if s == sa else sa
+            if e.kind == "mesh":
+                g_here = gears[e.ends[0]] if gears[e.ends[0]].shaft == s else gears[e.ends[1]]
+                g_there = gears[e.ends[1]] if g_here is gears[e.ends[0]] else gears[e.ends[0]]
+                w = speed[s] * g_here.teeth / g_there.teeth
+            else:
+                w = speed[s]
+            if other not in speed:
+                speed[other] = w
+                via[other] = e.name
+                queue.append(other)
+    for n, sh in shafts.items():
+        if sh.fixed and speed.get(n, 0) != 0:
+            r.fail(sh.field, f"shaft {n!r} is fixed (held at rest), but {via[n]!r} ties it to the turning train, "
+                             f"whose tooth counts give it {float(speed[n]):.6g} x the speed of shaft {start!r}: the "
+                             "train could not run; a fixed shaft belongs where the kinematics let it stand still "
+                             "(a planetary stage's housing); for a heavy load give the shaft a large inertia")
+    return speed
+
+
+def _damping(r: _Reader, e: _Element, gears) -> float:
+    if e.damping is not None:
+        return e.damping
+    ga, gb = gears[e.ends[0]], gears[e.ends[1]]
+    if not (ga.inertia > 0 and gb.inertia > 0):
+        r.fail(f"{e.field}.damping_ratio", f"damping_ratio is c / (2 sqrt(k m)) with m = I_a I_b / (r_a^2 I_b + "
+                                           f"r_b^2 I_a) of the two gears' own inertias, but gear "
+                                           f"{(ga if not ga.inertia > 0 else gb).name!r} has inertia 0; give damping "
+                                           "in N s/m instead")
+    m = ga.inertia * gb.inertia / (ga.base_radius**2 * gb.inertia + gb.base_radius**2 * ga.inertia)
+    return 2.0 * e.damping_ratio * math.sqrt(e.stiffness * m)
+
+
+def _rotate(pairs: np.ndarray, phase: float) -> np.ndarray:
+    """[cos, sin] of f(t - phase T) where f has period T: harmonic h turns by 2 pi h phase."""
+    if not len(pairs) or phase == 0.0:
+        return pairs.copy()
+    a = 2.0 * np.pi * phase * np.arange(1, len(pairs) + 1)
+    c, s = pairs[:, 0], pairs[:, 1]
+    return np.column_stack([c * np.cos(a) - s * np.sin(a), c * np.sin(a) + s * np.cos(a)])
+
+
+def _padded(rows: list[np.ndarray]) -> np.ndarray:
+    k = max((len(x) for x in rows), default=0)
+    out = np.zeros((len(rows), k, 2))
+    for i, x in enumerate(rows):
+        out[i, : len(x)] = x
+    return out
+
+
+def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParameters, TopologyReduction]:
+    """Validate a topology document and derive its equations (see the module docstring).
+
+    Takes the parsed document and the validator naming its source.  Returns the general
+    dimensionless parameters and the SI reduction.  Raises ModelFileError naming the file,
+    the element and what is wrong.
+    """
+    r, shafts, gears, elements, balance, length, frequency = _read(doc, v)
+    _check_graph(r, shafts, gears, elements)
+    speed = _speeds(r, shafts, gears, elements)
+
+    ref = elements[0]
+    ref_gear = gears[ref.ends[0]]
+    ref_freq = ref_gear.teeth * speed[ref_gear.shaft]
+    ratios = []
+    for e in elements:
+        if e.kind == "mesh":
+            g = gears[e.ends[0]]
+            ratio = g.teeth * speed[g.shaft] / ref_freq
+            if ratio.numerator > _MAX_RATIO_TERM or ratio.denominator > _MAX_RATIO_TERM:
+                r.fail(f"{e.field}.gears", f"the tooth counts make this mesh's frequency {ratio} times the reference "
+                                           f"mesh's; expected terms up to {_MAX_RATIO_TERM} in lowest terms (the common "
+                                           "excitation period is the denominator, in reference mesh periods)")
+            ratios.append(ratio)
+        else:
+            ratios.append(Fraction(0))
+    period = 1
+    for q in ratios:
+        period = math.lcm(period, q.denominator)
+    if period > _MAX_RATIO_TERM:
+        r.fail("mesh", f"the mesh frequency ratios {', '.join(str(q) for q in ratios if q)} have a common period of "
+                       f"{period} reference mesh periods; expected at most {_MAX_RATIO_TERM}")
+
+    free = [n for n, s in shafts.items() if not s.fixed]
+    col = {n: i for i, n in enumerate(free)}
+    J = np.zeros(len(free))
+    for n in free:
+        J[col[n]] = shafts[n].inertia + sum(g.inertia for g in gears.values() if g.shaft == n)
+        if not J[col[n]] > 0:
+            r.fail(f"{shafts[n].field}.inertia", f"shaft {n!r} has no inertia (its own and its gears' are all 0); a "
+                                                 "free shaft needs a positive inertia")
+    E = len(elements)
+    R = np.zeros((E, len(free)))
+    for i, e in enumerate(elements):
+        if e.kind == "mesh":
+            for gear_name, sign in ((e.ends[0], 1.0), (e.ends[1], -1.0)):
+                g = gears[gear_name]
+                if g.shaft in col:
+                    R[i, col[g.shaft]] += sign * g.base_radius
+        else:
+            for s, sign in ((e.ends[0], 1.0), (e.ends[1], -1.0)):
+                if s in col:
+                    R[i, col[s]] += sign
+    # Inverse inertias, 0 for fixed shafts (an infinite inertia), for the reference mesh's m_eq.
+    inv_j = {n: (1.0 / J[col[n]] if n in col else 0.0) for n in shafts}
+    r_ref = ref_gear.base_radius
+    if frequency is None:
+        ga, gb = gears[ref.ends[0]], gears[ref.ends[1]]
+        # Eq. (4a,f): m_eq = J_a J_b / (r_a^2 J_b + r_b^2 J_a) with the two shafts' total inertias.
+        inv_m = ga.base_radius**2 * inv_j[ga.shaft] + gb.base_radius**2 * inv_j[gb.shaft]
+        wc, wc_src = math.sqrt(ref.stiffness * inv_m), "reference mesh"
+    else:
+        wc, wc_src = frequency, "model file"
+    twist = length / r_ref
+    scale = np.array([length if e.kind == "mesh" else twist for e in elements])
+    k = np.array([e.stiffness for e in elements])
+    c = np.array([_damping(r, e, gears) for e in elements])
+
+    torque = np.array([shafts[n].torque for n in shafts])
+    names = list(shafts)
+    w = np.array([float(speed[n]) for n in names])
+    for n, sh in shafts.items():
+        if sh.fixed and (sh.torque != 0.0 or np.any(sh.torque_harmonics)):
+            r.fail(f"{sh.field}.torque", f"shaft {n!r} is fixed: a torque on it is taken by the housing and moves "
+                                         "nothing; remove it (the reaction follows from the others)")
+    if balance is not None:
+        j = names.index(balance)
+        if w[j] == 0:
+            r.fail("load.balance", f"shaft {balance!r} does not turn: its torque does no work and cannot balance "
+                                   "the train; name a shaft that turns")
+        others = sum(torque[i] * w[i] for i in range(len(names)) if i != j)
+        torque[j] = -others / w[j]
+    power = float(torque @ w)
+    balanced = abs(power) <= _BALANCE_RTOL * max(float(np.max(np.abs(torque * w))), 1e-300)
+    T = np.array([torque[names.index(n)] for n in free])
+    tl = max((len(shafts[n].torque_harmonics) for n in free), default=0)
+    Th = np.zeros((len(free), tl, 2))
+    for n in free:
+        h = shafts[n].torque_harmonics
+        Th[col[n], : len(h)] = h
+
+    Jinv = np.diag(1.0 / J)
+    A = R @ Jinv @ R.T  # (E, E), symmetric positive definite for a tree
+    Sinv = np.diag(1.0 / scale)
+    S = np.diag(scale)
+    W = Sinv @ A @ np.diag(k) @ S / wc**2
+    D = Sinv @ A @ np.diag(c) @ S / wc
+    f = Sinv @ R @ Jinv @ T / wc**2
+    fh = np.einsum("ij,jlc->ilc", Sinv @ R @ Jinv, Th) / wc**2 if tl else np.zeros((E, 0, 2))
+    for name, value in (("stiffness", W), ("damping", D), ("force", f), ("force harmonics", fh)):
+        if not np.all(np.isfinite(value)):
+            r.fail(None, f"the reduction gives non-finite dimensionless {name} coefficients: check the scales "
+                         f"(b_c = {length:g} m, omega_c = {wc:g} rad/s) against the inertias, radii and stiffnesses")
+    params = SystemParameters(
+        coordinate_names=tuple(e.name for e in elements), element_names=tuple(e.name for e in elements),
+        stiffness_matrix=W, damping_matrix=D, force=f, backlash=np.array([e.half_backlash for e in elements]) / scale,
+        frequency_ratios=tuple(ratios),
+        stiffness_harmonics=_padded([_rotate(e.stiffness_harmonics, e.phase) for e in elements]),
+        force_harmonics=fh,
+        transmission_error_harmonics=_padded([_rotate(e.error_harmonics, e.phase) / s
+                                              for e, s in zip(elements, scale)]),
+        element_damping=c * wc / k,
+    )
+    eig = np.linalg.eigvals(params.linear_stiffness)
+    if not (np.all(np.isfinite(eig)) and np.all(np.real(eig) > 0)):
+        r.fail(None, "the reduced stiffness matrix is not positive definite; check the inertias and stiffnesses")
+    static = params.static_deflection() * k * scale
+    red = TopologyReduction(
+        shaft_names=tuple(names), free_shafts=tuple(free), shaft_speeds=tuple(speed[n] for n in names),
+        shaft_inertia=J, shaft_torque=torque, balance_shaft=balance, balanced=bool(balanced), net_power=power,
+        element_names=params.element_names, element_kinds=tuple(e.kind for e in elements), deflection_matrix=R,
+        element_stiffness=k, element_damping=c, element_scale=scale, mesh_frequency_ratios=tuple(ratios),
+        characteristic_frequency=float(wc), characteristic_frequency_source=wc_src, characteristic_length=length,
+        twist_scale=float(twist), static_element_force=static, natural_frequencies=params.natural_frequencies,
+    )
+    return params, red
+
+
+def fraction_text(x: Fraction) -> int | str:
+    """A Fraction as an int when whole, else "p/q" (the model file's spelling)."""
+    return int(x) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
+
