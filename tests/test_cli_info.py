@@ -19,7 +19,8 @@ DIMENSIONLESS = ROOT / "models" / "al_shyyab_2005_dimensionless.toml"
 DISK = ROOT / "models" / "al_shyyab_2005_disk_inertia.toml"
 
 COMMON_KEYS = {"name", "form", "source", "omega_squared", "zeta", "force", "backlash", "stiffness_harmonics",
-               "frequency_ratio", "force_harmonics", "transmission_error_harmonics", "natural_frequencies"}
+               "frequency_ratio", "force_harmonics", "transmission_error_harmonics", "natural_frequencies",
+               "dof", "coordinates", "elements", "stiffness_matrix", "damping_matrix", "mesh_frequency_ratios"}
 DIMENSIONAL_KEYS = {"characteristic_frequency", "characteristic_frequency_source", "characteristic_length",
                     "equivalent_masses", "omega_bar", "output_torque", "zeta_single_pair", "static_mesh_force",
                     "natural_frequencies_rad_s", "inertia", "inertia_source"}
@@ -121,3 +122,53 @@ def test_python_dash_m_bad_file_exit_2(tmp_path):
     assert proc.stderr.splitlines() == [
         f"error: {bad}: scales.length: expected a positive finite number (characteristic length b_c in m), got -3e-05"
     ]
+
+
+# ---------------------------------------------------------------------------
+# Topology models and shipped-model names
+# ---------------------------------------------------------------------------
+
+TOPOLOGY_KEYS = {"name", "form", "source", "dof", "coordinates", "elements", "stiffness_matrix", "damping_matrix",
+                 "force", "backlash", "stiffness_harmonics", "force_harmonics", "transmission_error_harmonics",
+                 "natural_frequencies", "mesh_frequency_ratios", "characteristic_frequency",
+                 "characteristic_frequency_source", "characteristic_length", "coupling_twist_scale", "shafts",
+                 "balance", "balanced", "net_power_per_unit_speed", "element_stiffness", "element_damping",
+                 "static_mesh_force", "natural_frequencies_rad_s"}
+
+
+def test_json_topology_three_mesh_chain(capsys):
+    path = ROOT / "models" / "three_mesh_chain.toml"
+    data = info_json(capsys, path)
+    assert set(data) == TOPOLOGY_KEYS
+    assert data["form"] == "topology" and data["dof"] == 3
+    assert data["coordinates"] == ["stage1", "stage2", "stage3"]
+    assert np.shape(data["stiffness_matrix"]) == (3, 3) and np.shape(data["damping_matrix"]) == (3, 3)
+    assert data["mesh_frequency_ratios"] == {"stage1": 1, "stage2": "1/2", "stage3": "1/2"}
+    # the torque chain 50 N m / r1 = 1250 N, x r2 / r3 = 2000 N, x r4 / r5 = 2500 N; load 400 N m
+    np.testing.assert_allclose(data["static_mesh_force"], [1250.0, 2000.0, 2500.0], rtol=1e-12)
+    assert data["balanced"] is True and data["balance"] == "output"
+    out = {s["name"]: s for s in data["shafts"]}
+    assert out["output"]["torque"] == pytest.approx(-400.0, rel=1e-12)
+    assert [s["speed_ratio"] for s in data["shafts"]] == [1, "1/2", "1/4", "1/8"]
+    np.testing.assert_allclose(np.asarray(data["natural_frequencies_rad_s"]) / data["characteristic_frequency"],
+                               data["natural_frequencies"], rtol=1e-14)
+
+
+def test_topology_text_report_names_every_element(capsys):
+    assert main(["info", str(ROOT / "models" / "al_shyyab_2005_flexible_shaft.toml")]) == 0
+    out = capsys.readouterr().out
+    for word in ("shaft middle-a", "shaft middle-b", "mesh p1", "mesh p2", "coupling s23", "not balanced",
+                 "degrees of freedom: 3 (p1, p2, s23)"):
+        assert word in out
+
+
+def test_model_argument_takes_a_shipped_model_name(capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # no models/ folder here: the name is looked up among the shipped models
+    assert main(["info", "gear_pair", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["dof"] == 1 and data["natural_frequencies"] == pytest.approx([1.0], rel=1e-12)
+    assert main(["info", "gear_pair.toml", "--json"]) == 0
+    capsys.readouterr()
+    assert main(["info", "no_such_model"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: no_such_model: no such file")

@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+from ..model.catalogue import shipped_model_path
 from ..model.modelfile import GearTrainModel, load_model
 from ..results import jsonable as to_jsonable
 
@@ -70,10 +71,17 @@ def float_list(n: int | None = None):
 
 
 def add_model_argument(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("model", metavar="MODEL", help="model file (TOML)")
+    parser.add_argument("model", metavar="MODEL",
+                        help="model file (TOML), or the name of a shipped model (see gear-casadi models)")
 
 
 def read_model(args) -> GearTrainModel:
+    """The model named by ``args.model``: a path, else a shipped model's name (``al_shyyab_2005``)."""
+    path = Path(args.model)
+    if not path.exists():
+        shipped = shipped_model_path(args.model)
+        if shipped is not None:
+            return load_model(shipped)
     return load_model(args.model)
 
 

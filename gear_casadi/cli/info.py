@@ -1,9 +1,10 @@
-"""``gear-casadi info MODEL``: the Eq. (4)-(5) reduction of a model."""
+"""``gear-casadi info MODEL``: the reduction of a model to its dimensionless equations, and what it derives."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..model.topology import fraction_text
 from ._common import add_model_argument, print_json, read_model
 
 
@@ -15,13 +16,33 @@ def register(sub) -> None:
 
 
 def model_summary(model) -> dict:
-    """Everything ``info`` reports, as a JSON-ready dictionary."""
-    prm = model.parameters
-    out = {"name": model.name, "form": model.form, "source": model.source}
-    out.update(prm.as_dict())
-    out["natural_frequencies"] = prm.natural_frequencies.tolist()
+    """Everything ``info`` reports, as a JSON-ready dictionary.
+
+    For every form: ``dof``, ``coordinates``, ``elements`` (name and kind), the general
+    dimensionless form (``stiffness_matrix`` W and ``damping_matrix`` D of q'' + D q' +
+    W diag(kappa) g(q) = f, ``force``, ``backlash``, harmonics), ``natural_frequencies`` and
+    ``mesh_frequency_ratios``; with units also ``static_mesh_force`` (N; N m for couplings)
+    and ``natural_frequencies_rad_s``.  The two-mesh forms add the Eq. (5) coefficients
+    (``omega_squared``, ``zeta``, ``frequency_ratio``); the topology form its shafts,
+    kinematics and torque balance.
+    """
+    sp = model.system_parameters
+    out = {"name": model.name, "form": model.form, "source": model.source, "dof": sp.n_dof,
+           "coordinates": list(sp.coordinate_names),
+           "elements": [{"name": n, "kind": k} for n, k in zip(sp.element_names, model.element_kinds)],
+           "stiffness_matrix": sp.stiffness_matrix.tolist(), "damping_matrix": sp.damping_matrix.tolist()}
+    if model.parameters is not None:
+        out.update(model.parameters.as_dict())
+    else:
+        out.update({"force": sp.force.tolist(), "backlash": sp.backlash.tolist(),
+                    "stiffness_harmonics": sp.stiffness_harmonics.tolist(),
+                    "force_harmonics": sp.force_harmonics.tolist(),
+                    "transmission_error_harmonics": sp.transmission_error_harmonics.tolist()})
+    out["natural_frequencies"] = sp.natural_frequencies.tolist()
+    out["mesh_frequency_ratios"] = {n: fraction_text(r) for n, r, k in
+                                    zip(sp.element_names, sp.frequency_ratios, model.element_kinds) if k == "mesh"}
     red = model.reduction
-    if red is not None:
+    if model.form == "dimensional":
         out.update({
             "characteristic_frequency": red.characteristic_frequency,
             "characteristic_frequency_source": red.characteristic_frequency_source,
@@ -34,6 +55,25 @@ def model_summary(model) -> dict:
             "natural_frequencies_rad_s": red.natural_frequencies_rad_s.tolist(),
             "inertia": model.dimensional.inertia.tolist(),
             "inertia_source": model.dimensional.inertia_source,
+        })
+    elif model.form == "topology":
+        free = set(red.free_shafts)
+        inertia = dict(zip(red.free_shafts, red.shaft_inertia.tolist()))
+        out.update({
+            "characteristic_frequency": red.characteristic_frequency,
+            "characteristic_frequency_source": red.characteristic_frequency_source,
+            "characteristic_length": red.characteristic_length,
+            "coupling_twist_scale": red.twist_scale,
+            "shafts": [{"name": n, "fixed": n not in free, "inertia": inertia.get(n), "torque": float(t),
+                        "speed_ratio": fraction_text(w)}
+                       for n, t, w in zip(red.shaft_names, red.shaft_torque, red.shaft_speeds)],
+            "balance": red.balance_shaft,
+            "balanced": red.balanced,
+            "net_power_per_unit_speed": red.net_power,
+            "element_stiffness": red.element_stiffness.tolist(),
+            "element_damping": red.element_damping.tolist(),
+            "static_mesh_force": red.static_element_force.tolist(),
+            "natural_frequencies_rad_s": red.natural_frequencies_rad_s.tolist(),
         })
     return out
 
@@ -48,8 +88,9 @@ def run(args) -> int:
     if args.json:
         print_json(s)
         return 0
-    lines = [f"model: {s['name']} ({s['form']}, {s['source']})"]
-    if model.reduction is not None:
+    lines = [f"model: {s['name']} ({s['form']}, {s['source']})",
+             f"degrees of freedom: {s['dof']} ({', '.join(s['coordinates'])})"]
+    if model.form == "dimensional":
         r = model.reduction
         lines += [
             f"inertia [kg m^2] ({s['inertia_source']}): {_fmt(s['inertia'])}",
@@ -62,16 +103,41 @@ def run(args) -> int:
             f"single-pair damping ratio c/(2 sqrt(k m_ij)) (Sec. 4.1): {_fmt(r.zeta_single_pair)}",
             f"static mesh forces [N] (linear, in contact): {_fmt(r.static_mesh_force)}",
         ]
+    if model.form == "topology":
+        for sh in s["shafts"]:
+            state = "fixed" if sh["fixed"] else f"J = {sh['inertia']:.6g} kg m^2"
+            lines.append(f"shaft {sh['name']}: {state}, speed x{sh['speed_ratio']} of the reference driver, "
+                         f"torque {sh['torque']:.6g} N m")
+        lines += [
+            "torques: " + ("balanced" if s["balanced"] else
+                           f"not balanced (net power {s['net_power_per_unit_speed']:.6g} N m per unit speed: the "
+                           "imbalance accelerates the train as a rigid body, which drops out of the coordinates)")
+            + (f" by shaft {s['balance']}" if s["balance"] else ""),
+            f"characteristic frequency omega_c [rad/s]: {s['characteristic_frequency']:.6g} "
+            f"({s['characteristic_frequency_source']})",
+            f"characteristic length b_c [m]: {s['characteristic_length']:.6g}; coupling twist scale [rad]: "
+            f"{s['coupling_twist_scale']:.6g}",
+        ]
+        for e, k, c, f in zip(s["elements"], s["element_stiffness"], s["element_damping"], s["static_mesh_force"]):
+            unit = ("N/m", "N s/m", "N") if e["kind"] == "mesh" else ("N m/rad", "N m s/rad", "N m")
+            ratio = f", mesh frequency x{s['mesh_frequency_ratios'][e['name']]}" if e["kind"] == "mesh" else ""
+            lines.append(f"{e['kind']} {e['name']}: k = {k:.6g} {unit[0]}, c = {c:.6g} {unit[1]}, static force "
+                         f"{f:.6g} {unit[2]}{ratio}")
+    if model.parameters is not None:
+        lines += [
+            f"omega_ij^2 (Eq. 5a): {_fmt(s['omega_squared'])}",
+            f"zeta_ij (Eq. 4j-m): {_fmt(s['zeta'])}",
+            f"frequency ratio n: {s['frequency_ratio']}",
+        ]
     lines += [
-        f"omega_ij^2 (Eq. 5a): {_fmt(s['omega_squared'])}",
-        f"zeta_ij (Eq. 4j-m): {_fmt(s['zeta'])}",
-        f"mean forces f1, f2 (Eq. 5c,d): {_fmt(s['force'])}",
-        f"backlash b1, b2: {_fmt(s['backlash'])}",
-        f"stiffness harmonics [cos, sin] per mesh: {s['stiffness_harmonics']}",
-        f"frequency ratio n: {s['frequency_ratio']}",
+        f"stiffness matrix W (q'' + D q' + W diag(kappa) g(q) = f): {_fmt(s['stiffness_matrix'])}",
+        f"damping matrix D: {_fmt(s['damping_matrix'])}",
+        f"mean forces f: {_fmt(s['force'])}",
+        f"backlash b: {_fmt(s['backlash'])}",
+        f"stiffness harmonics [cos, sin] per element: {s['stiffness_harmonics']}",
         f"natural frequencies omega_n (LTI, kappa = 1, in contact): {_fmt(s['natural_frequencies'])}",
     ]
-    if model.reduction is not None:
+    if "natural_frequencies_rad_s" in s:
         lines.append(f"natural frequencies [rad/s]: {_fmt(s['natural_frequencies_rad_s'])}")
     print("\n".join(lines))
     return 0

@@ -137,6 +137,10 @@ def _kind(model: GearTrainModel, name: str) -> str:
     if name in CONVENIENCE_PARAMETERS:
         return "convenience"
     if name in DIMENSIONLESS_PARAMETERS:
+        if model.form == "topology":
+            raise ParameterError(
+                f"parameter {name!r} is a coefficient of the two-mesh Eq. (5); a topology model is varied through "
+                f"its named fields, e.g. {', '.join(model.fields()[:3])}, or {', '.join(CONVENIENCE_PARAMETERS)}")
         return "dimensionless"
     try:
         model._resolve_field(name)
@@ -215,6 +219,9 @@ def apply_overrides(model: GearTrainModel, overrides: Mapping[str, Any] | Sequen
         except ModelFileError as exc:
             raise ParameterError(f"parameter {exc.field or ', '.join(fields)}: {exc.detail}") from None
     later = [(kind, k, v) for kind, k, v in kinds if kind != "field"]
+    if current.form == "topology" and later:
+        current = _topology_convenience(current, later)
+        later = []
     if "damping_ratio" in names and current.form == "dimensional":
         z = float(dict(items)["damping_ratio"])
         c = current.dimensional.damping * (z / REFERENCE_DAMPING_RATIO)
@@ -250,6 +257,30 @@ def apply_overrides(model: GearTrainModel, overrides: Mapping[str, Any] | Sequen
             which = "damping_ratio"
         raise ParameterError(f"parameter {which}: {exc.detail}") from None
     return two_mesh_system(reduced.parameters)
+
+
+def _topology_convenience(model: GearTrainModel, items) -> GearTrainModel:
+    """The paper's study parameters on a topology model: every mesh gets the value.
+
+    ``damping_ratio`` sets each mesh's damping ratio (replacing a damping in N s/m: the
+    paper's zeta of Sec. 4.1 is that very ratio); ``stiffness_amplitude`` the cos
+    coefficient of each mesh's first stiffness harmonic.
+    """
+    fields: dict[str, Any] = {}
+    meshes = [row["name"] for row in model.document.get("mesh", [])]
+    for _, k, v in items:
+        for name, row in zip(meshes, model.document["mesh"]):
+            if k == "damping_ratio":
+                fields[f"mesh.{name}.damping_ratio"] = float(v)
+                fields[f"mesh.{name}.damping"] = None
+            else:
+                kappa = [list(p) for p in row.get("stiffness_harmonics", [])] or [[0.0, 0.0]]
+                kappa[0][0] = float(v)
+                fields[f"mesh.{name}.stiffness_harmonics"] = kappa
+    try:
+        return model.with_overrides(fields)
+    except ModelFileError as exc:
+        raise ParameterError(f"parameter {', '.join(k for _, k, _ in items)}: {exc.detail}") from None
 
 
 # ---------------------------------------------------------------------------
