@@ -146,14 +146,16 @@ def test_directory_instead_of_file(tmp_path, capsys):
 def test_unreadable_file(tmp_path, capsys, monkeypatch):
     # Permission bits do not stop root, so the OS refusal is simulated where it happens.
     path = write(tmp_path, BASE_DIMENSIONAL)
-    original = Path.read_bytes
+    import builtins
 
-    def refuse(self):
-        if self == path:
-            raise PermissionError(13, "Permission denied", str(self))
-        return original(self)
+    original = builtins.open
 
-    monkeypatch.setattr(Path, "read_bytes", refuse)
+    def refuse(file, *args, **kwargs):
+        if Path(file) == path:
+            raise PermissionError(13, "Permission denied", str(file))
+        return original(file, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", refuse)
     assert_one_line_error(capsys, path, None, "cannot be read (Permission denied)")
     assert_model_error(path, None, "Permission denied")
 

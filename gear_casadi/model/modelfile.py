@@ -16,6 +16,7 @@ file, the dotted field and what was expected.
 from __future__ import annotations
 
 import copy
+import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,9 +31,16 @@ from .reduction import Reduction, reduce_dimensional
 from .system import MechanicalSystem, build_system, two_mesh_system
 from .topology import KEYS as TOPOLOGY_KEYS
 from .topology import TopologyReduction, is_topology_document, reduce_topology
-from .validation import _Key, _Validator, _did_you_mean, _plain, _show, _is_number
+from .validation import _Key, _Validator, _did_you_mean, _is_number, _plain, _show, check_reduced
+
+#: Model files are a few kB; a larger one is a mistake (or hostile), refused before reading.
+MAX_MODEL_FILE_BYTES = 1 << 20
+#: The deepest model file key (harmonics per mesh) nests 4 levels; anything past this is refused.
+MAX_NESTING = 8
 
 __all__ = [
+    "MAX_MODEL_FILE_BYTES",
+    "MAX_NESTING",
     "DimensionalParameters",
     "DimensionlessParameters",
     "GearTrainModel",
@@ -87,6 +95,24 @@ _DIMENSIONLESS_SCHEMA: dict[str, dict[str, _Key]] = {
     },
 }
 _DIMENSIONAL_TABLES = ("gears", "meshes", "load", "scales")
+
+# The fields each reduced coefficient is made of, named when a reduction overflows.
+_GEOMETRY = ("gears.inertia", "gears.base_radius", "scales.frequency")
+_DIMENSIONAL_SOURCES = {
+    "stiffness_matrix": ("meshes.mean_stiffness",) + _GEOMETRY,
+    "damping_matrix": ("meshes.damping",) + _GEOMETRY,
+    "element_damping": ("meshes.damping", "meshes.mean_stiffness", "scales.frequency"),
+    "force": ("load.input_torque", "load.output_torque", "scales.length") + _GEOMETRY,
+    "force_harmonics": ("load.input_torque_harmonics", "load.output_torque_harmonics", "scales.length") + _GEOMETRY,
+    "backlash": ("meshes.half_backlash", "scales.length"),
+    "stiffness_harmonics": ("meshes.stiffness_harmonics",),
+    "transmission_error_harmonics": ("meshes.transmission_error_harmonics", "scales.length"),
+}
+_DIMENSIONLESS_SOURCES = {name: (f"dimensionless.{key}",) for name, key in (
+    ("stiffness_matrix", "omega_squared"), ("damping_matrix", "zeta"), ("element_damping", "zeta"),
+    ("force", "force"), ("force_harmonics", "force_harmonics"), ("backlash", "backlash"),
+    ("stiffness_harmonics", "stiffness_harmonics"),
+    ("transmission_error_harmonics", "transmission_error_harmonics"))}
 
 #: Accepted values of ``load.output_torque_sign``: "paper" gives T4 the sign the
 #: paper's results use (f2 > 0); "equation-2" the sign that the convention of
@@ -254,7 +280,20 @@ def load_model(path: str | Path) -> GearTrainModel:
     p = Path(path)
     src = str(path)
     try:
-        data = p.read_bytes()
+        info = p.stat()
+        if stat.S_ISDIR(info.st_mode):
+            raise IsADirectoryError
+        if not stat.S_ISREG(info.st_mode):
+            raise ModelFileError(src, None, "is not a regular file (a device, pipe or socket); expected the path of "
+                                            "a TOML model file")
+        if info.st_size > MAX_MODEL_FILE_BYTES:
+            raise ModelFileError(src, None, f"is {info.st_size} bytes; expected a model file of at most "
+                                            f"{MAX_MODEL_FILE_BYTES} bytes (model files are a few kB)")
+        with open(p, "rb") as fh:
+            data = fh.read(MAX_MODEL_FILE_BYTES + 1)
+        if len(data) > MAX_MODEL_FILE_BYTES:
+            raise ModelFileError(src, None, f"grew past {MAX_MODEL_FILE_BYTES} bytes while being read; expected a "
+                                            "model file of at most that size")
     except FileNotFoundError:
         raise ModelFileError(src, None, "no such file; expected the path of a TOML model file") from None
     except IsADirectoryError:
@@ -273,7 +312,29 @@ def load_model(path: str | Path) -> GearTrainModel:
     except tomllib.TOMLDecodeError as exc:
         detail = " ".join(str(exc).split())  # the CLI prints one line per error
         raise ModelFileError(src, None, f"expected valid TOML, got a syntax error: {detail}") from None
+    except RecursionError:
+        raise ModelFileError(src, None, "nests arrays or tables too deeply to read; expected a model file (at most "
+                                        f"{MAX_NESTING} levels)") from None
+    depth = _depth(doc)
+    if depth > MAX_NESTING:
+        raise ModelFileError(src, None, f"nests arrays or tables {depth} levels deep; expected at most {MAX_NESTING} "
+                                        "(the deepest key of a model file, a list of [cos, sin] pairs, has 4)")
     return parse_model(doc, source=src)
+
+
+def _depth(x, level: int = 0) -> int:
+    """Nesting depth of tables and arrays (iterative: a hostile document must not exhaust the stack)."""
+    deepest, stack = level, [(x, level)]
+    while stack:
+        node, d = stack.pop()
+        deepest = max(deepest, d)
+        if d > MAX_NESTING:
+            return d
+        if isinstance(node, Mapping):
+            stack.extend((v, d + 1) for v in node.values())
+        elif isinstance(node, list):
+            stack.extend((v, d + 1) for v in node)
+    return deepest
 
 
 def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTrainModel:
@@ -311,13 +372,18 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
     description = v.string(doc["model"], "model.description", required=False) or ""
     if has_dim:
         dim = _parse_dimensional(doc, v)
-        reduction = reduce_dimensional(dim)
+        with np.errstate(all="ignore"):  # overflow is reported below, by field
+            reduction = reduce_dimensional(dim)
+        check_reduced(v, reduction.parameters.system_parameters(), _DIMENSIONAL_SOURCES, reduction.static_mesh_force)
         return GearTrainModel(
             name=name, form="dimensional", system_parameters=reduction.parameters.system_parameters(),
             parameters=reduction.parameters, dimensional=dim, reduction=reduction, source=source,
             document=copy.deepcopy(dict(doc)), description=description,
         )
     params = _parse_dimensionless(doc, v)
+    with np.errstate(all="ignore"):
+        general = params.system_parameters()
+    check_reduced(v, general, _DIMENSIONLESS_SOURCES)
     return GearTrainModel(
         name=name, form="dimensionless", system_parameters=params.system_parameters(), parameters=params,
         source=source, document=copy.deepcopy(dict(doc)), description=description,

@@ -115,7 +115,10 @@ def reduce_dimensional(d: DimensionalParameters) -> Reduction:
     # Static solution of Eq. (5a) with kappa = 1: omega^2 g = f.  The linear
     # problem does not care which flank is in contact, so g < 0 is a valid
     # answer (the p_i < -b_i flank) and the force keeps its sign.
-    g_static = np.linalg.solve(params.omega_squared, force)
+    try:
+        g_static = np.linalg.solve(params.omega_squared, force)
+    except np.linalg.LinAlgError:  # a singular reduction: reported by the model-file checks
+        g_static = np.full(2, np.nan)
     static_force = d.mean_stiffness * g_static * bc
     return Reduction(
         parameters=params,

@@ -49,7 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .parameters import SystemParameters
-from .validation import _MAX_RATIO_TERM, _Validator, _did_you_mean, _show
+from .validation import _MAX_RATIO_TERM, _Validator, _did_you_mean, _show, check_reduced, check_stiffness_positive
 
 __all__ = ["TOPOLOGY_TABLES", "TopologyReduction", "fraction_text", "is_topology_document", "reduce_topology"]
 
@@ -278,37 +278,6 @@ class _Reader:
         return val[0], val[1]
 
 
-def _check_stiffness_positive(r: _Reader, field: str, kappa: np.ndarray) -> None:
-    """Reject harmonics for which kappa(t) = 1 + sum_h [...] can reach zero or below.
-
-    A certain test, not sampling alone: sum_h |A_h| < 1 proves kappa > 0; otherwise the
-    minimum over N samples of the period, less the largest change between samples
-    (|kappa'| <= sum_h h |A_h|, times half the spacing), bounds the true minimum from below;
-    N grows until the bound proves kappa > 0, or a sample proves it is not.
-    """
-    if not len(kappa):
-        return
-    amp = np.hypot(kappa[:, 0], kappa[:, 1])
-    if amp.sum() < 1.0:
-        return
-    h = np.arange(1, len(kappa) + 1)
-    slope = float((h * amp).sum())
-    n = 64 * len(kappa)
-    while True:
-        theta = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
-        curve = 1.0 + kappa[:, 0] @ np.cos(np.outer(h, theta)) + kappa[:, 1] @ np.sin(np.outer(h, theta))
-        lowest = float(curve.min())
-        if not lowest > 0:
-            r.fail(field, f"expected harmonics that keep the mesh stiffness kappa(t) = 1 + sum(...) positive, "
-                          f"got {_show(kappa.tolist())}: kappa falls to {lowest:.4g}")
-        if lowest - slope * np.pi / n > 0:
-            return
-        if n >= 2**22:
-            r.fail(field, f"expected harmonics that keep the mesh stiffness kappa(t) positive, got "
-                          f"{_show(kappa.tolist())}: its minimum {lowest:.3g} is too close to 0 to be told from it")
-        n *= 4
-
-
 def _read(doc: Mapping[str, Any], v: _Validator):
     r = _Reader(v)
     for table in doc:
@@ -385,7 +354,7 @@ def _read(doc: Mapping[str, Any], v: _Validator):
             r.fail(f"{f}.damping", "expected exactly one of damping (N s/m) and damping_ratio, got "
                                    + ("both" if has_c else "neither"))
         kappa = r.pairs(body, f, "stiffness_harmonics", "mesh")
-        _check_stiffness_positive(r, f"{f}.stiffness_harmonics", kappa)
+        check_stiffness_positive(v, f"{f}.stiffness_harmonics", kappa)
         elements.append(_Element(
             kind="mesh", name=name, ends=(a, b),
             stiffness=r.number(body, f, "mean_stiffness", "mesh", positive=True),
@@ -654,6 +623,37 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
         h = shafts[n].torque_harmonics
         Th[col[n], : len(h)] = h
 
+    with np.errstate(all="ignore"):  # overflow is reported below, by field
+        params, static = _dimensionless(R, J, k, c, scale, wc, T, Th, elements, ratios)
+    check_reduced(v, params, _TOPOLOGY_SOURCES, static)
+    red = TopologyReduction(
+        shaft_names=tuple(names), free_shafts=tuple(free), shaft_speeds=tuple(speed[n] for n in names),
+        shaft_inertia=J, shaft_torque=torque, balance_shaft=balance, balanced=bool(balanced), net_power=power,
+        element_names=params.element_names, element_kinds=tuple(e.kind for e in elements), deflection_matrix=R,
+        element_stiffness=k, element_damping=c, element_scale=scale, mesh_frequency_ratios=tuple(ratios),
+        characteristic_frequency=float(wc), characteristic_frequency_source=wc_src, characteristic_length=length,
+        twist_scale=float(twist), static_element_force=static, natural_frequencies=params.natural_frequencies,
+    )
+    return params, red
+
+
+# The fields each reduced coefficient is made of, named when a reduction overflows.
+_GEOMETRY = ("gear.inertia", "gear.base_radius", "shaft.inertia", "scales.frequency")
+_TOPOLOGY_SOURCES = {
+    "stiffness_matrix": ("mesh.mean_stiffness", "coupling.stiffness") + _GEOMETRY,
+    "damping_matrix": ("mesh.damping", "coupling.damping") + _GEOMETRY,
+    "element_damping": ("mesh.damping", "coupling.damping", "scales.frequency"),
+    "force": ("shaft.torque", "scales.length") + _GEOMETRY,
+    "force_harmonics": ("shaft.torque_harmonics", "scales.length") + _GEOMETRY,
+    "backlash": ("mesh.half_backlash", "coupling.half_backlash", "scales.length"),
+    "stiffness_harmonics": ("mesh.stiffness_harmonics",),
+    "transmission_error_harmonics": ("mesh.transmission_error_harmonics", "scales.length"),
+}
+
+
+def _dimensionless(R, J, k, c, scale, wc, T, Th, elements, ratios):
+    """The general dimensionless parameters of a tree train and its static element forces."""
+    E = len(elements)
     Jinv = np.diag(1.0 / J)
     A = R @ Jinv @ R.T  # (E, E), symmetric positive definite for a tree
     Sinv = np.diag(1.0 / scale)
@@ -661,11 +661,7 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
     W = Sinv @ A @ np.diag(k) @ S / wc**2
     D = Sinv @ A @ np.diag(c) @ S / wc
     f = Sinv @ R @ Jinv @ T / wc**2
-    fh = np.einsum("ij,jlc->ilc", Sinv @ R @ Jinv, Th) / wc**2 if tl else np.zeros((E, 0, 2))
-    for name, value in (("stiffness", W), ("damping", D), ("force", f), ("force harmonics", fh)):
-        if not np.all(np.isfinite(value)):
-            r.fail(None, f"the reduction gives non-finite dimensionless {name} coefficients: check the scales "
-                         f"(b_c = {length:g} m, omega_c = {wc:g} rad/s) against the inertias, radii and stiffnesses")
+    fh = np.einsum("ij,jlc->ilc", Sinv @ R @ Jinv, Th) / wc**2 if Th.shape[1] else np.zeros((E, 0, 2))
     params = SystemParameters(
         coordinate_names=tuple(e.name for e in elements), element_names=tuple(e.name for e in elements),
         stiffness_matrix=W, damping_matrix=D, force=f, backlash=np.array([e.half_backlash for e in elements]) / scale,
@@ -676,19 +672,11 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
                                               for e, s in zip(elements, scale)]),
         element_damping=c * wc / k,
     )
-    eig = np.linalg.eigvals(params.linear_stiffness)
-    if not (np.all(np.isfinite(eig)) and np.all(np.real(eig) > 0)):
-        r.fail(None, "the reduced stiffness matrix is not positive definite; check the inertias and stiffnesses")
-    static = params.static_deflection() * k * scale
-    red = TopologyReduction(
-        shaft_names=tuple(names), free_shafts=tuple(free), shaft_speeds=tuple(speed[n] for n in names),
-        shaft_inertia=J, shaft_torque=torque, balance_shaft=balance, balanced=bool(balanced), net_power=power,
-        element_names=params.element_names, element_kinds=tuple(e.kind for e in elements), deflection_matrix=R,
-        element_stiffness=k, element_damping=c, element_scale=scale, mesh_frequency_ratios=tuple(ratios),
-        characteristic_frequency=float(wc), characteristic_frequency_source=wc_src, characteristic_length=length,
-        twist_scale=float(twist), static_element_force=static, natural_frequencies=params.natural_frequencies,
-    )
-    return params, red
+    try:
+        static = params.static_deflection() * k * scale
+    except np.linalg.LinAlgError:
+        static = np.full(E, np.nan)
+    return params, static
 
 
 def fraction_text(x: Fraction) -> int | str:

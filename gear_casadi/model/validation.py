@@ -7,7 +7,7 @@ import difflib
 import math
 import re
 from fractions import Fraction
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Mapping, NamedTuple, Sequence
 
 import numpy as np
 
@@ -18,6 +18,10 @@ class _Key(NamedTuple):
     required: bool
     meaning: str  # quoted in messages, so a user sees what the key is for and its unit
 
+
+#: Harmonics per list (stiffness, error, force, torque): a measured mesh stiffness needs tens;
+#: every harmonic is a term of every equation, so thousands would make graphs of gigabytes.
+MAX_HARMONICS = 100
 
 # n = Z2/Z3 sets the common excitation period (its denominator, in mesh
 # periods); larger terms make every harmonic-balance system needlessly long.
@@ -224,6 +228,9 @@ class _Validator:
         """Check a list of [cos, sin] pairs; ``where`` prefixes entry indices in messages."""
         if not isinstance(pairs, list):
             self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where or '[]'} is not a list")
+        if len(pairs) > MAX_HARMONICS:
+            self.fail(fieldname, f"expected {what} with at most {MAX_HARMONICS} harmonics (each is a term of every "
+                                 f"equation), got {len(pairs)}")
         for h, p in enumerate(pairs):
             if not (isinstance(p, list) and len(p) == 2):
                 self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where}[{h}] is "
@@ -267,21 +274,92 @@ class _Validator:
     def stiffness_harmonics(self, table, fieldname) -> np.ndarray:
         """Like harmonics_per_mesh, and kappa_i(t) of Eq. (6a,b) must stay positive."""
         kappa = self.harmonics_per_mesh(table, fieldname)
-        k = kappa.shape[1]
-        if k:
-            # 64 samples per period of the highest harmonic: the sampled minimum
-            # exceeds the true one by at most |kappa''| dtheta^2 / 8, i.e. 0.12 % of
-            # the sum of the harmonic amplitudes -- ample to tell a stiffness that
-            # changes sign from one that does not.
-            theta = np.linspace(0.0, 2.0 * np.pi, 64 * k, endpoint=False)
-            h = np.arange(1, k + 1)[:, None] * theta[None, :]
-            for i in range(2):
-                curve = 1.0 + kappa[i, :, 0] @ np.cos(h) + kappa[i, :, 1] @ np.sin(h)
-                lowest = float(curve.min())
-                if not lowest > 0:
-                    self.fail(
-                        fieldname,
-                        f"expected harmonics that keep the mesh stiffness kappa_{i + 1}(t) = 1 + sum(...) "
-                        f"positive, got {_show(table[self._key(fieldname)])}: kappa_{i + 1} falls to {lowest:.4g}",
-                    )
+        for i in range(2):
+            check_stiffness_positive(self, fieldname, kappa[i], f"kappa_{i + 1}")
         return kappa
+
+
+def stiffness_minimum(kappa: np.ndarray) -> tuple[float, bool]:
+    """A certain verdict on min over t of kappa(t) = 1 + sum_h [c_h cos(h t) + s_h sin(h t)].
+
+    Returns ``(value, proven)``: ``proven`` is True when kappa > 0 is proved, False when a
+    sample at ``value`` <= 0 (or too close to 0 to tell) disproves it.  The proof is
+    sum_h |A_h| < 1, or a sampled minimum less the largest change between samples
+    (|kappa'| <= sum_h h |A_h|, times half the spacing) that stays > 0; the sampling is
+    refined until one of the two holds.
+    """
+    kappa = np.asarray(kappa, dtype=float).reshape(-1, 2)
+    if not len(kappa):
+        return 1.0, True
+    amp = np.hypot(kappa[:, 0], kappa[:, 1])
+    if amp.sum() < 1.0:
+        return float(1.0 - amp.sum()), True
+    h = np.arange(1, len(kappa) + 1)
+    slope = float((h * amp).sum())
+    n = 64 * len(kappa)
+    while True:
+        theta = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+        curve = 1.0 + kappa[:, 0] @ np.cos(np.outer(h, theta)) + kappa[:, 1] @ np.sin(np.outer(h, theta))
+        lowest = float(curve.min())
+        if not lowest > 0:
+            return lowest, False
+        if lowest - slope * np.pi / n > 0:
+            return lowest, True
+        if n >= 2**20:
+            return lowest, False
+        n *= 4
+
+
+def check_stiffness_positive(v: "_Validator", fieldname: str, kappa: np.ndarray, label: str = "kappa") -> None:
+    """Fail unless the stiffness variation ``kappa`` ((K, 2) [cos, sin]) provably keeps kappa(t) > 0."""
+    lowest, proven = stiffness_minimum(kappa)
+    if proven:
+        return
+    shown = _show(np.asarray(kappa).tolist())
+    if lowest > 0:
+        v.fail(fieldname, f"expected harmonics that keep the mesh stiffness {label}(t) = 1 + sum(...) positive, got "
+                          f"{shown}: its minimum {lowest:.3g} is too close to 0 to be told from it")
+    v.fail(fieldname, f"expected harmonics that keep the mesh stiffness {label}(t) = 1 + sum(...) positive, got "
+                      f"{shown}: {label} falls to {lowest:.4g}")
+
+
+#: Dimensionless coefficients are O(1) for a well-scaled model; past this bound the solvers'
+#: tolerances and residual scalings lose their meaning (and sums overflow soon after).
+MAX_COEFFICIENT = 1e12
+#: Natural frequencies in units of omega_c must lie within this factor of 1 either way.
+MAX_FREQUENCY_SPREAD = 1e6
+
+
+def check_reduced(v: "_Validator", params, sources: Mapping[str, Sequence[str]], static_force=None) -> None:
+    """Fail unless a reduction gave finite, bounded coefficients and a positive-definite stiffness.
+
+    Takes the validator, the general dimensionless parameters, ``sources`` (coefficient name
+    -> the fields it is made of, named in the message; the first is the error's field) and
+    optionally the static element forces.  Raises ModelFileError naming those fields.
+    """
+    def fail(name, what):
+        fields = list(sources.get(name, ())) or [None]
+        made = f" (made of {', '.join(f for f in fields if f)})" if fields[0] else ""
+        v.fail(fields[0], f"the reduction gives {what} dimensionless {name.replace('_', ' ')}{made}; expected finite "
+                          f"coefficients of at most {MAX_COEFFICIENT:g}: check these values and the scales b_c, omega_c")
+
+    for name in ("stiffness_matrix", "damping_matrix", "force", "backlash", "stiffness_harmonics", "force_harmonics",
+                 "transmission_error_harmonics", "element_damping"):
+        value = np.asarray(getattr(params, name), dtype=float)
+        if not np.all(np.isfinite(value)):
+            fail(name, "non-finite")
+        if value.size and float(np.max(np.abs(value))) > MAX_COEFFICIENT:
+            fail(name, f"{float(np.max(np.abs(value))):.3g} in")
+    eig = np.linalg.eigvals(params.linear_stiffness)
+    if not (np.all(np.isfinite(eig)) and np.all(np.abs(np.imag(eig)) <= 1e-9 * np.abs(eig)) and np.all(np.real(eig) > 0)):
+        fields = list(sources.get("stiffness_matrix", ()))
+        v.fail(fields[0] if fields else None, f"the reduced stiffness matrix has eigenvalues {_show(np.round(eig, 6).tolist())}; "
+                                              "expected a positive-definite stiffness (a static equilibrium)")
+    wn = np.sqrt(np.real(eig))
+    if float(wn.min()) < 1.0 / MAX_FREQUENCY_SPREAD or float(wn.max()) > MAX_FREQUENCY_SPREAD:
+        v.fail("scales.frequency", f"the natural frequencies are {_show(np.sort(wn).tolist())} times omega_c; expected "
+                                   f"them within a factor {MAX_FREQUENCY_SPREAD:g} of 1: choose omega_c near them")
+    if static_force is not None and not np.all(np.isfinite(static_force)):
+        fields = list(sources.get("force", ()))
+        v.fail(fields[0] if fields else None, "the static mesh forces are not finite; expected finite torques and "
+                                              "stiffnesses")
