@@ -1,12 +1,14 @@
 """The figure gallery (gear_casadi.paper.figures) in fast mode: every figure 3-21 is drawn and sane.
 
 Computations shared between figures (HB branches, sweeps) are cached per process, so the whole
-module draws 19 figures in about 25 s on 2 cores.
+module draws 19 figures in about 25 s on 2 cores.  Figs. 22-24 (parameter studies) are drawn in
+test_study.py; here only their registration and the dispatch of the entry points are checked.
 """
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import matplotlib
 
@@ -15,11 +17,12 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from gear_casadi.paper import figures
+from gear_casadi.paper import figures, study_figures
+from gear_casadi.paper.base import FigureResult
 from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
 
-ALL = sorted(figures.FIGURES)
+ALL = sorted(set(figures.FIGURES) - set(figures.STUDY_FIGURES))
 ORBITS = [9, 10, 11, 13, 14, 15, 16, 18, 19, 20, 21]
 
 
@@ -37,12 +40,26 @@ def drawn(tmp_path_factory):
     return get
 
 
-def test_registry_covers_figures_3_to_21():
-    assert sorted(figures.FIGURES) == list(range(3, 22))
+def test_registry_covers_figures_3_to_24():
+    assert sorted(figures.FIGURES) == list(range(3, 25))
+    assert ALL == list(range(3, 22))
+    assert figures.available_figures() == list(range(3, 25))
     for n, fn in figures.FIGURES.items():
         assert fn.__name__ == f"figure_{n}"
         assert fn.__doc__.startswith(f"Fig. {n}")
-    assert set(figures.EXTERNAL_FIGURES) == {22, 23, 24}
+        assert getattr(figures, f"figure_{n}") is fn
+
+
+def test_figures_22_to_24_are_the_package_study_figures():
+    assert sorted(figures.STUDY_FIGURES) == [22, 23, 24]
+    for n in (22, 23, 24):
+        fn = figures.FIGURES[n]
+        assert fn is getattr(study_figures, f"figure_{n}")
+        assert fn.__module__ == "gear_casadi.paper.study_figures"
+    # nothing is looked up in a source checkout any more
+    for gone in ("_REPO", "_external", "_script_figure", "FigureNotAvailable", "EXTERNAL_FIGURES"):
+        assert not hasattr(figures, gone), gone
+    assert figures.FigureResult is FigureResult is study_figures.FigureResult
 
 
 @pytest.mark.parametrize("n", ALL)
@@ -170,19 +187,68 @@ def test_cli_rejects_bad_numbers(arg, capsys):
     assert "figure number" in capsys.readouterr().err
 
 
-def test_figures_22_to_24_point_at_their_scripts(capsys, tmp_path):
-    for n in (22, 23, 24):
-        if n in figures.available_figures():
-            continue  # defined by examples/figure_NN.py or gear_casadi.studies.study in this checkout
-        with pytest.raises(figures.FigureNotAvailable, match=f"examples/figure_{n}.py"):
-            figures.figure(n, fast=True, out_dir=tmp_path)
-        assert main(["figure", str(n), "--fast", "--out", str(tmp_path)]) == 2
-        assert f"examples/figure_{n}.py" in capsys.readouterr().err
+def _fake_study_figure(calls, success=True):
+    """A stand-in for a Fig. 22-24 function that records its arguments and writes a PNG."""
+
+    def fake(*, fast=False, out_dir=figures.DEFAULT_OUT, model=figures.BASELINE, executor="process", workers=2):
+        calls.append({"fast": fast, "out_dir": str(out_dir), "model": str(model), "executor": executor,
+                      "workers": workers})
+        png = Path(out_dir) / "figure_23.png"
+        png.parent.mkdir(parents=True, exist_ok=True)
+        png.write_bytes(b"png")
+        return FigureResult(23, png, (), {"figure": 23, "success": success, "message": "zeta = 0.02: failed"}, 0.1)
+
+    fake.__doc__ = "Fig. 23: a stand-in."
+    return fake
+
+
+def test_figure_dispatches_22_to_24_with_their_arguments(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setitem(figures.FIGURES, 23, _fake_study_figure(calls))
+    r = figures.figure(23, fast=True, out_dir=tmp_path)
+    assert r.number == 23 and calls == [{"fast": True, "out_dir": str(tmp_path), "model": str(figures.BASELINE),
+                                         "executor": "process", "workers": 2}]
+
+
+def test_example_main_passes_the_study_options(tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setitem(figures.FIGURES, 23, _fake_study_figure(calls))
+    argv = ["--fast", "--out", str(tmp_path), "--executor", "serial", "--workers", "3"]
+    assert figures.example_main(23, argv) == 0
+    assert calls[-1]["executor"] == "serial" and calls[-1]["workers"] == 3 and calls[-1]["fast"] is True
+    assert json.loads(capsys.readouterr().out.split("\n", 1)[1])["figure"] == 23
+    with pytest.raises(SystemExit):  # argparse: not an executor
+        figures.example_main(23, ["--executor", "threads"])
+    with pytest.raises(SystemExit):  # only the study figures take the study's options
+        figures.example_main(9, ["--executor", "serial"])
+    with pytest.raises(ParameterError, match="3-24"):
+        figures.example_main(25, [])
+
+
+def test_an_incomplete_study_exits_1(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(figures.FIGURES, 23, _fake_study_figure([], success=False))
+    assert figures.example_main(23, ["--out", str(tmp_path)]) == 1
+    capsys.readouterr()
+    assert main(["figure", "23", "--out", str(tmp_path)]) == 1
+    assert "did not complete: zeta = 0.02: failed" in capsys.readouterr().err
+
+
+def test_study_figures_check_their_arguments_before_writing(tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ParameterError, match="fast must be True or False"):
+        study_figures.figure_22(fast="yes", out_dir=out)
+    with pytest.raises(ParameterError, match="no such file"):
+        study_figures.figure_23(fast=True, out_dir=out, model=tmp_path / "missing.toml")
+    with pytest.raises(ParameterError, match="model file path or a GearTrainModel, got int"):
+        study_figures.figure_24(fast=True, out_dir=out, model=3)
+    assert not out.exists()
 
 
 def test_figure_rejects_bad_arguments(tmp_path):
-    with pytest.raises(ParameterError, match="3-21"):
+    with pytest.raises(ParameterError, match="3-24"):
         figures.figure(2)
+    with pytest.raises(ParameterError, match="3-24"):
+        figures.figure(25)
     with pytest.raises(ParameterError, match="integer"):
         figures.figure("3")
     with pytest.raises(ParameterError, match="no such file"):
@@ -204,34 +270,3 @@ def test_distinct_branches_drops_a_retraced_branch():
     kept, dropped = figures._distinct_branches([b, back, other])
     assert len(kept) == 2 and kept[1] is other
     assert len(dropped) == 1 and "second tracing" in dropped[0]
-
-
-def test_external_figures_dispatch_to_example_scripts(tmp_path, monkeypatch):
-    import sys
-
-    (tmp_path / "examples").mkdir()
-    (tmp_path / "examples" / "figure_23.py").write_text(
-        "def figure_23(*, fast=False, out_dir='x'):\n    return {'fast': fast, 'out_dir': str(out_dir)}\n")
-    (tmp_path / "examples" / "figure_24.py").write_text(
-        "import json, pathlib\n"
-        "def main(argv=None):\n"
-        "    out = pathlib.Path(argv[argv.index('--out') + 1]); out.mkdir(parents=True, exist_ok=True)\n"
-        "    (out / 'figure_24.png').write_bytes(b'png')\n"
-        "    (out / 'figure_24.json').write_text(json.dumps({'fast': '--fast' in argv}))\n"
-        "    return 0\n")
-    (tmp_path / "examples" / "figure_22.py").write_text("X = 1\n")
-    monkeypatch.setattr(figures, "_REPO", tmp_path)
-    monkeypatch.setitem(sys.modules, "gear_casadi.studies.study", None)  # as if no study module were installed
-    assert figures.figure(23, fast=True, out_dir=tmp_path / "o") == {"fast": True, "out_dir": str(tmp_path / "o")}
-    assert figures.available_figures()[-2:] == [23, 24]
-    r = figures.figure(24, fast=True, out_dir=tmp_path / "o")  # the script's main(argv)
-    assert r.number == 24 and r.path_png == tmp_path / "o" / "figure_24.png"
-    assert r.summary["fast"] is True and r.summary["argv"] == ["--fast", "--out", str(tmp_path / "o")]
-    assert r.data_paths == (tmp_path / "o" / "figure_24.json",)
-    with pytest.raises(ParameterError, match="baseline model only"):
-        figures.figure(24, model=tmp_path / "other.toml")
-    with pytest.raises(figures.FigureNotAvailable, match="defines neither figure_22"):
-        figures.figure(22)
-    (tmp_path / "examples" / "figure_22.py").unlink()
-    with pytest.raises(figures.FigureNotAvailable, match="not present in this checkout"):
-        figures.figure(22)

@@ -1,9 +1,14 @@
-"""Parameter studies: executors, storage and resume, overrides, the CLI and the Figs. 22-24 scripts."""
+"""Parameter studies: executors, storage and resume, overrides, the CLI and Figs. 22-24.
+
+Figs. 22-24 (gear_casadi.paper.study_figures) are drawn once each, through a different entry
+point each: ``gear-casadi figure 22``, ``figures.figure(23)`` and the script examples/figure_24.py.
+"""
 
 from __future__ import annotations
 
-import importlib.util
 import json
+import runpy
+import subprocess
 import sys
 from pathlib import Path
 
@@ -18,6 +23,7 @@ from gear_casadi import load_model  # noqa: E402
 from gear_casadi.cli import main  # noqa: E402
 from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.errors import ParameterError  # noqa: E402
+from gear_casadi.paper import figures  # noqa: E402
 from gear_casadi.studies.study import IslandSearch, apply_overrides, load_study, run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -220,27 +226,34 @@ def test_dask_executor_gives_the_same_curves(serial_small):
     assert_same_responses(serial_small, res)
 
 
-def _example(name):
-    path = ROOT / "examples" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"example_{name}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def test_studies_do_not_import_the_paper_figures():
+    # gear_casadi.paper.study_figures imports the studies; the other way round would be a cycle
+    code = ("import sys, gear_casadi.studies.study; "
+            "print(sorted(k for k in sys.modules if k.startswith('gear_casadi.paper')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
-def _common_outputs(out: Path, n: int):
+def _common_outputs(out: Path, n: int, result=None):
     png = out / f"figure_{n}.png"
     assert png.stat().st_size > 20000
     summary = json.loads((out / f"figure_{n}.json").read_text())
     assert summary["fast"] is True and summary["success"] is True
+    assert summary["figure"] == n and summary["study"] == str(out / f"figure_{n}_data")
     data = out / f"figure_{n}_data"
     assert json.loads((data / "study.json").read_text())["format"] == "gear_casadi.study/1"
     assert len(list(data.glob("value_*/branch_*.csv"))) >= 3
+    if result is not None:
+        assert result.number == n and result.path_png == png
+        assert result.summary == summary
+        written = {out / f"figure_{n}.json"} | {p for p in data.rglob("*") if p.is_file()}
+        assert set(result.data_paths) == written and len(result.data_paths) == len(written)
     return summary
 
 
-def test_figure_22_fast(tmp_path):
-    assert _example("figure_22").main(["--fast", "--out", str(tmp_path)]) == 0
+def test_figure_22_fast(tmp_path, capsys):
+    assert main(["figure", "22", "--fast", "--out", str(tmp_path)]) == 0
+    assert f"wrote {tmp_path / 'figure_22.png'}" in capsys.readouterr().err
     s = _common_outputs(tmp_path, 22)
     # the paper: the ranges where 2T motions become unstable do not move with f
     assert s["largest_shift_from_T1_100"]["period_doublings_1T"] < 1e-3
@@ -250,8 +263,8 @@ def test_figure_22_fast(tmp_path):
 
 
 def test_figure_23_fast(tmp_path):
-    assert _example("figure_23").main(["--fast", "--out", str(tmp_path)]) == 0
-    s = _common_outputs(tmp_path, 23)
+    r = figures.figure(23, fast=True, out_dir=tmp_path)
+    s = _common_outputs(tmp_path, 23, r)
     by = {v["damping_ratio"]: v for v in s["per_damping_ratio"]}
     # zeta = 0.075: 1T stays stable near 2 omega_n2; the 2T motions form an island near (3.0, 3.72)
     isl = [b for b in by[0.075]["branches"] if b["period_multiple"] == 2]
@@ -269,9 +282,15 @@ def test_figure_23_fast(tmp_path):
     assert [c["period_multiple"] for c in s["ni_checks_zeta_0.05"]] == [2, 4]
 
 
-def test_figure_24_fast(tmp_path):
-    assert _example("figure_24").main(["--fast", "--out", str(tmp_path)]) == 0
+def test_figure_24_fast(tmp_path, monkeypatch, capsys):
+    # the thin script examples/figure_24.py, run as a program
+    monkeypatch.setattr(sys, "argv", ["figure_24.py", "--fast", "--out", str(tmp_path)])
+    with pytest.raises(SystemExit) as exit_:
+        runpy.run_path(str(ROOT / "examples" / "figure_24.py"), run_name="__main__")
+    assert exit_.value.code == 0
+    printed = capsys.readouterr().out
     s = _common_outputs(tmp_path, 24)
+    assert json.loads(printed.split("\n", 1)[1]) == s  # the script prints the summary it wrote
     by = {v["stiffness_amplitude"]: v for v in s["per_stiffness_amplitude"]}
     assert all(b["linked_to_1T"] for k in (0.42, 0.3) for b in by[k]["branches_2T"])
     loop = by[0.2]["branches_2T"]

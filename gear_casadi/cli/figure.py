@@ -1,4 +1,4 @@
-"""``gear-casadi figure N|all``: the paper's Figs. 3-21 (and 22-24 where defined), one command each."""
+"""``gear-casadi figure N|all``: the paper's Figs. 3-24, one command each."""
 
 from __future__ import annotations
 
@@ -23,10 +23,11 @@ def _figure_number(text: str):
 def register(sub) -> None:
     p = sub.add_parser(
         "figure",
-        help="draw one of the paper's figures (3-21; 22-24 where defined) with the data behind it",
+        help="draw one of the paper's figures (3-24) with the data behind it",
         description="Compute and draw the paper's figure N (PNG) and write its data (CSV/NPZ + JSON) to "
-                    "DIR/figure_NN/. 'all' draws every available figure; computations shared by several "
-                    "figures run once.",
+                    "DIR/figure_NN/ (Figs. 22-24: DIR/figure_NN.json and the study in DIR/figure_NN_data/). "
+                    "'all' draws every figure; computations shared by several figures run once. Exit "
+                    "status 1 when the study of Fig. 22-24 did not complete every value.",
     )
     p.add_argument("number", type=_figure_number, metavar="N", help="figure number (3-24) or 'all'")
     p.add_argument("--fast", action="store_true",
@@ -43,29 +44,23 @@ def run(args) -> int:
 
     out = args.out or figures.DEFAULT_OUT
     model = args.model or figures.BASELINE
-    if args.number == "all":
-        numbers = sorted(figures.FIGURES)
-        available = figures.available_figures()
-        for n in sorted(figures.EXTERNAL_FIGURES):
-            if n in available:
-                numbers.append(n)
-            else:
-                print(f"Fig. {n}: not registered here (see examples/figure_{n}.py); skipped", file=sys.stderr)
-    else:
-        numbers = [args.number]
+    numbers = figures.available_figures() if args.number == "all" else [args.number]
     results = []
+    incomplete = []
     for n in numbers:
         r = figures.figure(n, fast=args.fast, out_dir=out, model=model)
         results.append(r)
-        png = getattr(r, "path_png", None)
-        print(f"wrote {png}" if png is not None else f"Fig. {n}: done", file=sys.stderr)
+        # the study figures draw what was computed even when a value failed; the status reports it
+        if r.summary.get("success") is False:
+            incomplete.append(n)
+            print(f"Fig. {n}: the study did not complete: {r.summary.get('message')}", file=sys.stderr)
+        print(f"wrote {r.path_png}", file=sys.stderr)
         if not args.json:
-            print(f"Fig. {n}: {_one_line(getattr(r, 'summary', {}) or {})}  ({getattr(r, 'seconds', 0.0):.1f} s)")
+            print(f"Fig. {n}: {_one_line(r.summary)}  ({r.seconds:.1f} s)")
     if args.json:
-        print_json([{"figure": getattr(r, "number", None), "png": str(getattr(r, "path_png", "")),
-                     "data": [str(p) for p in getattr(r, "data_paths", ())], "summary": getattr(r, "summary", {}),
-                     "seconds": getattr(r, "seconds", None)} for r in results])
-    return 0
+        print_json([{"figure": r.number, "png": str(r.path_png), "data": [str(p) for p in r.data_paths],
+                     "summary": r.summary, "seconds": r.seconds} for r in results])
+    return 1 if incomplete else 0
 
 
 def _one_line(s: dict) -> str:
@@ -79,6 +74,11 @@ def _one_line(s: dict) -> str:
         runs = [r for r in s["runs"] if r["steps"] >= 3]
         text = ", ".join(f"{r['type']} {r['from']:.4g}-{r['to']:.4g}" for r in runs[:6])
         return f"{s.get('steps')} steps; {text}{' ...' if len(runs) > 6 else ''}"
+    per = [k for k in s if k.startswith("per_")]
+    if "study" in s and per:  # Figs. 22-24: one entry per value of the varied parameter
+        rows = s[per[0]]
+        state = "all values completed" if s.get("success") else f"incomplete: {s.get('message')}"
+        return f"{len(rows)} values of {per[0][4:]}; {state}; study in {s['study']}"
     if "branches" in s:
         parts = []
         for b in s["branches"]:

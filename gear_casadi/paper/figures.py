@@ -1,4 +1,4 @@
-"""The paper's Figs. 3-21, one function per figure.
+"""The paper's Figs. 3-24, one function per figure.
 
 Every ``figure_N(*, fast=False, out_dir="out/figures", model=BASELINE)``
 computes what the figure shows, writes ``<out_dir>/figure_NN.png`` and the
@@ -38,17 +38,15 @@ Lyapunov exponent; both are in the figure's title and in its summary.
 Computations shared by several figures (the HB branches, the three sweeps)
 are done once per process and model; :func:`clear_cache` drops them.
 
-Figures 22-24 (parameter studies, Sec. 4.3) are not defined here;
-:func:`figure` dispatches to them when ``gear_casadi.study`` or
-``examples/figure_NN.py`` defines ``figure_NN``, or runs the script's
-``main(argv)`` with ``--fast`` and ``--out``.
+Figures 22-24 (parameter studies, Sec. 4.3) are drawn by
+:mod:`gear_casadi.paper.study_figures` and registered in :data:`FIGURES` with
+the others; they write ``figure_NN.png``, ``figure_NN.json`` and the study in
+``figure_NN_data/`` instead of ``figure_NN/``.
 """
 
 from __future__ import annotations
 
 import csv
-import importlib
-import importlib.util
 import json
 import time
 from dataclasses import dataclass
@@ -64,17 +62,17 @@ from ..errors import ConvergenceError, GearCasadiError, ParameterError
 from ..periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
 from ..ni.integration import simulate
 from ..ni.lyapunov import largest_lyapunov_exponent
-from ..model.catalogue import shipped_model_path
 from ..model.modelfile import GearTrainModel, load_model
 from ..results import Branch, jsonable as to_jsonable, save_branches, versions
 from ..ni.sweep import motion_label, sweep
+from .base import BASELINE, DEFAULT_OUT, DISK_INERTIA, FigureResult
+from .study_figures import STUDY_FIGURES, figure_22, figure_23, figure_24
 
 __all__ = [
     "BASELINE",
     "DEFAULT_OUT",
-    "EXTERNAL_FIGURES",
+    "DISK_INERTIA",
     "FIGURES",
-    "FigureNotAvailable",
     "FigureResult",
     "Resolution",
     "available_figures",
@@ -90,41 +88,13 @@ __all__ = [
     "ni_points",
     "orbit_study",
     "resolution",
-] + [f"figure_{n}" for n in range(3, 22)]
+    "STUDY_FIGURES",
+] + [f"figure_{n}" for n in range(3, 25)]
 
-
-# The source checkout (examples/ holds the scripts of Figs. 22-24).
-_REPO = Path(__file__).resolve().parents[2]
-
-#: The baseline model of docs/model.md (omega_c = 9874 rad/s, zeta_ij of Eq. 4j-m, f2 > 0).
-BASELINE = shipped_model_path("al_shyyab_2005")
-#: The disk-inertia reading (docs/model.md): I = m r^2 / 2 from Table 1's masses, omega_c = omega_bar_11.
-DISK_INERTIA = shipped_model_path("al_shyyab_2005_disk_inertia")
-DEFAULT_OUT = "out/figures"
 
 def _rms_label(i: int) -> str:
     """Axis label of the paper's r.m.s. (Eq. 14a has no factor 1/2: sqrt(2) x the statistical value)."""
     return f"$p_{i + 1}$ r.m.s. per Eq. (14a) ($\\sqrt{{2}}\\times$ statistical)"
-
-
-class FigureNotAvailable(GearCasadiError):
-    """A figure number this build cannot produce (with a pointer to where it is made)."""
-
-
-@dataclass(frozen=True)
-class FigureResult:
-    """What a figure function wrote.
-
-    ``path_png`` the figure; ``data_paths`` every data file (CSV/NPZ/JSON) and
-    any companion PNG; ``summary`` the figure's numbers (JSON-ready, also
-    written to ``figure_NN/summary.json``); ``seconds`` the wall time.
-    """
-
-    number: int
-    path_png: Path
-    data_paths: tuple[Path, ...]
-    summary: dict
-    seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -1049,136 +1019,63 @@ figure_19 = _make_orbit_function(19)
 figure_20 = _make_orbit_function(20)
 figure_21 = _make_orbit_function(21)
 
-#: The figures this module draws, by the paper's number.
+#: Every figure drawn here, by the paper's number: 3-21 in this module, 22-24 in study_figures.
 FIGURES: dict[int, Callable[..., FigureResult]] = {
     3: figure_3, 4: figure_4, 5: figure_5, 6: figure_6, 7: figure_7, 8: figure_8, 9: figure_9, 10: figure_10,
     11: figure_11, 12: figure_12, 13: figure_13, 14: figure_14, 15: figure_15, 16: figure_16, 17: figure_17,
-    18: figure_18, 19: figure_19, 20: figure_20, 21: figure_21,
+    18: figure_18, 19: figure_19, 20: figure_20, 21: figure_21, **STUDY_FIGURES,
 }
-
-#: Figures of the parameter studies (Sec. 4.3), drawn elsewhere: where to look for them.
-EXTERNAL_FIGURES = {
-    22: "the torque study (Sec. 4.3)",
-    23: "the damping study (Sec. 4.3)",
-    24: "the mesh-stiffness study (Sec. 4.3)",
-}
-
-
-def _external(number: int) -> Callable[..., Any] | None:
-    """A callable ``(*, fast, out_dir, model)`` drawing figure ``number``, or None.
-
-    Looks for ``figure_NN`` in gear_casadi.study, then in examples/figure_NN.py; failing
-    that, a script's ``main(argv)`` (with ``--fast`` and ``--out DIR``) is wrapped.
-    """
-    name = f"figure_{number}"
-    try:
-        study = importlib.import_module("..studies.study", __package__)
-    except ModuleNotFoundError as exc:
-        if exc.name != "gear_casadi.studies.study":
-            raise
-        study = None
-    if study is not None and callable(getattr(study, name, None)):
-        return getattr(study, name)
-    path = _REPO / "examples" / f"figure_{number}.py"
-    if not path.is_file():
-        return None
-    spec = importlib.util.spec_from_file_location(f"_gear_casadi_example_figure_{number}", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    fn = getattr(module, name, None)
-    if callable(fn):
-        return fn
-    main = getattr(module, "main", None)
-    if callable(main):
-        return _script_figure(number, main, path)
-    return None
-
-
-def _script_figure(number: int, main: Callable[..., Any], path: Path) -> Callable[..., FigureResult]:
-    """Wrap a figure script's ``main(argv)`` as a figure function."""
-
-    def fn(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE) -> FigureResult:
-        if not (isinstance(model, (str, Path)) and Path(model).resolve() == BASELINE.resolve()):
-            raise ParameterError(f"{path.name} draws the baseline model only; got model={model!r}")
-        t0 = time.perf_counter()
-        out = Path(out_dir)
-        argv = (["--fast"] if fast else []) + ["--out", str(out)]
-        status = main(argv)
-        if status:
-            raise ConvergenceError(f"examples/{path.name} {' '.join(argv)} exited with status {status}")
-        png = out / f"figure_{number:02d}.png"
-        files = sorted(p for p in out.glob(f"figure_{number:02d}*") if p != png)
-        summary: dict = {"script": str(path), "argv": argv}
-        js = out / f"figure_{number:02d}.json"
-        if js.is_file():
-            try:
-                summary.update(json.loads(js.read_text()))
-            except ValueError:
-                pass
-        return FigureResult(number, png, tuple(files), summary, time.perf_counter() - t0)
-
-    fn.__name__ = fn.__qualname__ = f"figure_{number}"
-    fn.__doc__ = f"Fig. {number}: drawn by examples/{path.name} (its main(argv) with --fast and --out)."
-    return fn
-
-
-def _accepted(fn, **kwargs) -> dict:
-    """The keyword arguments ``fn`` takes (all of them when it takes ``**kwargs``)."""
-    import inspect
-
-    try:
-        params = inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        return kwargs
-    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
-        return kwargs
-    return {k: v for k, v in kwargs.items() if k in params}
 
 
 def available_figures() -> list[int]:
-    """Numbers :func:`figure` can draw now: 3-21, and 22-24 where their definitions are present."""
-    return sorted(FIGURES) + [n for n in sorted(EXTERNAL_FIGURES) if _external(n) is not None]
+    """The figure numbers :func:`figure` draws (3-24), sorted."""
+    return sorted(FIGURES)
 
 
-def figure(number: int, *, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE):
+def figure(number: int, *, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE) -> FigureResult:
     """Draw the paper's figure ``number`` (3-24); see the module docstring.
 
-    Raises FigureNotAvailable for 22-24 when neither gear_casadi.study nor
-    examples/figure_NN.py defines ``figure_NN``, ParameterError for other numbers.
+    Takes the figure number, ``fast`` (reduced resolution), the output folder and the model (a model
+    file path or a GearTrainModel); returns the figure's FigureResult.  Figs. 22-24 run their studies
+    with the default executor of :mod:`gear_casadi.paper.study_figures` (2 worker processes).
+    Raises ParameterError for a number that is not an integer in 3-24, or for a bad model.
     """
     if isinstance(number, bool) or not isinstance(number, (int, np.integer)):
         raise ParameterError(f"number must be an integer figure number, got {number!r}")
     n = int(number)
-    if n in FIGURES:
-        return FIGURES[n](fast=fast, out_dir=out_dir, model=model)
-    if n in EXTERNAL_FIGURES:
-        fn = _external(n)
-        if fn is None:
-            path = _REPO / "examples" / f"figure_{n}.py"
-            where = (f"{path} exists but defines neither figure_{n}(*, fast, out_dir, model) nor main(argv); "
-                     f"run it directly: python examples/figure_{n}.py" if path.is_file()
-                     else f"it is drawn by examples/figure_{n}.py, which is not present in this checkout")
-            raise FigureNotAvailable(f"Fig. {n} ({EXTERNAL_FIGURES[n]}) is not registered in gear_casadi.figures; "
-                                     f"{where}")
-        return fn(**_accepted(fn, fast=fast, out_dir=out_dir, model=model))
-    raise ParameterError(f"the paper's figures drawn here are 3-{max(FIGURES)} (and 22-24 where defined), got {n}")
+    if n not in FIGURES:
+        raise ParameterError(f"the paper's figures drawn here are {min(FIGURES)}-{max(FIGURES)}, got {n}")
+    return FIGURES[n](fast=fast, out_dir=out_dir, model=model)
 
 
 def example_main(number: int, argv=None) -> int:
     """Command line of the scripts ``examples/figure_NN.py``: ``[--fast] [--out DIR] [--model FILE]``.
 
-    Draws the figure, prints where it went and its summary (JSON) on stdout; returns the exit status.
+    Figs. 22-24 also take the study's ``[--executor process|serial|dask] [--workers K]``.  Draws
+    the figure, prints where it went and its summary (JSON) on stdout; returns the exit status: 0,
+    or 1 when the study of Figs. 22-24 did not complete every value (summary "success" false).
+    Raises ParameterError for a number not in :data:`FIGURES`.
     """
     import argparse
 
     fn = FIGURES.get(number)
-    ap = argparse.ArgumentParser(prog=f"figure_{number:02d}.py",
-                                 description=(fn.__doc__ or "").strip().splitlines()[0] if fn else None)
+    if fn is None:
+        raise ParameterError(f"the paper's figures drawn here are {min(FIGURES)}-{max(FIGURES)}, got {number!r}")
+    ap = argparse.ArgumentParser(prog=f"figure_{number:02d}.py", description=fn.__doc__.strip().splitlines()[0])
     ap.add_argument("--fast", action="store_true", help="reduced resolution (CI)")
     ap.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
     ap.add_argument("--model", default=str(BASELINE), metavar="FILE", help="model file (default: the baseline)")
+    if number in STUDY_FIGURES:
+        from ..studies.study import EXECUTORS
+
+        ap.add_argument("--executor", choices=EXECUTORS, default="process",
+                        help="where the study's values run (default process)")
+        ap.add_argument("--workers", type=int, default=2, metavar="K", help="worker processes (default 2)")
     args = ap.parse_args(argv)
-    r = figure(number, fast=args.fast, out_dir=args.out, model=args.model)
+    if number in STUDY_FIGURES:
+        r = fn(fast=args.fast, out_dir=args.out, model=args.model, executor=args.executor, workers=args.workers)
+    else:
+        r = fn(fast=args.fast, out_dir=args.out, model=args.model)
     print(f"wrote {r.path_png} and {len(r.data_paths)} data files in {r.seconds:.1f} s")
     print(json.dumps(r.summary, indent=1))
-    return 0
+    return 1 if r.summary.get("success") is False else 0
