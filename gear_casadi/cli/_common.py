@@ -8,6 +8,9 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
+from ..errors import ParameterError
 from ..model.catalogue import shipped_model_path
 from ..model.modelfile import GearTrainModel, load_model
 from ..results import jsonable as to_jsonable
@@ -102,17 +105,121 @@ def save_figure(fig, path: str | Path) -> None:
     print(f"wrote {p}", file=sys.stderr)
 
 
-def save_coordinate_panels(path, draw, title: str, n_panels: int = 2) -> None:
-    """A figure with one panel per coordinate (p1, p2, ...), drawn by ``draw(ax, coordinate, legend)``."""
+def save_coordinate_panels(path, draw, title: str, n_panels: int) -> None:
+    """Write a figure with one panel per coordinate, stacked, drawn by ``draw(ax, coordinate, legend)``.
+
+    Takes the PNG path, the drawing callback (called with the axes, the coordinate index and
+    whether this panel carries the legend: the first), the title and ``n_panels``, the
+    model's number of coordinates N.  Raises ParameterError for ``n_panels`` < 1.
+    """
+    if isinstance(n_panels, bool) or not isinstance(n_panels, int) or n_panels < 1:
+        raise ParameterError(f"n_panels: expected a positive integer (the number of coordinates), got {n_panels!r}")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(n_panels, 1, figsize=(7.5, 4 * n_panels), sharex=True, squeeze=False)
+    # 4 in per panel reads well for one or two; more coordinates get flatter panels
+    height = 4.0 * n_panels if n_panels <= 2 else 1.0 + 3.0 * n_panels
+    fig, axes = plt.subplots(n_panels, 1, figsize=(7.5, height), sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         draw(ax, i, i == 0)
+        if i < n_panels - 1:  # the shared axis is labelled once, under the last panel
+            ax.set_xlabel("")
     axes[0, 0].set_title(title)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
+
+
+# ---------------------------------------------------------------------------
+# Models of any size: states, coordinates, contact and dynamic factors
+# ---------------------------------------------------------------------------
+
+#: Metavar and help text of every option that takes a whole state vector.
+STATE_METAVAR = "STATE"
+STATE_HELP = "N coordinates then N velocities, comma-separated (2N numbers for a model of N coordinates)"
+
+
+def check_state(option: str, values, system) -> None:
+    """Raise ParameterError unless ``values`` has one number per state of ``system`` (2N).
+
+    Takes the option's name as typed (``"--initial"``), the parsed numbers and the
+    MechanicalSystem; the message names the option, the expected count and the states.
+    """
+    if values is not None and len(values) != system.n_state:
+        raise ParameterError(
+            f"{option}: expected {system.n_state} comma-separated numbers, {system.n_dof} coordinates then "
+            f"{system.n_dof} velocities ({','.join(system.state_names)}), got {len(values)}")
+
+
+def coordinate_index(option: str, text, names) -> int:
+    """The index of a coordinate (or state) given by name or by 0-based index.
+
+    Takes the option's name, its value (a name from ``names`` or an integer index, as text
+    or int) and the names in order.  Returns the index.  Raises ParameterError otherwise.
+    """
+    names = list(names)
+    if isinstance(text, int) and not isinstance(text, bool):
+        index = text
+    elif str(text) in names:
+        return names.index(str(text))
+    else:
+        try:
+            index = int(str(text))
+        except ValueError:
+            index = -1
+    if not 0 <= index < len(names):
+        raise ParameterError(f"{option}: expected one of {', '.join(names)} or an index 0-{len(names) - 1}, "
+                             f"got {text!r}")
+    return index
+
+
+def coordinate_backlash(model) -> np.ndarray | None:
+    """The half-backlash b of every coordinate, or None when the coordinates are not the elements.
+
+    Dead zones belong to the elements (meshes, couplings); a coordinate has one only when
+    it is the deflection of an element (element map the identity, as in every model so far).
+    """
+    sp = model.system_parameters
+    if sp.element_map is not None:
+        return None
+    return np.asarray(sp.backlash, dtype=float)
+
+
+def contact_summary(model, states) -> dict:
+    """Per element: whether the motion separates its teeth (or opens its clearance) and hits the back flank.
+
+    Takes the model and the recorded states (samples, 2N).  Returns ``{"elements": names,
+    "contact_loss": [...], "back_contact": [...]}``.  The element deflection delta = Gamma p
+    is measured in the direction its static load presses (Eq. 5b for a positive load):
+    contact is lost where delta < b somewhere and the back flank is hit where delta < -b.
+    An element without clearance (b = 0, e.g. a rigid coupling spring) never separates.
+    """
+    sp = model.system_parameters
+    N = sp.n_dof
+    p = np.asarray(states, dtype=float)[:, :N]
+    delta = p @ sp.gamma.T
+    # the static load sets which flank is the working one; an unloaded element counts as positive
+    sign = np.where(np.asarray(sp.static_deflection()) < 0, -1.0, 1.0)
+    low = np.min(delta * sign[None, :], axis=0)
+    b = np.asarray(sp.backlash, dtype=float)
+    clearance = b > 0
+    return {
+        "elements": list(sp.element_names),
+        "contact_loss": (clearance & (low < b)).tolist(),
+        "back_contact": (clearance & (low < -b)).tolist(),
+    }
+
+
+def branch_dynamic_factors(model, system, branches) -> list[dict | None]:
+    """``dynamic_factor`` per branch: ``{mesh name: [value per branch point]}``, None without units.
+
+    Takes the model, the MechanicalSystem the branches were traced on and the branches;
+    see :meth:`gear_casadi.results.Branch.dynamic_factors` (256 or more samples per period).
+    """
+    out = []
+    for br in branches:
+        factors = br.dynamic_factors(model, system)
+        out.append(None if factors is None else {k: v.tolist() for k, v in factors.items()})
+    return out

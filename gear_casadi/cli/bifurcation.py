@@ -8,8 +8,8 @@ from ..errors import ParameterError
 from ..ni.fixed_step import DEFAULT_STEPS_PER_PERIOD
 from ..ni.sweep import TextProgress, motion_label, sweep
 from ._common import (
-    add_model_argument, finite_float, float_list, nonnegative_int, positive_float, positive_int, print_json,
-    read_model, save_figure,
+    STATE_HELP, STATE_METAVAR, add_model_argument, check_state, coordinate_index, finite_float, float_list,
+    nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
 )
 
 
@@ -32,8 +32,8 @@ def register(sub) -> None:
                    help="periods discarded at every step (default 300)")
     p.add_argument("--record", type=positive_int, default=64, metavar="K",
                    help="Poincaré samples recorded at every step (default 64)")
-    p.add_argument("--start", dest="initial", type=float_list(), default=None, metavar="p1,p2,v1,v2",
-                   help="state at t = 0 of the first step (default all zeros)")
+    p.add_argument("--start", dest="initial", type=float_list(), default=None, metavar=STATE_METAVAR,
+                   help=f"state at t = 0 of the first step: {STATE_HELP} (default all zeros)")
     p.add_argument("--start-on-branch", metavar="CSV", default=None,
                    help="start on a harmonic-balance orbit: a branch CSV written by `hbm --out` (its JSON "
                         "record beside it); the stable point nearest to --from is used")
@@ -45,8 +45,11 @@ def register(sub) -> None:
                    help="largest period multiple tried (default 64)")
     p.add_argument("--no-lyapunov", action="store_true", help="skip the Lyapunov exponents")
     p.add_argument("--json", action="store_true", help="print JSON (arrays of every step) instead of a table")
-    p.add_argument("--plot", metavar="FILE", default=None, help="write the bifurcation diagram (p1 against Lambda)")
-    p.add_argument("--coordinate", type=int, default=0, metavar="I", help="state component plotted (default 0, p1)")
+    p.add_argument("--plot", metavar="FILE", default=None,
+                   help="write the bifurcation diagram (the --coordinate against Lambda)")
+    p.add_argument("--coordinate", default="0", metavar="NAME",
+                   help="state component plotted: a coordinate or velocity name (p1, stage2, p1') or a 0-based "
+                        "index into N coordinates then N velocities (default 0, the first coordinate)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write every finished step to DIR as it completes (NPZ records + sweep.json)")
     p.add_argument("--resume", action="store_true", help="continue the interrupted sweep in --out DIR")
@@ -96,9 +99,8 @@ def run(args) -> int:
         if args.initial is not None:
             raise ParameterError("--start and --start-on-branch exclude each other; give one")
         args.initial = list(start_on_branch(args.start_on_branch, args.start))
-    if args.initial is not None and len(args.initial) != system.n_state:
-        raise ParameterError(f"--start: expected {system.n_state} numbers ({','.join(system.state_names)}), "
-                             f"got {len(args.initial)}")
+    check_state("--start", args.initial, system)
+    coordinate = coordinate_index("--coordinate", args.coordinate, system.state_names)
     if args.step == 0:
         raise ParameterError("--step: expected a non-zero step size, got 0")
     step = abs(args.step) if args.stop >= args.start else -abs(args.step)
@@ -110,7 +112,7 @@ def run(args) -> int:
         metadata={"model": model.name, "model_file": model.source},
     )
     if args.plot:
-        _plot(result, args.plot, args.coordinate, model.name)
+        _plot(result, args.plot, coordinate, model.name)
     if args.json:
         out = {"model": model.name, "source": model.source}
         out.update(result.to_dict())

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import sys
 
-from ._common import (add_model_argument, float_list, positive_float, positive_int, print_json, read_model,
-                      save_coordinate_panels)
+import numpy as np
+
+from ._common import (STATE_HELP, STATE_METAVAR, add_model_argument, branch_dynamic_factors, check_state,
+                      float_list, positive_float, positive_int, print_json, read_model, save_coordinate_panels)
 
 
 def register(sub) -> None:
@@ -21,9 +23,9 @@ def register(sub) -> None:
                    help="mesh frequency to start at (default 0.5)")
     p.add_argument("--to", dest="stop", type=positive_float, default=4.5, metavar="LAMBDA",
                    help="mesh frequency to continue towards (default 4.5)")
-    p.add_argument("--start-state", type=float_list(), default=None, metavar="p1,p2,v1,v2",
-                   help="reach the branch by integrating from this state at --at, then trace it both ways "
-                        "within [--from, --to] (isolated branches such as 3T islands)")
+    p.add_argument("--start-state", type=float_list(), default=None, metavar=STATE_METAVAR,
+                   help=f"reach the branch by integrating from this state ({STATE_HELP}) at --at, then trace "
+                        "it both ways within [--from, --to] (isolated branches such as 3T islands)")
     p.add_argument("--at", type=positive_float, default=None, metavar="LAMBDA",
                    help="mesh frequency of the --start-state integration")
     p.add_argument("--switch", action="store_true",
@@ -37,9 +39,12 @@ def register(sub) -> None:
                    help="Floquet method at every point (default: product over smooth segments)")
     p.add_argument("--compiled", action="store_true",
                    help="evaluate the harmonic-balance equations as generated C (gcc, cached)")
-    p.add_argument("--json", action="store_true", help="print the branches as JSON on stdout")
+    p.add_argument("--json", action="store_true",
+                   help="print the branches as JSON on stdout (per coordinate rms and mean, per mesh the "
+                        "dynamic factor at every point)")
     p.add_argument("--out", metavar="DIR", help="write branch CSV files and JSON metadata here")
-    p.add_argument("--plot", metavar="FILE", help="write the frequency-response figure (PNG)")
+    p.add_argument("--plot", metavar="FILE",
+                   help="write the frequency-response figure (PNG, one panel per coordinate)")
     p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
     p.set_defaults(run=run)
 
@@ -50,11 +55,12 @@ def run(args) -> int:
     from ..results import save_branches
 
     model = read_model(args)
+    system = model.system()
     step = min(args.step, args.max_step)
     opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
     progress = TextProgress() if args.progress else None
     try:
-        fr = _analyse(model, args, opts, progress)
+        fr = _analyse(model, system, args, opts, progress)
     finally:
         if progress is not None:
             progress.close()
@@ -64,32 +70,33 @@ def run(args) -> int:
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled}}
+    # largest mesh force over each orbit / static mesh force; None for a dimensionless model
+    factors = branch_dynamic_factors(model, system, fr.branches)
     if args.out:
-        for path in save_branches(fr.branches, args.out, metadata=meta):
+        extra = [{"dynamic_factor": f} for f in factors]
+        for path in save_branches(fr.branches, args.out, metadata=meta, extra=extra):
             print(f"wrote {path}", file=sys.stderr)
     if args.plot:
         _plot(fr, model, args.plot)
     if args.json:
         print_json({**meta, "success": fr.success, "message": fr.message,
-                    "branches": [b.summary() for b in fr.branches]})
+                    "branches": [{**b.summary(), "dynamic_factor": f} for b, f in zip(fr.branches, factors)]})
     else:
-        _print_text(fr, model)
+        _print_text(fr, model, factors)
     return 0 if fr.success else 1
 
 
-def _analyse(model, args, opts, progress):
+def _analyse(model, system, args, opts, progress):
+    """The FrequencyResponse the options ask for, traced on ``system`` (the model's)."""
     from ..periodic.analysis import FrequencyResponse, branch_from_state, frequency_response
     from ..errors import ParameterError
 
     stability = None if args.stability == "none" else args.stability
     eta = args.period_multiple
     if args.start_state is not None:
-        system = model.system()
         if args.at is None:
             raise ParameterError("--start-state needs --at LAMBDA, the mesh frequency to integrate at")
-        if len(args.start_state) != system.n_state:
-            raise ParameterError(f"--start-state: expected {system.n_state} numbers "
-                                 f"({','.join(system.state_names)}), got {len(args.start_state)}")
+        check_state("--start-state", args.start_state, system)
         lo, hi = min(args.start, args.stop), max(args.start, args.stop)
         if not lo <= args.at <= hi:
             raise ParameterError(f"--at {args.at:g} must lie within [--from, --to] = [{lo:g}, {hi:g}]")
@@ -101,7 +108,7 @@ def _analyse(model, args, opts, progress):
         raise ParameterError("--at only applies with --start-state")
     if eta > 1 and eta & (eta - 1) == 0:
         # 2^k T branches are born at period-doublings of the 1T branch: follow them there
-        fr = frequency_response(model, start=args.start, stop=args.stop, harmonics=args.harmonics,
+        fr = frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                                 samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
                                 stability=stability, progress=progress, compiled=args.compiled)
         if not args.switch:
@@ -112,28 +119,35 @@ def _analyse(model, args, opts, progress):
         raise ParameterError(f"--period-multiple {eta}: {eta}T motions are not reached from the static "
                              "configuration or by period-doubling; give --start-state and --at (an initial "
                              "state that integrates to a {eta}T motion)".replace("{eta}", str(eta)))
-    return frequency_response(model, start=args.start, stop=args.stop, harmonics=args.harmonics,
+    return frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                               samples=args.samples, switch=args.switch,
                               max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
                               progress=progress, compiled=args.compiled)
 
 
-def _print_text(fr, model) -> None:
+def _print_text(fr, model, factors) -> None:
     print(f"model: {model.name}")
-    for k, b in enumerate(fr.branches):
+    for k, (b, factor) in enumerate(zip(fr.branches, factors)):
         lam = b.mesh_frequency
         print(f"branch {k}: {b.period_multiple}T, {len(b)} points, Lambda in [{lam.min():.4f}, {lam.max():.4f}], "
               f"{b.elapsed:.2f} s, {b.message}")
         if b.origin:
             print(f"  origin: {b.origin}")
-        import numpy as np
-
         known = bool(np.all(np.isfinite(b.max_multiplier)))
         unstable = b.stability_intervals(stable=False) if known else []
         if not known:
             print("  stability not computed")
         elif unstable:
             print("  unstable along the branch: " + ", ".join(f"({a:.4f}, {c:.4f})" for a, c in unstable))
+        if factor:
+            worst = []
+            for mesh, values in factor.items():
+                v = np.asarray(values, dtype=float)
+                if np.any(np.isfinite(v)):
+                    i = int(np.nanargmax(v))
+                    worst.append(f"{mesh} {v[i]:.3g} at Lambda = {lam[i]:.4f}")
+            if worst:
+                print("  largest dynamic factor: " + ", ".join(worst))
         for p in b.special_points:
             check = "" if p.cross_check is None else f", CVODES check {p.cross_check:.1e}"
             print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.5f}  |mu| = {abs(p.multiplier):.4f}{check}")
@@ -146,4 +160,4 @@ def _plot(fr, model, path) -> None:
 
     save_coordinate_panels(
         path, lambda ax, i, legend: plot_frequency_response(fr.branches, ax=ax, coordinate=i, legend=legend),
-        f"{model.name}: harmonic balance, R = {fr.branches[0].harmonics}")
+        f"{model.name}: harmonic balance, R = {fr.branches[0].harmonics}", n_panels=model.n_dof)

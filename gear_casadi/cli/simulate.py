@@ -6,13 +6,13 @@ import sys
 
 import numpy as np
 
-from ..errors import ParameterError
 from ..ni.integration import (
     DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
 )
 from ..progress import TextProgress
 from ._common import (
-    add_model_argument, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model,
+    STATE_HELP, STATE_METAVAR, add_model_argument, check_state, contact_summary, coordinate_backlash,
+    coordinate_index, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model,
     save_figure,
 )
 
@@ -34,8 +34,8 @@ def register(sub) -> None:
                    help=f"mesh periods recorded after the transient (default {DEFAULT_PERIODS})")
     p.add_argument("--transient", type=nonnegative_int, default=DEFAULT_TRANSIENT, metavar="M",
                    help=f"mesh periods integrated and discarded first (default {DEFAULT_TRANSIENT})")
-    p.add_argument("--initial", type=float_list(), default=None, metavar="p1,p2,v1,v2",
-                   help="initial state [p; p'] (one number per state; default rest, all zeros)")
+    p.add_argument("--initial", type=float_list(), default=None, metavar=STATE_METAVAR,
+                   help=f"initial state [p; p']: {STATE_HELP} (default rest, all zeros)")
     p.add_argument("--samples-per-period", type=positive_int, default=DEFAULT_SAMPLES_PER_PERIOD, metavar="S",
                    help=f"record samples per mesh period (default {DEFAULT_SAMPLES_PER_PERIOD})")
     p.add_argument("--max-period", type=positive_int, default=64, metavar="ETA",
@@ -47,27 +47,36 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE", default=None,
                    help="write the four-panel orbit figure (time history, spectrum, phase plane, Poincaré map)")
     p.add_argument("--coordinate", default=None, metavar="NAME",
-                   help="coordinate shown in the figure (default the first, p1)")
+                   help="coordinate shown in the figure, by name (or 0-based index; default the first)")
     p.add_argument("--progress", action="store_true", help="report progress on stderr")
     p.set_defaults(run=run)
 
 
-def summary(model, result) -> dict:
-    """The JSON document ``simulate --json`` prints."""
+def summary(model, result, system=None) -> dict:
+    """The JSON document ``simulate --json`` prints.
+
+    Takes the model, the SimulationResult and the system integrated (default
+    ``model.system()``).  Besides ``result.to_dict``: ``coordinates`` (names; ``mean`` and
+    ``rms`` are lists in this order), ``min`` and ``max`` per coordinate, per element
+    (``elements``) ``contact_loss`` and ``back_contact``, and ``dynamic_factor``
+    ``{mesh: largest mesh force / static mesh force}`` over the recorded samples (None for
+    a dimensionless model or a failed integration).
+    """
     out = {"model": model.name, "source": model.source}
     out.update(result.to_dict(max_order=_MAX_ORDER))
     N = result.n_dof
+    out["coordinates"] = list(result.state_names[:N])
+    out["dynamic_factor"] = None
     if len(result.x):
         p = result.x[:, :N]
-        lo, hi = p.min(axis=0), p.max(axis=0)
-        b = np.asarray(model.parameters.backlash, dtype=float)
-        out.update({
-            "min": lo.tolist(),
-            "max": hi.tolist(),
-            # Eq. (5b): teeth separate when |p_i| < b_i and hit the back flank when p_i < -b_i.
-            "contact_loss": (lo < b).tolist(),
-            "back_contact": (lo < -b).tolist(),
-        })
+        out.update({"min": p.min(axis=0).tolist(), "max": p.max(axis=0).tolist()})
+        out.update(contact_summary(model, result.x))
+        if result.success and len(result.x) >= 2:
+            from ..model.forces import dynamic_factors
+
+            system = model.system() if system is None else system
+            # every recorded sample lies on the steady motion (the transient was discarded)
+            out["dynamic_factor"] = dynamic_factors(model, system, result.t, result.x, result.mesh_frequency)
     return out
 
 
@@ -106,8 +115,16 @@ def _text(model, result, s: dict) -> str:
         f"{'r.m.s. (Eq. 14a; sqrt(2) x statistical)':42s}{_fmt(result.rms)}",
         f"{'min':42s}{_fmt(s['min'])}",
         f"{'max':42s}{_fmt(s['max'])}",
-        f"{'contact loss (|p| < b somewhere)':42s}" + "  ".join(f"{str(v):>12s}" for v in s["contact_loss"]),
     ]
+    if coordinate_backlash(model) is not None:  # element i is coordinate i: one aligned row
+        lines.append(f"{'contact loss (|p| < b somewhere)':42s}"
+                     + "  ".join(f"{str(v):>12s}" for v in s["contact_loss"]))
+    else:  # elements named apart from the coordinates (mesh1 of p1, ...), or mapped onto them
+        lines.append(f"{'contact loss (|delta| < b somewhere)':42s}"
+                     + ", ".join(f"{e} {v}" for e, v in zip(s["elements"], s["contact_loss"])))
+    if s.get("dynamic_factor"):
+        lines.append(f"{'dynamic factor (max mesh force / static)':42s}"
+                     + ", ".join(f"{k} {v:.4g}" for k, v in s["dynamic_factor"].items()))
     amps = result.amplitudes
     keep = [i for i, o in enumerate(result.orders) if o <= _MAX_ORDER + 1e-12]
     if keep:
@@ -127,17 +144,10 @@ def _text(model, result, s: dict) -> str:
 def run(args) -> int:
     model = read_model(args)
     system = model.system()
-    if args.initial is not None and len(args.initial) != system.n_state:
-        raise ParameterError(
-            f"--initial: expected {system.n_state} comma-separated numbers ({', '.join(system.state_names)}), "
-            f"got {len(args.initial)}"
-        )
+    check_state("--initial", args.initial, system)
     coordinate = 0
     if args.coordinate is not None:
-        names = system.coordinate_names
-        if args.coordinate not in names:
-            raise ParameterError(f"--coordinate: expected one of {', '.join(names)}, got {args.coordinate!r}")
-        coordinate = names.index(args.coordinate)
+        coordinate = coordinate_index("--coordinate", args.coordinate, system.coordinate_names)
     meter = TextProgress() if args.progress else None
     try:
         result = simulate(
@@ -148,7 +158,7 @@ def run(args) -> int:
     finally:
         if meter is not None:
             meter.close()
-    s = summary(model, result)
+    s = summary(model, result, system)
     if args.json:
         print_json(s)
     else:
@@ -161,8 +171,10 @@ def run(args) -> int:
 
         from ..plotting.orbit import plot_orbit
 
-        b = float(model.parameters.backlash[coordinate])
-        fig = plot_orbit(result, coordinate=coordinate, edges=(-b, b))
+        b = coordinate_backlash(model)
+        # dashed lines at the dead-zone edges, where the coordinate is an element with a clearance
+        edges = (-b[coordinate], b[coordinate]) if b is not None and b[coordinate] > 0 else None
+        fig = plot_orbit(result, coordinate=coordinate, edges=edges)
         save_figure(fig, args.plot)
         plt.close(fig)
     if not result.success:

@@ -54,9 +54,10 @@ def assignment(text: str) -> tuple[str, object]:
 def register(sub) -> None:
     p = sub.add_parser("study", help="frequency responses for several values of one parameter (Figs. 22-24)",
                        description="Frequency responses for several values of one parameter. NAME is a model-file "
-                                   "field (load.input_torque), a dimensionless coefficient (zeta, backlash, ...), "
-                                   "damping_ratio (the paper's zeta: c1, c2 scaled by zeta/0.05) or "
-                                   "stiffness_amplitude (kappa_2 of both meshes).")
+                                   "field (load.input_torque; in a topology model the element is named: "
+                                   "mesh.stage1.mean_stiffness, shaft.input.torque), a dimensionless coefficient "
+                                   "of the two-mesh forms (zeta, backlash, ...), damping_ratio (the paper's zeta: "
+                                   "c1, c2 scaled by zeta/0.05) or stiffness_amplitude (kappa_2 of every mesh).")
     add_model_argument(p)
     p.add_argument("--parameter", required=True, metavar="NAME", help="the parameter to vary")
     p.add_argument("--values", required=True, type=value_list, metavar="V1,V2,...",
@@ -89,7 +90,7 @@ def register(sub) -> None:
                    help="scheduler of a running dask.distributed cluster (with --executor dask)")
     p.add_argument("--out", metavar="DIR", help="write every finished curve here (CSV + JSON)")
     p.add_argument("--resume", action="store_true", help="skip the values already finished in --out")
-    p.add_argument("--plot", metavar="FILE", help="write the two-panel figure (PNG)")
+    p.add_argument("--plot", metavar="FILE", help="write the figure (PNG, one panel per coordinate)")
     p.add_argument("--json", action="store_true", help="print the study as JSON on stdout")
     p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
     p.set_defaults(run=run)
@@ -152,4 +153,4 @@ def _plot(result, model, path) -> None:
 
     save_coordinate_panels(
         path, lambda ax, i, legend: plot_study(result, ax=ax, coordinate=i, legend=legend),
-        f"{model.name}: harmonic balance for several {result.parameter}")
+        f"{model.name}: harmonic balance for several {result.parameter}", n_panels=model.n_dof)

@@ -22,7 +22,8 @@ def plot_bifurcation(result, *, ax=None, coordinate: int = 0, markersize: float 
     """Poincare samples of one state component against Lambda, as small dots.
 
     Takes a :class:`~gear_casadi.sweep.SweepResult`, an optional matplotlib
-    ``ax`` and the state component (default 0, p1).  Returns the axes.
+    ``ax`` and the state component (index into ``state_names``: N coordinates
+    then N velocities; default 0, the first coordinate).  Returns the axes.
     Raises ParameterError for a coordinate out of range.
     """
     poincare = np.asarray(result.poincare)

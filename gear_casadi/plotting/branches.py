@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 from typing import Iterable, Sequence
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..periodic import fourier
 
 __all__ = ["plot_frequency_response", "PERIOD_COLOURS"]
@@ -15,17 +17,42 @@ _MARKERS = {"fold": ("^", "fold"), "period-doubling": ("o", "period-doubling"),
             "neimark-sacker": ("D", "Neimark-Sacker"), "branch-point": ("s", "branch point")}
 
 
+def _coordinate_label(branch, coordinate: int) -> tuple[str, str]:
+    """(name as drawn, the index in amplitude superscripts) of one coordinate of a branch.
+
+    The paper's p1, p2 ... keep their TeX form ($p_1$); any other coordinate name (a mesh or
+    coupling of a topology model: "stage1", "pinion-idler") is drawn as written.
+    """
+    names = tuple(getattr(branch, "coordinate_names", ()) or ())
+    name = names[coordinate] if coordinate < len(names) else f"p{coordinate + 1}"
+    if re.fullmatch(r"p\d+", name):
+        return f"$p_{{{name[1:]}}}$", name[1:]
+    return name, name
+
+
+def _check_coordinate(branch, coordinate) -> None:
+    n = branch.coefficients.shape[1]
+    if isinstance(coordinate, bool) or not isinstance(coordinate, (int, np.integer)) or not 0 <= coordinate < n:
+        raise ParameterError(f"coordinate: expected an integer in [0, {n - 1}] (one of "
+                             f"{', '.join(branch.coordinate_names)}), got {coordinate!r}")
+
+
 def _quantity(branch, quantity, coordinate):
+    _check_coordinate(branch, coordinate)
+    name, index = _coordinate_label(branch, coordinate)
     if quantity == "rms":
-        return branch.rms[:, coordinate], f"$p_{coordinate + 1}$ r.m.s. (Eq. 14a, $\\sqrt{{2}}\\times$ statistical)"
+        return branch.rms[:, coordinate], f"{name} r.m.s. (Eq. 14a, $\\sqrt{{2}}\\times$ statistical)"
     if quantity == "mean":
-        return branch.mean[:, coordinate], f"mean of $p_{coordinate + 1}$"
+        return branch.mean[:, coordinate], f"mean of {name}"
     if isinstance(quantity, tuple) and quantity[0] == "amplitude":
         # A_{order} with order = r / eta: harmonic r = order * eta * b of the branch's series
         order = quantity[1]
         r = order * branch.period_multiple * branch.excitation_period
         k = int(round(r))
-        label = f"$A^{{({coordinate + 1})}}_{{{_order_text(order)}}}$"
+        if name.startswith("$"):
+            label = f"$A^{{({index})}}_{{{_order_text(order)}}}$"
+        else:
+            label = f"$A_{{{_order_text(order)}}}$ of {name}"
         if abs(r - k) > 1e-9 or k < 1 or k > branch.harmonics:
             return np.full(len(branch), np.nan), label
         return branch.amplitudes[:, coordinate, k - 1], label
@@ -65,11 +92,13 @@ def plot_frequency_response(
     Parameters
     ----------
     branches : iterable of Branch (a FrequencyResponse's ``branches``)
+    coordinate : index of the coordinate drawn (0 = the first); the axis is labelled
+        with its name (``Branch.coordinate_names``).
     quantity : "rms" (Eq. 14a), "mean", or ("amplitude", order) with order
         r/eta as in Figs. 6-7 (e.g. ("amplitude", 0.5) for A_{1/2}).
     ni_points : (mesh_frequency, value) pairs from numerical integration,
         drawn as open squares (Fig. 3).
-    Returns the axes.
+    Returns the axes.  Raises ParameterError for a coordinate the branches do not have.
     """
     import matplotlib.pyplot as plt
 

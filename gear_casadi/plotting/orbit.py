@@ -34,7 +34,7 @@ def plot_orbit(result, *, fig=None, coordinate: int = 0, max_order: float = 3.0,
     Takes
         result: a :class:`~gear_casadi.integration.SimulationResult`.
         fig: a matplotlib Figure to draw into (cleared first); None creates one.
-        coordinate: index of the coordinate shown (0 = p1).
+        coordinate: index of the coordinate shown (0 = the first, e.g. p1).
         max_order: right end of the spectrum axis, in orders of the mesh
             frequency (3 shows the 1/2 and 1/4 orders of 2T and 4T motions).
         periods_shown: mesh periods in panel (a); default several periods of the

@@ -13,10 +13,11 @@ import json
 import platform
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..periodic import fourier
 from .._version import __version__
 from ..periodic.harmonic_balance import PeriodicOrbit
@@ -76,6 +77,8 @@ class Branch:
     (complex, sorted by modulus, NaN when stability was not computed),
     ``stable (n,)``, ``arclength (n,)``.  Derived: ``rms`` (Eq. 14a, mean
     excluded, sqrt(2) x statistical), ``mean``, ``amplitudes`` (Eq. 14b).
+    ``coordinate_names`` has one name per coordinate (N of them); left empty it
+    becomes p1, ..., pN.
     """
 
     period_multiple: int
@@ -94,9 +97,23 @@ class Branch:
     success: bool
     message: str
     stability_method: str = "product"
-    coordinate_names: tuple[str, ...] = ("p1", "p2")
+    coordinate_names: tuple[str, ...] = ()
     elapsed: float = 0.0
     origin: str = ""
+
+    def __post_init__(self):
+        n_dof = int(np.shape(self.coefficients)[1]) if np.ndim(self.coefficients) == 3 else None
+        names = tuple(self.coordinate_names)
+        if not names and n_dof is not None:
+            names = tuple(f"p{i + 1}" for i in range(n_dof))
+        if n_dof is not None and len(names) != n_dof:
+            raise ParameterError(f"coordinate_names: expected {n_dof} names (one per coordinate of the "
+                                 f"coefficients), got {len(names)}: {list(names)}")
+        object.__setattr__(self, "coordinate_names", names)
+
+    @property
+    def n_dof(self) -> int:
+        return len(self.coordinate_names)
 
     def __len__(self) -> int:
         return len(self.parameter_values)
@@ -133,6 +150,41 @@ class Branch:
         return PeriodicOrbit(float(self.mesh_frequency[i]), self.period_multiple, self.excitation_period,
                              self.coefficients[i].copy(), float(self.residual_norm[i]), 0, True, "", self.samples)
 
+    def dynamic_factors(self, model, system=None, *, samples: int | None = None) -> dict[str, np.ndarray] | None:
+        """The dynamic factor of every loaded mesh at every branch point.
+
+        Takes the model the branch was traced on (its force scales and static mesh forces),
+        its MechanicalSystem (default ``model.system()``) and the number of time samples per
+        motion period each orbit is evaluated at (default ``max(256, 16 R)``, which resolves
+        the R harmonics of the series and the impacts they describe).  The dynamic factor is
+        :func:`gear_casadi.model.forces.dynamic_factors`: the largest mesh force over the
+        orbit over the static mesh force.
+
+        Returns ``{mesh name: (n,) array}`` (couplings and unloaded meshes left out), or None
+        for a model without units (the dimensionless form).  Raises ParameterError when
+        ``samples`` is not an integer >= 4 or the system's coordinates are not the branch's.
+        """
+        from ..model.forces import dynamic_factors
+
+        if getattr(model, "element_force_scale", None) is None or getattr(model, "static_element_force", None) is None:
+            return None
+        system = model.system() if system is None else system
+        if tuple(system.coordinate_names) != tuple(self.coordinate_names):
+            raise ParameterError(f"system: expected the coordinates of the branch "
+                                 f"({', '.join(self.coordinate_names)}), got {', '.join(system.coordinate_names)}")
+        Q = max(256, 16 * self.harmonics) if samples is None else samples
+        if isinstance(Q, bool) or not isinstance(Q, (int, np.integer)) or Q < 4:
+            raise ParameterError(f"samples: expected an integer >= 4, got {samples!r}")
+        unit = np.arange(int(Q)) / Q
+        out: dict[str, np.ndarray] = {}
+        for k in range(len(self)):
+            orbit = self.orbit(k)
+            t = unit * orbit.period
+            factors = dynamic_factors(model, system, t, orbit.state(t).T, orbit.mesh_frequency)
+            for name, value in factors.items():
+                out.setdefault(name, np.full(len(self), np.nan))[k] = value
+        return out
+
     def reversed(self) -> "Branch":
         """The same branch traversed the other way (special-point indices remapped)."""
         n = len(self)
@@ -167,7 +219,12 @@ class Branch:
         return out
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready columns (the `hbm --json` branch record)."""
+        """JSON-ready columns (the `hbm --json` branch record).
+
+        Per coordinate: ``coordinates`` (the names), ``rms`` and ``mean`` as lists in
+        coordinate order, each a list over the branch points; the same columns also as
+        ``rms_<name>`` and ``mean_<name>`` (the keys of the first releases).
+        """
         names = self.coordinate_names
         d: dict[str, Any] = {
             "period_multiple": self.period_multiple,
@@ -183,6 +240,9 @@ class Branch:
         if self.parameter != "mesh_frequency":
             d["parameter_values"] = self.parameter_values.tolist()
         rms, mean = self.rms, self.mean
+        d["coordinates"] = list(names)
+        d["rms"] = rms.T.tolist()
+        d["mean"] = mean.T.tolist()
         for i, nm in enumerate(names):
             d[f"rms_{nm}"] = rms[:, i].tolist()
         for i, nm in enumerate(names):
@@ -243,13 +303,21 @@ def _columns(branch: Branch):
 
 
 def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata: dict | None = None,
-                  stem: str = "branch") -> list[Path]:
+                  stem: str = "branch", extra: Sequence[Mapping[str, Any]] | None = None) -> list[Path]:
     """Write ``<stem>_<k>.csv`` per branch and ``<stem>.json`` with metadata and special points.
 
-    Returns the written paths; :func:`load_branch` reads a branch back.
+    Takes the branches, the directory (created if missing), ``metadata`` merged into the
+    JSON document, the file stem and ``extra``: one mapping per branch whose entries are
+    added to that branch's JSON record (e.g. ``dynamic_factor``).  Every record also holds
+    ``coordinates`` and, per coordinate, ``rms`` and ``mean`` over the branch points.
+    Returns the written paths; :func:`load_branch` reads a branch back.  Raises
+    ParameterError when ``extra`` does not have one entry per branch.
     """
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
+    branches = list(branches)
+    if extra is not None and len(extra) != len(branches):
+        raise ParameterError(f"extra: expected one mapping per branch ({len(branches)}), got {len(extra)}")
     written, records = [], []
     for k, br in enumerate(branches):
         path = d / f"{stem}_{k}.csv"
@@ -267,7 +335,13 @@ def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata
             "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
             "elapsed_seconds": br.elapsed,
             "special_points": [p.to_dict() for p in br.special_points],
+            "coordinates": list(br.coordinate_names),
+            "mesh_frequency": br.mesh_frequency.tolist(),
+            "rms": br.rms.T.tolist(),
+            "mean": br.mean.T.tolist(),
         }
+        if extra is not None:
+            rec.update(extra[k])
         records.append(rec)
     meta = {"branches": records, "versions": versions()}
     if metadata:

@@ -293,7 +293,7 @@ class IslandSearch:
 
     At every Lambda of ``mesh_frequencies`` the fixed-step integrator runs
     ``initial_states`` random initial states (seeded by ``seed``) drawn in the
-    box ``static configuration +- spread`` (p1, p2, p1', p2'), discards
+    box ``static configuration +- spread`` (see :meth:`state_spread`), discards
     ``transient`` excitation periods and classifies ``record`` Poincare samples
     (:func:`gear_casadi.coexistence.coexisting_motions`).  Every
     ``period_multiple``-T motion found that lies on no branch known so far is
@@ -304,12 +304,17 @@ class IslandSearch:
     (default: the study's range) limits the continuation of the branches
     found, e.g. wider than the study's range to close an island that reaches
     beyond it.
+
+    ``spread`` is either 4 numbers, (first coordinate, every other coordinate,
+    first velocity, every other velocity) -- for the paper's two-DOF train exactly
+    (p1, p2, p1', p2'), and broadcast over the N coordinates of any other model --
+    or 2N numbers for N >= 3, one per state (N coordinates then N velocities).
     """
 
     period_multiple: int
     mesh_frequencies: tuple[float, ...]
     initial_states: int = 48
-    spread: tuple[float, float, float, float] = (2.0, 3.0, 1.0, 4.0)
+    spread: tuple[float, ...] = (2.0, 3.0, 1.0, 4.0)
     transient: int = 1000
     record: int = 48
     seed: int = 0
@@ -335,9 +340,17 @@ class IslandSearch:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
                 raise ParameterError(f"IslandSearch.{name} must be an integer >= {lo}, got {v!r}")
-        sp = np.asarray(self.spread, dtype=float)
-        if sp.shape != (4,) or not np.all(np.isfinite(sp)) or np.any(sp < 0):
-            raise ParameterError(f"IslandSearch.spread must be 4 non-negative numbers (p1, p2, p1', p2'), got {self.spread!r}")
+        try:
+            sp = np.asarray(self.spread, dtype=float)
+        except (TypeError, ValueError):
+            sp = np.zeros(0)
+        # 2N = 2 or 4 would be ambiguous with the 4-entry shorthand (and N = 1 needs no more
+        # than it gives), so an explicit per-state spread is for N >= 3 only.
+        if (sp.ndim != 1 or not (sp.size == 4 or (sp.size >= 6 and sp.size % 2 == 0))
+                or not np.all(np.isfinite(sp)) or np.any(sp < 0)):
+            raise ParameterError(f"IslandSearch.spread: expected 4 non-negative numbers (first coordinate, other "
+                                 f"coordinates, first velocity, other velocities) or 2N for N >= 3 (N coordinates "
+                                 f"then N velocities), got {self.spread!r}")
         object.__setattr__(self, "spread", tuple(float(x) for x in sp))
         h = self.harmonics
         if h is not None and (isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1):
@@ -352,6 +365,23 @@ class IslandSearch:
             if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
                 raise ParameterError(f"IslandSearch.bounds must be (low, high) with 0 < low < high, got {self.bounds!r}")
             object.__setattr__(self, "bounds", (lo, hi))
+
+    def state_spread(self, n_dof: int) -> np.ndarray:
+        """The half-widths of the box of initial states for an ``n_dof``-coordinate model, shape (2 n_dof,).
+
+        A 4-entry spread (a, b, c, d) gives a to the first coordinate, b to every other one,
+        c to the first velocity and d to every other one; a 2N-entry spread is used as it is.
+        Raises ParameterError when a 2N-entry spread does not have 2 * n_dof entries.
+        """
+        sp = np.asarray(self.spread, dtype=float)
+        if sp.size == 4:
+            a, b, c, d = sp
+            return np.concatenate([[a], np.full(n_dof - 1, b), [c], np.full(n_dof - 1, d)])
+        if sp.size != 2 * n_dof:
+            raise ParameterError(f"IslandSearch.spread: expected 4 or {2 * n_dof} numbers for this model of "
+                                 f"{n_dof} coordinates ({n_dof} coordinate spreads then {n_dof} velocity "
+                                 f"spreads), got {sp.size}")
+        return sp.copy()
 
     def as_dict(self) -> dict:
         return _plain(asdict(self))
@@ -422,7 +452,7 @@ def search_isolated_branches(
     opts = replace(opts, max_step=step_max, step=min(opts.step, step_max))
     fns = hb_functions(system, harmonics=R, period_multiple=eta)
     centre = np.concatenate([system.static_guess, np.zeros(system.n_dof)])
-    sp = np.asarray(search.spread)
+    sp = search.state_spread(system.n_dof)
     box = np.stack([centre - sp, centre + sp], axis=1)
     X0 = random_initial_states(box, search.initial_states, seed=search.seed)
     found: list[Branch] = []
@@ -840,6 +870,7 @@ def run_study(
         bad = [x for x in s.mesh_frequencies if not lo <= x <= hi]
         if bad:
             raise ParameterError(f"search mesh_frequencies {bad} lie outside the search range [{lo:g}, {hi:g}]")
+        s.state_spread(m.n_dof)  # a spread of the wrong length fails here, not in a worker
     if executor not in EXECUTORS:
         raise ParameterError(f"executor must be one of {', '.join(map(repr, EXECUTORS))}, got {executor!r}")
     workers = _check_positive_int("workers", workers)
@@ -990,7 +1021,7 @@ def _run_dask(tasks, finished, *, workers, dask_address):
     else:
         # one thread per worker process: CasADi integrators are not thread safe
         cluster = LocalCluster(n_workers=min(workers, len(tasks)), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+                               dashboard_address=None, host="127.0.0.1")  # this machine only
         client = Client(cluster)
         owned += [client, cluster]
     futures = []
