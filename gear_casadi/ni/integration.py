@@ -36,6 +36,7 @@ import numpy as np
 from ..periodic import fourier
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
+from ..interrupt import guard
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
 
 __all__ = [
@@ -517,7 +518,8 @@ def simulate(
         nonlocal n_steps, failure
         F = _integrator_for(system, span, n_out, method, rtol, atol)
         try:
-            xs = np.array(F(x0=x_start, p=p)["xf"]).reshape(n, n_out)
+            with guard():
+                xs = np.array(F(x0=x_start, p=p)["xf"]).reshape(n, n_out)
         except RuntimeError as exc:
             failure = f"CVODES failed between t/T = {done} and {done + span}: {_first_line(exc)}"
             return None

@@ -35,6 +35,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from ..errors import ConvergenceError, ParameterError
+from ..interrupt import guard
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 
 __all__ = [
@@ -138,7 +139,8 @@ def largest_lyapunov_exponent(
         growth = np.empty(transient + periods)
         for k in range(transient + periods):
             try:
-                zf = np.asarray(F(x0=np.r_[x, w], p=p)["xf"]).ravel()
+                with guard():
+                    zf = np.asarray(F(x0=np.r_[x, w], p=p)["xf"]).ravel()
             except RuntimeError as exc:
                 raise ConvergenceError(f"CVODES failed at Lambda = {lam:g}, period {k}: {exc}") from exc
             x, wt = zf[:n], zf[n:]
@@ -179,7 +181,8 @@ def cvodes_poincare_samples(
     th = system.theta if theta is None else _vector(theta, np.size(system.theta), "theta")
     F = _cvodes_plain(system, _positive(reltol, "reltol"), _positive(abstol, "abstol"), periods)
     try:
-        X = np.asarray(F(x0=x, p=np.r_[lam, th])["xf"])
+        with guard():
+            X = np.asarray(F(x0=x, p=np.r_[lam, th])["xf"])
     except RuntimeError as exc:
         raise ConvergenceError(f"CVODES failed at Lambda = {lam:g}: {exc}") from exc
     return X.T.copy()

@@ -39,6 +39,7 @@ import numpy as np
 from . import fourier
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
+from ..interrupt import guard
 
 __all__ = [
     "HarmonicBalanceFunctions",
@@ -419,7 +420,8 @@ def solve_orbit(
 
     if newton == "rootfinder":
         rf = fns.rootfinder
-        u = np.array(rf(c0.ravel(), np.concatenate([[mesh_frequency], th]))).ravel()
+        with guard():  # a Ctrl-C inside the rootfinder stays an interruption
+            u = np.array(rf(c0.ravel(), np.concatenate([[mesh_frequency], th]))).ravel()
         stats = rf.stats()
         r, _, _ = fns.evaluate(u, mesh_frequency, th)
         nrm, it = residual_norm(r, scale), int(stats.get("iter_count", 0))

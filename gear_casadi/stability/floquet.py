@@ -63,6 +63,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
+from ..interrupt import guard
 
 __all__ = [
     "CriticalMultiplier",
@@ -524,7 +525,7 @@ def _cvodes_monodromy(system: MechanicalSystem, x0: np.ndarray, lam: float, eta:
     info = dict(period=P, mesh_frequency=lam, period_multiple=eta)
     fn = _monodromy_function(system.rhs, system.n_state, system.layout.size, tol, method)
     try:
-        with _CVODES_LOCK:
+        with _CVODES_LOCK, guard():
             _, M = fn(x0, _parameters(lam, theta, P))
     except RuntimeError as exc:
         return _failed(system.n_state, "cvodes", f"CVODES failed: {_first_line(exc)}", **info)
@@ -967,7 +968,8 @@ class FloquetSolver:
             batch.lam[0] = lam
             batch.theta[: th.size] = th
             try:
-                A = batch()
+                with guard():
+                    A = batch()
             except RuntimeError as exc:
                 return _failed(n, "product", str(exc), steps=K, **info)
             if self.steps is not None or attempt == 2:

@@ -28,6 +28,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
+from ..interrupt import guard
 from .floquet import (
     CVODES_METHOD,
     CVODES_TOL,
@@ -165,7 +166,7 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
                               message=message)
 
     try:
-        with _CVODES_LOCK:
+        with _CVODES_LOCK, guard():
             x = np.array(rf(x_guess, par), dtype=float).ravel()
             stats = rf.stats()
             r = np.array(G(x, par), dtype=float).ravel() if np.all(np.isfinite(x)) else np.full(n, np.nan)
@@ -256,7 +257,7 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
         return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"shooting failed: {sh.message}", samples)
     F = _period_integrator(system.rhs, system.n_state, system.layout.size, flow_tol, "adams", samples)
     try:
-        with _CVODES_LOCK:
+        with _CVODES_LOCK, guard():
             X = np.array(F(x0=sh.x0, p=_parameters(lam, th, P))["xf"], dtype=float)
     except RuntimeError as exc:
         return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"CVODES failed: {_first_line(exc)}", samples)

@@ -1,0 +1,94 @@
+"""Ctrl-C is an interruption everywhere: a real SIGINT sent to a subprocess while CVODES runs."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _interrupt_after(code: str, delay: float, marker: str = "started") -> subprocess.CompletedProcess:
+    """Run ``code`` in a fresh interpreter, SIGINT it ``delay`` s after it prints ``marker``."""
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-c", textwrap.dedent(code)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    assert proc.stdout.readline().strip() == marker
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def test_sigint_inside_cvodes_is_a_keyboard_interrupt_not_a_numerical_failure():
+    # Without the guard CasADi turns the interrupt into "CV_RHSFUNC_FAIL" and simulate reports
+    # a failed integration (success False) as if the model had failed.
+    code = """
+        import gear_casadi as gc
+        system = gc.load_model("models/al_shyyab_2005.toml").system()
+        print("started", flush=True)
+        try:
+            r = gc.simulate(system, 3.8, periods=10_000_000, transient=0)
+            print("returned", r.success, r.message)
+        except KeyboardInterrupt:
+            print("interrupted")
+    """
+    run = _interrupt_after(code, 2.0)
+    assert run.stdout.strip().splitlines()[-1] == "interrupted", (run.stdout, run.stderr)
+
+
+def test_guard_turns_a_swallowed_interrupt_into_keyboard_interrupt():
+    code = """
+        import signal, os
+        from gear_casadi.interrupt import guard, interrupted
+        print("started", flush=True)
+        try:
+            with guard():
+                try:
+                    signal.pause()          # the signal arrives here; a numerical-failure handler swallows it
+                except KeyboardInterrupt as exc:
+                    raise RuntimeError("rhs failed") from exc
+        except KeyboardInterrupt:
+            print("interrupted", interrupted(), signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+    """
+    run = _interrupt_after(code, 0.5)
+    assert run.stdout.strip().splitlines()[-1] == "interrupted True True", (run.stdout, run.stderr)
+
+
+def test_guard_leaves_a_programs_own_handler_alone():
+    import signal as sig
+
+    from gear_casadi.interrupt import guard
+
+    def mine(signum, frame):
+        pass
+
+    previous = sig.signal(sig.SIGINT, mine)
+    try:
+        with guard():
+            assert sig.getsignal(sig.SIGINT) is mine
+    finally:
+        sig.signal(sig.SIGINT, previous)
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "models/al_shyyab_2005.toml", "--mesh-frequency", "3.8", "--periods", "1000000"],
+])
+def test_cli_exits_130_on_sigint(argv):
+    code = f"""
+        import sys
+        from gear_casadi.cli import main
+        print("started", flush=True)
+        sys.exit(main({argv!r}))
+    """
+    run = _interrupt_after(code, 2.0)
+    assert run.returncode == 130, (run.returncode, run.stdout, run.stderr)
+    assert "Traceback" not in run.stderr
+    assert "interrupted" in run.stderr
