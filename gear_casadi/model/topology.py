@@ -95,6 +95,7 @@ SCALES_KEYS = {
     "length": "characteristic length b_c in m",
     "frequency": "characteristic frequency omega_c in rad/s (default sqrt(k_m / m_eq) of the reference mesh)",
 }
+_PLURAL = {"shaft": "shafts", "gear": "gears", "mesh": "meshes", "coupling": "couplings"}
 KEYS = {"shaft": SHAFT_KEYS, "gear": GEAR_KEYS, "mesh": MESH_KEYS, "coupling": COUPLING_KEYS,
         "load": LOAD_KEYS, "scales": SCALES_KEYS}
 REQUIRED = {"shaft": ("name",), "gear": ("name", "shaft", "teeth", "base_radius", "inertia"),
@@ -228,9 +229,10 @@ class _Reader:
                                        f"blanks, got {name!r}")
         prefix = f"{table}.{name}"
         if name in seen:
-            self.fail(f"{where}.name", f"two {seen[name]}s are named {name!r}; names must be unique "
+            both = (f"two {_PLURAL[table]} are" if seen[name] == table else f"a {seen[name]} and a {table} are both")
+            self.fail(f"{where}.name", f"{both} named {name!r}; expected names that are unique "
                                        + ("among the meshes and couplings (they name the coordinates)"
-                                          if table in ("mesh", "coupling") else f"among the {table}s"))
+                                          if table in ("mesh", "coupling") else f"among the {_PLURAL[table]}"))
         seen[name] = table
         for key in body:
             if key not in KEYS[table]:
@@ -274,7 +276,8 @@ class _Reader:
         for x in val:
             if x not in known:
                 hint = _did_you_mean(x, known)
-                self.fail(f"{field}.{key}", f"unknown {what} {x!r}{hint}; the {what}s are {', '.join(known) or 'none'}")
+                self.fail(f"{field}.{key}", f"unknown {what} {x!r}{hint}; expected one of the {what}s "
+                                            f"{', '.join(known) or '(none declared)'}")
         return val[0], val[1]
 
 
@@ -286,7 +289,7 @@ def _read(doc: Mapping[str, Any], v: _Validator):
             extra = ""
             if table in ("gears", "meshes", "dimensionless"):
                 extra = "; the two-mesh forms ([gears], [meshes], [dimensionless]) cannot be mixed with [[shaft]]/[[gear]]/[[mesh]]"
-            r.fail(str(table), f"unknown table{hint}{extra}; a topology model has "
+            r.fail(str(table), f"unknown table{hint}{extra}; expected only the tables of a topology model, "
                                f"{', '.join(f'[[{t}]]' if t in _ARRAYS else f'[{t}]' for t in TOPOLOGY_TABLES)}")
     for table in ("load", "scales"):
         if table in doc:
@@ -317,8 +320,8 @@ def _read(doc: Mapping[str, Any], v: _Validator):
         shaft = body["shaft"]
         if not isinstance(shaft, str) or shaft not in shafts:
             hint = _did_you_mean(str(shaft), shafts) if isinstance(shaft, str) else ""
-            r.fail(f"{f}.shaft", f"unknown shaft {_show(shaft)}{hint}; a gear sits on one of the shafts "
-                                 f"{', '.join(shafts)}")
+            r.fail(f"{f}.shaft", f"unknown shaft {_show(shaft)}{hint}; expected one of the shafts "
+                                 f"{', '.join(shafts)} (the one the gear sits on)")
         teeth = body["teeth"]
         if isinstance(teeth, bool) or not isinstance(teeth, int) or teeth < 1:
             r.fail(f"{f}.teeth", f"expected a positive integer number of teeth, got {_show(teeth)}")
@@ -337,18 +340,18 @@ def _read(doc: Mapping[str, Any], v: _Validator):
         ga, gb = gears[a], gears[b]
         if ga.shaft == gb.shaft:
             r.fail(f"{f}.gears", f"gears {a!r} and {b!r} are both on shaft {ga.shaft!r}; a mesh joins gears "
-                                 "on different shafts")
+                                 "on different shafts (expected gears on two different shafts)")
         key = frozenset((a, b))
         if key in pairs_seen:
             r.fail(f"{f}.gears", f"gears {a!r} and {b!r} already mesh in {pairs_seen[key]!r}; "
-                                 "a pair of gears has one mesh")
+                                 "expected one mesh per pair of gears")
         pairs_seen[key] = name
         ratio_r, ratio_z = ga.base_radius / gb.base_radius, ga.teeth / gb.teeth
         if abs(ratio_r - ratio_z) > _RADIUS_RTOL * ratio_z:
             r.fail(f"{f}.gears", f"teeth and base radii disagree: {a!r} has {ga.teeth} teeth on r = "
                                  f"{ga.base_radius:g} m and {b!r} {gb.teeth} on r = {gb.base_radius:g} m, so "
                                  f"r_a/r_b = {ratio_r:.9g} but Z_a/Z_b = {ratio_z:.9g}; in mesh they must be equal "
-                                 "(the same base pitch)")
+                                 "(the same base pitch): expected teeth in the ratio of the base radii")
         has_c, has_z = "damping" in body, "damping_ratio" in body
         if has_c == has_z:
             r.fail(f"{f}.damping", "expected exactly one of damping (N s/m) and damping_ratio, got "
@@ -384,7 +387,7 @@ def _read(doc: Mapping[str, Any], v: _Validator):
             r.fail("load.balance", f"unknown shaft {_show(balance)}{hint}; expected one of {', '.join(shafts)}")
         if shafts[balance].fixed:
             r.fail("load.balance", f"shaft {balance!r} is fixed: it does not turn, so its torque does no work and "
-                                   "cannot balance the train; name a shaft that turns")
+                                   "cannot balance the train; expected a shaft that turns")
     scales = doc["scales"]
     length = v.number(scales, "scales.length", positive=True)
     frequency = v.number(scales, "scales.frequency", positive=True, required=False)
@@ -404,8 +407,9 @@ def _element_shafts(e: _Element, gears: Mapping[str, _Gear]) -> tuple[str, str]:
 def _check_graph(r: _Reader, shafts, gears, elements) -> None:
     """Every shaft connected, nothing free to move excluded, no closed loop (fixed shafts are one node)."""
     if all(s.fixed for s in shafts.values()):
-        r.fail("shaft", "every shaft is fixed: nothing is free to move; at least one shaft needs fixed = false")
-    node = {n: ("ground" if s.fixed else n) for n, s in shafts.items()}
+        r.fail("shaft", "every shaft is fixed: nothing is free to move; expected at least one shaft with fixed = false")
+    # The fixed shafts are one ground node, None: a free shaft may be called "ground".
+    node = {n: (None if s.fixed else n) for n, s in shafts.items()}
     touched = {n: False for n in shafts}
     for e in elements:
         for s in _element_shafts(e, gears):
@@ -414,8 +418,8 @@ def _check_graph(r: _Reader, shafts, gears, elements) -> None:
         if not used:
             on = [g.name for g in gears.values() if g.shaft == n]
             detail = f" (its gears {', '.join(map(repr, on))} are in no mesh)" if on else ""
-            r.fail(shafts[n].field, f"shaft {n!r} is connected to nothing{detail}; every shaft needs a gear in a "
-                                    "mesh or a coupling")
+            r.fail(shafts[n].field, f"shaft {n!r} is connected to nothing{detail}; expected every shaft to have a "
+                                    "gear in a mesh or a coupling")
     parent: dict[str, str] = {}
 
     def root(x):
@@ -426,15 +430,16 @@ def _check_graph(r: _Reader, shafts, gears, elements) -> None:
     adjacency: dict[str, list[tuple[str, str]]] = {}
     for e in elements:
         a, b = (node[s] for s in _element_shafts(e, gears))
-        if a == b == "ground":
-            r.fail(e.field, f"{e.kind} {e.name!r} joins two fixed shafts: nothing in it can move")
+        if a is None and b is None:
+            r.fail(e.field, f"{e.kind} {e.name!r} joins two fixed shafts: nothing in it can move; expected at least "
+                            "one end on a shaft that turns")
         ra, rb = root(a), root(b)
         if ra == rb:
             path = _path(adjacency, a, b)
-            loop = " -> ".join(path + [a]) if path else f"{a} -> {b}"
+            loop = " -> ".join("(fixed shafts)" if x is None else x for x in (path + [a] if path else [a, b]))
             r.fail(e.field, f"{e.kind} {e.name!r} closes a loop through the shafts {loop}: a train with two torque "
                             "paths (a closed loop, e.g. a planetary stage or a split-torque train) is not supported "
-                            "yet; the meshes and couplings must form a tree over the shafts")
+                            "yet; expected meshes and couplings that form a tree over the shafts")
         parent[ra] = rb
         adjacency.setdefault(a, []).append((b, e.name))
         adjacency.setdefault(b, []).append((a, e.name))
@@ -444,7 +449,7 @@ def _check_graph(r: _Reader, shafts, gears, elements) -> None:
         apart = [n for n in shafts if root(node[n]) != root(node[first])]
         r.fail(shafts[apart[0]].field, f"shaft {apart[0]!r} is not connected to the reference mesh "
                                        f"{elements[0].name!r} through meshes and couplings (neither are "
-                                       f"{', '.join(map(repr, apart[1:])) or 'any others'}); one model is one train")
+                                       f"{', '.join(map(repr, apart[1:])) or 'any others'}); expected one train")
 
 
 def _path(adjacency, start, goal) -> list[str]:
@@ -497,7 +502,7 @@ def _speeds(r: _Reader, shafts, gears, elements) -> dict[str, Fraction]:
         if sh.fixed and speed.get(n, 0) != 0:
             r.fail(sh.field, f"shaft {n!r} is fixed (held at rest), but {via[n]!r} ties it to the turning train, "
                              f"whose tooth counts give it {float(speed[n]):.6g} x the speed of shaft {start!r}: the "
-                             "train could not run; a fixed shaft belongs where the kinematics let it stand still "
+                             "train could not run; expected a fixed shaft only where the kinematics let it stand still "
                              "(a planetary stage's housing); for a heavy load give the shaft a large inertia")
     return speed
 
@@ -509,8 +514,8 @@ def _damping(r: _Reader, e: _Element, gears) -> float:
     if not (ga.inertia > 0 and gb.inertia > 0):
         r.fail(f"{e.field}.damping_ratio", f"damping_ratio is c / (2 sqrt(k m)) with m = I_a I_b / (r_a^2 I_b + "
                                            f"r_b^2 I_a) of the two gears' own inertias, but gear "
-                                           f"{(ga if not ga.inertia > 0 else gb).name!r} has inertia 0; give damping "
-                                           "in N s/m instead")
+                                           f"{(ga if not ga.inertia > 0 else gb).name!r} has inertia 0; expected "
+                                           "damping in N s/m instead")
     m = ga.inertia * gb.inertia / (ga.base_radius**2 * gb.inertia + gb.base_radius**2 * ga.inertia)
     return 2.0 * e.damping_ratio * math.sqrt(e.stiffness * m)
 
@@ -571,8 +576,8 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
     for n in free:
         J[col[n]] = shafts[n].inertia + sum(g.inertia for g in gears.values() if g.shaft == n)
         if not J[col[n]] > 0:
-            r.fail(f"{shafts[n].field}.inertia", f"shaft {n!r} has no inertia (its own and its gears' are all 0); a "
-                                                 "free shaft needs a positive inertia")
+            r.fail(f"{shafts[n].field}.inertia", f"shaft {n!r} has no inertia (its own and its gears' are all 0); "
+                                                 "expected a positive inertia for a shaft that is free to move")
     E = len(elements)
     R = np.zeros((E, len(free)))
     for i, e in enumerate(elements):
@@ -606,12 +611,13 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
     for n, sh in shafts.items():
         if sh.fixed and (sh.torque != 0.0 or np.any(sh.torque_harmonics)):
             r.fail(f"{sh.field}.torque", f"shaft {n!r} is fixed: a torque on it is taken by the housing and moves "
-                                         "nothing; remove it (the reaction follows from the others)")
+                                         "nothing; expected no torque on a fixed shaft (the reaction follows from the "
+                                         "others)")
     if balance is not None:
         j = names.index(balance)
         if w[j] == 0:
             r.fail("load.balance", f"shaft {balance!r} does not turn: its torque does no work and cannot balance "
-                                   "the train; name a shaft that turns")
+                                   "the train; expected a shaft that turns")
         others = sum(torque[i] * w[i] for i in range(len(names)) if i != j)
         torque[j] = -others / w[j]
     power = float(torque @ w)
