@@ -51,7 +51,7 @@ GRID_BOUNDS = ((-2.0, 3.0), (-1.0, 3.0), (-1.5, 1.5), (-1.5, 1.5))
 # helpers
 
 def labels(r):
-    return [motion_label(int(m), float(l)) for m, l in zip(r.period_multiple, r.lyapunov)]
+    return r.labels()
 
 
 def first_run(r, kinds, *, start=None, min_steps=2):
@@ -107,9 +107,9 @@ def shoot_crossing(system, eta, lam0, x0, direction, *, step=0.0025, max_steps=8
     r = shoot(system, x0, lam0, period_multiple=eta, tol=tol)
     if not r.success:
         return {"failed": f"shooting did not converge at {lam0:.5g}: {r.message}"}
-    lam, f = lam0, r.max_modulus - 1.0
+    lam, f = lam0, r.max_multiplier - 1.0
     if f > 0:
-        return {"failed": f"the orbit shot at {lam0:.5g} is not stable (|mu| = {r.max_modulus:.4f})"}
+        return {"failed": f"the orbit shot at {lam0:.5g} is not stable (|mu| = {r.max_multiplier:.4f})"}
     x = r.x0
     for k in range(max_steps):
         lam_n = lam + direction * step
@@ -117,7 +117,7 @@ def shoot_crossing(system, eta, lam0, x0, direction, *, step=0.0025, max_steps=8
         if not rn.success:
             return {"failed": f"shooting lost the orbit at {lam_n:.5g} (last |mu| = {f + 1:.4f} at {lam:.5g}): "
                               f"{rn.message}", "last": lam}
-        fn = rn.max_modulus - 1.0
+        fn = rn.max_multiplier - 1.0
         if fn > 0:
             # |mu_max| is smooth in Lambda: one secant step, then a bisection step on either side
             a, b, fa, fb, xa = lam, lam_n, f, fn, x
@@ -126,7 +126,7 @@ def shoot_crossing(system, eta, lam0, x0, direction, *, step=0.0025, max_steps=8
                 rm = shoot(system, xa, m, period_multiple=eta, tol=tol)
                 if not rm.success:
                     break
-                fm = rm.max_modulus - 1.0
+                fm = rm.max_multiplier - 1.0
                 if fm > 0:
                     b, fb = m, fm
                 else:
@@ -193,7 +193,7 @@ def long_checks(sweep_name, lams, fast, *, transient=4000):
                        rtol=1e-10, atol=1e-12, max_period=64)
         ly = largest_lyapunov_exponent(system, lam, initial_state=sim.final_state, transient=0, periods=2000)
         out.append({"lambda": lam, "period_multiple": sim.period_multiple, "lyapunov": ly.exponent,
-                    "type": motion_label(int(sim.period_multiple or 0), ly.exponent)})
+                    "type": motion_label(sim.period_multiple, ly.exponent)})
     return out
 
 
@@ -261,8 +261,8 @@ def orbit_row(n, fast):
                   tol=1e-8 * max(1.0, sim.period_multiple / 4))
         if r.success:
             P = 2 * np.pi * sim.period_multiple / lam
-            d["shoot_max_multiplier"] = r.max_modulus
-            d["shoot_exponent"] = float(np.log(r.max_modulus) / P)
+            d["shoot_max_multiplier"] = r.max_multiplier
+            d["shoot_exponent"] = float(np.log(r.max_multiplier) / P)
         else:
             d["shoot_failed"] = r.message
     return d
@@ -418,8 +418,8 @@ def compute(fast: bool) -> dict:
         "3T->6T near 1.96": long_checks("fig17", [2.0, 1.98, 1.96, 1.94, 1.92, 1.9, 1.89, 1.88], fast),
     }
     # clear chaos: no period and an exponent above the few 1e-3 that 64-period averages scatter by
-    lab8 = [(float(l), int(m), float(e)) for l, m, e in zip(s8.mesh_frequency, s8.period_multiple, s8.lyapunov)]
-    clear = [l for k, (l, m, e) in enumerate(lab8[:-1]) if m == 0 and e > 0.005 and lab8[k + 1][1] == 0
+    lab8 = [(float(l), m, float(e)) for l, m, e in zip(s8.mesh_frequency, s8.period_multiples(), s8.lyapunov)]
+    clear = [l for k, (l, m, e) in enumerate(lab8[:-1]) if m is None and e > 0.005 and lab8[k + 1][1] is None
              and lab8[k + 1][2] > 0.005 and l < 2.5]
     out["fig8_clear_chaos_from"] = clear[0] if clear else None
     out["readings"] = readings(fast)

@@ -24,12 +24,12 @@ from .periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
 from .periodic.continuation import ContinuationOptions, continue_branch
 from .periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
 from .ni.integration import SimulationResult, simulate
-from .results import Branch, SpecialPoint, load_branch, save_branches
+from .results import Branch, BranchEnd, SpecialPoint, load_branch, save_branches
 
 from ._version import __version__
 
 __all__ = [
-    "Branch", "ContinuationOptions", "Coupling", "Gear", "GearTrain", "Mesh", "Shaft", "build_system",
+    "Branch", "BranchEnd", "ContinuationOptions", "Coupling", "Gear", "GearTrain", "Mesh", "Shaft", "build_system",
     "shipped_model_path", "shipped_models", "ConvergenceError", "FrequencyResponse", "GearCasadiError",
     "GearTrainModel", "MechanicalSystem", "ModelFileError", "ParameterError", "PeriodicOrbit",
     "SimulationResult", "SpecialPoint", "branch_from_orbit", "continue_branch", "frequency_response",

@@ -19,6 +19,7 @@ from typing import Mapping, Sequence
 import casadi as ca
 
 from .errors import GearCasadiError, ParameterError
+from .storage import atomic_path
 
 __all__ = ["CompilerError", "cache_directory", "compile_functions", "find_compiler"]
 
@@ -99,16 +100,16 @@ def compile_functions(
     if not lib.is_file():
         # Compile next to the target and rename atomically: concurrent processes may race here.
         src = cache / f"{stem}_{digest}.{os.getpid()}.c"
-        tmp_lib = cache / f"{stem}_{digest}.{os.getpid()}.so"
         src.write_text(source)
         try:
-            run = subprocess.run([cc, *flags, str(src), "-o", str(tmp_lib), "-lm"], capture_output=True, text=True)
-            if run.returncode != 0:
-                raise CompilerError(f"{os.path.basename(cc)} failed on the generated {stem}.c: {run.stderr.strip()[:2000]}")
-            os.replace(tmp_lib, lib)
+            with atomic_path(lib) as tmp_lib:
+                run = subprocess.run([cc, *flags, str(src), "-o", str(tmp_lib), "-lm"], capture_output=True,
+                                     text=True)
+                if run.returncode != 0:
+                    raise CompilerError(f"{os.path.basename(cc)} failed on the generated {stem}.c: "
+                                        f"{run.stderr.strip()[:2000]}")
         except OSError as exc:
             raise CompilerError(f"compiling {stem}.c failed: {exc}") from exc
         finally:
             src.unlink(missing_ok=True)
-            tmp_lib.unlink(missing_ok=True)
     return {key: ca.external(f.name(), str(lib)) for key, f in functions.items()}, lib

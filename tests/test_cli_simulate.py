@@ -82,9 +82,25 @@ def test_missing_model_file_exits_2(capsys, tmp_path):
     assert code == 2 and "no such file" in capsys.readouterr().err
 
 
-def test_integration_failure_exits_1(capsys):
-    code, d, err = run_json(capsys, "-L", "3.8", "--transient", "10", "--periods", "2",
-                            "--rtol", "1e-30", "--atol", "1e-30")
+def test_integration_failure_exits_1(capsys, monkeypatch):
+    import gear_casadi.ni.integration as integration
+
+    def failing(*args, **kwargs):
+        def call(**_):
+            raise RuntimeError('cvodes_interface.cpp: CVode returned "CV_TOO_MUCH_WORK"')
+        call.stats = lambda: {}
+        return call
+
+    monkeypatch.setattr(integration, "_integrator_for", failing)
+    code, d, err = run_json(capsys, "-L", "3.8", "--transient", "10", "--periods", "2")
     assert code == 1
     assert d["success"] is False and "CVODES failed" in d["message"]
     assert "numerical failure" in err
+
+
+@pytest.mark.parametrize("flag, value", [("--rtol", "1e-30"), ("--rtol", "10"), ("--atol", "1")])
+def test_meaningless_tolerances_are_bad_input(capsys, flag, value):
+    code = main(["simulate", str(BASELINE), "-L", "3.8", flag, value])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert f"{flag.lstrip('-')} must be in [1e-14, 0.001]" in err[0]

@@ -264,9 +264,16 @@ def test_trajectory_map_matches_simulate_record(orbit_2t, baseline):
 # ---------------------------------------------------------------------------
 
 def test_progress_reports_every_chunk(baseline):
-    calls = []
-    simulate(baseline, 3.8, transient=120, periods=8, progress=lambda d, n: calls.append((d, n)))
-    assert calls == [(50, 128), (100, 128), (120, 128), (128, 128)]
+    class Meter:
+        def __init__(self):
+            self.texts = []
+
+        def update(self, fraction, text=""):
+            self.texts.append(text)
+
+    meter = Meter()
+    simulate(baseline, 3.8, transient=120, periods=8, progress=meter)
+    assert meter.texts == [f"{d}/128 mesh periods" for d in (50, 100, 120, 128)]
 
 
 def test_progress_meter_object_gets_fractions(baseline):
@@ -288,8 +295,17 @@ def test_bdf_agrees_with_adams(baseline):
     assert np.max(np.abs(a.x - b.x)) < 1e-6
 
 
-def test_integrator_failure_is_reported_not_raised(baseline):
-    r = simulate(baseline, 3.8, transient=10, periods=2, rtol=1e-30, atol=1e-30)
+def test_integrator_failure_is_reported_not_raised(baseline, monkeypatch):
+    import gear_casadi.ni.integration as integration
+
+    def failing(*args, **kwargs):
+        def call(**_):
+            raise RuntimeError('cvodes_interface.cpp: CVode returned "CV_TOO_MUCH_WORK"')
+        call.stats = lambda: {}
+        return call
+
+    monkeypatch.setattr(integration, "_integrator_for", failing)
+    r = simulate(baseline, 3.8, transient=10, periods=2)
     assert not r.success and "CVODES failed" in r.message
     assert r.period_multiple is None and np.all(np.isnan(r.rms))
 
@@ -297,9 +313,12 @@ def test_integrator_failure_is_reported_not_raised(baseline):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"mesh_frequency": 0.0}, "mesh_frequency must be a positive"),
-        ({"mesh_frequency": -1.0}, "mesh_frequency must be a positive"),
-        ({"mesh_frequency": float("nan")}, "mesh_frequency must be a positive"),
+        ({"mesh_frequency": 0.0}, r"mesh_frequency must be in \(0, 10000\]"),
+        ({"mesh_frequency": -1.0}, r"mesh_frequency must be in \(0, 10000\]"),
+        ({"mesh_frequency": float("nan")}, r"mesh_frequency must be in \(0, 10000\]"),
+        ({"mesh_frequency": 1e308}, r"mesh_frequency must be in \(0, 10000\]"),
+        ({"periods": 2_000_000_000}, "expected at most 10000000"),
+        ({"periods": 1_000_000}, "would need about"),
         ({"mesh_frequency": "3.8"}, "mesh_frequency must be a positive number"),
         ({"periods": 0}, "periods must be an integer >= 1"),
         ({"periods": 2.5}, "periods must be an integer"),
@@ -310,10 +329,12 @@ def test_integrator_failure_is_reported_not_raised(baseline):
         ({"max_period": 0}, "max_period must be an integer >= 1"),
         ({"period_rtol": -1e-3}, "period_rtol must be a non-negative"),
         ({"period_atol": float("inf")}, "period_atol must be a non-negative"),
-        ({"rtol": 0.0}, "rtol must be a positive"),
-        ({"atol": -1.0}, "atol must be a positive"),
+        ({"rtol": 0.0}, r"rtol must be in \[1e-14, 0.001\]"),
+        ({"rtol": 10.0}, r"rtol must be in \[1e-14, 0.001\]"),
+        ({"atol": -1.0}, r"atol must be in \[1e-14, 0.001\]"),
         ({"method": "rk4"}, "method must be one of"),
-        ({"progress": 3}, "progress must be None, a callable"),
+        ({"progress": 3}, "progress: expected None or a meter"),
+        ({"progress": lambda done, total: None}, "progress: expected None or a meter"),
     ],
 )
 def test_bad_arguments_name_the_argument(baseline, kwargs, match):

@@ -35,7 +35,7 @@ def test_sigint_inside_cvodes_is_a_keyboard_interrupt_not_a_numerical_failure():
         system = gc.load_model("models/al_shyyab_2005.toml").system()
         print("started", flush=True)
         try:
-            r = gc.simulate(system, 3.8, periods=10_000_000, transient=0)
+            r = gc.simulate(system, 3.8, periods=1_000_000, transient=0, samples_per_period=4)
             print("returned", r.success, r.message)
         except KeyboardInterrupt:
             print("interrupted")
@@ -79,7 +79,8 @@ def test_guard_leaves_a_programs_own_handler_alone():
 
 
 @pytest.mark.parametrize("argv", [
-    ["simulate", "models/al_shyyab_2005.toml", "--mesh-frequency", "3.8", "--periods", "1000000"],
+    ["simulate", "models/al_shyyab_2005.toml", "--mesh-frequency", "3.8", "--periods", "1000000",
+     "--samples-per-period", "4"],
 ])
 def test_cli_exits_130_on_sigint(argv):
     code = f"""

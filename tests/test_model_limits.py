@@ -118,3 +118,26 @@ def test_derived_quantities_of_a_topology_are_validated(path, value):
 def test_a_valid_model_still_loads_after_every_check():
     m = load_model(ROOT / "models" / "al_shyyab_2005.toml")
     assert np.all(np.isfinite(m.system_parameters.stiffness_matrix))
+
+
+@pytest.mark.parametrize("name", ["evil\nname", "red \x1b[31m", "nul\x00", "bidi\u202e"])
+def test_model_names_with_control_characters_are_refused(name, capsys, tmp_path):
+    doc = copy.deepcopy(BASELINE)
+    doc["model"]["name"] = name
+    with pytest.raises(ModelFileError, match="control character") as exc:
+        parse_model(doc, source="m.toml")
+    assert exc.value.field == "model.name"
+    # and what the terminal shows is escaped, on one line
+    path = tmp_path / "evil.toml"
+    import json
+
+    path.write_text("[model]\nname = " + json.dumps(name) + "\n" +
+                    (ROOT / "models" / "gear_pair.toml").read_text().split("[[shaft]]", 1)[1].join(["[[shaft]]", ""]))
+    line = one_line_error(capsys, ["info", str(path)], ["model.name", "control character"])
+    assert "\x1b" not in line and "\x00" not in line
+
+
+def test_a_description_may_span_lines():
+    doc = copy.deepcopy(BASELINE)
+    doc["model"]["description"] = "first line\nsecond line"
+    assert parse_model(doc, source="m.toml").description.count("\n") == 1

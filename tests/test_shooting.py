@@ -51,7 +51,7 @@ def test_shooting_converges_to_the_long_integration_orbit(baseline):
     # the converged x0 is where the simulation's 2T motion passes the section
     # (either of its two Poincare points; the guess picks the one it started at)
     assert_allclose(sh.x0, sim.poincare[-1], atol=1e-7)
-    assert sh.stable and sh.max_modulus < 1
+    assert sh.stable and sh.max_multiplier < 1
     # independent check of periodicity and multipliers
     xP, M = scipy_flow(baseline, sh.x0, 3.8, 2)
     assert np.max(np.abs(xP - sh.x0)) < 1e-8
@@ -67,11 +67,11 @@ def test_shooting_finds_the_unstable_1T_orbit(baseline):
     sh = shoot(baseline, guess, lam)
     assert sh.success and sh.residual <= 1e-9
     assert not sh.stable
-    assert sh.max_modulus > 1.01
+    assert sh.max_multiplier > 1.01
     assert multiplier_kind(sh.multipliers[0]) == PERIOD_DOUBLING
     xP, M = scipy_flow(baseline, sh.x0, lam, 1)
     assert np.max(np.abs(xP - sh.x0)) < 1e-8
-    assert abs(np.max(np.abs(np.linalg.eigvals(M))) - sh.max_modulus) < 1e-7
+    assert abs(np.max(np.abs(np.linalg.eigvals(M))) - sh.max_multiplier) < 1e-7
     # the same orbit is reached from a different guess
     sh2 = shoot(baseline, sh.x0 + np.array([0.01, -0.01, 0.005, 0.0]), lam)
     assert sh2.success

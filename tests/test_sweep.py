@@ -42,7 +42,8 @@ def test_grid_includes_both_ends_without_accumulated_rounding():
     (4.0, 2.0, 0.005, "step must be negative"),
     (2.0, 4.0, -0.005, "step must be positive"),
     (2.0, 4.0, 0.0, "step must be nonzero"),
-    (-1.0, 4.0, 0.1, "positive"),
+    (-1.0, 4.0, 0.1, r"start must be in \(0, 10000\]"),
+    (1.0, 1e308, 0.1, r"stop must be in \(0, 10000\]"),
     (1.0, float("nan"), 0.1, "stop"),
 ])
 def test_grid_rejects_bad_steps(start, stop, step, match):
@@ -62,7 +63,7 @@ def test_constructed_periodic_series_are_classified(m):
     assert classify_poincare(series) == (m, f"{m}T")
     # Noise far below the tolerance keeps the class; noise above it removes it.
     assert classify_poincare(series + 1e-9 * rng.normal(size=series.shape))[0] == m
-    assert classify_poincare(series + 1e-2 * rng.normal(size=series.shape))[0] == 0
+    assert classify_poincare(series + 1e-2 * rng.normal(size=series.shape))[0] is None
 
 
 def test_aperiodic_series_labels_follow_the_exponent():
@@ -70,9 +71,9 @@ def test_aperiodic_series_labels_follow_the_exponent():
     x[0] = 0.3
     for k in range(63):  # logistic map at r = 4: chaotic
         x[k + 1] = 4 * x[k] * (1 - x[k])
-    assert classify_poincare(x, 0.5) == (0, "chaotic")
-    assert classify_poincare(x, -0.1) == (0, "aperiodic")
-    assert classify_poincare(x) == (0, "aperiodic")
+    assert classify_poincare(x, 0.5) == (None, "chaotic")
+    assert classify_poincare(x, -0.1) == (None, "aperiodic")
+    assert classify_poincare(x) == (None, "aperiodic")
 
 
 # -- a real sweep on the model ------------------------------------------------------------
@@ -116,7 +117,8 @@ def test_generic_fraction_meters_plug_in(gear):
     m = Meter()
     sweep(gear, start=3.0, stop=2.95, step=-0.025, progress=m, **SHORT)
     assert [round(f, 6) for f, _ in m.calls] == [round(1 / 3, 6), round(2 / 3, 6), 1.0]
-    assert "Lambda = 2.95" in m.calls[-1][1] and m.closed
+    assert "Lambda = 2.95" in m.calls[-1][1]
+    assert not m.closed  # the caller that made the meter closes it
 
 
 # -- storage, interruption, resume ------------------------------------------------------
@@ -125,7 +127,7 @@ class Interrupt:
     def __init__(self, after):
         self.after, self.seen = after, 0
 
-    def __call__(self, point, done, total):
+    def __call__(self, point):
         self.seen += 1
         if self.seen == self.after:
             raise KeyboardInterrupt
@@ -136,14 +138,14 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_result(gear, tmp_path):
     full = sweep(gear, **args)
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
-        sweep(gear, out_dir=out, progress=Interrupt(3), **args)
+        sweep(gear, out_dir=out, callback=Interrupt(3), **args)
     partial = load_sweep(out)
     assert not partial.complete and list(partial.indices) == [0, 1, 2]
     assert_same(partial, _prefix(full, 3))
     meta = json.loads((out / "sweep.json").read_text())
     assert meta["options"]["transient"] == 40 and "casadi" in meta["versions"]
     seen = []
-    resumed = sweep(gear, out_dir=out, resume=True, progress=lambda p, d, t: seen.append(p.index), **args)
+    resumed = sweep(gear, out_dir=out, resume=True, callback=lambda p: seen.append(p.index), **args)
     assert seen == list(range(3, 9))  # only the missing steps were computed
     assert resumed.complete
     assert_same(resumed, full)
@@ -194,13 +196,13 @@ def _prefix(res, k):
 def test_fig8_sweep_down_from_4(gear):
     """Sweeping down from 4.0 (docs/ni_studies.md lists every number)."""
     res = sweep(gear, start=4.0, stop=2.0, step=-0.005, initial_state=[1.0, 1.0, 0.0, 0.0])
-    pm = dict(zip(np.round(res.mesh_frequency, 4), res.period_multiple))
+    pm = dict(zip(np.round(res.mesh_frequency, 4), res.period_multiples()))
     ly = dict(zip(np.round(res.mesh_frequency, 4), res.lyapunov))
     assert pm[3.8] == 2 and pm[2.6] == 2 and pm[2.475] == 4 and pm[2.5] == 4
     assert all(pm[L] == 2 for L in (3.8, 3.5, 3.0, 2.6))
     # The period doubling 2T -> 4T sits between 2.565 and 2.55 (paper: 2.57).
     assert pm[2.57] == 2 and pm[2.545] == 4
     # Chaos sets in below 2.4 (paper: "at 2.4"); here a 20T window interrupts it at 2.35.
-    assert ly[2.3] > 0.005 and pm[2.3] == 0
+    assert ly[2.3] > 0.005 and pm[2.3] is None
     assert pm[2.35] == 20
     assert pm[2.0] == 2

@@ -413,7 +413,7 @@ def test_harmonic_balance_rms_matches_integration(path, mesh_frequency):
     assert all(orbit.rms[i] > g_static[i] for i in lost)
     # it is stable (CVODES monodromy of the flow through its state at t = 0)
     floquet = monodromy_from_state(system, orbit.state(0.0), L, 1)
-    assert floquet.success and floquet.stable, floquet.max_modulus
+    assert floquet.success and floquet.stable, floquet.max_multiplier
     # NI from the orbit's state settles on the same 1T motion
     sim = gc.simulate(system, L, initial=orbit.state(0.0), rtol=1e-10, atol=1e-12)
     assert sim.success, sim.message
@@ -421,7 +421,7 @@ def test_harmonic_balance_rms_matches_integration(path, mesh_frequency):
     err = np.abs(orbit.rms / sim.rms - 1)
     drift = np.max(np.abs(sim.poincare[-1] - orbit.state(0.0))) / np.max(np.abs(orbit.state(0.0)))
     print(f"\n{path.stem} at Lambda = {L}, R = {R}: r.m.s. HB {orbit.rms}, NI {sim.rms}, relative errors {err}; "
-          f"max |mu| = {floquet.max_modulus:.4f}; contact lost in {[model.coordinate_names[i] for i in lost]}; "
+          f"max |mu| = {floquet.max_multiplier:.4f}; contact lost in {[model.coordinate_names[i] for i in lost]}; "
           f"NI Poincaré point vs HB state {drift:.2e}")
     assert np.all(err < 0.01)
     assert drift < 1e-3

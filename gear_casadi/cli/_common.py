@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import io
 import json
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +17,7 @@ from ..errors import ParameterError
 from ..model.catalogue import shipped_model_path
 from ..model.modelfile import GearTrainModel, load_model
 from ..results import jsonable as to_jsonable
+from ..storage import atomic_write_bytes
 
 
 def positive_float(text: str) -> float:
@@ -100,8 +104,15 @@ def ensure_parent(path: str | Path) -> Path:
 
 
 def save_figure(fig, path: str | Path) -> None:
+    """Write ``fig`` to ``path`` (format from its suffix, PNG without one) and say so on stderr.
+
+    Rendered in memory and written atomically (:mod:`gear_casadi.storage`): an interrupted
+    run never leaves half an image over the previous one.
+    """
     p = ensure_parent(path)
-    fig.savefig(p, dpi=130)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=130, format=p.suffix[1:].lower() or None)
+    atomic_write_bytes(p, buf.getvalue())
     print(f"wrote {p}", file=sys.stderr)
 
 
@@ -223,3 +234,79 @@ def branch_dynamic_factors(model, system, branches) -> list[dict | None]:
         factors = br.dynamic_factors(model, system)
         out.append(None if factors is None else {k: v.tolist() for k, v in factors.items()})
     return out
+
+
+# ---------------------------------------------------------------------------
+# Output paths: checked before any computing, so a long run never ends unable to write
+# ---------------------------------------------------------------------------
+
+def _nearest_existing(path: Path) -> Path:
+    """``path`` itself if it exists, else its nearest existing ancestor (the folder a mkdir would start in)."""
+    p = path
+    while not os.path.lexists(p) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_writable(option: str, target: Path, folder: Path, expected: str) -> None:
+    """Raise ParameterError unless a file can be created in the existing directory ``folder``.
+
+    A real probe (create and remove a hidden temporary file) rather than ``os.access``: the
+    permission bits say nothing about read-only mounts, /proc, or a root user.
+    """
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".gear-casadi-probe-", dir=folder)
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        if folder == Path(os.path.abspath(target)):
+            text = f"no file can be created in {target} ({why})"
+        else:
+            text = f"cannot create {target}: no file can be created in {folder}, the nearest existing folder ({why})"
+        raise ParameterError(f"{option}: {text}; expected {expected}") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_outputs(*, out=None, plot=None, resume: bool = False, holds: tuple[str, str] | None = None,
+                  out_option: str = "--out", plot_option: str = "--plot") -> None:
+    """Check the output paths of a subcommand before it computes anything.
+
+    Takes ``out``, a directory to write into (existing, or to be created), and ``plot``, a
+    figure file to write (None: not asked for); ``holds``: ``(manifest name, what)``, e.g.
+    ``("sweep.json", "a sweep")``, for a command that refuses a directory already holding
+    its output unless ``resume`` is True; and the option names used in the messages.
+    Creates nothing (a probe file is created and removed at once).  Returns None.
+
+    Raises ParameterError -- one line naming the option, the path and what was expected --
+    when ``out`` is an existing file, lies under a file, cannot be created or written
+    (read-only or unwritable folder, /proc), already holds ``holds`` without ``resume``,
+    or when ``plot`` is a directory or its folder cannot be created or written.
+    """
+    if out is not None:
+        d = Path(os.path.abspath(os.fspath(out)))
+        expected = "a directory that can be created and written"
+        if os.path.lexists(d) and not d.is_dir():
+            raise ParameterError(f"{out_option}: {out} is an existing file; expected a directory (an existing "
+                                 "one or one to create)")
+        base = _nearest_existing(d)
+        if not base.is_dir():
+            raise ParameterError(f"{out_option}: cannot create the directory {out}: {base} is a file, not a "
+                                 f"directory; expected {expected}")
+        _probe_writable(out_option, Path(out), base, expected)
+        if holds is not None and not resume:
+            manifest, what = holds
+            if os.path.lexists(d / manifest):
+                raise ParameterError(f"{out_option}: {out} already holds {what} ({manifest}); expected a directory "
+                                     "without one, or --resume to continue it")
+    if plot is not None:
+        f = Path(os.path.abspath(os.fspath(plot)))
+        expected = "a file name (PNG) in a folder that can be created and written"
+        if f.is_dir():
+            raise ParameterError(f"{plot_option}: {plot} is a directory; expected {expected}")
+        base = _nearest_existing(f.parent)
+        if not base.is_dir():
+            raise ParameterError(f"{plot_option}: cannot create the folder of {plot}: {base} is a file, not a "
+                                 f"directory; expected {expected}")
+        _probe_writable(plot_option, Path(plot), base, expected)
+        if f.exists() and not os.access(f, os.W_OK):
+            raise ParameterError(f"{plot_option}: {plot} exists and cannot be overwritten; expected {expected}")

@@ -6,10 +6,11 @@ import sys
 
 from ..errors import ParameterError
 from ..ni.fixed_step import DEFAULT_STEPS_PER_PERIOD
-from ..ni.sweep import TextProgress, motion_label, sweep
+from ..ni.sweep import motion_label, sweep
+from ..progress import TextProgress
 from ._common import (
-    STATE_HELP, STATE_METAVAR, add_model_argument, check_state, coordinate_index, finite_float, float_list,
-    nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
+    STATE_HELP, STATE_METAVAR, add_model_argument, check_outputs, check_state, coordinate_index, finite_float,
+    float_list, nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
 )
 
 
@@ -52,7 +53,9 @@ def register(sub) -> None:
                         "index into N coordinates then N velocities (default 0, the first coordinate)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="write every finished step to DIR as it completes (NPZ records + sweep.json)")
-    p.add_argument("--resume", action="store_true", help="continue the interrupted sweep in --out DIR")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the interrupted sweep in --out DIR: stored steps are checked, damaged ones "
+                        "recomputed (without --resume a DIR holding a sweep is refused)")
     p.add_argument("--workers", type=positive_int, default=1, metavar="K",
                    help="processes over contiguous chunks of the range (default 1: one sequential sweep)")
     p.add_argument("--progress", action="store_true", help="report every step on stderr")
@@ -73,10 +76,17 @@ def start_on_branch(csv_path: str, mesh_frequency: float):
     if not path.is_file() or not index.is_file():
         raise ParameterError(f"--start-on-branch: expected a branch CSV written by `hbm --out` with branch.json "
                              f"beside it, got {csv_path!r}")
-    records = {r["file"]: r for r in json.loads(index.read_text())["branches"]}
+    try:
+        records = {r["file"]: r for r in json.loads(index.read_text())["branches"]}
+    except (ValueError, KeyError, TypeError) as exc:  # a damaged branch.json: say which, not a traceback
+        raise ParameterError(f"--start-on-branch: {index} is not a readable branch manifest "
+                             f"({type(exc).__name__}); expected the branch.json `hbm --out` writes") from None
     if path.name not in records:
         raise ParameterError(f"--start-on-branch: {path.name} is not listed in {index}")
     branch = load_branch(path, records[path.name])
+    if branch.stable is None:
+        raise ParameterError(f"--start-on-branch: {csv_path} was traced without stability; trace it with "
+                             "--stability product or cvodes to start on a stable point")
     stable = np.flatnonzero(branch.stable)
     if stable.size == 0:
         raise ParameterError(f"--start-on-branch: {csv_path} has no stable point to start on")
@@ -91,10 +101,12 @@ def start_on_branch(csv_path: str, mesh_frequency: float):
 
 
 def run(args) -> int:
-    model = read_model(args)
-    system = model.system()
     if args.resume and args.out is None:
         raise ParameterError("--resume needs --out DIR (the directory of the sweep to continue)")
+    # a path that cannot be written, or a used --out without --resume, fails before any computing
+    check_outputs(out=args.out, plot=args.plot, resume=args.resume, holds=("sweep.json", "a sweep"))
+    model = read_model(args)
+    system = model.system()
     if args.start_on_branch is not None:
         if args.initial is not None:
             raise ParameterError("--start and --start-on-branch exclude each other; give one")
@@ -104,13 +116,19 @@ def run(args) -> int:
     if args.step == 0:
         raise ParameterError("--step: expected a non-zero step size, got 0")
     step = abs(args.step) if args.stop >= args.start else -abs(args.step)
-    result = sweep(
-        system, start=args.start, stop=args.stop, step=step, initial_state=args.initial,
-        transient=args.transient, record=args.record, steps_per_period=args.steps_per_period,
-        lyapunov=not args.no_lyapunov, max_period=args.max_period, out_dir=args.out, resume=args.resume,
-        workers=args.workers, prerun=args.prerun, progress=TextProgress() if args.progress else None,
-        metadata={"model": model.name, "model_file": model.source},
-    )
+    # one line per finished step (a log of the sweep), closed here: the sweep does not close meters
+    meter = TextProgress(lines=True) if args.progress else None
+    try:
+        result = sweep(
+            system, start=args.start, stop=args.stop, step=step, initial_state=args.initial,
+            transient=args.transient, record=args.record, steps_per_period=args.steps_per_period,
+            lyapunov=not args.no_lyapunov, max_period=args.max_period, out_dir=args.out, resume=args.resume,
+            workers=args.workers, prerun=args.prerun, progress=meter,
+            metadata={"model": model.name, "model_file": model.source},
+        )
+    finally:
+        if meter is not None:
+            meter.close()
     if args.plot:
         _plot(result, args.plot, coordinate, model.name)
     if args.json:
@@ -121,7 +139,7 @@ def run(args) -> int:
     print(f"{'Lambda':>9}  {'motion':>9}  {'lyapunov':>10}  {'per mesh period':>15}")
     for lam, m, ly, lyp in zip(result.mesh_frequency, result.period_multiples(), result.lyapunov,
                                result.lyapunov_per_mesh_period):
-        kind = motion_label(m or 0, ly)
+        kind = motion_label(m, ly)
         print(f"{lam:9.5g}  {kind:>9}  {ly:10.4g}  {lyp:15.4g}")
     print(f"{len(result.mesh_frequency)} steps in {result.seconds:.2f} s", file=sys.stderr)
     return 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from ._common import add_model_argument, positive_float, positive_int, read_model
+from ._common import add_model_argument, check_outputs, positive_float, positive_int, read_model
 
 
 def register(sub) -> None:
@@ -33,6 +33,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..codegen import build, generate_code
 
+    check_outputs(out=args.out)  # an existing file or an unwritable folder fails before code is generated
     model = read_model(args)
     result = generate_code(
         model, args.out, harmonics=args.harmonics, period_multiple=args.period_multiple,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ._common import print_json
+from ._common import check_outputs, print_json
 
 
 def _figure_number(text: str):
@@ -43,6 +43,7 @@ def run(args) -> int:
     from ..paper import figures
 
     out = args.out or figures.DEFAULT_OUT
+    check_outputs(out=out)  # an unwritable output directory fails before any figure is computed
     model = args.model or figures.BASELINE
     numbers = figures.available_figures() if args.number == "all" else [args.number]
     results = []

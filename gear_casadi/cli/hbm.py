@@ -6,8 +6,9 @@ import sys
 
 import numpy as np
 
-from ._common import (STATE_HELP, STATE_METAVAR, add_model_argument, branch_dynamic_factors, check_state,
-                      float_list, positive_float, positive_int, print_json, read_model, save_coordinate_panels)
+from ._common import (STATE_HELP, STATE_METAVAR, add_model_argument, branch_dynamic_factors, check_outputs,
+                      check_state, float_list, positive_float, positive_int, print_json, read_model,
+                      save_coordinate_panels)
 
 
 def register(sub) -> None:
@@ -42,7 +43,9 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true",
                    help="print the branches as JSON on stdout (per coordinate rms and mean, per mesh the "
                         "dynamic factor at every point)")
-    p.add_argument("--out", metavar="DIR", help="write branch CSV files and JSON metadata here")
+    p.add_argument("--out", metavar="DIR",
+                   help="write each branch to DIR as soon as it is finished (branch_K.csv, listed in branch.json); "
+                        "the branch files of an earlier run in DIR are replaced")
     p.add_argument("--plot", metavar="FILE",
                    help="write the frequency-response figure (PNG, one panel per coordinate)")
     p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
@@ -52,30 +55,51 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..periodic.continuation import ContinuationOptions
     from ..progress import TextProgress
-    from ..results import save_branches
+    from ..results.branch import BranchWriter
 
+    # a path that cannot be written fails now, not after the computation
+    check_outputs(out=args.out, plot=args.plot)
     model = read_model(args)
     system = model.system()
     step = min(args.step, args.max_step)
     opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
-    progress = TextProgress() if args.progress else None
-    try:
-        fr = _analyse(model, system, args, opts, progress)
-    finally:
-        if progress is not None:
-            progress.close()
     meta = {"model": {"name": model.name, "source": model.source, "form": model.form},
             "options": {"period_multiple": args.period_multiple, "harmonics": args.harmonics,
                         "samples": args.samples, "from": args.start, "to": args.stop, "switch": args.switch,
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled}}
-    # largest mesh force over each orbit / static mesh force; None for a dimensionless model
-    factors = branch_dynamic_factors(model, system, fr.branches)
-    if args.out:
-        extra = [{"dynamic_factor": f} for f in factors]
-        for path in save_branches(fr.branches, args.out, metadata=meta, extra=extra):
+    # largest mesh force over each orbit / static mesh force (None for a dimensionless model),
+    # per branch as it is finished: (branch, factor) pairs, matched by identity below
+    computed: list[tuple[object, dict | None]] = []
+    # every branch is written as soon as it is finished (an earlier run in --out is replaced
+    # when the first one is), so a kill keeps every finished branch
+    writer = BranchWriter(args.out, metadata=meta) if args.out else None
+
+    def on_branch(branch) -> None:
+        factor = branch_dynamic_factors(model, system, [branch])[0]
+        computed.append((branch, factor))
+        if writer is not None:
+            path = writer.add(branch, {"dynamic_factor": factor})
             print(f"wrote {path}", file=sys.stderr)
+
+    progress = TextProgress() if args.progress else None
+    try:
+        fr = _analyse(model, system, args, opts, progress, on_branch)
+    finally:
+        if progress is not None:
+            progress.close()
+
+    def factor_of(branch):
+        for seen, factor in computed:
+            if seen is branch:
+                return factor
+        return branch_dynamic_factors(model, system, [branch])[0]
+
+    factors = [factor_of(b) for b in fr.branches]
+    if writer is not None:
+        writer.finish(success=fr.success, message=fr.message)
+        print(f"wrote {writer.manifest}", file=sys.stderr)
     if args.plot:
         _plot(fr, model, args.plot)
     if args.json:
@@ -86,13 +110,18 @@ def run(args) -> int:
     return 0 if fr.success else 1
 
 
-def _analyse(model, system, args, opts, progress):
-    """The FrequencyResponse the options ask for, traced on ``system`` (the model's)."""
+def _analyse(model, system, args, opts, progress, on_branch=None):
+    """The FrequencyResponse the options ask for, traced on ``system`` (the model's).
+
+    ``on_branch(branch)`` is called with every branch of the result as soon as it is finished.
+    """
     from ..periodic.analysis import FrequencyResponse, branch_from_state, frequency_response
     from ..errors import ParameterError
+    from ..limits import check_period_multiple
 
     stability = None if args.stability == "none" else args.stability
-    eta = args.period_multiple
+    eta = check_period_multiple(args.period_multiple, "--period-multiple")
+    check_period_multiple(args.max_period_multiple, "--max-period-multiple")
     if args.start_state is not None:
         if args.at is None:
             raise ParameterError("--start-state needs --at LAMBDA, the mesh frequency to integrate at")
@@ -103,14 +132,21 @@ def _analyse(model, system, args, opts, progress):
         br = branch_from_state(system, args.start_state, args.at, period_multiple=eta, bounds=(lo, hi),
                                harmonics=args.harmonics, options=opts, stability=stability,
                                progress=progress, compiled=args.compiled)
+        if on_branch is not None:
+            on_branch(br)
         return FrequencyResponse((br,), br.success, br.message)
     if args.at is not None:
         raise ParameterError("--at only applies with --start-state")
     if eta > 1 and eta & (eta - 1) == 0:
         # 2^k T branches are born at period-doublings of the 1T branch: follow them there
+        def kept(branch):  # only the branches the result keeps are reported
+            if on_branch is not None and (args.switch or branch.period_multiple == eta):
+                on_branch(branch)
+
         fr = frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                                 samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
-                                stability=stability, progress=progress, compiled=args.compiled)
+                                stability=stability, progress=progress, compiled=args.compiled,
+                                on_branch=kept)
         if not args.switch:
             keep = tuple(b for b in fr.branches if b.period_multiple == eta)
             fr = FrequencyResponse(keep, fr.success, fr.message)
@@ -122,7 +158,7 @@ def _analyse(model, system, args, opts, progress):
     return frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                               samples=args.samples, switch=args.switch,
                               max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
-                              progress=progress, compiled=args.compiled)
+                              progress=progress, compiled=args.compiled, on_branch=on_branch)
 
 
 def _print_text(fr, model, factors) -> None:

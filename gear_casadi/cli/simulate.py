@@ -11,7 +11,7 @@ from ..ni.integration import (
 )
 from ..progress import TextProgress
 from ._common import (
-    STATE_HELP, STATE_METAVAR, add_model_argument, check_state, contact_summary, coordinate_backlash,
+    STATE_HELP, STATE_METAVAR, add_model_argument, check_outputs, check_state, contact_summary, coordinate_backlash,
     coordinate_index, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model,
     save_figure,
 )
@@ -142,6 +142,7 @@ def _text(model, result, s: dict) -> str:
 
 
 def run(args) -> int:
+    check_outputs(plot=args.plot)  # an unwritable --plot fails before the integration
     model = read_model(args)
     system = model.system()
     check_state("--initial", args.initial, system)

@@ -8,7 +8,7 @@ import math
 import sys
 from fractions import Fraction
 
-from ._common import (add_model_argument, positive_float, positive_int, print_json, read_model,
+from ._common import (add_model_argument, check_outputs, positive_float, positive_int, print_json, read_model,
                       save_coordinate_panels)
 
 
@@ -89,7 +89,9 @@ def register(sub) -> None:
     p.add_argument("--dask-address", metavar="ADDR", default=None,
                    help="scheduler of a running dask.distributed cluster (with --executor dask)")
     p.add_argument("--out", metavar="DIR", help="write every finished curve here (CSV + JSON)")
-    p.add_argument("--resume", action="store_true", help="skip the values already finished in --out")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the study in --out: finished values are checked and read back, damaged ones "
+                        "recomputed (without --resume a DIR holding a study is refused)")
     p.add_argument("--plot", metavar="FILE", help="write the figure (PNG, one panel per coordinate)")
     p.add_argument("--json", action="store_true", help="print the study as JSON on stdout")
     p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
@@ -102,9 +104,11 @@ def run(args) -> int:
     from ..progress import TextProgress
     from ..studies.study import run_study
 
-    model = read_model(args)
     if args.resume and not args.out:
         raise ParameterError("--resume needs --out DIR (the directory of the study to resume)")
+    # a path that cannot be written, or a used --out without --resume, fails before any computing
+    check_outputs(out=args.out, plot=args.plot, resume=args.resume, holds=("study.json", "a study"))
+    model = read_model(args)
     if args.dask_address and args.executor != "dask":
         raise ParameterError("--dask-address needs --executor dask")
     step = min(args.step, args.max_step)

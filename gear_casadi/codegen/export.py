@@ -46,9 +46,11 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from .._equality import ValueEquality
 from ..model.system import MechanicalSystem
 from ..errors import GearCasadiError, ParameterError
 from ..native import CompilerError
+from ..storage import atomic_path, atomic_write_text
 from ..periodic.harmonic_balance import hb_functions
 
 __all__ = [
@@ -133,8 +135,8 @@ class ThetaEntry:
     size: int
 
 
-@dataclass(frozen=True)
-class ExamplePoint:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class ExamplePoint(ValueEquality):
     """The point at which the generated driver evaluates every function.
 
     ``x`` is a state with one coordinate inside and one outside the dead zone
@@ -165,8 +167,8 @@ class ExportedFunction:
     function: ca.Function
 
 
-@dataclass(frozen=True)
-class CodegenPlan:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class CodegenPlan(ValueEquality):
     """What :func:`generate` writes: the output of :func:`describe`.
 
     ``harmonics``, ``period_multiple`` and ``samples`` are None when no
@@ -198,8 +200,8 @@ class CodegenPlan:
         return tuple(f.role for f in self.functions)
 
 
-@dataclass(frozen=True)
-class CodegenResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class CodegenResult(ValueEquality):
     """The files :func:`generate` wrote, and the plan they came from."""
 
     out_dir: Path
@@ -843,9 +845,7 @@ def _manifest(plan: CodegenPlan, source_sha256: str) -> dict:
 
 def _write_text(path: Path, text: str) -> None:
     # Write then rename, so a reader never sees a half-written file.
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="ascii")
-    os.replace(tmp, path)
+    atomic_write_text(path, text, encoding="ascii")
 
 
 def _check_generated_text(text: str, path: Path) -> None:
@@ -989,21 +989,14 @@ def build(
     lib = out / _library_name(p)
     if not (out / f"{p}.c").is_file():
         raise ParameterError(f"out_dir: {str(out)!r} has no {p}.c; run generate() first")
-    tmp_lib = out / f".{lib.name}.{os.getpid()}.tmp"
-    try:
+    # compiled under temporary names and renamed: a failed or killed build never leaves half a binary
+    with atomic_path(lib) as tmp_lib:
         _run_compiler([compiler, *cflags, *GENERATED_CODE_WARNINGS, "-fPIC", "-shared", "-o", tmp_lib.name,
                        f"{p}.c", "-lm"], out, f"{p}.c")
-        os.replace(tmp_lib, lib)
-    finally:
-        tmp_lib.unlink(missing_ok=True)
     if driver:
-        tmp_drv = out / f".driver.{os.getpid()}.tmp"
-        try:
+        with atomic_path(out / "driver") as tmp_drv:
             _run_compiler([compiler, *cflags, *DRIVER_WARNINGS, "-o", tmp_drv.name, "driver.c", "-L.", f"-l{p}",
                            "-Wl,-rpath,$ORIGIN", "-lm"], out, "driver.c")
-            os.replace(tmp_drv, out / "driver")
-        finally:
-            tmp_drv.unlink(missing_ok=True)
     return lib
 
 

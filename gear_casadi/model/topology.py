@@ -221,7 +221,7 @@ class _Reader:
         where = f"{table}[{index}]"
         name = body.get("name")
         if "name" not in body:
-            self.fail(f"{where}.name", f"missing; every [[{table}]] needs a name ({KEYS[table]['name']})")
+            self.fail(f"{where}.name", f"missing; expected a name ({KEYS[table]['name']}): every [[{table}]] has one")
         if not isinstance(name, str) or not name.strip():
             self.fail(f"{where}.name", f"expected a non-empty string, got {_show(name)}")
         if name.strip() != name or any(c in name for c in "\n\r\t\x1b") or "." in name:
@@ -389,6 +389,8 @@ def _read(doc: Mapping[str, Any], v: _Validator):
             r.fail("load.balance", f"shaft {balance!r} is fixed: it does not turn, so its torque does no work and "
                                    "cannot balance the train; expected a shaft that turns")
     scales = doc["scales"]
+    if "length" not in scales:
+        r.fail("scales.length", f"missing required key; expected {SCALES_KEYS['length']}")
     length = v.number(scales, "scales.length", positive=True)
     frequency = v.number(scales, "scales.frequency", positive=True, required=False)
     return r, shafts, gears, elements, balance, length, frequency

@@ -4,6 +4,7 @@ what was expected (:class:`~gear_casadi.errors.ModelFileError`)."""
 from __future__ import annotations
 
 import difflib
+import unicodedata
 import math
 import re
 from fractions import Fraction
@@ -115,7 +116,7 @@ class _Validator:
 
     def _missing(self, fieldname: str):
         entry = self._schema.get(fieldname.split(".", 1)[0], {}).get(self._key(fieldname))
-        self.fail(fieldname, "missing required key" + (f"; expected {entry.meaning}" if entry else ""))
+        self.fail(fieldname, "missing required key; expected " + (entry.meaning if entry else "a value for it"))
 
     def string(self, table, fieldname, required=True):
         key = self._key(fieldname)
@@ -127,6 +128,13 @@ class _Validator:
         if not isinstance(val, str) or (required and not val.strip()):
             kind = "a non-empty string" if required else "a string"
             self.fail(fieldname, f"expected {kind}{self._meaning(fieldname)}, got {_show(val)}")
+        # Names are printed to terminals and written into file headers: a newline or an ANSI
+        # escape in one would forge output.  Free text (a description) may span lines.
+        allowed = "\n\t" if not required else ""
+        bad = [c for c in val if unicodedata.category(c)[0] == "C" and c not in allowed]
+        if bad:
+            self.fail(fieldname, f"expected printable text{self._meaning(fieldname)}, got {_show(val)} with the "
+                                 f"control character {bad[0]!r}")
         return val
 
     def choice(self, table, fieldname, options, default):

@@ -34,7 +34,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ParameterError
+from ..progress import as_meter
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from ..periodic.fourier import coefficients_from_samples, rms_eq14
 from .lyapunov import default_tangent
@@ -49,11 +51,13 @@ __all__ = [
 ]
 
 
-@dataclass(frozen=True)
-class SteadyMotion:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class SteadyMotion(ValueEquality):
     """One distinct steady motion (see the module docstring).
 
-    ``mean``/``rms`` are ``(n_dof,)``; ``orbit_state`` is a state on the motion at
+    ``kind`` is ``"mT"``, ``"chaotic"``, ``"aperiodic"`` or ``"diverged"``;
+    ``period_multiple`` m of an mT motion, None for the others;
+    ``mean``/``rms`` are ``(n_dof,)`` (``rms`` Eq. 14a); ``orbit_state`` is a state on the motion at
     a Poincare section (t = 0 mod P); ``poincare`` its distinct section points
     ``(m, n_state)`` for an mT motion, the recorded samples otherwise;
     ``fourier`` ``(n_dof, 2R+1)`` (None when aperiodic) with fundamental
@@ -61,7 +65,7 @@ class SteadyMotion:
     """
 
     kind: str
-    period_multiple: int
+    period_multiple: int | None
     lyapunov: float
     mean: np.ndarray
     rms: np.ndarray
@@ -77,8 +81,8 @@ class SteadyMotion:
     harmonics: int
 
 
-@dataclass(frozen=True)
-class CoexistenceResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class CoexistenceResult(ValueEquality):
     """All motions found at ``mesh_frequency``, most frequent first.
 
     ``labels[k]`` is the index into ``motions`` of the motion reached from
@@ -94,10 +98,10 @@ class CoexistenceResult:
     message: str
 
     def summary(self) -> list[dict]:
-        """One JSON-ready dictionary per motion (without the large arrays)."""
+        """One JSON-ready dictionary per motion (without the large arrays); ``rms`` is Eq. (14a)."""
         return [{
-            "kind": m.kind, "period_multiple": m.period_multiple or None, "lyapunov": m.lyapunov,
-            "mean": m.mean.tolist(), "rms_eq14": m.rms.tolist(), "basin_share": m.basin_share, "count": m.count,
+            "kind": m.kind, "period_multiple": m.period_multiple, "lyapunov": m.lyapunov,
+            "mean": m.mean.tolist(), "rms": m.rms.tolist(), "basin_share": m.basin_share, "count": m.count,
             "initial_state": m.initial_state.tolist(), "orbit_state": m.orbit_state.tolist(),
             "switching_crossings": m.switching_crossings, "fundamental": m.fundamental,
         } for m in self.motions]
@@ -143,6 +147,7 @@ def coexisting_motions(
     same_tol: float = 1e-4,
     aperiodic_rtol: float = 0.15,
     harmonics: int | None = None,
+    progress=None,
 ) -> CoexistenceResult:
     """Group the steady motions reached from ``initial_states`` at one Lambda.
 
@@ -151,11 +156,14 @@ def coexisting_motions(
     discarded and recorded, RK4 steps per mesh period, the periodicity test's
     options, the grouping tolerances (``same_tol`` relative to
     1 + max |state|) and the number R of harmonics of the Fourier coefficients
-    (default ``6 * m * excitation_period``, i.e. up to six times Lambda).
+    (default ``6 * m * excitation_period``, i.e. up to six times Lambda), and
+    ``progress``, a meter of :mod:`gear_casadi.progress` updated after every initial
+    state (closing it is the caller's).
     Returns a :class:`CoexistenceResult`.  Raises ParameterError on bad input.
     """
     if not isinstance(system, MechanicalSystem):
         raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
+    meter = as_meter(progress)
     try:
         lam = float(mesh_frequency)
     except (TypeError, ValueError):
@@ -179,15 +187,17 @@ def coexisting_motions(
 
     integ = fixed_step_integrator(system, steps_per_period=steps_per_period)
     P = integ.poincare_period(lam)
+    # m = 0 stands for "no period" inside this function only; the motions get None
     runs = []
-    for x0 in X0:
+    for k, x0 in enumerate(X0):
         run = integ.advance_tangent(x0, default_tangent(system.n_state), lam, transient + record)
         samples = run.states[-record:]
         if not np.all(np.isfinite(samples)):
             runs.append((0, float("nan"), samples))
-            continue
-        det = detect_period_multiple(samples, max_period=max_period, rtol=period_rtol, atol=period_atol)
-        runs.append((int(det.period_multiple or 0), float(np.mean(run.log_growth[-record:]) / P), samples))
+        else:
+            det = detect_period_multiple(samples, max_period=max_period, rtol=period_rtol, atol=period_atol)
+            runs.append((int(det.period_multiple or 0), float(np.mean(run.log_growth[-record:]) / P), samples))
+        meter.update((k + 1) / len(X0), f"Lambda = {lam:g}: initial state {k + 1} of {len(X0)}")
 
     finite = [r[2] for r in runs if np.all(np.isfinite(r[2]))]
     scale = 1.0 + (max(float(np.max(np.abs(s))) for s in finite) if finite else 0.0)
@@ -224,7 +234,7 @@ def coexisting_motions(
         exponent = float(np.mean(lyaps)) if np.all(np.isfinite(lyaps)) else float("nan")
         if not np.all(np.isfinite(samples)):
             motions.append(SteadyMotion(
-                kind="diverged", period_multiple=0, lyapunov=float("nan"), mean=np.full(N, np.nan),
+                kind="diverged", period_multiple=None, lyapunov=float("nan"), mean=np.full(N, np.nan),
                 rms=np.full(N, np.nan), basin_share=len(g) / K, count=len(g), initial_state=X0[rep].copy(),
                 members=members, orbit_state=np.full(system.n_state, np.nan), poincare=samples,
                 switching_crossings=0, fourier=None, fundamental=None, harmonics=0))
@@ -251,8 +261,8 @@ def coexisting_motions(
             kind = "chaotic" if np.isfinite(exponent) and exponent > 0 else "aperiodic"
         pts = samples[:m].copy() if m > 0 else samples.copy()
         motions.append(SteadyMotion(
-            kind=kind, period_multiple=m, lyapunov=exponent, mean=mean, rms=rms, basin_share=len(g) / K,
-            count=len(g), initial_state=X0[rep].copy(), members=members, orbit_state=orbit_state, poincare=pts,
+            kind=kind, period_multiple=m if m > 0 else None, lyapunov=exponent, mean=mean, rms=rms,
+            basin_share=len(g) / K, count=len(g), initial_state=X0[rep].copy(), members=members, orbit_state=orbit_state, poincare=pts,
             switching_crossings=int(round(crossings)), fourier=fourier, fundamental=fundamental, harmonics=R))
 
     order = sorted(range(len(motions)), key=lambda i: (-motions[i].count, motions[i].period_multiple or 10**9,

@@ -44,6 +44,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..native import CompilerError, compile_functions, find_compiler
 
@@ -59,8 +60,8 @@ _BLOCKS = (64, 8, 1)  # mapaccum block lengths; any period count is a sum of the
 _BACKENDS = ("auto", "c", "vm")
 
 
-@dataclass(frozen=True)
-class TangentRun:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class TangentRun(ValueEquality):
     """States and tangent growth over a run of periods (see :meth:`FixedStepIntegrator.advance_tangent`).
 
     ``states`` is ``(periods, n_state)``, the state at the end of each period;

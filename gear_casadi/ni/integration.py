@@ -35,8 +35,11 @@ import numpy as np
 
 from ..periodic import fourier
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
+from ..progress import as_meter
+from ..limits import check_integration_size, check_mesh_frequency, check_tolerance
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
 
 __all__ = [
@@ -79,15 +82,6 @@ def _check_method(method) -> str:
     if method not in METHODS:
         raise ParameterError(f"method must be one of {', '.join(map(repr, METHODS))}, got {method!r}")
     return method
-
-
-def _check_tolerance(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ParameterError(f"{name} must be a positive number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ParameterError(f"{name} must be a positive finite number, got {value!r}")
-    return value
 
 
 def _check_nonnegative(name: str, value) -> float:
@@ -197,7 +191,7 @@ def flow_map(system_or_model, *, periods: int = 1, method: str = "adams",
     system = _as_system(system_or_model)
     periods = _check_int("periods", periods, minimum=1)
     method = _check_method(method)
-    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
+    rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     return _wrapped(system.rhs, system.n_state, system.layout.size, periods, 1, method, rtol, atol,
                     "flow_map", "xf")
 
@@ -224,7 +218,7 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
     periods = _check_int("periods", periods, minimum=1)
     samples = _check_int("samples_per_period", samples_per_period, minimum=1)
     method = _check_method(method)
-    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
+    rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     return _wrapped(system.rhs, system.n_state, system.layout.size, periods, periods * samples, method,
                     rtol, atol, "trajectory_map", "x")
 
@@ -233,8 +227,8 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
 # Result
 # ---------------------------------------------------------------------------
 
-@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
-class SimulationResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class SimulationResult(ValueEquality):
     """A numerically integrated steady motion and its analysis.
 
     Time is dimensionless (the paper's t); ``tau = t / T`` counts mesh periods
@@ -437,7 +431,7 @@ def simulate(
     rtol: float = DEFAULT_RTOL,
     atol: float = DEFAULT_ATOL,
     method: str = "adams",
-    progress: Callable[[int, int], object] | None = None,
+    progress=None,
 ) -> SimulationResult:
     """Integrate from ``initial``, discard a transient, record and analyse the motion.
 
@@ -459,10 +453,9 @@ def simulate(
             the integrator's rtol, atol (the Poincaré samples of a settled 1T
             motion scatter by ~20-40 x rtol).
         rtol, atol: CVODES tolerances; method: ``"adams"`` or ``"bdf"``.
-        progress: None, a callable ``progress(done, total)`` called after every
-            chunk of 50 mesh periods with the mesh periods integrated so far and
-            in total, or a meter of :mod:`gear_casadi.progress` (its
-            ``update(fraction, text)`` is called; closing it is the caller's).
+        progress: None or a meter of :mod:`gear_casadi.progress`: its
+            ``update(fraction, text)`` is called after every chunk of 50 mesh
+            periods ("done/total mesh periods"); closing it is the caller's.
 
     Returns
         a :class:`SimulationResult`.  The mean, Fourier coefficients, amplitudes
@@ -475,7 +468,7 @@ def simulate(
         ParameterError for invalid arguments (the message names the argument).
     """
     system = _as_system(system_or_model)
-    lam = _check_tolerance("mesh_frequency", mesh_frequency)
+    lam = check_mesh_frequency(mesh_frequency)
     E = int(system.excitation_period)
     periods = _check_int("periods", periods, minimum=1)
     transient = _check_int("transient", transient, minimum=0)
@@ -489,7 +482,8 @@ def simulate(
     period_rtol = _check_nonnegative("period_rtol", period_rtol)
     if period_atol is not None:
         period_atol = _check_nonnegative("period_atol", period_atol)
-    rtol, atol = _check_tolerance("rtol", rtol), _check_tolerance("atol", atol)
+    rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
+    check_integration_size(periods, transient, samples, system.n_state)
     method = _check_method(method)
     report = _progress_reporter(progress)
     n = system.n_state
@@ -584,18 +578,9 @@ def simulate(
 
 
 def _progress_reporter(progress) -> Callable[[int, int], None]:
-    """Accept a callable ``progress(done, total)`` or a meter with ``update(fraction, text)``."""
-    if progress is None:
-        return lambda done, total: None
-    update = getattr(progress, "update", None)
-    if callable(update):
-        return lambda done, total: update(done / total, f"{done}/{total} mesh periods")
-    if callable(progress):
-        return progress
-    raise ParameterError(
-        "progress must be None, a callable progress(done, total) or a meter with update(fraction, text), "
-        f"got {type(progress).__name__}"
-    )
+    """``report(done, total)`` in mesh periods, told to a meter of :mod:`gear_casadi.progress`."""
+    meter = as_meter(progress)
+    return lambda done, total: meter.update(done / total, f"{done}/{total} mesh periods")
 
 
 def _first_line(exc: Exception) -> str:

@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ConvergenceError, ParameterError
 from ..interrupt import guard
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
@@ -49,8 +50,8 @@ __all__ = [
 _METHODS = ("fixed_step", "cvodes")
 
 
-@dataclass(frozen=True)
-class LyapunovResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class LyapunovResult(ValueEquality):
     """Largest Lyapunov exponent at one mesh frequency.
 
     ``exponent`` is per unit dimensionless time, ``per_mesh_period`` per mesh

@@ -5,7 +5,7 @@ starts from the previous step's final state (and tangent), runs ``transient``
 Poincare periods, then records ``record`` Poincare samples at t = k P,
 P = 2 pi excitation_period / Lambda.  Each step is classified by the smallest
 period multiple m <= ``max_period`` with which its samples repeat
-(:func:`gear_casadi.periodicity.detect_period_multiple`; 0 when none does:
+(:func:`gear_casadi.periodicity.detect_period_multiple`; None when none does:
 chaotic, quasi-periodic, longer period or not settled) and by the largest
 Lyapunov exponent averaged over the recorded periods (the tangent runs through
 the transient as well).  Integration uses the compiled fixed-step loop of
@@ -16,10 +16,15 @@ Long runs
 With ``out_dir`` every finished Lambda is written at once as its own record
 (``records/NNNNNN.npz``, written to a temporary name and renamed, so a record
 is either complete or absent) next to ``sweep.json`` (system, theta, options,
-grid, versions).  An interrupted sweep keeps every finished Lambda;
-``resume=True`` checks that the stored options match and continues from the
-last finished Lambda's stored state and tangent, giving bit-for-bit the result
-of an uninterrupted run.  Nothing is pickled.
+grid, versions; a record stores an aperiodic step's period multiple as 0, read back
+as None).  The size and SHA-256 of every record are appended to
+``records/index.jsonl`` as it is written.  An interrupted sweep keeps every finished
+Lambda; ``resume=True`` checks that the stored options match, checks every record
+(size and checksum where indexed; always its arrays, shapes and Lambda), recomputes a
+damaged one (one line on stderr each) and continues from the last good Lambda's stored
+state and tangent, giving bit-for-bit the result of an uninterrupted run.  A damaged
+``sweep.json`` makes the resume start afresh, with a warning.  Nothing is pickled, nor
+ever unpickled.
 
 Parallel runs
 -------------
@@ -36,22 +41,27 @@ given ``workers``.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import math
 import os
 import platform
 import queue as queue_module
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import casadi as ca
 import numpy as np
 
 from ..model.system import MechanicalSystem, ParameterLayout
 from ..errors import ConvergenceError, ParameterError
+from .._equality import ValueEquality
+from ..progress import TextProgress, as_meter
+from ..limits import check_integration_size, check_mesh_frequency
+from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, remove_leftovers, report_damage
 from .._version import __version__
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from .lyapunov import default_tangent
@@ -71,19 +81,23 @@ __all__ = [
 FORMAT = "gear_casadi.sweep/1"
 _META = "sweep.json"
 _RECORDS = "records"
+#: In records/: one JSON line per record written, ``{"index", "file", "bytes", "sha256"}``.
+_INDEX = "index.jsonl"
+_RECORD_KEYS = ("index", "mesh_frequency", "period_multiple", "lyapunov", "mismatch", "poincare", "final_state",
+                "final_tangent", "seconds")
 
 
-@dataclass(frozen=True)
-class SweepPoint:
-    """One finished Lambda of a sweep (what a progress callback receives).
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class SweepPoint(ValueEquality):
+    """One finished Lambda of a sweep (what a sweep's ``callback`` receives).
 
-    ``period_multiple`` is 0 where no m <= max_period repeats; ``lyapunov`` per
+    ``period_multiple`` is None where no m <= max_period repeats; ``lyapunov`` per
     unit dimensionless time (NaN when not computed).
     """
 
     index: int
     mesh_frequency: float
-    period_multiple: int
+    period_multiple: int | None
     lyapunov: float
     mismatch: float
     poincare: np.ndarray  # (record, n_state)
@@ -95,13 +109,24 @@ class SweepPoint:
         return motion_label(self.period_multiple, self.lyapunov)
 
 
-def motion_label(period_multiple: int, lyapunov: float = float("nan")) -> str:
-    """``"mT"`` for a period multiple m > 0, else ``"chaotic"`` (positive exponent) or ``"aperiodic"``."""
-    if period_multiple:
-        return f"{int(period_multiple)}T"
-    if np.isfinite(lyapunov) and lyapunov > 0:
-        return "chaotic"
-    return "aperiodic"
+def motion_label(period_multiple: int | None, lyapunov: float = float("nan")) -> str:
+    """The type of a motion: ``"mT"``, ``"chaotic"`` or ``"aperiodic"``.
+
+    Takes the period multiple m (a positive integer; None -- or NaN, as an aperiodic
+    step's entry of :attr:`SweepResult.period_multiple` -- when no period was found) and the
+    largest Lyapunov exponent.  Returns ``"mT"`` for a period m, else ``"chaotic"`` for a
+    positive exponent and ``"aperiodic"`` otherwise.  Raises ParameterError for another
+    period multiple (0 included: it is not a period).
+    """
+    if period_multiple is None or (isinstance(period_multiple, (float, np.floating)) and np.isnan(period_multiple)):
+        return "chaotic" if np.isfinite(lyapunov) and lyapunov > 0 else "aperiodic"
+    whole = (isinstance(period_multiple, (int, float, np.integer, np.floating))
+             and not isinstance(period_multiple, (bool, np.bool_))
+             and math.isfinite(period_multiple) and period_multiple == int(period_multiple))
+    if not whole or period_multiple < 1:
+        raise ParameterError(f"period_multiple: expected a positive integer or None (no period found), "
+                             f"got {period_multiple!r}")
+    return f"{int(period_multiple)}T"
 
 
 def classify_poincare(
@@ -111,24 +136,23 @@ def classify_poincare(
     max_period: int = 64,
     rtol: float = DEFAULT_PERIOD_RTOL,
     atol: float = DEFAULT_PERIOD_ATOL,
-) -> tuple[int, str]:
-    """Period multiple (0 if none <= max_period) and label of a ``(K, n_state)`` Poincare series.
+) -> tuple[int | None, str]:
+    """Period multiple (None if none <= max_period) and label of a ``(K, n_state)`` Poincare series.
 
-    The label is ``"mT"``, or for m = 0 ``"chaotic"`` when ``lyapunov`` > 0 and
+    The label is ``"mT"``, or without a period ``"chaotic"`` when ``lyapunov`` > 0 and
     ``"aperiodic"`` otherwise.  Raises ParameterError for a malformed series.
     """
     det = detect_period_multiple(samples, max_period=max_period, rtol=rtol, atol=atol)
-    m = int(det.period_multiple or 0)
-    return m, motion_label(m, lyapunov)
+    return det.period_multiple, motion_label(det.period_multiple, lyapunov)
 
 
-@dataclass(frozen=True)
-class SweepResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class SweepResult(ValueEquality):
     """A bifurcation diagram by numerical integration.
 
     Arrays over the n_lambda steps (in sweep order): ``mesh_frequency``;
-    ``period_multiple`` (int; 0 where the samples do not repeat with any
-    m <= max_period -- shown as None/null by :meth:`period_multiples` and
+    ``period_multiple`` (float, whole numbers, NaN where the samples do not repeat
+    with any m <= max_period -- None in :meth:`period_multiples`, null in
     :meth:`to_dict`); ``lyapunov`` (largest exponent per unit dimensionless
     time, NaN when not computed); ``mismatch`` (the periodicity test's
     residual); ``poincare`` ``(n_lambda, record, n_state)``; ``final_state`` and
@@ -160,8 +184,12 @@ class SweepResult:
         return self.lyapunov * 2.0 * np.pi / self.mesh_frequency
 
     def period_multiples(self) -> list[int | None]:
-        """``period_multiple`` with None where the motion is not periodic within max_period."""
-        return [int(m) if m > 0 else None for m in self.period_multiple]
+        """``period_multiple`` as a list of ints, None where the motion is not periodic within max_period."""
+        return [None if np.isnan(m) else int(m) for m in self.period_multiple]
+
+    def labels(self) -> list[str]:
+        """The motion type of every step (:func:`motion_label`: "2T", "chaotic", "aperiodic")."""
+        return [motion_label(m, float(ly)) for m, ly in zip(self.period_multiples(), self.lyapunov)]
 
     def at(self, mesh_frequency: float) -> int:
         """Index of the step nearest to ``mesh_frequency``."""
@@ -188,77 +216,11 @@ class SweepResult:
         }
 
 
-class TextProgress:
-    """A progress meter printing one line per Lambda to a stream (stderr by default)."""
-
-    def __init__(self, stream=None, *, every: int = 1):
-        self.stream = stream if stream is not None else sys.stderr
-        self.every = max(1, int(every))
-        self._t0 = time.perf_counter()
-
-    def start(self, total: int, done: int) -> None:
-        self._t0 = time.perf_counter()
-        self._total = total
-        if done:
-            print(f"resuming: {done}/{total} steps already done", file=self.stream)
-
-    def update(self, point: SweepPoint, done: int, total: int) -> None:
-        if done % self.every and done != total:
-            return
-        lyap = f"{point.lyapunov:+.4f}" if np.isfinite(point.lyapunov) else "n/a"
-        print(f"[{done:>5}/{total}] Lambda = {point.mesh_frequency:.6g}: {point.label():>9}  "
-              f"lyapunov = {lyap}  ({time.perf_counter() - self._t0:.1f} s)", file=self.stream, flush=True)
-
-    def close(self) -> None:
-        pass
-
-
-class _NoProgress:
-    def start(self, total, done):
-        pass
-
-    def update(self, point, done, total):
-        pass
-
-    def close(self):
-        pass
-
-
-class _CallbackProgress(_NoProgress):
-    def __init__(self, fn):
-        self.fn = fn
-
-    def update(self, point, done, total):
-        self.fn(point, done, total)
-
-
-class _FractionProgress(_NoProgress):
-    """Adapter for the project's generic meters (``gear_casadi.progress``: ``update(fraction, text)``, ``close()``)."""
-
-    def __init__(self, meter):
-        self.meter = meter
-
-    def update(self, point, done, total):
-        self.meter.update(done / total, f"Lambda = {point.mesh_frequency:.6g}: {point.label()}")
-
-    def close(self):
-        if hasattr(self.meter, "close"):
-            self.meter.close()
-
-
-def _meter(progress):
-    if progress is None or progress is False:
-        return _NoProgress()
-    if progress is True or progress == "text":
-        return TextProgress()
-    if hasattr(progress, "update") and hasattr(progress, "start"):
-        return progress
-    if hasattr(progress, "update"):
-        return _FractionProgress(progress)
-    if callable(progress):
-        return _CallbackProgress(progress)
-    raise ParameterError("progress must be None, 'text', a meter with start/update/close, "
-                         f"or a callable(point, done, total), got {progress!r}")
+def _step_text(point: SweepPoint, done: int, total: int, seconds: float) -> str:
+    """What a sweep tells its meter after a step."""
+    lyap = f"{point.lyapunov:+.4f}" if np.isfinite(point.lyapunov) else "n/a"
+    return (f"[{done}/{total}] Lambda = {point.mesh_frequency:.6g}: {point.label()}, lyapunov = {lyap} "
+            f"({seconds:.1f} s)")
 
 
 # ---------------------------------------------------------------------------
@@ -281,8 +243,7 @@ def mesh_frequency_grid(start: float, stop: float, step: float) -> np.ndarray:
         if not math.isfinite(vals[name]):
             raise ParameterError(f"{name} must be finite, got {v!r}")
     start, stop, step = vals["start"], vals["stop"], vals["step"]
-    if start <= 0 or stop <= 0:
-        raise ParameterError(f"start and stop must be positive mesh frequencies, got {start:g} and {stop:g}")
+    start, stop = check_mesh_frequency(start, "start"), check_mesh_frequency(stop, "stop")
     if step == 0:
         raise ParameterError("step must be nonzero")
     if stop != start and (stop - start) * step < 0:
@@ -345,7 +306,7 @@ def _run_point(integ, index, lam, x, w, opts: _Options, theta, extra_periods=0) 
         raise ConvergenceError(f"the integration diverged at Lambda = {lam:g} (non-finite state)")
     det = detect_period_multiple(samples, max_period=opts.max_period, rtol=opts.period_rtol, atol=opts.period_atol)
     return SweepPoint(
-        index=index, mesh_frequency=float(lam), period_multiple=int(det.period_multiple or 0), lyapunov=lyap,
+        index=index, mesh_frequency=float(lam), period_multiple=det.period_multiple, lyapunov=lyap,
         mismatch=float(det.mismatch), poincare=samples.copy(), final_state=states[-1].copy(),
         final_tangent=np.asarray(w_end, dtype=float).copy(), seconds=time.perf_counter() - t0,
     )
@@ -368,33 +329,139 @@ def _versions():
 
 
 def _write_record(out: Path, pt: SweepPoint) -> None:
-    d = out / _RECORDS
-    final = d / f"{pt.index:06d}.npz"
-    tmp = d / f".{pt.index:06d}.{os.getpid()}.tmp.npz"
-    np.savez(tmp, index=pt.index, mesh_frequency=pt.mesh_frequency, period_multiple=pt.period_multiple,
+    """Write one step's record atomically, then append its size and SHA-256 to the record index."""
+    buf = io.BytesIO()
+    # on disk an aperiodic step's period multiple is 0 (an npz of None would need pickle)
+    np.savez(buf, index=pt.index, mesh_frequency=pt.mesh_frequency, period_multiple=pt.period_multiple or 0,
              lyapunov=pt.lyapunov, mismatch=pt.mismatch, poincare=pt.poincare, final_state=pt.final_state,
              final_tangent=pt.final_tangent, seconds=pt.seconds)
-    os.replace(tmp, final)
+    name = f"{pt.index:06d}.npz"
+    digest = atomic_write_bytes(out / _RECORDS / name, buf.getvalue())
+    # Appended, not rewritten: O(1) per step however long the grid.  Every entry starts on a
+    # new line, so a line torn by a kill never runs into the next entry.
+    with open(out / _RECORDS / _INDEX, "a", encoding="utf-8") as fh:
+        fh.write("\n" + json.dumps({"index": pt.index, "file": name, **digest}))
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
-def _read_record(path: Path) -> SweepPoint:
-    with np.load(path, allow_pickle=False) as z:
-        return SweepPoint(
-            index=int(z["index"]), mesh_frequency=float(z["mesh_frequency"]),
-            period_multiple=int(z["period_multiple"]), lyapunov=float(z["lyapunov"]), mismatch=float(z["mismatch"]),
-            poincare=z["poincare"].copy(), final_state=z["final_state"].copy(),
-            final_tangent=z["final_tangent"].copy(), seconds=float(z["seconds"]),
-        )
+def _read_index(out: Path) -> dict[str, dict]:
+    """``{file name: {"bytes", "sha256", ...}}`` from the record index (the last entry of a file wins).
+
+    Lines that do not parse (torn by a kill, or damaged) are skipped: their records are then
+    checked without a checksum, like the records of sweeps written before the index existed.
+    """
+    try:
+        text = (out / _RECORDS / _INDEX).read_bytes().decode("utf-8", errors="replace")
+    except FileNotFoundError:
+        return {}
+    entries: dict[str, dict] = {}
+    for line in text.splitlines():
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(entry, dict) and isinstance(entry.get("file"), str):
+            entries[entry["file"]] = entry
+    return entries
 
 
-def _read_records(out: Path) -> dict[int, SweepPoint]:
-    recs = {}
+def _read_record(path: Path, entry: Mapping[str, Any] | None, grid: np.ndarray, n_state: int,
+                 record: int) -> SweepPoint:
+    """One step's record, checked: against its index ``entry`` (size, SHA-256) when there is one,
+    and always its contents (the arrays and their shapes, the step number of its name, its Lambda
+    on the grid, finite states).  Never unpickles.  Raises DamagedFileError saying what is wrong.
+    """
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DamagedFileError(path, f"unreadable ({exc.strerror or exc})") from None
+    if entry is not None:
+        if len(raw) != entry.get("bytes"):
+            raise DamagedFileError(path, f"has {len(raw)} bytes, the record index says {entry.get('bytes')}")
+        if hashlib.sha256(raw).hexdigest() != entry.get("sha256"):
+            raise DamagedFileError(path, "its SHA-256 differs from the record index's (the file was altered)")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            a = {k: z[k] for k in _RECORD_KEYS}
+    except Exception as exc:  # noqa: BLE001 - whatever zipfile/numpy raise, foreign bytes are not a record
+        # numpy's own text for foreign bytes suggests allow_pickle=True: never repeat that advice
+        raise DamagedFileError(path, f"not a readable NPZ record ({type(exc).__name__})") from None
+    scalars = ("index", "mesh_frequency", "period_multiple", "lyapunov", "mismatch", "seconds")
+    bad = [k for k in scalars if a[k].shape != () or a[k].dtype.kind not in "iuf"]
+    bad += [k for k, shape in (("poincare", (record, n_state)), ("final_state", (n_state,)),
+                               ("final_tangent", (n_state,)))
+            if a[k].shape != shape or a[k].dtype.kind != "f" or not np.all(np.isfinite(a[k]))]
+    if bad:
+        raise DamagedFileError(path, f"{', '.join(bad)} not of the expected shape and type (poincare "
+                                     f"{record} x {n_state} finite numbers, states {n_state})")
+    index = int(a["index"])
+    if path.stem != f"{index:06d}" or not 0 <= index < len(grid):
+        raise DamagedFileError(path, f"holds step {index}, expected step {path.stem} of 0-{len(grid) - 1}")
+    if float(a["mesh_frequency"]) != float(grid[index]):
+        raise DamagedFileError(path, f"holds Lambda = {float(a['mesh_frequency']):.12g}, the grid has "
+                                     f"{float(grid[index]):.12g} at step {index}")
+    if int(a["period_multiple"]) < 0:
+        raise DamagedFileError(path, f"period_multiple {int(a['period_multiple'])} is negative")
+    return SweepPoint(
+        index=index, mesh_frequency=float(a["mesh_frequency"]),
+        period_multiple=int(a["period_multiple"]) or None, lyapunov=float(a["lyapunov"]),
+        mismatch=float(a["mismatch"]), poincare=a["poincare"].copy(), final_state=a["final_state"].copy(),
+        final_tangent=a["final_tangent"].copy(), seconds=float(a["seconds"]),
+    )
+
+
+def _read_records(out: Path, grid: np.ndarray, meta: Mapping[str, Any], *, action: str) -> dict[int, SweepPoint]:
+    """The records of ``out`` that pass :func:`_read_record`, by step.
+
+    A damaged record is left out with one line on stderr naming it, what is wrong and
+    ``action`` (what is done about it).
+    """
+    recs: dict[int, SweepPoint] = {}
     d = out / _RECORDS
-    if d.is_dir():
-        for p in sorted(d.glob("[0-9]*.npz")):
-            pt = _read_record(p)
-            recs[pt.index] = pt
+    if not d.is_dir():
+        return recs
+    index = _read_index(out)
+    n_state, record = len(meta["state_names"]), int(meta["options"]["record"])
+    for p in sorted(d.glob("[0-9]*.npz")):
+        try:
+            pt = _read_record(p, index.get(p.name), grid, n_state, record)
+        except DamagedFileError as exc:
+            step = int(p.stem) if p.stem.isdigit() else -1
+            where = f" (Lambda = {grid[step]:.6g})" if 0 <= step < len(grid) else ""
+            report_damage(f"sweep record {exc.path}{where}: {exc.reason}; {action}")
+            continue
+        recs[pt.index] = pt
     return recs
+
+
+def _clear_records(out: Path) -> int:
+    """Remove every record, the record index and leftover temporary files; returns the records removed."""
+    d = out / _RECORDS
+    if not d.is_dir():
+        return 0
+    removed = 0
+    for p in d.iterdir():
+        if p.is_file() and (p.suffix == ".npz" or p.name == _INDEX):
+            removed += p.suffix == ".npz"
+            p.unlink()
+    remove_leftovers(d)
+    return removed
+
+
+def _load_meta(path: Path) -> tuple[dict | None, str]:
+    """``(sweep.json's contents, "")``, or ``(None, what is wrong)`` when it is not a readable sweep manifest."""
+    try:
+        meta = json.loads(path.read_bytes())
+    except (OSError, ValueError) as exc:  # ValueError: JSONDecodeError, UnicodeDecodeError
+        return None, f"not valid JSON ({type(exc).__name__}: {exc}); it may be half-written"
+    try:
+        ok = (isinstance(meta, dict) and isinstance(meta["state_names"], list)
+              and isinstance(meta["grid"]["values"], list) and int(meta["options"]["record"]) >= 2
+              and isinstance(meta["chunks"], list) and int(meta["excitation_period"]) >= 1)
+    except (KeyError, TypeError, ValueError):
+        ok = False
+    return (meta, "") if ok else (None, "lacks the fields of a sweep manifest (state_names, grid, options, chunks)")
 
 
 def _signature(meta: Mapping[str, Any]) -> dict:
@@ -407,18 +474,22 @@ def load_sweep(out_dir: str | Path) -> SweepResult:
     """Read a sweep written with ``out_dir`` (finished or interrupted).
 
     Returns a :class:`SweepResult` with the finished steps in sweep order
-    (``complete`` tells whether all were finished).  Raises ParameterError if
-    the directory holds no sweep.
+    (``complete`` tells whether all were finished).  Every record is checked as a resume
+    checks it; a damaged one is left out (one line on stderr each), so the result is then
+    partial.  Raises ParameterError if the directory holds no sweep or its ``sweep.json``
+    is damaged (a resume recomputes such a sweep).
     """
     out = Path(out_dir)
     meta_path = out / _META
     if not meta_path.is_file():
         raise ParameterError(f"out_dir {str(out)!r} holds no sweep ({_META} missing)")
-    meta = json.loads(meta_path.read_text())
+    meta, problem = _load_meta(meta_path)
+    if meta is None:
+        raise ParameterError(f"{meta_path}: {problem}; the sweep cannot be read (resume it to recompute it)")
     if meta.get("format") != FORMAT:
         raise ParameterError(f"{meta_path}: unknown format {meta.get('format')!r}, expected {FORMAT!r}")
     grid = np.asarray(meta["grid"]["values"], dtype=float)
-    recs = _read_records(out)
+    recs = _read_records(out, grid, meta, action="left out")
     return _assemble(recs, grid, meta, seconds=sum(r.seconds for r in recs.values()))
 
 
@@ -430,7 +501,8 @@ def _assemble(recs: Mapping[int, SweepPoint], grid, meta, *, seconds=0.0, messag
     complete = len(idx) == len(grid)
     return SweepResult(
         mesh_frequency=np.array([p.mesh_frequency for p in pts], dtype=float),
-        period_multiple=np.array([p.period_multiple for p in pts], dtype=int),
+        period_multiple=np.array([np.nan if p.period_multiple is None else p.period_multiple for p in pts],
+                                 dtype=float),
         lyapunov=np.array([p.lyapunov for p in pts], dtype=float),
         mismatch=np.array([p.mismatch for p in pts], dtype=float),
         poincare=np.array([p.poincare for p in pts], dtype=float).reshape(len(pts), record, n_state),
@@ -466,6 +538,7 @@ def sweep(
     workers: int = 1,
     prerun: int | None = None,
     progress=None,
+    callback: Callable[[SweepPoint], object] | None = None,
     metadata: Mapping[str, Any] | None = None,
 ) -> SweepResult:
     """Sweep Lambda from ``start`` to ``stop`` by ``step``, each step from the previous final state.
@@ -477,20 +550,28 @@ def sweep(
     the periodicity test's ``max_period``/``period_rtol``/``period_atol``;
     ``out_dir`` to write records as they finish and ``resume`` to continue one;
     ``workers`` processes over contiguous chunks; ``prerun`` extra periods at the
-    first step of each chunk (default ``transient``); ``progress``: None
-    (silent), ``"text"``, a meter (``start(total, done)``,
-    ``update(point, done, total)``, ``close()``) or a callable
-    ``(point, done, total)``, or a generic meter of :mod:`gear_casadi.progress`
-    (``update(fraction, text)``, ``close()``); ``metadata``: extra JSON-ready entries for
+    first step of each chunk (default ``transient``); ``progress``: None or a meter
+    of :mod:`gear_casadi.progress` (``update(fraction, text)`` after every step;
+    closing it is the caller's); ``callback``: called with every finished
+    :class:`SweepPoint` once it is stored; ``metadata``: extra JSON-ready entries for
     ``sweep.json`` (e.g. the model file).
 
-    Returns a :class:`SweepResult`.  Raises ParameterError on bad options or a
-    resume whose stored options differ, ConvergenceError if the integration
-    diverges.  Exceptions raised by ``progress`` (e.g. KeyboardInterrupt)
-    propagate after the current step has been stored.
+    With ``resume`` every stored record is checked first; a damaged one (truncated,
+    altered, foreign bytes) is recomputed, and so are the stored steps after it in its
+    chunk, with one line on stderr per damaged record; a damaged ``sweep.json`` starts the
+    sweep afresh, with a warning.
+
+    Returns a :class:`SweepResult`.  Raises ParameterError on bad options, an
+    ``out_dir`` that holds a sweep without ``resume``, or a resume whose stored options
+    differ; ConvergenceError if the integration diverges.  Exceptions raised by
+    ``progress`` or ``callback`` (e.g. KeyboardInterrupt) propagate after the current
+    step has been stored.
     """
     if not isinstance(system, MechanicalSystem):
         raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
+    meter = as_meter(progress)
+    if callback is not None and not callable(callback):
+        raise ParameterError(f"callback: expected None or a callable(point), got {callback!r}")
     grid = mesh_frequency_grid(start, stop, step)
     n_state = system.n_state
     opts = _Options(
@@ -503,6 +584,8 @@ def sweep(
         period_atol=_check_pos(period_atol, "period_atol"),
         prerun=_check_int(transient if prerun is None else prerun, "prerun", 0),
     )
+    # A sweep step runs prerun or transient, then record periods; the steps are separate runs.
+    check_integration_size(opts.record, max(opts.transient, opts.prerun), 1, n_state)
     workers = _check_int(workers, "workers", 1)
     x0 = np.zeros(n_state) if initial_state is None else np.asarray(initial_state, dtype=float).ravel()
     if x0.shape != (n_state,) or not np.all(np.isfinite(x0)):
@@ -513,7 +596,6 @@ def sweep(
         raise ParameterError(f"initial_tangent must be {n_state} finite numbers, not all zero")
     w0 = w0 / np.linalg.norm(w0)
     chunks = tuple((int(c[0]), int(c[-1]) + 1) for c in np.array_split(np.arange(len(grid)), min(workers, len(grid))))
-    meter = _meter(progress)
     meta = {
         "format": FORMAT,
         "system": system.name,
@@ -530,35 +612,50 @@ def sweep(
         "metadata": dict(metadata or {}),
         "versions": _versions(),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "record_index": f"{_RECORDS}/{_INDEX}",
     }
     out = None
     recs: dict[int, SweepPoint] = {}
     if out_dir is not None:
         out = Path(out_dir)
         meta_path = out / _META
-        if meta_path.exists():
+        fresh = True
+        if os.path.lexists(meta_path):
             if not resume:
                 raise ParameterError(f"out_dir {str(out)!r} already holds a sweep; pass resume=True to continue it "
                                      "or choose an empty directory")
-            stored = json.loads(meta_path.read_text())
-            a, b = _signature(stored), _signature(json.loads(json.dumps(meta)))
-            diff = [k for k in a if a[k] != b[k]]
-            if diff:
-                raise ParameterError(f"cannot resume {str(out)!r}: stored sweep differs in {', '.join(diff)}")
-            recs = _read_records(out)
-        else:
+            stored, problem = _load_meta(meta_path)
+            if stored is None:
+                # without the options the records cannot be told to belong to this sweep
+                report_damage(f"{meta_path}: {problem}; its records cannot be checked against the options, so "
+                              "the sweep starts afresh (every step is recomputed)")
+            else:
+                a, b = _signature(stored), _signature(json.loads(json.dumps(meta)))
+                diff = [k for k in a if a[k] != b[k]]
+                if diff:
+                    raise ParameterError(f"cannot resume {str(out)!r}: stored sweep differs in {', '.join(diff)}")
+                fresh = False
+                recs = _read_records(out, grid, meta, action="recomputing it")
+                remove_leftovers(out / _RECORDS)  # records a kill left half-written
+        if fresh:
+            # records without a readable sweep.json are of an unknown sweep: never mixed into this one
+            removed = _clear_records(out)
+            if removed and not os.path.lexists(meta_path):
+                report_damage(f"{out / _RECORDS}: removed {removed} record(s) left without {_META}")
             (out / _RECORDS).mkdir(parents=True, exist_ok=True)
-            tmp = out / f".{_META}.tmp"
-            tmp.write_text(json.dumps(meta, indent=1))
-            os.replace(tmp, meta_path)
+            atomic_write_json(meta_path, meta)
+        remove_leftovers(out, lambda name: name == _META)
         (out / _RECORDS).mkdir(parents=True, exist_ok=True)
 
-    # Each chunk continues after its longest finished prefix.
+    # Each chunk continues after its longest finished prefix; stored steps after a gap (a
+    # damaged record) are recomputed with it, since each step starts from the one before.
     tasks = []
+    prefix: set[int] = set()
     for ci, (a, b) in enumerate(chunks):
         j = a
         while j < b and j in recs:
             j += 1
+        prefix.update(range(a, j))
         if j == b:
             continue
         if j == a:
@@ -566,10 +663,12 @@ def sweep(
         else:
             x, w, extra = recs[j - 1].final_state, recs[j - 1].final_tangent, 0
         tasks.append((ci, list(range(j, b)), x, w, extra))
+    recs = {i: recs[i] for i in sorted(prefix)}
 
     total = len(grid)
     done = sum(1 for i in range(total) if i in recs)
-    meter.start(total, done)
+    if done:
+        meter.update(done / total, f"resuming: {done} of {total} steps read back from {out}")
     t_start = time.perf_counter()
 
     def emit(pt: SweepPoint):
@@ -578,18 +677,17 @@ def sweep(
         if out is not None:
             _write_record(out, pt)
         done += 1
-        meter.update(pt, done, total)
+        meter.update(done / total, _step_text(pt, done, total, time.perf_counter() - t_start))
+        if callback is not None:
+            callback(pt)
 
-    try:
-        if tasks:
-            integ = fixed_step_integrator(system, steps_per_period=opts.steps_per_period)
-            if workers == 1 or len(tasks) == 1:
-                for ci, idx, x, w, extra in tasks:
-                    _run_chunk(integ, grid, idx, x, w, opts, system.theta, extra, emit)
-            else:
-                _run_parallel(system, grid, tasks, opts, emit)
-    finally:
-        meter.close()
+    if tasks:
+        integ = fixed_step_integrator(system, steps_per_period=opts.steps_per_period)
+        if workers == 1 or len(tasks) == 1:
+            for ci, idx, x, w, extra in tasks:
+                _run_chunk(integ, grid, idx, x, w, opts, system.theta, extra, emit)
+        else:
+            _run_parallel(system, grid, tasks, opts, emit)
     return _assemble(recs, grid, meta, seconds=time.perf_counter() - t_start)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from .._equality import ValueEquality
 from ..model.catalogue import shipped_model_path
 
 __all__ = ["BASELINE", "DEFAULT_OUT", "DISK_INERTIA", "FigureResult"]
@@ -21,8 +22,8 @@ DISK_INERTIA = shipped_model_path("al_shyyab_2005_disk_inertia")
 DEFAULT_OUT = "out/figures"
 
 
-@dataclass(frozen=True)
-class FigureResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class FigureResult(ValueEquality):
     """What a figure function wrote.
 
     ``path_png`` the figure; ``data_paths`` every data file (CSV/NPZ/JSON) and

@@ -55,6 +55,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .._equality import ValueEquality
 from ..periodic.analysis import branch_from_orbit, frequency_response
 from ..ni.coexistence import coexisting_motions, grid_initial_states
 from ..periodic.continuation import ContinuationOptions
@@ -220,8 +221,8 @@ def _model_meta(ctx: _Context) -> dict:
 # ---------------------------------------------------------------------------
 # harmonic balance: the branches of Figs. 3-7
 
-@dataclass(frozen=True, eq=False)
-class HBStudy:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class HBStudy(ValueEquality):
     """The HB branches of Figs. 3-7 and how they were reached.
 
     ``branches``: the 1T branch (4.5 -> 0.5), the 2T branches born at its
@@ -316,14 +317,17 @@ def _distinct_branches(branches, *, tol: float = 1e-3, share: float = 0.95) -> t
 # ---------------------------------------------------------------------------
 # NI points on the HB branches (the squares of Figs. 3-5)
 
-@dataclass(frozen=True, eq=False)
-class NIPoints:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class NIPoints(ValueEquality):
     """NI solutions of Figs. 3-5: one row per integration (arrays of length n).
 
     ``source`` is "branch" (started on a stable HB orbit of branch ``branch``)
     or "coexistence" (a periodic motion of a grid search); ``period_multiple``
-    the period NI found (0 = none); ``hb_rms``/``hb_mean`` the HB values at the
-    start (NaN for coexistence rows); ``matched`` whether NI kept the HB period.
+    the period NI found and ``hb_period`` the HB branch's (float arrays, NaN for none:
+    no period found, or no HB branch for a coexistence row; empty cells in the CSV);
+    ``branch`` the HB branch's index (-1 for coexistence rows); ``hb_rms``/``hb_mean``
+    the HB values at the start (NaN for coexistence rows); ``matched`` whether NI kept
+    the HB period.
     """
 
     mesh_frequency: np.ndarray
@@ -350,9 +354,12 @@ class NIPoints:
             w.writerow(["mesh_frequency", "source", "branch", "hb_period_multiple", "ni_period_multiple",
                         "rms_p1", "rms_p2", "mean_p1", "mean_p2", "hb_rms_p1", "hb_rms_p2", "hb_mean_p1",
                         "hb_mean_p2", "matched"])
+            def period(m):  # an empty cell where there is no period
+                return "" if np.isnan(m) else int(m)
+
             for k in range(len(self.mesh_frequency)):
                 w.writerow([repr(float(self.mesh_frequency[k])), self.source[k], int(self.branch[k]),
-                            int(self.hb_period[k]), int(self.period_multiple[k]),
+                            period(self.hb_period[k]), period(self.period_multiple[k]),
                             *[repr(float(v)) for v in self.rms[k]], *[repr(float(v)) for v in self.mean[k]],
                             *[repr(float(v)) for v in self.hb_rms[k]], *[repr(float(v)) for v in self.hb_mean[k]],
                             int(self.matched[k])])
@@ -374,6 +381,11 @@ def ni_points(model=BASELINE, *, fast: bool = False) -> NIPoints:
     ctx = _context(model)
     return _cached(ctx, ("ni", fast), lambda: _ni_points(ctx, resolution(fast), harmonic_balance_study(
         ctx.model, fast=fast)))
+
+
+def _periods(values) -> np.ndarray:
+    """Period multiples (int or None) as a float array, NaN for None."""
+    return np.array([np.nan if m is None else m for m in values], dtype=float)
 
 
 def _interpolated_orbit(br: Branch, i: int, lam: float) -> PeriodicOrbit:
@@ -401,7 +413,7 @@ def _ni_points(ctx: _Context, res: Resolution, hb: HBStudy) -> NIPoints:
                 orbit = _interpolated_orbit(br, i, float(lam))
                 sim = simulate(system, float(lam), transient=res.ni_transient * eta,
                                periods=res.ni_periods * eta, initial=orbit.state(0.0), max_period=12)
-                m = int(sim.period_multiple or 0)
+                m = sim.period_multiple
                 hb_rms, hb_mean = orbit.rms, orbit.mean
                 ok = bool(sim.success and m == eta)
                 rows.append((float(lam), "branch", k, eta, m, sim.rms, sim.mean, hb_rms, hb_mean, ok))
@@ -413,17 +425,17 @@ def _ni_points(ctx: _Context, res: Resolution, hb: HBStudy) -> NIPoints:
             co = _cached(ctx, ("coexistence", lam, res.name), lambda lam=lam: coexisting_motions(
                 system, lam, grid_initial_states(_GRID_BOUNDS, res.grid_points), transient=res.coexistence_transient))
         for mo in co.motions:
-            if mo.period_multiple > 0:
-                rows.append((float(lam), "coexistence", -1, 0, int(mo.period_multiple), mo.rms, mo.mean, nan2, nan2,
+            if mo.period_multiple is not None:
+                rows.append((float(lam), "coexistence", -1, None, mo.period_multiple, mo.rms, mo.mean, nan2, nan2,
                              False))
     if not rows:
         z = np.zeros((0, system.n_dof))
-        return NIPoints(np.zeros(0), (), np.zeros(0, int), np.zeros(0, int), np.zeros(0, int), z, z, z, z,
+        return NIPoints(np.zeros(0), (), np.zeros(0, int), np.zeros(0), np.zeros(0), z, z, z, z,
                         np.zeros(0, bool), time.perf_counter() - t0)
     col = list(zip(*rows))
     return NIPoints(
         mesh_frequency=np.array(col[0]), source=tuple(col[1]), branch=np.array(col[2], dtype=int),
-        hb_period=np.array(col[3], dtype=int), period_multiple=np.array(col[4], dtype=int),
+        hb_period=_periods(col[3]), period_multiple=_periods(col[4]),
         rms=np.array(col[5], dtype=float), mean=np.array(col[6], dtype=float), hb_rms=np.array(col[7], dtype=float),
         hb_mean=np.array(col[8], dtype=float), matched=np.array(col[9], dtype=bool),
         seconds=time.perf_counter() - t0)
@@ -441,8 +453,8 @@ _SWEEPS = {
 }
 
 
-@dataclass(frozen=True, eq=False)
-class SweepStudy:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class SweepStudy(ValueEquality):
     """A bifurcation sweep and where it started."""
 
     name: str
@@ -521,8 +533,8 @@ def _sweep(ctx: _Context, name: str, fast: bool) -> SweepStudy:
     return SweepStudy(name, r, np.asarray(x0, dtype=float), note, label, prerun, time.perf_counter() - t0)
 
 
-@dataclass(frozen=True, eq=False)
-class OrbitStudy:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class OrbitStudy(ValueEquality):
     """A motion of an orbit figure: CVODES simulation and largest Lyapunov exponent."""
 
     mesh_frequency: float
@@ -535,8 +547,7 @@ class OrbitStudy:
 
     @property
     def kind(self) -> str:
-        m = self.simulation.period_multiple
-        return motion_label(int(m or 0), self.lyapunov.exponent)
+        return motion_label(self.simulation.period_multiple, self.lyapunov.exponent)
 
 
 _ORBIT_RTOL, _ORBIT_ATOL = 1e-10, 1e-12
@@ -810,7 +821,7 @@ ORBIT_FIGURES = {
 def _transitions(r) -> list[dict]:
     """Runs of equal motion type along the sweep (Lambda range, type)."""
     out = []
-    labels = [motion_label(int(m), float(l)) for m, l in zip(r.period_multiple, r.lyapunov)]
+    labels = r.labels()
     start = 0
     for k in range(1, len(labels) + 1):
         if k == len(labels) or labels[k] != labels[start]:
@@ -823,7 +834,9 @@ def _transitions(r) -> list[dict]:
 def _write_sweep(study: SweepStudy, data_dir: Path) -> list[Path]:
     r = study.result
     npz = data_dir / "sweep.npz"
-    np.savez_compressed(npz, mesh_frequency=r.mesh_frequency, period_multiple=r.period_multiple,
+    # the file keeps its integer column, 0 where no period was found (as the format says)
+    np.savez_compressed(npz, mesh_frequency=r.mesh_frequency,
+                        period_multiple=np.nan_to_num(r.period_multiple, nan=0.0).astype(int),
                         lyapunov=r.lyapunov, mismatch=r.mismatch, poincare=r.poincare, final_state=r.final_state)
     js = data_dir / "sweep.json"
     js.write_text(json.dumps(to_jsonable({
@@ -877,7 +890,7 @@ def _bifurcation_figure(number: int, name: str, *, fast, out_dir, model) -> Figu
     summary = {"sweep": name, "start": study.start_note, "initial_state": study.initial_state,
                "mesh_frequency_range": [lo, hi], "steps": len(r.mesh_frequency), "sweep_seconds": r.seconds,
                "runs": _transitions(r),
-               "at": {str(lam): {"type": motion_label(int(r.period_multiple[r.at(lam)]), float(r.lyapunov[r.at(lam)])),
+               "at": {str(lam): {"type": r.labels()[r.at(lam)],
                                  "grid_mesh_frequency": float(r.mesh_frequency[r.at(lam)]),
                                  "lyapunov": float(r.lyapunov[r.at(lam)])} for _, lam, _ in marks}}
     return _finish(number, png, paths, ctx, fast, summary, t0)

@@ -39,7 +39,9 @@ from .harmonic_balance import (
     residual_norm,
 )
 from ..stability.floquet import FloquetSolver, multiplier_distance
-from ..results import Branch, SpecialPoint
+from ..progress import as_meter
+from .._equality import ValueEquality
+from ..results import Branch, BranchEnd, SpecialPoint
 
 __all__ = ["ContinuationOptions", "ContinuationPoint", "continue_branch", "StabilityMethod"]
 
@@ -106,8 +108,8 @@ class ContinuationOptions:
             raise ParameterError(f"ContinuationOptions: max_points >= 2 and max_iter >= 1 needed, got {self.max_points}, {self.max_iter}")
 
 
-@dataclass(frozen=True)
-class ContinuationPoint:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class ContinuationPoint(ValueEquality):
     """What a per-point callback receives."""
 
     index: int
@@ -237,7 +239,7 @@ def continue_branch(
     stability: StabilityMethod | str | None = "product",
     functions: HarmonicBalanceFunctions | None = None,
     initial_tangent: np.ndarray | None = None,
-    stop_condition: Callable[[np.ndarray, np.ndarray], str | None] | None = None,
+    stop_condition: Callable[[np.ndarray, np.ndarray], "str | tuple[str, str] | None"] | None = None,
     callback: Callable[[ContinuationPoint], bool | None] | None = None,
     progress=None,
     label: str = "",
@@ -260,19 +262,24 @@ def continue_branch(
         How Floquet multipliers are computed at every point.
     initial_tangent : array, optional
         Tangent in y = [coefficients; parameter] to start along (branch switching).
-    stop_condition : callable(y, y_prev) -> str or None, optional
-        Ends the run with the returned message when not None.
+    stop_condition : callable(y, y_prev) -> None, str or (end, message), optional
+        Ends the run when not None: with the status ``end`` (a :class:`BranchEnd`
+        value) and ``message``, or with a plain message and the status "stopped".
     callback : callable(ContinuationPoint) -> bool, optional
-        Called at every accepted point; returning True stops the run.
-    progress : object with ``update(fraction, text)`` and ``close()``, optional
+        Called at every accepted point; returning True stops the run (status "callback").
+    progress : a meter of :mod:`gear_casadi.progress`, optional
+        Its ``update(fraction, text)`` is called at every accepted point (closing it is
+        the caller's).
 
     Returns
     -------
     Branch
-        With ``success`` False and the points found so far when the step fell
-        below ``min_step`` or the run was interrupted (KeyboardInterrupt).
+        Its ``end`` (a :class:`BranchEnd`) says how the run ended; ``success`` is False
+        and the points found so far are kept when the step fell below ``min_step``
+        ("min-step") or the run was interrupted by KeyboardInterrupt ("interrupted").
     """
     opts = options or ContinuationOptions()
+    meter = as_meter(progress)
     if direction not in (1, -1):
         raise ParameterError(f"direction must be +1 or -1, got {direction!r}")
     lo, hi = float(min(bounds)), float(max(bounds))
@@ -321,12 +328,12 @@ def continue_branch(
     r0, _ = prob.evaluate(y)
     accept(y, t, residual_norm(r0, prob.scale))
     ds = opts.step
-    message, success = "", True
+    message, success, end = "", True, BranchEnd.REACHED
     t_start = time.perf_counter()
     try:
         while True:
             if len(pts_y) >= opts.max_points:
-                message = f"stopped at max_points = {opts.max_points}"
+                message, end = f"stopped at max_points = {opts.max_points}", BranchEnd.MAX_POINTS
                 break
             y_prev, t_prev = pts_y[-1], pts_t[-1]
             y_pred = y_prev + ds * t_prev
@@ -341,7 +348,7 @@ def continue_branch(
             if not ok:
                 ds *= opts.shrink
                 if ds < opts.min_step:
-                    success = False
+                    success, end = False, BranchEnd.MIN_STEP
                     message = (f"step fell below min_step = {opts.min_step:g} at "
                                f"{prob.parameter} = {y_prev[-1]:.6g}")
                     break
@@ -361,30 +368,38 @@ def continue_branch(
                 m = pts_mult[-1]
                 if callback(ContinuationPoint(len(pts_y) - 1, float(y_new[-1]), prob.mesh_frequency(y_new),
                                               y_new[:-1].reshape(N, -1), m, ds)):
-                    message = "stopped by callback"
+                    message, end = "stopped by callback", BranchEnd.CALLBACK
                     break
-            if progress is not None:
-                frac = (y_new[-1] - lo) / (hi - lo)
-                progress.update(frac if direction > 0 else 1 - frac,
-                                f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
+            frac = (y_new[-1] - lo) / (hi - lo)
+            meter.update(frac if direction > 0 else 1 - frac,
+                         f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
             if outside:
-                message = f"reached {prob.parameter} = {y_new[-1]:.6g}"
+                message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
                 break
             if stop_condition is not None:
                 why = stop_condition(y_new, y_prev)
                 if why:
-                    message = why
+                    end, message = _stop_status(why)
                     break
             if it <= opts.fast_iterations:
                 ds = min(ds * opts.growth, opts.max_step)
     except KeyboardInterrupt:
-        success = False
+        success, end = False, BranchEnd.INTERRUPTED
         message = f"interrupted after {len(pts_y)} points"
     elapsed = time.perf_counter() - t_start
     specials = _merge_fold_clusters(specials, arc, opts.fold_merge)
     return _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials,
-                        success, message, stability if isinstance(stability, str) else
+                        success, message, end, stability if isinstance(stability, str) else
                         ("custom" if stability is not None else "none"), elapsed)
+
+
+def _stop_status(why) -> tuple[BranchEnd, str]:
+    """(end, message) of what a stop_condition returned: a message, or an (end, message) pair."""
+    if isinstance(why, str):
+        return BranchEnd.STOPPED, why
+    if isinstance(why, tuple) and len(why) == 2 and isinstance(why[1], str):
+        return BranchEnd.parse(why[0], "stop_condition's end"), why[1]
+    raise ParameterError(f"stop_condition: expected None, a message or an (end, message) pair, got {why!r}")
 
 
 def _merge_fold_clusters(specials, arc, distance):
@@ -576,7 +591,8 @@ def _stability_method(system, fns, stability):
     return method
 
 
-def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, success, message, method, elapsed):
+def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, success, message, end, method,
+                 elapsed):
     N = system.n_dof
     Y = np.array(pts_y)
     coeffs = Y[:, :-1].reshape(len(Y), N, -1)
@@ -588,13 +604,14 @@ def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, suc
         mult = np.array(pts_mult, dtype=complex)
         stable = np.all(np.abs(mult) < 1.0, axis=1)
     else:
+        # not computed: NaN multipliers, and no stability at all rather than "unstable everywhere"
         mult = np.full((len(Y), 2 * N), np.nan + 0j)
-        stable = np.zeros(len(Y), dtype=bool)
+        stable = None
     return Branch(
         period_multiple=fns.period_multiple, harmonics=fns.harmonics, samples=fns.samples,
         excitation_period=fns.excitation_period, parameter=prob.parameter,
         parameter_values=Y[:, -1].copy(), mesh_frequency=lam, coefficients=coeffs,
         residual_norm=np.array(pts_res), multipliers=mult, stable=stable,
         arclength=np.array(arc), special_points=tuple(specials), success=success, message=message,
-        stability_method=method, coordinate_names=system.coordinate_names, elapsed=elapsed,
+        end=end, stability_method=method, coordinate_names=system.coordinate_names, elapsed=elapsed,
     )

@@ -38,8 +38,10 @@ import numpy as np
 
 from . import fourier
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
+from ..limits import check_excited, check_hb_memory, check_mesh_frequency, check_period_multiple
 
 __all__ = [
     "HarmonicBalanceFunctions",
@@ -155,16 +157,17 @@ def hb_functions(
     Raises
     ------
     ParameterError
-        If harmonics < 1, period_multiple < 1 or samples <= 2*harmonics.
+        If harmonics < 1, period_multiple not in [1, 64], samples <= 2*harmonics, or the
+        system would need more memory than gear_casadi.limits.MAX_MEMORY_BYTES.
     """
     if not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
         raise ParameterError(f"harmonics must be a positive integer, got {harmonics!r}")
-    if not isinstance(period_multiple, (int, np.integer)) or period_multiple < 1:
-        raise ParameterError(f"period_multiple must be a positive integer, got {period_multiple!r}")
+    check_period_multiple(period_multiple)
     if samples is None:
         samples = default_samples(int(harmonics), int(period_multiple))
     if not isinstance(samples, (int, np.integer)) or samples <= 2 * harmonics:
         raise ParameterError(f"samples must be an integer > 2*harmonics = {2 * harmonics}, got {samples!r}")
+    check_hb_memory(system.n_dof, int(harmonics), int(samples))
     return _build(system.acceleration, system.n_dof, system.layout.size, system.excitation_period,
                   int(harmonics), int(period_multiple), int(samples))
 
@@ -243,8 +246,8 @@ def _build(acceleration: ca.Function, N: int, n_theta: int, b: int, R: int, eta:
 # One orbit
 # ---------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class PeriodicOrbit:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class PeriodicOrbit(ValueEquality):
     """A harmonic-balance solution at one mesh frequency.
 
     ``coefficients`` is ``(N, 2R+1)``; ``rms`` is Eq. (14a) (mean excluded,
@@ -400,8 +403,8 @@ def solve_orbit(
         ``success`` is False (and the coefficients are the last iterate) when
         the norm did not reach ``tol``.
     """
-    if not np.isfinite(mesh_frequency) or mesh_frequency <= 0:
-        raise ParameterError(f"mesh_frequency must be a positive number, got {mesh_frequency!r}")
+    mesh_frequency = check_mesh_frequency(mesh_frequency)
+    check_excited(system)
     fns = functions or hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
     if initial is None:

@@ -89,6 +89,8 @@ def plot_frequency_response(
 ):
     """Plot branches against the mesh frequency: stable solid, unstable dashed.
 
+    A branch traced without stability (``stable`` None) is drawn solid throughout.
+
     Parameters
     ----------
     branches : iterable of Branch (a FrequencyResponse's ``branches``)
@@ -111,8 +113,9 @@ def plot_frequency_response(
         x = np.asarray(br.mesh_frequency if br.parameter == "mesh_frequency" else br.parameter_values)
         y, ylabel = _quantity(br, quantity, coordinate)
         colour = colours.get(br.period_multiple, "tab:gray")
-        stable = np.asarray(br.stable, dtype=bool)
-        have_stability = np.all(np.isfinite(np.abs(br.multipliers))) if br.multipliers.size else False
+        # without stability (stable is None) every point is drawn solid
+        have_stability = br.stable is not None
+        stable = np.asarray(br.stable, dtype=bool) if have_stability else np.ones(len(br), dtype=bool)
         label = f"{br.period_multiple}T{label_suffix}"
         # Insert the located special points into the curve, so that a change of
         # style happens where stability changes and not at the next branch point.

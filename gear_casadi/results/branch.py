@@ -3,32 +3,119 @@
 A :class:`Branch` holds a traced branch column by column -- parameter,
 mesh frequency, Fourier coefficients, residual, Floquet multipliers,
 stability -- plus its :class:`SpecialPoint` s, with accessors in the manner of
-BifurcationKit's ``ContResult``.
+BifurcationKit's ``ContResult``.  How its tracing ended is a :class:`BranchEnd` status
+(``Branch.end``), not a message to parse; docs/results.md lists the whole vocabulary.
 """
 
 from __future__ import annotations
 
 import csv
-import json
+import io
 import platform
+import re
 from dataclasses import dataclass
+from enum import StrEnum
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..periodic import fourier
 from .._version import __version__
 from ..periodic.harmonic_balance import PeriodicOrbit
+from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, digest_of, remove_leftovers
 
-__all__ = ["Branch", "SpecialPoint", "jsonable", "load_branch", "save_branches", "versions"]
+__all__ = ["BRANCHES_FORMAT", "Branch", "BranchEnd", "BranchWriter", "SpecialPoint", "jsonable", "load_branch",
+           "save_branches", "versions"]
 
 SPECIAL_KINDS = ("fold", "period-doubling", "neimark-sacker", "branch-point")
 
 
-@dataclass(frozen=True)
-class SpecialPoint:
+class BranchEnd(StrEnum):
+    """How the tracing of a branch ended: the values of :attr:`Branch.end`.
+
+    Plain strings (a ``StrEnum``: ``branch.end == "reached"`` holds), written as such to
+    ``branch.json`` and the JSON summaries.  Declared from the most ordinary ending to the
+    most serious one; a branch traced both ways from one orbit has two ends and its ``end``
+    is the more serious of them (:meth:`worse`), so ``end == REACHED`` there means both ends
+    reached a bound.
+
+    REACHED : the continuation parameter reached a bound of the run (the last point is
+        corrected onto it).
+    CLOSED_LOOP : a branch traced through an orbit (``branch_from_orbit``) came back to its
+        start, or its two halves met at a non-smooth turning point.
+    RETURNED_TO_PARENT : a branch born at a period-doubling rejoined its parent branch.
+    SYMMETRIC_COPY : a branch born at a period-doubling passed a symmetric orbit onto its own
+        copy shifted by one parent period (the rest would trace the same motions again).
+    STOPPED : a caller's ``stop_condition`` ended the run.
+    CALLBACK : a per-point ``callback`` returned True.
+    MAX_RMS : a study's ``max_rms``: the Eq. (14a) r.m.s. of a coordinate exceeded it.
+    MAX_POINTS : ``ContinuationOptions.max_points`` points were accepted.
+    MIN_STEP : the corrector failed even with the step at ``min_step`` (``success`` False).
+    INTERRUPTED : KeyboardInterrupt (Ctrl-C); the points traced so far are kept
+        (``success`` False).
+    """
+
+    REACHED = "reached"
+    CLOSED_LOOP = "closed-loop"
+    RETURNED_TO_PARENT = "returned-to-parent"
+    SYMMETRIC_COPY = "symmetric-copy"
+    STOPPED = "stopped"
+    CALLBACK = "callback"
+    MAX_RMS = "max-rms"
+    MAX_POINTS = "max-points"
+    MIN_STEP = "min-step"
+    INTERRUPTED = "interrupted"
+
+    def worse(self, other: "BranchEnd | str") -> "BranchEnd":
+        """The more serious of two ends (the later one in the declaration order)."""
+        order = list(BranchEnd)
+        other = BranchEnd(other)
+        return other if order.index(other) > order.index(self) else self
+
+    @classmethod
+    def parse(cls, value, name: str = "end") -> "BranchEnd":
+        """A BranchEnd from its string value; ParameterError naming ``name`` for anything else."""
+        try:
+            return cls(value)
+        except ValueError:
+            raise ParameterError(f"{name}: expected one of {', '.join(repr(e.value) for e in cls)}, "
+                                 f"got {value!r}") from None
+
+
+# The messages the releases before BranchEnd wrote, first match wins ("closed loop: returned to
+# the starting orbit" is a closed loop, not a return to a parent).
+_OLD_MESSAGES = (
+    ("closed loop", BranchEnd.CLOSED_LOOP),
+    ("reached ", BranchEnd.REACHED),
+    ("returned to the ", BranchEnd.RETURNED_TO_PARENT),
+    ("passed a symmetric orbit", BranchEnd.SYMMETRIC_COPY),
+    ("stopped by callback", BranchEnd.CALLBACK),
+    ("stopped where the Eq. (14a) r.m.s. exceeded max_rms", BranchEnd.MAX_RMS),
+    ("stopped at max_points", BranchEnd.MAX_POINTS),
+    ("step fell below min_step", BranchEnd.MIN_STEP),
+    ("interrupted", BranchEnd.INTERRUPTED),
+)
+
+
+def _end_from_message(message: str) -> BranchEnd:
+    """The end of a branch stored before ``end`` was recorded, read from its message.
+
+    The one place a message is parsed: :func:`load_branch`, for old ``branch.json`` files.
+    The two halves of a branch traced both ways are joined by "; " (the worse end wins); a
+    message none of the old texts starts is a caller's stop condition.
+    """
+    end = None
+    for part in str(message).split("; "):
+        found = next((e for prefix, e in _OLD_MESSAGES if part.startswith(prefix)), BranchEnd.STOPPED)
+        end = found if end is None else end.worse(found)
+    return end or BranchEnd.STOPPED
+
+
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class SpecialPoint(ValueEquality):
     """A located bifurcation on a branch.
 
     kind : "fold" (a multiplier through +1, the branch turns), "period-doubling"
@@ -68,16 +155,18 @@ class SpecialPoint:
         }
 
 
-@dataclass(frozen=True)
-class Branch:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class Branch(ValueEquality):
     """A continuation branch, column by column (n points).
 
     Arrays: ``parameter_values (n,)``, ``mesh_frequency (n,)``,
     ``coefficients (n, N, 2R+1)``, ``residual_norm (n,)``, ``multipliers (n, 2N)``
     (complex, sorted by modulus, NaN when stability was not computed),
-    ``stable (n,)``, ``arclength (n,)``.  Derived: ``rms`` (Eq. 14a, mean
-    excluded, sqrt(2) x statistical), ``mean``, ``amplitudes`` (Eq. 14b).
-    ``coordinate_names`` has one name per coordinate (N of them); left empty it
+    ``stable (n,)`` bool -- None when stability was not computed (``stability=None``) --,
+    ``arclength (n,)``.  Derived: ``rms`` (Eq. 14a, mean excluded, sqrt(2) x statistical),
+    ``mean``, ``amplitudes`` (Eq. 14b), ``max_multiplier`` (largest ``|mu|`` per point).
+    ``end`` says how the tracing ended (a :class:`BranchEnd`), ``message`` the same for a
+    reader.  ``coordinate_names`` has one name per coordinate (N of them); left empty it
     becomes p1, ..., pN.
     """
 
@@ -91,11 +180,12 @@ class Branch:
     coefficients: np.ndarray
     residual_norm: np.ndarray
     multipliers: np.ndarray
-    stable: np.ndarray
+    stable: np.ndarray | None
     arclength: np.ndarray
     special_points: tuple[SpecialPoint, ...]
     success: bool
     message: str
+    end: BranchEnd
     stability_method: str = "product"
     coordinate_names: tuple[str, ...] = ()
     elapsed: float = 0.0
@@ -110,6 +200,13 @@ class Branch:
             raise ParameterError(f"coordinate_names: expected {n_dof} names (one per coordinate of the "
                                  f"coefficients), got {len(names)}: {list(names)}")
         object.__setattr__(self, "coordinate_names", names)
+        object.__setattr__(self, "end", BranchEnd.parse(self.end, "end"))
+        if self.stable is not None:
+            stable = np.asarray(self.stable, dtype=bool)
+            if stable.shape != (len(self.parameter_values),):
+                raise ParameterError(f"stable: expected None or {len(self.parameter_values)} booleans (one per "
+                                     f"branch point), got shape {np.shape(self.stable)}")
+            object.__setattr__(self, "stable", stable)
 
     @property
     def n_dof(self) -> int:
@@ -192,14 +289,19 @@ class Branch:
         arc = self.arclength[-1] - self.arclength[::-1]
         return _with(self, parameter_values=self.parameter_values[::-1], mesh_frequency=self.mesh_frequency[::-1],
                      coefficients=self.coefficients[::-1], residual_norm=self.residual_norm[::-1],
-                     multipliers=self.multipliers[::-1], stable=self.stable[::-1], arclength=arc, special_points=sp)
+                     multipliers=self.multipliers[::-1], stable=None if self.stable is None else self.stable[::-1],
+                     arclength=arc, special_points=sp)
 
     def stability_intervals(self, stable: bool = False) -> list[tuple[float, float]]:
         """Parameter intervals where the branch is (un)stable, as (start, end) along the branch.
 
         Ends are the located special points where stability changes (to 1e-4),
-        or the first/last branch point of the run where none was located.
+        or the first/last branch point of the run where none was located.  Raises
+        ParameterError when stability was not computed (``stable`` is None).
         """
+        if self.stable is None:
+            raise ParameterError("stability_intervals: this branch has no stability (stable is None: it was "
+                                 "traced with stability=None); trace it with stability='product' or 'cvodes'")
         changes = {p.index: p.parameter for p in self.special_points}
         out, start, first = [], None, 0
         n = len(self.stable)
@@ -223,7 +325,8 @@ class Branch:
 
         Per coordinate: ``coordinates`` (the names), ``rms`` and ``mean`` as lists in
         coordinate order, each a list over the branch points; the same columns also as
-        ``rms_<name>`` and ``mean_<name>`` (the keys of the first releases).
+        ``rms_<name>`` and ``mean_<name>`` (the keys of the first releases).  ``end`` is the
+        :class:`BranchEnd` value; ``stable`` is null when stability was not computed.
         """
         names = self.coordinate_names
         d: dict[str, Any] = {
@@ -232,6 +335,7 @@ class Branch:
             "samples": self.samples,
             "parameter": self.parameter,
             "success": self.success,
+            "end": str(self.end),
             "message": self.message,
             "origin": self.origin,
             "points": len(self),
@@ -247,7 +351,7 @@ class Branch:
             d[f"rms_{nm}"] = rms[:, i].tolist()
         for i, nm in enumerate(names):
             d[f"mean_{nm}"] = mean[:, i].tolist()
-        d["stable"] = [bool(s) for s in self.stable]
+        d["stable"] = None if self.stable is None else [bool(s) for s in self.stable]
         d["max_multiplier"] = [None if not np.isfinite(x) else float(x) for x in self.max_multiplier]
         d["special_points"] = [
             {k: v for k, v in p.to_dict().items() if k not in ("coefficients", "state")} for p in self.special_points
@@ -283,7 +387,8 @@ def _columns(branch: Branch):
         cols[f"rms_{nm}"] = rms[:, i]
     for i, nm in enumerate(names):
         cols[f"mean_{nm}"] = mean[:, i]
-    cols["stable"] = branch.stable.astype(int)
+    # an empty cell where stability was not computed (load_branch reads it back as None)
+    cols["stable"] = [None] * len(branch) if branch.stable is None else branch.stable.astype(int)
     cols["max_multiplier"] = branch.max_multiplier
     cols["residual_norm"] = branch.residual_norm
     cols["arclength"] = branch.arclength
@@ -302,6 +407,109 @@ def _columns(branch: Branch):
     return cols
 
 
+def _csv_bytes(branch: Branch) -> bytes:
+    """The CSV file of one branch (header, then one row per point; floats exactly as repr)."""
+    cols = _columns(branch)
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(list(cols))
+    for row in zip(*cols.values()):
+        w.writerow(["" if x is None else repr(float(x)) for x in row])
+    return buf.getvalue().encode("utf-8")
+
+
+def _branch_record(br: Branch, name: str) -> dict[str, Any]:
+    """The JSON record of one branch in ``<stem>.json`` (without the file's size and checksum)."""
+    return {
+        "file": name, "period_multiple": br.period_multiple, "harmonics": br.harmonics,
+        "samples": br.samples, "excitation_period": br.excitation_period, "parameter": br.parameter,
+        "success": br.success, "end": str(br.end), "message": br.message, "origin": br.origin,
+        "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
+        "elapsed_seconds": br.elapsed,
+        "special_points": [p.to_dict() for p in br.special_points],
+        "coordinates": list(br.coordinate_names),
+        "mesh_frequency": br.mesh_frequency.tolist(),
+        "rms": br.rms.T.tolist(),
+        "mean": br.mean.T.tolist(),
+    }
+
+
+#: ``format`` of a ``<stem>.json`` written by :class:`BranchWriter` (files without it are older).
+BRANCHES_FORMAT = "gear_casadi.branches/1"
+
+
+class BranchWriter:
+    """Writes branches to a directory one at a time, each as soon as it is finished.
+
+    Every :meth:`add` writes ``<stem>_<k>.csv`` and then rewrites the manifest
+    ``<stem>.json``, both atomically (:mod:`gear_casadi.storage`), so after a kill the
+    manifest lists exactly the branches whose files are complete.  The manifest holds
+    ``format`` (:data:`BRANCHES_FORMAT`), ``complete`` (False until :meth:`finish`),
+    ``branches`` (one record per CSV with its ``file``, ``bytes``, ``sha256`` and
+    ``points``, which :func:`load_branch` checks), ``versions`` and the caller's metadata.
+
+    A directory that holds an earlier run keeps it until this run writes its first file:
+    then every ``<stem>_<k>.csv`` (and leftover temporary file) of the earlier run is
+    removed, so no stale branch lies around or is listed.  Other files are left alone.
+    """
+
+    def __init__(self, directory: str | Path, *, metadata: Mapping[str, Any] | None = None, stem: str = "branch"):
+        """Takes the directory (created at the first write), metadata merged into the manifest
+        and the file stem.  Writes nothing yet."""
+        self.directory = Path(directory)
+        self.stem = stem
+        self.metadata = dict(metadata or {})
+        self.records: list[dict[str, Any]] = []
+        self.paths: list[Path] = []
+        self._started = False
+
+    @property
+    def manifest(self) -> Path:
+        return self.directory / f"{self.stem}.json"
+
+    def _start(self) -> None:
+        if self._started:
+            return
+        self.directory.mkdir(parents=True, exist_ok=True)
+        stale = re.compile(rf"{re.escape(self.stem)}_\d+\.csv")
+        for p in self.directory.iterdir():
+            if stale.fullmatch(p.name) and p.is_file():
+                p.unlink()
+        remove_leftovers(self.directory, lambda name: bool(stale.fullmatch(name)) or name == self.manifest.name)
+        self._started = True
+
+    def _write_manifest(self, complete: bool) -> dict:
+        meta = {"format": BRANCHES_FORMAT, "complete": complete, "branches": self.records, "versions": versions()}
+        # the caller's metadata may replace "versions" (as before) but not what the writer vouches for
+        meta.update({k: v for k, v in self.metadata.items() if k not in ("format", "complete", "branches")})
+        return atomic_write_json(self.manifest, jsonable(meta))
+
+    def add(self, branch: Branch, extra: Mapping[str, Any] | None = None) -> Path:
+        """Write one branch (``extra`` entries go into its record, e.g. ``dynamic_factor``).
+
+        Returns the CSV path.  Raises OSError when the directory cannot be written.
+        """
+        self._start()
+        path = self.directory / f"{self.stem}_{len(self.records)}.csv"
+        digest = atomic_write_bytes(path, _csv_bytes(branch))
+        rec = {**_branch_record(branch, path.name), **digest, "points": len(branch)}
+        if extra:
+            rec.update(extra)
+        self.records.append(rec)
+        self.paths.append(path)
+        self._write_manifest(False)
+        return path
+
+    def finish(self, **metadata) -> dict:
+        """Write the manifest with ``complete`` True and ``metadata`` merged in (e.g. ``success``).
+
+        Returns the manifest's ``{"bytes", "sha256"}`` (:func:`gear_casadi.storage.digest_of`).
+        """
+        self._start()
+        self.metadata.update(metadata)
+        return self._write_manifest(True)
+
+
 def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata: dict | None = None,
                   stem: str = "branch", extra: Sequence[Mapping[str, Any]] | None = None) -> list[Path]:
     """Write ``<stem>_<k>.csv`` per branch and ``<stem>.json`` with metadata and special points.
@@ -309,48 +517,20 @@ def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata
     Takes the branches, the directory (created if missing), ``metadata`` merged into the
     JSON document, the file stem and ``extra``: one mapping per branch whose entries are
     added to that branch's JSON record (e.g. ``dynamic_factor``).  Every record also holds
-    ``coordinates`` and, per coordinate, ``rms`` and ``mean`` over the branch points.
+    ``coordinates`` and, per coordinate, ``rms`` and ``mean`` over the branch points, and
+    the file's ``bytes``, ``sha256`` and ``points`` (see :class:`BranchWriter`, which this
+    uses: files are written atomically and earlier ``<stem>_<k>.csv`` files removed).
     Returns the written paths; :func:`load_branch` reads a branch back.  Raises
     ParameterError when ``extra`` does not have one entry per branch.
     """
-    d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
     branches = list(branches)
     if extra is not None and len(extra) != len(branches):
         raise ParameterError(f"extra: expected one mapping per branch ({len(branches)}), got {len(extra)}")
-    written, records = [], []
+    writer = BranchWriter(directory, metadata=metadata, stem=stem)
     for k, br in enumerate(branches):
-        path = d / f"{stem}_{k}.csv"
-        cols = _columns(br)
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(list(cols))
-            for row in zip(*cols.values()):
-                w.writerow([repr(float(x)) for x in row])
-        written.append(path)
-        rec = {
-            "file": path.name, "period_multiple": br.period_multiple, "harmonics": br.harmonics,
-            "samples": br.samples, "excitation_period": br.excitation_period, "parameter": br.parameter,
-            "success": br.success, "message": br.message, "origin": br.origin,
-            "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
-            "elapsed_seconds": br.elapsed,
-            "special_points": [p.to_dict() for p in br.special_points],
-            "coordinates": list(br.coordinate_names),
-            "mesh_frequency": br.mesh_frequency.tolist(),
-            "rms": br.rms.T.tolist(),
-            "mean": br.mean.T.tolist(),
-        }
-        if extra is not None:
-            rec.update(extra[k])
-        records.append(rec)
-    meta = {"branches": records, "versions": versions()}
-    if metadata:
-        meta.update(metadata)
-    jpath = d / f"{stem}.json"
-    with open(jpath, "w") as fh:
-        json.dump(jsonable(meta), fh, indent=1)
-    written.append(jpath)
-    return written
+        writer.add(br, None if extra is None else extra[k])
+    writer.finish()
+    return [*writer.paths, writer.manifest]
 
 
 def jsonable(x):
@@ -375,10 +555,20 @@ def jsonable(x):
 
 
 def load_branch(csv_path: str | Path, record: dict) -> Branch:
-    """Read one branch back from its CSV and its JSON record (see :func:`save_branches`)."""
-    with open(csv_path, newline="") as fh:
-        rows = list(csv.reader(fh))
-    header, data = rows[0], np.array([[float(x) for x in r] for r in rows[1:]])
+    """Read one branch back from its CSV and its JSON record (see :func:`save_branches`).
+
+    Files written before ``end`` was recorded get it from their message; before an unknown
+    stability was written as empty ``stable`` cells, a branch traced with ``stability_method``
+    "none" gets ``stable`` None.
+
+    The CSV is checked against the record before it is used: its size and SHA-256 (records
+    written since they were stored), its number of rows (``points``, or the length of the
+    record's ``mesh_frequency`` in older files), that every row is complete and numeric, and
+    that its mesh frequencies are the record's.  Raises DamagedFileError (naming the file and
+    what differs) when any of that fails or the file is missing; KeyError or TypeError for a
+    record that lacks its fields.
+    """
+    header, data = _read_checked_csv(csv_path, record)
     col = {h: data[:, i] for i, h in enumerate(header)}
     names = tuple(record["coordinate_names"])
     R = record["harmonics"]
@@ -401,12 +591,64 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
                      period_multiple=p["period_multiple"])
         for p in record["special_points"]
     )
+    unknown = np.isnan(col["stable"]).all() or record.get("stability_method") == "none"
+    stable = None if unknown else col["stable"].astype(bool)
     return Branch(
         period_multiple=record["period_multiple"], harmonics=R, samples=record["samples"],
         excitation_period=record["excitation_period"], parameter=record["parameter"],
         parameter_values=col["parameter"], mesh_frequency=col["mesh_frequency"], coefficients=coeffs,
         residual_norm=col["residual_norm"], multipliers=np.array(mult).T if mult else np.zeros((n, 0)),
-        stable=col["stable"].astype(bool), arclength=col["arclength"], special_points=sps,
-        success=record["success"], message=record["message"], stability_method=record["stability_method"],
+        stable=stable, arclength=col["arclength"], special_points=sps,
+        success=record["success"], message=record["message"],
+        end=record["end"] if "end" in record else _end_from_message(record["message"]),
+        stability_method=record["stability_method"],
         coordinate_names=names, elapsed=record.get("elapsed_seconds", 0.0), origin=record.get("origin", ""),
     )
+
+
+def _read_checked_csv(csv_path: str | Path, record: Mapping[str, Any]) -> tuple[list[str], np.ndarray]:
+    """The header and the (rows, columns) numbers of a branch CSV, checked against its record.
+
+    See :func:`load_branch` for the checks; raises DamagedFileError naming the file.
+    """
+    path = Path(csv_path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DamagedFileError(path, "missing (listed in the manifest)") from None
+    if "bytes" in record and len(raw) != record["bytes"]:
+        raise DamagedFileError(path, f"has {len(raw)} bytes, the manifest says {record['bytes']}")
+    if "sha256" in record and digest_of(raw)["sha256"] != record["sha256"]:
+        raise DamagedFileError(path, "its SHA-256 differs from the manifest's (the file was altered)")
+    try:
+        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise DamagedFileError(path, f"not a CSV text file ({type(exc).__name__})") from None
+    if not rows:
+        raise DamagedFileError(path, "empty; expected a header and one row per branch point")
+    header = rows[0]
+    names = list(record["coordinate_names"])
+    needed = ["parameter", "mesh_frequency", "stable", "residual_norm", "arclength"]
+    needed += [f"c_{nm}_{part}" for nm in names for part in
+               ["0", *(f"{ab}{r}" for r in range(1, int(record["harmonics"]) + 1) for ab in "ab")]]
+    missing = [h for h in needed if h not in header]
+    if missing:
+        raise DamagedFileError(path, f"lacks the column(s) {', '.join(missing[:4])}"
+                                     f"{' ...' if len(missing) > 4 else ''}")
+    points = record.get("points", len(record["mesh_frequency"]) if "mesh_frequency" in record else None)
+    if points is not None and len(rows) - 1 != points:
+        raise DamagedFileError(path, f"has {len(rows) - 1} rows, the manifest says {points} branch points")
+    data = np.empty((len(rows) - 1, len(header)))
+    for i, r in enumerate(rows[1:]):
+        if len(r) != len(header):
+            raise DamagedFileError(path, f"row {i + 2} has {len(r)} fields, expected {len(header)}")
+        try:
+            data[i] = [float(x) if x != "" else np.nan for x in r]
+        except ValueError:
+            raise DamagedFileError(path, f"row {i + 2} holds a field that is not a number") from None
+    if "mesh_frequency" in record:
+        stored = np.array([np.nan if x is None else x for x in record["mesh_frequency"]], dtype=float)
+        lam = data[:, header.index("mesh_frequency")]
+        if stored.shape != lam.shape or not np.allclose(lam, stored, rtol=1e-12, atol=0.0, equal_nan=True):
+            raise DamagedFileError(path, "its mesh frequencies differ from the manifest's")
+    return header, data

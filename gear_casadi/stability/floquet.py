@@ -62,6 +62,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
 
@@ -125,8 +126,8 @@ _CVODES_LOCK = threading.RLock()
 # Results
 # ---------------------------------------------------------------------------
 
-@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
-class CriticalMultiplier:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class CriticalMultiplier(ValueEquality):
     """One multiplier with its type and eigenvector.
 
     ``kind`` is :data:`FOLD` (real, positive: crosses at +1), :data:`PERIOD_DOUBLING`
@@ -150,8 +151,8 @@ class CriticalMultiplier:
         return self.modulus - 1.0
 
 
-@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
-class FloquetResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class FloquetResult(ValueEquality):
     """Monodromy matrix and Floquet multipliers of one periodic orbit.
 
     Attributes
@@ -196,7 +197,7 @@ class FloquetResult:
         return np.abs(self.multipliers)
 
     @property
-    def max_modulus(self) -> float:
+    def max_multiplier(self) -> float:
         """Largest ``|mu|`` (NaN after a failure)."""
         return float(np.max(np.abs(self.multipliers))) if self.success else math.nan
 
@@ -304,8 +305,8 @@ def crossing_distance(result: FloquetResult, index: int = 0) -> float:
     return float(abs(result.multipliers[i])) - 1.0 if result.success else math.nan
 
 
-@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
-class StabilityChange:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class StabilityChange(ValueEquality):
     """How stability changed between two neighbouring orbits (``before`` -> ``after``).
 
     Attributes

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ..model.system import MechanicalSystem
+from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
 from .floquet import (
@@ -57,8 +58,8 @@ FLOW_TOL = 1e-11
 SHOOTING_TOL = 1e-9
 
 
-@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
-class ShootingResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class ShootingResult(ValueEquality):
     """A periodic orbit found by shooting.
 
     Attributes
@@ -94,7 +95,8 @@ class ShootingResult:
     message: str
 
     @property
-    def max_modulus(self) -> float:
+    def max_multiplier(self) -> float:
+        """Largest ``|mu|`` (NaN when the multipliers were not computed)."""
         return float(np.max(np.abs(self.multipliers)))
 
     @property
@@ -188,8 +190,8 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
     return result(x, True, residual, iterations, "converged", fl.multipliers, fl.monodromy)
 
 
-@dataclass(frozen=True, eq=False)  # array fields: no element-wise __eq__
-class OrbitDistance:
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class OrbitDistance(ValueEquality):
     """Distance between a Fourier-series orbit and the periodic orbit shot from its x(0).
 
     Attributes

@@ -42,10 +42,13 @@ Storage
 -------
 With ``out_dir`` each finished value is written at once --
 ``value_NNN/branch_K.csv`` and ``value_NNN/branch.json`` by
-:func:`gear_casadi.results.save_branches` -- and then recorded in
-``study.json`` (written to a temporary name and renamed), so an interrupted
-study keeps every finished curve and ``resume=True`` skips them.
-:func:`load_study` reads a study back.  Nothing is pickled to disk.
+:class:`gear_casadi.results.branch.BranchWriter` (with each CSV's size, SHA-256 and
+point count) -- and then recorded in ``study.json`` with the size and SHA-256 of its
+branch.json; every file is written to a temporary name and renamed.  An interrupted
+study keeps every finished curve and ``resume=True`` checks each stored one and
+skips it, or recomputes it when it is damaged (one line on stderr each); a damaged
+``study.json`` makes the resume start afresh, with a warning.  :func:`load_study` reads
+a study back.  Nothing is pickled to disk.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ import copy
 import json
 import math
 import os
+import re
 import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -71,7 +75,11 @@ from ..ni.coexistence import coexisting_motions, random_initial_states
 from ..periodic.fourier import harmonic_amplitudes, rms_eq14
 from ..periodic.harmonic_balance import hb_functions, solve_orbit
 from ..model.modelfile import GearTrainModel, load_model, parse_model
-from ..results import Branch, load_branch, save_branches, versions
+from .._equality import ValueEquality
+from ..progress import as_meter
+from ..results import Branch, BranchEnd, load_branch, versions
+from ..results.branch import BranchWriter
+from ..storage import DamagedFileError, atomic_write_json, digest_of, remove_leftovers, report_damage
 
 __all__ = [
     "CONVENIENCE_PARAMETERS",
@@ -561,11 +569,15 @@ def run_task(task: StudyTask) -> FrequencyResponse:
             messages += list(notes)
             messages += [b.message for b in new if not b.success]
         for b in branches:
-            if b.message.startswith("interrupted") or "; interrupted" in b.message:
+            # a joined branch's end is the worse of its two: an interrupted half shows here
+            if b.end == BranchEnd.INTERRUPTED:
                 raise KeyboardInterrupt(f"{task_label(task)}: {b.message}")
         if capped["hit"]:
+            # the study's only callback is the max_rms cap: a branch it stopped ended there
             text = f"stopped where the Eq. (14a) r.m.s. exceeded max_rms = {max_rms:g}"
-            branches = [replace(b, message=b.message.replace("stopped by callback", text)) for b in branches]
+            branches = [replace(b, message=b.message.replace("stopped by callback", text),
+                                end=BranchEnd.MAX_RMS if b.end == BranchEnd.CALLBACK else b.end)
+                        for b in branches]
         ok = all(b.success for b in branches)
         return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed")
 
@@ -578,8 +590,8 @@ def task_label(task: StudyTask) -> str:
 # Results and storage
 # ---------------------------------------------------------------------------
 
-@dataclass(frozen=True)
-class StudyResult:
+@dataclass(frozen=True, eq=False)  # ValueEquality: the branches' arrays compared with np.array_equal
+class StudyResult(ValueEquality):
     """A finished (or partly finished) study.
 
     ``values[k]`` and ``responses[k]`` belong together (None for a value not
@@ -663,10 +675,9 @@ def value_label(parameter: str, value, *, tex: bool = True) -> str:
     return f"{parameter} = {num(value)}"
 
 
-def _write_json_atomic(path: Path, data) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(_plain(data), indent=1))
-    os.replace(tmp, path)
+def _write_json_atomic(path: Path, data) -> dict:
+    """Write ``data`` (made JSON-ready) to ``path`` atomically; returns its size and SHA-256."""
+    return atomic_write_json(path, _plain(data))
 
 
 def _signature(meta: Mapping[str, Any]) -> dict:
@@ -676,48 +687,126 @@ def _signature(meta: Mapping[str, Any]) -> dict:
         "overrides": meta["overrides"], "analysis": meta["analysis"]})))
 
 
+def _load_study_file(path: Path) -> tuple[dict | None, str]:
+    """``(study.json's contents, "")``, or ``(None, what is wrong)`` when it is damaged.
+
+    Damaged: not valid JSON (e.g. half-written) or without the fields of a study file
+    (format, parameter, values, model document, overrides, analysis, a list of finished
+    values each with its value and directory).
+    """
+    try:
+        meta = json.loads(path.read_bytes())
+    except (OSError, ValueError) as exc:  # ValueError: JSONDecodeError, UnicodeDecodeError
+        return None, f"not valid JSON ({type(exc).__name__}: {exc}); it may be half-written"
+    try:
+        ok = (isinstance(meta, dict) and isinstance(meta["values"], list) and isinstance(meta["done"], list)
+              and all(isinstance(r, dict) and "value" in r and "directory" in r for r in meta["done"])
+              and isinstance(meta["model"]["document"], dict) and "parameter" in meta
+              and "overrides" in meta and "analysis" in meta)
+    except (KeyError, TypeError):
+        ok = False
+    return (meta, "") if ok else (None, "lacks the fields of a study file (values, done, model, analysis)")
+
+
 def _save_value(out: Path, directory: str, task: StudyTask, response: FrequencyResponse, elapsed: float,
                 meta: dict) -> None:
-    d = out / directory
-    d.mkdir(parents=True, exist_ok=True)
-    for old in d.glob("branch_*.csv"):
-        old.unlink()
-    save_branches(response.branches, d, metadata={
+    """Write one finished value: its branches (checksummed, see BranchWriter), then its record in study.json.
+
+    The record holds ``branch_json``, the size and SHA-256 of the value's branch.json, which
+    a resume checks; study.json is written last, so a value it lists is complete on disk.
+    """
+    writer = BranchWriter(out / directory, metadata={
         "study": {"parameter": meta["parameter"], "value": task.value, "overrides": dict(task.overrides)},
         "success": response.success, "message": response.message, "elapsed_seconds": elapsed})
+    for branch in response.branches:
+        writer.add(branch)
+    digest = writer.finish()
     key = json.dumps(_plain(task.value))
     meta["done"] = [r for r in meta["done"] if json.dumps(r["value"]) != key]
     meta["done"].append({"value": _plain(task.value), "directory": directory, "success": response.success,
                          "message": response.message, "elapsed_seconds": elapsed,
-                         "branches": len(response.branches)})
+                         "branches": len(response.branches), "branch_json": digest})
     _write_json_atomic(out / _STUDY_FILE, meta)
 
 
 def _read_value(out: Path, record: Mapping[str, Any]) -> FrequencyResponse:
-    d = out / record["directory"]
-    meta = json.loads((d / "branch.json").read_text())
-    branches = tuple(load_branch(d / r["file"], r) for r in meta["branches"])
-    return FrequencyResponse(branches, bool(record["success"]), record["message"])
+    """One finished value read back from ``out``, checked before it is used.
+
+    Takes the study directory and the value's record in study.json.  Checks the directory
+    name, branch.json against the record's ``branch_json`` size and SHA-256 (studies written
+    since it is stored), that branch.json is complete and lists the record's number of
+    branches, and every branch CSV (:func:`gear_casadi.results.load_branch`: size, checksum,
+    rows).  Returns the FrequencyResponse.  Raises DamagedFileError naming the file and what
+    is wrong.
+    """
+    directory = record["directory"]
+    if not isinstance(directory, str) or not re.fullmatch(r"value_\d{3,}", directory):
+        raise DamagedFileError(out / _STUDY_FILE, f"lists the directory {directory!r}; expected value_NNN")
+    d = out / directory
+    path = d / "branch.json"
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DamagedFileError(path, "missing (study.json lists the value as finished)") from None
+    expected = record.get("branch_json")
+    if isinstance(expected, Mapping):
+        if len(raw) != expected.get("bytes"):
+            raise DamagedFileError(path, f"has {len(raw)} bytes, study.json says {expected.get('bytes')}")
+        if digest_of(raw)["sha256"] != expected.get("sha256"):
+            raise DamagedFileError(path, "its SHA-256 differs from study.json's (the file was altered)")
+    try:
+        stored = json.loads(raw)
+    except ValueError:
+        raise DamagedFileError(path, "not valid JSON; it may be half-written") from None
+    records = stored.get("branches") if isinstance(stored, dict) else None
+    if not isinstance(records, list):
+        raise DamagedFileError(path, "lacks its list of branches")
+    if stored.get("complete") is False:
+        raise DamagedFileError(path, "was not finished (complete is false)")
+    if "branches" in record and len(records) != record["branches"]:
+        raise DamagedFileError(path, f"lists {len(records)} branches, study.json says {record['branches']}")
+    branches = []
+    for r in records:
+        name = r.get("file") if isinstance(r, dict) else None
+        if not isinstance(name, str) or Path(name).name != name:
+            raise DamagedFileError(path, f"a branch record names the file {name!r}; expected branch_K.csv")
+        try:
+            branches.append(load_branch(d / name, r))
+        except DamagedFileError:
+            raise
+        except (KeyError, TypeError, ValueError) as exc:  # ValueError: GearCasadiError from a bad record
+            raise DamagedFileError(path, f"the record of {name} is unusable ({type(exc).__name__}: {exc})") from None
+    return FrequencyResponse(tuple(branches), bool(record["success"]), record["message"])
 
 
 def load_study(out_dir: str | Path) -> StudyResult:
-    """Read a study written by :func:`run_study` (finished values only; the others are None)."""
+    """Read a study written by :func:`run_study` (finished values only; the others are None).
+
+    Every finished value is checked as a resume checks it (see :func:`_read_value`); a
+    damaged one is left out (None) with one line on stderr.  Raises ParameterError when the
+    directory holds no study.json, or a damaged or foreign one.
+    """
     out = Path(out_dir)
     path = out / _STUDY_FILE
-    try:
-        meta = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"out_dir {str(out)!r} holds no {_STUDY_FILE}; expected a study directory") from None
-    except json.JSONDecodeError as exc:
-        raise ParameterError(f"{path}: not valid JSON ({exc})") from None
+    if not path.is_file():
+        raise ParameterError(f"out_dir {str(out)!r} holds no {_STUDY_FILE}; expected a study directory")
+    meta, problem = _load_study_file(path)
+    if meta is None:
+        raise ParameterError(f"{path}: {problem}")
     if meta.get("format") != _FORMAT:
         raise ParameterError(f"{path}: expected a study file of format {_FORMAT!r}, got {meta.get('format')!r}")
     done = {json.dumps(r["value"]): r for r in meta["done"]}
     responses, elapsed = [], []
     for v in meta["values"]:
         rec = done.get(json.dumps(v))
-        responses.append(None if rec is None else _read_value(out, rec))
-        elapsed.append(float("nan") if rec is None else float(rec["elapsed_seconds"]))
+        response = None
+        if rec is not None:
+            try:
+                response = _read_value(out, rec)
+            except (DamagedFileError, KeyError, TypeError) as exc:
+                report_damage(f"study value {value_label(meta['parameter'], v, tex=False)}: {exc}; left out")
+        responses.append(response)
+        elapsed.append(float("nan") if response is None else float(rec.get("elapsed_seconds", "nan")))
     missing = sum(r is None for r in responses)
     ok = missing == 0 and all(r.success for r in responses if r is not None)
     return StudyResult(
@@ -810,9 +899,11 @@ def run_study(
         processes).
     out_dir, resume : write every finished value there at once; with
         ``resume=True`` values already stored with the same study settings are
-        read back instead of computed.
-    progress : object with ``update(fraction, text)``, called after every
-        finished value (the caller closes it).
+        checked and read back instead of computed, damaged ones recomputed (one
+        line on stderr each).  Without ``resume`` a study in ``out_dir`` is
+        started afresh (the CLI refuses such a directory instead).
+    progress : a meter of :mod:`gear_casadi.progress` (``update(fraction, text)``),
+        updated after every finished value (closing it is the caller's).
 
     Returns
     -------
@@ -836,6 +927,7 @@ def run_study(
     keys = [json.dumps(v) for v in values]
     if len(set(keys)) != len(keys):
         raise ParameterError(f"values must be distinct, got {values!r}")
+    meter = as_meter(progress)
     if overrides is not None and not isinstance(overrides, Mapping):
         raise ParameterError(f"overrides must be a mapping of parameter -> value, got {overrides!r}")
     fixed = dict(overrides or {})
@@ -905,38 +997,54 @@ def run_study(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         path = out / _STUDY_FILE
-        if resume and path.exists():
-            try:
-                old = json.loads(path.read_text())
-            except json.JSONDecodeError as exc:
-                raise ParameterError(f"{path}: not valid JSON ({exc}); cannot resume") from None
-            if old.get("format") != _FORMAT:
-                raise ParameterError(f"{path}: expected a study file of format {_FORMAT!r}, got {old.get('format')!r}")
-            a, b = _signature(old), _signature(meta)
-            diff = [k for k in a if a[k] != b[k]]
-            if diff:
-                raise ParameterError(f"out_dir {str(out)!r} holds a study with different {', '.join(diff)}; "
-                                     "resume needs the same settings (or use another out_dir, or resume=False)")
-            stored = {json.dumps(r["value"]): r for r in old["done"]}
-            meta["done"] = [r for r in old["done"]]
-        _write_json_atomic(path, meta)
+        if resume and os.path.lexists(path):
+            old, problem = _load_study_file(path)
+            if old is None:
+                # without the settings the stored values cannot be told to belong to this study
+                report_damage(f"{path}: {problem}; its values cannot be checked against the settings, so the "
+                              "study starts afresh (every value is recomputed)")
+            else:
+                if old.get("format") != _FORMAT:
+                    raise ParameterError(f"{path}: expected a study file of format {_FORMAT!r}, "
+                                         f"got {old.get('format')!r}")
+                a, b = _signature(old), _signature(meta)
+                diff = [k for k in a if a[k] != b[k]]
+                if diff:
+                    raise ParameterError(f"out_dir {str(out)!r} holds a study with different {', '.join(diff)}; "
+                                         "resume needs the same settings (or use another out_dir, or resume=False)")
+                stored = {json.dumps(r["value"]): r for r in old["done"]}
+                meta["done"] = [r for r in old["done"]]
 
     responses: list[FrequencyResponse | None] = [None] * len(tasks)
     elapsed = [float("nan")] * len(tasks)
     resumed = [False] * len(tasks)
     pending = []
+    directories = {}
     for t, key in zip(tasks, keys):
         rec = stored.get(key)
-        if rec is not None and (out / rec["directory"] / "branch.json").exists():
-            responses[t.index] = _read_value(out, rec)
-            elapsed[t.index] = float(rec["elapsed_seconds"])
-            resumed[t.index] = True
-        else:
-            pending.append(t)
-    used = {r["directory"] for r in meta["done"]}
-    directories = {}
+        if rec is not None:
+            try:
+                responses[t.index] = _read_value(out, rec)
+            except (DamagedFileError, KeyError, TypeError) as exc:
+                # checked before use: a truncated CSV must not come back as a short finished branch
+                report_damage(f"study value {value_label(parameter, t.value, tex=False)}: {exc}; recomputing it")
+                meta["done"] = [r for r in meta["done"] if r is not rec]
+                if isinstance(rec.get("directory"), str) and re.fullmatch(r"value_\d{3,}", rec["directory"]):
+                    directories[t.index] = rec["directory"]  # rewritten in place
+            else:
+                elapsed[t.index] = float(rec.get("elapsed_seconds", "nan"))
+                resumed[t.index] = True
+                continue
+        pending.append(t)
+    if out is not None:
+        # written once the stored values are checked: it never lists a damaged one as finished
+        _write_json_atomic(out / _STUDY_FILE, meta)
+        remove_leftovers(out, lambda name: name == _STUDY_FILE)
+    used = {r["directory"] for r in meta["done"]} | set(directories.values())
     n = 0
     for t in pending:
+        if t.index in directories:
+            continue
         while f"value_{n:03d}" in used:
             n += 1
         directories[t.index] = f"value_{n:03d}"
@@ -951,12 +1059,11 @@ def run_study(
         if out is not None:
             _save_value(out, directories[task.index], task, response, seconds, meta)
         count["done"] += 1
-        if progress is not None:
-            progress.update(count["done"] / total, f"{value_label(parameter, task.value, tex=False)}: "
-                                                   f"{len(response.branches)} branches")
+        meter.update(count["done"] / total, f"{value_label(parameter, task.value, tex=False)}: "
+                                            f"{len(response.branches)} branches")
 
-    if progress is not None and count["done"]:
-        progress.update(count["done"] / total, f"{count['done']} values read back from {out}")
+    if count["done"]:
+        meter.update(count["done"] / total, f"{count['done']} values read back from {out}")
     if pending:
         _RUNNERS[executor](pending, finished, workers=workers, dask_address=dask_address)
 
