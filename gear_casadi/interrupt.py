@@ -67,3 +67,37 @@ class guard:
         if _hit and exc_type is not KeyboardInterrupt:
             raise KeyboardInterrupt from exc
         return False
+
+
+class deferred:
+    """Context manager: a SIGINT inside the block is held until the block is done.
+
+    For writes that belong together (a branch file and the manifest that lists it): the
+    interruption then lands after both, never between them.  Only in the main thread, only
+    over Python's default handler (or the guard's); elsewhere it does nothing.
+    """
+
+    def __enter__(self):
+        self._pending = False
+        self._installed = False
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        previous = signal.getsignal(signal.SIGINT)
+        if previous is signal.default_int_handler or previous is _handler:
+            def hold(signum, frame):
+                self._pending = True
+
+            self._previous = previous
+            signal.signal(signal.SIGINT, hold)
+            self._installed = True
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        global _hit
+        if self._installed:
+            signal.signal(signal.SIGINT, self._previous)
+            if self._pending and exc_type is None:
+                if self._previous is _handler:
+                    _hit = True
+                raise KeyboardInterrupt
+        return False

@@ -93,3 +93,52 @@ def test_cli_exits_130_on_sigint(argv):
     assert run.returncode == 130, (run.returncode, run.stdout, run.stderr)
     assert "Traceback" not in run.stderr
     assert "interrupted" in run.stderr
+
+
+def _interrupt_cli_when(argv: list[str], ready, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    """Start the CLI, SIGINT it as soon as ``ready()`` is true (polled), return the finished process."""
+    env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "gear_casadi", *argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    t0 = time.monotonic()
+    while not ready():
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"finished before it could be interrupted: {proc.returncode} {err}")
+        if time.monotonic() - t0 > timeout:
+            proc.kill()
+            raise AssertionError("never became ready")
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+def test_hbm_switch_interrupted_keeps_its_finished_branches(tmp_path):
+    import json
+
+    out = tmp_path / "hbm"
+    argv = ["hbm", "models/al_shyyab_2005.toml", "--harmonics", "12", "--from", "4.5", "--to", "0.5", "--switch",
+            "--max-period-multiple", "8", "--out", str(out)]
+    # the signal lands the moment the first branch file appears: between it and its manifest
+    run = _interrupt_cli_when(argv, lambda: (out / "branch_0.csv").exists())
+    assert run.returncode == 130 and "interrupted" in run.stderr and "Traceback" not in run.stderr, run.stderr
+    manifest = json.loads((out / "branch.json").read_text())
+    from gear_casadi.results import load_branch
+
+    assert manifest["complete"] is False and len(manifest["branches"]) >= 1
+    assert sorted(p.name for p in out.glob("branch_*.csv")) == sorted(r["file"] for r in manifest["branches"])
+    branches = [load_branch(out / r["file"], r) for r in manifest["branches"]]
+    assert all(len(b.mesh_frequency) > 2 for b in branches)
+
+
+def test_serial_study_interrupted_then_resumed(tmp_path):
+    out = tmp_path / "study"
+    argv = ["study", "models/al_shyyab_2005.toml", "--parameter", "load.input_torque", "--values", "50,100,150,200",
+            "--harmonics", "8", "--from", "4.5", "--to", "1.5", "--executor", "serial", "--out", str(out)]
+    run = _interrupt_cli_when(argv, lambda: (out / "value_000" / "branch.json").exists())
+    assert run.returncode == 130 and "Traceback" not in run.stderr, run.stderr
+    resumed = subprocess.run([sys.executable, "-m", "gear_casadi", *argv, "--resume"], capture_output=True, text=True,
+                             cwd=ROOT, env={**os.environ, "MPLBACKEND": "Agg"}, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr
+    assert "read back" in resumed.stdout  # the value finished before the interruption was not recomputed

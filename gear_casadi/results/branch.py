@@ -23,6 +23,7 @@ import numpy as np
 from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..periodic import fourier
+from ..interrupt import deferred
 from .._version import __version__
 from ..periodic.harmonic_balance import PeriodicOrbit
 from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, digest_of, remove_leftovers
@@ -489,15 +490,18 @@ class BranchWriter:
 
         Returns the CSV path.  Raises OSError when the directory cannot be written.
         """
-        self._start()
-        path = self.directory / f"{self.stem}_{len(self.records)}.csv"
-        digest = atomic_write_bytes(path, _csv_bytes(branch))
-        rec = {**_branch_record(branch, path.name), **digest, "points": len(branch)}
-        if extra:
-            rec.update(extra)
-        self.records.append(rec)
-        self.paths.append(path)
-        self._write_manifest(False)
+        data = _csv_bytes(branch)
+        # a Ctrl-C between the file and the manifest that lists it would orphan the file
+        with deferred():
+            self._start()
+            path = self.directory / f"{self.stem}_{len(self.records)}.csv"
+            digest = atomic_write_bytes(path, data)
+            rec = {**_branch_record(branch, path.name), **digest, "points": len(branch)}
+            if extra:
+                rec.update(extra)
+            self.records.append(rec)
+            self.paths.append(path)
+            self._write_manifest(False)
         return path
 
     def finish(self, **metadata) -> dict:

@@ -79,6 +79,7 @@ from .._equality import ValueEquality
 from ..progress import as_meter
 from ..results import Branch, BranchEnd, load_branch, versions
 from ..results.branch import BranchWriter
+from ..interrupt import deferred
 from ..storage import DamagedFileError, atomic_write_json, digest_of, remove_leftovers, report_damage
 
 __all__ = [
@@ -1057,7 +1058,10 @@ def run_study(
         responses[task.index] = response
         elapsed[task.index] = seconds
         if out is not None:
-            _save_value(out, directories[task.index], task, response, seconds, meta)
+            # the value's files and the study.json that lists them are written as one:
+            # a Ctrl-C between them would leave a finished value that resume recomputes
+            with deferred():
+                _save_value(out, directories[task.index], task, response, seconds, meta)
         count["done"] += 1
         meter.update(count["done"] / total, f"{value_label(parameter, task.value, tex=False)}: "
                                             f"{len(response.branches)} branches")
