@@ -14,7 +14,8 @@ runs the same branch upwards), stability at every point:
 
 * gear_casadi: ``frequency_response(system, start=4.5, stop=0.5, harmonics=12)`` with
   bench_hbm.py's options (default ContinuationOptions: shooting cross-checks of the
-  special points), compiled C and CasADi VM, and compiled without the cross-checks.
+  special points), compiled C and CasADi VM, compiled without the cross-checks, and
+  compiled without stability (the like-for-like job for pyHarm).
 * AUTO-07p through bifpy (``transpile=True``: the model is traced with sympy and
   compiled with gfortran into an AUTO executable, exact Jacobian ``AUTO_JACOBIAN``).
   The forcing is autonomised with the oscillator u' = u + Lambda w - u (u^2 + w^2),
@@ -33,7 +34,8 @@ runs the same branch upwards), stability at every point:
   gear_casadi (0.02 / 0.15).  pyHarm has no element for W diag(kappa(t)) g(p), so a
   small element (an AFT residual with analytic Jacobian) is registered as a pyHarm
   plugin; mass, damping and the constant force are pyHarm's own substructure and
-  GOForcing elements.  pyHarm computes no stability (it flags folds only).
+  GOForcing elements.  pyHarm computes no stability (it flags folds only, where a
+  Jacobian determinant changes sign).
 
 Fig. 8 sweep (401 Lambda from 4.0 down to 2.0, 300 transient + 64 recorded periods,
 128 RK4 steps per mesh period, each Lambda from the previous final state, 300 extra
@@ -56,7 +58,6 @@ import os
 import platform
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 import traceback
@@ -77,6 +78,7 @@ MODEL = ROOT / "models" / "al_shyyab_2005.toml"
 
 HARMONICS = 12
 START, STOP = 4.5, 0.5  # the 1T branch, downwards
+LO, HI = min(START, STOP) - 1e-9, max(START, STOP) + 1e-9
 AUTO_EPS = 1e-3  # dead-zone smoothing of the AUTO model
 AUTO_NTST, AUTO_NCOL, AUTO_DSMAX = 50, 4, 0.05
 AUTO_PROBES = (3.0, 1.9)  # AUTO orbits compared with gear_casadi's there (1.9: impacting)
@@ -150,20 +152,28 @@ def static_state(W, f, b):
 # ---------------------------------------------------------------------------
 # gear_casadi: harmonic balance + continuation + Floquet
 
-def gc_branch(system, compiled, cross_check=True):
+def gc_branch(system, compiled, cross_check=True, stability="product"):
     fr = frequency_response(system, start=START, stop=STOP, harmonics=HARMONICS, compiled=compiled,
-                            options=ContinuationOptions(cross_check=cross_check))
+                            stability=stability, options=ContinuationOptions(cross_check=cross_check))
     return fr.branches[0]
+
+
+GC_VARIANTS = (  # label, compiled, shooting cross-checks, stability
+    ("compiled C", True, True, "product"),
+    ("CasADi VM", False, True, "product"),
+    ("compiled C, no cross-checks", True, False, "product"),
+    ("compiled C, no stability", True, False, None),
+)
 
 
 def run_gear_casadi_hb(system, repeat):
     out = {}
-    for label, compiled, cc in (("compiled C", True, True), ("CasADi VM", False, True),
-                                ("compiled C, no shooting cross-checks", True, False)):
-        gc_branch(system, compiled, cc)  # build / compile / load and warm every cached Function
-        t, br = best_of(lambda: gc_branch(system, compiled, cc), repeat)
+    for label, compiled, cc, stab in GC_VARIANTS:
+        gc_branch(system, compiled, cc, stab)  # build / compile / load and warm every cached Function
+        t, br = best_of(lambda: gc_branch(system, compiled, cc, stab), repeat)
         out[label] = (t, br)
-        print(f"  gear_casadi ({label}): {t:.3f} s, {len(br)} points, stability at every point, "
+        what = "stability at every point" if stab else "no stability"
+        print(f"  gear_casadi ({label}): {t:.3f} s (best of {repeat}), {len(br)} points, {what}, "
               f"{len(br.special_points)} special points")
     br = out["compiled C"][1]
     for sp in br.special_points:
@@ -221,20 +231,20 @@ def auto_model(system, eps):
     return func, stpnt, 2 * N + 2
 
 
-def auto_settings(ndim):
+def auto_settings(ndim, ntst=AUTO_NTST):
     from bifpy import auto
 
-    return dict(ips=auto.IPS_PERIODIC_ORBIT, ndim=ndim, npar=11, nmx=5000, ntst=AUTO_NTST, ncol=AUTO_NCOL,
+    return dict(ips=auto.IPS_PERIODIC_ORBIT, ndim=ndim, npar=11, nmx=5000, ntst=ntst, ncol=AUTO_NCOL,
                 iad=3, ilp=1, isp=2, mxbf=10, iads=1, itmx=9, itnw=7, nwtn=3, jac=1, iid=2,
                 ds=-0.01, dsmin=1e-6, dsmax=AUTO_DSMAX, rl0=min(START, STOP), rl1=max(START, STOP),
                 a0=-1e300, a1=1e300, epsl=1e-8, epsu=1e-8, epss=1e-6, npr=10**6)
 
 
-def run_auto(system, gc_branch_ref, repeat):
+def run_auto(system, gc_branch_ref, repeat, ntst=AUTO_NTST):
     from bifpy import auto
 
     func, stpnt, ndim = auto_model(system, AUTO_EPS)
-    settings = auto_settings(ndim)
+    settings = auto_settings(ndim, ntst)
     t0 = time.perf_counter()
     res = auto.run(func, stpnt, settings, icu=[1, auto.PERIOD_INDEX], transpile=True, jac=auto.AUTO_JACOBIAN,
                    uzr={1: list(AUTO_PROBES)}, keep_output=True)
@@ -263,7 +273,7 @@ def run_auto(system, gc_branch_ref, repeat):
 
     pts = [p for br in res.branches for p in br.points]
     lam = np.array([p.parameters[0] for p in pts])
-    inside = int(np.sum((lam >= 0.5 - 1e-9) & (lam <= 4.5 + 1e-9)))
+    inside = int(np.sum((lam >= LO) & (lam <= HI)))
     with_mu = sum(p.floquet_multipliers is not None for p in pts)
     skip = (auto.PointType.REGULAR, auto.PointType.USER_SPECIFIED_VALUE, auto.PointType.END_POINT)
     special = [p for p in pts if p.point_type not in skip]
@@ -328,7 +338,8 @@ def pyharm_element():
             tau = 2 * np.pi * np.arange(nti) / nti  # tau = Lambda t on pyHarm's time samples
             self.kappa = np.ones((nti, kh.shape[0]))
             for h in range(kh.shape[1]):
-                self.kappa += kh[:, h, 0] * np.cos((h + 1) * tau)[:, None] + kh[:, h, 1] * np.sin((h + 1) * tau)[:, None]
+                c, sn = np.cos((h + 1) * tau)[:, None], np.sin((h + 1) * tau)[:, None]
+                self.kappa += kh[:, h, 0] * c + kh[:, h, 1] * sn
 
         def __flag_update__(self):
             self.flag_nonlinear = True
@@ -385,13 +396,14 @@ def run_pyharm(system, repeat):
         logging.disable(logging.NOTSET)
     acc = [s for s in sols if s.flag_accepted]
     om = np.array([s.x[-1] for s in acc])
-    inside = int(np.sum((om >= 0.5 - 1e-9) & (om <= 4.5 + 1e-9)))
+    inside = int(np.sum((om >= LO) & (om <= HI)))
     folds = [s.x[-1] for s in acc if getattr(s, "flag_bifurcation", False)]
     # The same equations?  gear_casadi's residual at every pyHarm solution.
     fns = hb_functions(system, harmonics=HARMONICS)
     N = W.shape[0]
-    worst = max(residual_norm(np.asarray(fns.residual(s.x[:-1].reshape(-1, N).T.ravel(), s.x[-1], system.theta)).ravel(),
-                              system.forcing_scale) for s in acc)
+    # pyHarm: harmonic blocks [h0, h1 cos, h1 sin, ...] x coordinates; gear_casadi: coordinate rows [c0, a1, b1, ...]
+    worst = max(residual_norm(np.asarray(fns.residual(s.x[:-1].reshape(-1, N).T.ravel(), s.x[-1],
+                                                      system.theta)).ravel(), system.forcing_scale) for s in acc)
     print(f"  pyHarm: {t:.3f} s (best of {repeat}), {len(sols)} solves, {len(acc)} accepted points "
           f"({inside} in [0.5, 4.5]), no stability; folds flagged at Lambda = "
           f"{', '.join(f'{x:.3f}' for x in folds) or 'none'}")
@@ -491,10 +503,16 @@ def run_numba_sweep(system, repeat, quick):
               f"max |numba - gear_casadi| over the 64 Poincare samples = {np.max(np.abs(nb[i] - res.poincare[i])):.1e}")
     d = np.max(np.abs(nb - res.poincare), axis=(1, 2))
     far = np.where(d > 1e-8)[0]
-    n_aper = int(np.sum(np.isnan(res.period_multiple[far])))
-    print(f"    over the sweep: {len(d) - len(far)} of {len(d)} Lambda agree to 1e-8 (max {d.min():.0e} .. {d.max():.0e});"
-          f" of the others {n_aper} are aperiodic (chaotic: round-off grows)"
-          + (f", first at Lambda = {grid[far[0]]:.3f}" if len(far) else ""))
+    aper = far[np.isnan(res.period_multiple[far])]
+    per = far[~np.isnan(res.period_multiple[far])]
+    msg = (f"    over the sweep: {len(d) - len(far)} of {len(d)} Lambda agree to 1e-8 (best {d.min():.0e}); "
+           f"{len(aper)} aperiodic ones do not (chaotic: round-off differences grow)")
+    if len(per):
+        msg += ("; periodic ones that do not: " + ", ".join(
+            f"{grid[i]:.3f} ({int(res.period_multiple[i])}T, {d[i]:.0e})" for i in per[:6])
+            + (" ..." if len(per) > 6 else "") + " (downstream of chaotic steps: a different point of the attractor"
+            " or another coexisting attractor)")
+    print(msg)
     return t_nb, gc, len(grid)
 
 
@@ -505,6 +523,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="one repeat, sweep 4.0 -> 3.0 only")
     ap.add_argument("--only", default=",".join(PEERS), help="comma list of peers: auto,pyharm,numba")
     ap.add_argument("--repeat", type=int, default=None, help="best of N (default 3, 1 with --quick)")
+    ap.add_argument("--auto-ntst", type=int, default=AUTO_NTST, help=f"AUTO mesh intervals (default {AUTO_NTST})")
     args = ap.parse_args(argv)
     only = [s.strip().lower() for s in args.only.split(",") if s.strip()]
     bad = [s for s in only if s not in PEERS]
@@ -528,9 +547,11 @@ def main(argv=None):
         "numba": vers["numba"] is not None,
     }
     rows, skipped = [], []
+    why = {"auto": "bifpy missing" if vers["bifpy"] is None else "gfortran not on PATH",
+           "pyharm": "pyHarm-os missing", "numba": "numba missing"}
     for peer in only:
         if not available[peer]:
-            msg = f"{NAMES[peer]}: not installed ({INSTALL[peer]})"
+            msg = f"{NAMES[peer]}: not installed ({INSTALL[peer]}; {why[peer]}) - skipped"
             print(msg)
             skipped.append(msg)
 
@@ -539,30 +560,32 @@ def main(argv=None):
         print(f"\n1T branch, Lambda {START} -> {STOP}, R = {HARMONICS} (gear_casadi, as benchmarks/bench_hbm.py)")
         hb = run_gear_casadi_hb(system, repeat)
 
-    def gc_rows(job, t_peer, n_peer, peer):
+    def gc_rows(job, t_peer, n_peer, peer, stability):
         for label, (t, br) in hb.items():
-            rows.append((f"{job} vs gc {label}", t, t_peer, f"{len(br)} / {n_peer}", peer))
+            if (br.stable is not None) == stability:
+                rows.append((f"{job}: gc {label}", t, len(br), peer, t_peer, n_peer))
 
     for peer in only:
         if not available[peer]:
             continue
         try:
             if peer == "auto":
-                print(f"\nAUTO-07p (bifpy, transpiled): NTST = {AUTO_NTST}, NCOL = {AUTO_NCOL}, "
+                print(f"\nAUTO-07p (bifpy, transpiled): NTST = {args.auto_ntst}, NCOL = {AUTO_NCOL}, "
                       f"DSMAX = {AUTO_DSMAX}, eps = {AUTO_EPS:g}")
-                t, n, t_bifpy = run_auto(system, hb["compiled C"][1], repeat)
-                gc_rows("1T branch + Floquet", t, n, "AUTO-07p exe")
-                rows.append(("1T branch + Floquet vs gc compiled C", hb["compiled C"][0], t_bifpy,
-                             f"{len(hb['compiled C'][1])} / {n}", "AUTO via bifpy, end to end"))
+                t, n, t_bifpy = run_auto(system, hb["compiled C"][1], repeat, args.auto_ntst)
+                gc_rows("1T branch + Floquet", t, n, "AUTO-07p executable", True)
+                rows.append(("1T branch + Floquet: gc compiled C", hb["compiled C"][0], len(hb["compiled C"][1]),
+                             "AUTO-07p via bifpy, end to end", t_bifpy, n))
             elif peer == "pyharm":
                 print("\npyHarm (HB + AFT, R = 12, 128 samples, continuation; no stability)")
                 t, n = run_pyharm(system, repeat)
-                gc_rows("1T branch (peer: no stability)", t, n, "pyHarm")
+                gc_rows("1T branch + Floquet", t, n, "pyHarm (no stability)", True)
+                gc_rows("1T branch, no stability", t, n, "pyHarm", False)
             elif peer == "numba":
                 print("\nFig. 8 sweep: numba RK4 loop vs gear_casadi.ni.sweep.sweep")
                 t_nb, gc, n = run_numba_sweep(system, sweep_repeat, args.quick)
                 for label, (t, _) in gc.items():
-                    rows.append((f"Fig. 8 sweep vs gc {label}", t, t_nb, f"{n} Lambda", "numba RK4"))
+                    rows.append((f"Fig. 8 sweep ({n} Lambda): gc {label}", t, n, "numba RK4, states only", t_nb, n))
         except Exception as exc:  # a broken peer must not stop the others
             traceback.print_exc()
             msg = f"{NAMES[peer]}: failed ({type(exc).__name__}: {exc})"
@@ -572,10 +595,14 @@ def main(argv=None):
     print(f"\nSummary ({datetime.date.today().isoformat()}, {platform.node()}, {platform.machine()}, "
           f"{cpu_name()}, os.cpu_count() = {os.cpu_count()}); ratio = peer / gear_casadi, > 1: gear_casadi faster")
     w = max([len(r[0]) for r in rows] + [10])
-    wp = max([len(r[4]) for r in rows] + [4])
-    print(f"{'job':{w}s}  {'gear_casadi':>11s}  {'peer':{wp}s}  {'peer time':>9s}  {'ratio':>6s}  points gc / peer")
-    for job, tg, tp, pts, peer in rows:
-        print(f"{job:{w}s}  {tg:10.3f}s  {peer:{wp}s}  {tp:8.3f}s  {tp / tg:6.2f}  {pts}")
+    wp = max([len(r[3]) for r in rows] + [4])
+    print(f"{'job: gear_casadi variant':{w}s}  {'gc time':>8s}  {'peer':{wp}s}  {'peer time':>9s}  {'ratio':>6s}  "
+          f"{'points gc/peer':>14s}  {'ratio per point':>15s}")
+    if not rows:
+        print("(no peer ran)")
+    for job, tg, ng, peer, tp, npeer in rows:
+        print(f"{job:{w}s}  {tg:7.3f}s  {peer:{wp}s}  {tp:8.3f}s  {tp / tg:6.2f}  {f'{ng}/{npeer}':>14s}  "
+              f"{(tp / npeer) / (tg / ng):15.2f}")
     for msg in skipped:
         print(msg)
 
