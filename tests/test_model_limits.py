@@ -89,6 +89,7 @@ def test_stiffness_whose_minimum_falls_between_samples_is_refused():
     ("gears", "base_radius", [1e-300, 0.05, 0.10, 0.05], "load.input_torque"),
     ("scales", "frequency", 1e-300, "meshes.mean_stiffness"),
     ("scales", "frequency", 1e12, "scales.frequency"),             # natural frequencies ~ 1e-8 omega_c
+    ("scales", "frequency", 1e300, "meshes.damping"),               # omega_c^2 overflows a Python float
 ])
 def test_derived_quantities_are_validated(table, key, value, field):
     doc = copy.deepcopy(BASELINE)
@@ -141,3 +142,14 @@ def test_a_description_may_span_lines():
     doc = copy.deepcopy(BASELINE)
     doc["model"]["description"] = "first line\nsecond line"
     assert parse_model(doc, source="m.toml").description.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_the_hostile_run_has_no_traceback_internal_error_or_accepted_invalid():
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, str(ROOT / "examples" / "hostile_run.py")], capture_output=True, text=True,
+                         timeout=900)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "traceback: 0" in run.stdout and "internal error: 0" in run.stdout and "accepted invalid: 0" in run.stdout

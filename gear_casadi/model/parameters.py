@@ -79,7 +79,7 @@ class DimensionlessParameters:
             stiffness_harmonics=np.asarray(self.stiffness_harmonics, dtype=float).copy(),
             force_harmonics=np.asarray(self.force_harmonics, dtype=float).copy(),
             transmission_error_harmonics=np.asarray(self.transmission_error_harmonics, dtype=float).copy(),
-            element_damping=np.diag(np.linalg.solve(w, d)).copy(),
+            element_damping=_diag_solve(w, d),
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -98,6 +98,14 @@ class DimensionlessParameters:
             "force_harmonics": self.force_harmonics.tolist(),
             "transmission_error_harmonics": self.transmission_error_harmonics.tolist(),
         }
+
+
+def _diag_solve(w: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """diag(W^-1 D), NaN for a singular W (which the model-file checks then report by field)."""
+    try:
+        return np.diag(np.linalg.solve(w, d)).copy()
+    except np.linalg.LinAlgError:
+        return np.full(w.shape[1], np.nan)
 
 
 @dataclass(frozen=True)

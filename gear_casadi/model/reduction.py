@@ -75,11 +75,13 @@ def reduce_dimensional(d: DimensionalParameters) -> Reduction:
         [c1 / (2 * m1 * wbar[0, 0]), c2 / (2 * m2 * wbar[0, 1])],
         [c1 / (2 * m2 * wbar[1, 0]), c2 / (2 * m3 * wbar[1, 1])],
     ])
+    # numpy scalars: an overflowing scale gives inf (reported by field by the model-file
+    # checks) instead of Python's OverflowError
     if d.frequency_scale is None:
-        wc, wc_src = float(wbar[0, 0]), "omega_bar_11"
+        wc, wc_src = np.float64(wbar[0, 0]), "omega_bar_11"
     else:
-        wc, wc_src = float(d.frequency_scale), "model file"
-    bc = d.length_scale
+        wc, wc_src = np.float64(d.frequency_scale), "model file"
+    bc = np.float64(d.length_scale)
 
     if d.output_torque is not None:
         t4 = d.output_torque
@@ -124,7 +126,7 @@ def reduce_dimensional(d: DimensionalParameters) -> Reduction:
         parameters=params,
         equivalent_masses=np.array([m1, m2, m3]),
         omega_bar=wbar,
-        characteristic_frequency=wc,
+        characteristic_frequency=float(wc),
         characteristic_frequency_source=wc_src,
         characteristic_length=bc,
         output_torque=float(t4),

@@ -599,9 +599,9 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
         ga, gb = gears[ref.ends[0]], gears[ref.ends[1]]
         # Eq. (4a,f): m_eq = J_a J_b / (r_a^2 J_b + r_b^2 J_a) with the two shafts' total inertias.
         inv_m = ga.base_radius**2 * inv_j[ga.shaft] + gb.base_radius**2 * inv_j[gb.shaft]
-        wc, wc_src = math.sqrt(ref.stiffness * inv_m), "reference mesh"
+        wc, wc_src = np.sqrt(np.float64(ref.stiffness) * inv_m), "reference mesh"
     else:
-        wc, wc_src = frequency, "model file"
+        wc, wc_src = np.float64(frequency), "model file"
     twist = length / r_ref
     scale = np.array([length if e.kind == "mesh" else twist for e in elements])
     k = np.array([e.stiffness for e in elements])
