@@ -82,16 +82,7 @@ def test_missing_model_file_exits_2(capsys, tmp_path):
     assert code == 2 and "no such file" in capsys.readouterr().err
 
 
-def test_integration_failure_exits_1(capsys, monkeypatch):
-    import gear_casadi.ni.integration as integration
-
-    def failing(*args, **kwargs):
-        def call(**_):
-            raise RuntimeError('cvodes_interface.cpp: CVode returned "CV_TOO_MUCH_WORK"')
-        call.stats = lambda: {}
-        return call
-
-    monkeypatch.setattr(integration, "_integrator_for", failing)
+def test_integration_failure_exits_1(capsys, failing_cvodes):
     code, d, err = run_json(capsys, "-L", "3.8", "--transient", "10", "--periods", "2")
     assert code == 1
     assert d["success"] is False and "CVODES failed" in d["message"]

@@ -295,16 +295,7 @@ def test_bdf_agrees_with_adams(baseline):
     assert np.max(np.abs(a.x - b.x)) < 1e-6
 
 
-def test_integrator_failure_is_reported_not_raised(baseline, monkeypatch):
-    import gear_casadi.ni.integration as integration
-
-    def failing(*args, **kwargs):
-        def call(**_):
-            raise RuntimeError('cvodes_interface.cpp: CVode returned "CV_TOO_MUCH_WORK"')
-        call.stats = lambda: {}
-        return call
-
-    monkeypatch.setattr(integration, "_integrator_for", failing)
+def test_integrator_failure_is_reported_not_raised(baseline, failing_cvodes):
     r = simulate(baseline, 3.8, transient=10, periods=2)
     assert not r.success and "CVODES failed" in r.message
     assert r.period_multiple is None and np.all(np.isnan(r.rms))
