@@ -8,10 +8,14 @@ counted.
 
     python benchmarks/bench_hbm.py [--repeat 3]
 
-The continuation runs with the harmonic-balance equations in CasADi's virtual
-machine and compiled to C (``compiled=True``), and compiled once more without the
-shooting cross-checks at the special points (stability is still computed at
-every point and every special point located).
+The continuation runs with the model in CasADi's virtual machine and compiled to C
+(``compiled=True``: the harmonic-balance sample function and the Floquet product),
+each with and without the shooting cross-checks of the special points (CVODES:
+Newton on the flow map and its monodromy at every located stability change);
+stability is computed at every point and every special point located in all of
+them.  "no stability" is the harmonic balance and continuation alone (folds only).
+Every time is the best of ``--repeat`` runs after a warm-up run (builds and C
+compilation are not counted).
 """
 
 from __future__ import annotations
@@ -30,10 +34,18 @@ from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm, s
 
 ROOT = Path(__file__).resolve().parents[1]
 
+VARIANTS = (  # label, compiled, shooting cross-checks, stability
+    ("compiled C", True, False, "product"),
+    ("CasADi VM", False, False, "product"),
+    ("compiled C + cross-checks", True, True, "product"),
+    ("CasADi VM + cross-checks", False, True, "product"),
+    ("compiled C, no stability", True, False, None),
+)
 
-def continuation_run(system, compiled=False, cross_check=True):
+
+def continuation_run(system, compiled=False, cross_check=True, stability="product"):
     t0 = time.perf_counter()
-    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, compiled=compiled,
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, compiled=compiled, stability=stability,
                             options=ContinuationOptions(cross_check=cross_check))
     return time.perf_counter() - t0, fr.branches[0]
 
@@ -61,30 +73,34 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
     system = load_model(ROOT / "models" / "al_shyyab_2005.toml").system()
-    best = {}
-    for compiled in (False, True):
-        continuation_run(system, compiled)  # build (and compile) and warm every cached Function once
+    best, branches = {}, {}
+    for label, compiled, cc, stab in VARIANTS:
+        continuation_run(system, compiled, cc, stab)  # build (and compile) and warm every cached Function once
         times = []
         for _ in range(args.repeat):
-            dt, br = continuation_run(system, compiled)
+            dt, br = continuation_run(system, compiled, cc, stab)
             times.append(dt)
-        best[compiled] = min(times)
+        best[label], branches[label] = min(times), br
         n = len(br)
-        print(f"continuation + stability ({'compiled C' if compiled else 'CasADi VM'}): {n} points, "
-              f"{len(br.special_points)} special points, best of {args.repeat}: {best[compiled]:.3f} s "
-              f"({1e3 * best[compiled] / n:.2f} ms/point)")
-    t_cont = best[True]
-    print(f"ratio VM / compiled: {best[False] / best[True]:.2f}")
-    times = [continuation_run(system, True, cross_check=False)[0] for _ in range(args.repeat)]
-    print(f"compiled, without the shooting cross-checks of the special points: best {min(times):.3f} s")
+        what = "stability at every point" if stab else "no stability"
+        print(f"continuation ({label}): {n} points, {what}, {len(br.special_points)} special points, "
+              f"best of {args.repeat}: {best[label]:.3f} s ({1e3 * best[label] / n:.2f} ms/point)")
+    print(f"ratio VM / compiled: {best['CasADi VM'] / best['compiled C']:.2f} (without cross-checks), "
+          f"{best['CasADi VM + cross-checks'] / best['compiled C + cross-checks']:.2f} (with)")
+    print(f"shooting cross-checks of the special points: "
+          f"{best['compiled C + cross-checks'] - best['compiled C']:.3f} s (compiled), "
+          f"stability and special points beyond the harmonic balance: "
+          f"{best['compiled C'] - best['compiled C, no stability']:.3f} s")
+    br = branches["compiled C + cross-checks"]
     for p in br.special_points:
-        print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.4f}  |mu| = {abs(p.multiplier):.4f}")
-    grid = np.sort(br.mesh_frequency)
-    grid = np.unique(grid)
+        check = "" if p.cross_check is None else f"  |mu - mu_shooting| = {p.cross_check:.1e}"
+        print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.4f}  |mu| = {abs(p.multiplier):.4f}{check}")
+    grid = np.unique(np.sort(br.mesh_frequency))
     t_fs, failed = fsolve_sweep(system, grid)
     print(f"scipy fsolve natural-parameter sweep over the same {len(grid)} Lambda values, no stability: "
           f"{t_fs:.3f} s, {failed} points not converged (folds)")
-    print(f"ratio fsolve / continuation (compiled): {t_fs / t_cont:.2f}, (VM): {t_fs / best[False]:.2f}")
+    print(f"ratio fsolve / continuation (compiled): {t_fs / best['compiled C']:.2f}, "
+          f"(VM): {t_fs / best['CasADi VM']:.2f}")
 
 
 if __name__ == "__main__":

@@ -431,3 +431,87 @@ def test_bad_input(baseline):
         critical_multiplier(fake([0.5, 0.4, 0.3, 0.2]), index=4)
     with pytest.raises(ParameterError, match="system"):
         floquet_multipliers("gear", C, 1.0, 1)
+
+
+# ---------------------------------------------------------------------------
+# kernels: compiled product, transposed numpy kernels, roots, eigenvalues
+# ---------------------------------------------------------------------------
+
+def test_transposed_kernels_match_the_plain_ones():
+    from gear_casadi.stability.floquet import _magnus6, _magnus6_t, _ordered_product, _ordered_product_t
+
+    rng = np.random.default_rng(4)
+    K, n = 24, 4
+    A = rng.normal(size=(K, 3, n, n))
+    h = rng.uniform(0.05, 0.2, K)
+    W = _magnus6(A, h)
+    Wt = _magnus6_t(np.ascontiguousarray(A.transpose(1, 0, 3, 2)), h)
+    assert_allclose(Wt, W.transpose(0, 2, 1), rtol=0, atol=1e-14 * np.abs(W).max())
+    E = _expm_batch(W)
+    Et = _expm_batch(np.ascontiguousarray(W.transpose(0, 2, 1)), transposed=True)
+    assert_allclose(Et, E.transpose(0, 2, 1), rtol=0, atol=1e-13 * np.abs(E).max())
+    M = _ordered_product(E)
+    assert_allclose(_ordered_product_t(Et).T, M, rtol=0, atol=1e-13 * np.abs(M).max())
+
+
+def test_eigen_matches_numpy_eig():
+    from gear_casadi.stability.floquet import _eigen
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        M = rng.normal(size=(4, 4))
+        w, V = _eigen(M)
+        w_np, V_np = np.linalg.eig(M)
+        order = np.argsort(-np.abs(w_np), kind="stable")
+        assert_allclose(w, w_np[order], rtol=0, atol=1e-13)
+        assert_allclose(V, V_np[:, order], rtol=0, atol=1e-12)
+        assert_allclose(_eigen(M, vectors=False)[0], w, rtol=0, atol=0)
+
+
+def test_switching_roots_casadi_iteration_matches_numpy(baseline):
+    R = 12
+    for compiled in (False, True):
+        roots = _SwitchingRoots(baseline, R, 16 * R, compiled=compiled)
+        rng = np.random.default_rng(6)
+        found = 0
+        for _ in range(30):
+            C = np.zeros((2, 2 * R + 1))
+            C[:, 0] = 1.0 + 0.3 * rng.standard_normal(2)
+            C[:, 1:] = 0.3 * rng.standard_normal((2, 2 * R)) / np.repeat(np.arange(1, R + 1), 2) ** 2
+            S, s0 = roots._affine_parts(baseline.theta)
+            D = S @ C
+            D[:, 0] += s0
+            G = D @ roots.E_T
+            a, b = roots._refine_affine(D, G), roots._refine_affine_numpy(D, G)
+            assert a.shape == b.shape
+            assert_allclose(a, b, rtol=0, atol=1e-12)
+            found += a.size
+        assert found > 20
+
+
+@pytest.mark.parametrize("lam, eta", [(3.0, 1), (1.9, 1), (0.6, 1), (3.8, 2)])
+def test_compiled_product_matches_the_numpy_kernels(baseline, lam, eta):
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    from gear_casadi.periodic.harmonic_balance import solve_orbit
+
+    R = 12
+    orbit = solve_orbit(baseline, lam, harmonics=R, period_multiple=eta)
+    assert orbit.success
+    c = FloquetSolver(baseline, period_multiple=eta, harmonics=R, compiled=True)
+    vm = FloquetSolver(baseline, period_multiple=eta, harmonics=R)
+    assert c.compiled and c._folds is not None and not vm.compiled
+    rc, rv = c.compute(orbit.coefficients, lam), vm.compute(orbit.coefficients, lam)
+    assert rc.steps == rv.steps
+    assert_allclose(rc.switching_times, rv.switching_times, rtol=0, atol=1e-12)
+    scale = np.abs(rv.monodromy).max()
+    assert_allclose(rc.monodromy, rv.monodromy, rtol=0, atol=1e-13 * scale)
+    # the continuation's entry: multipliers (and vectors) without a FloquetResult
+    m, V = c.multipliers(np.ascontiguousarray(orbit.coefficients), lam, baseline.theta)
+    assert_allclose(m, rc.multipliers, rtol=0, atol=0)
+    assert_allclose(V, rc.eigenvectors, rtol=0, atol=0)
+    m2, none = vm.multipliers(np.ascontiguousarray(orbit.coefficients), lam, baseline.theta, vectors=False)
+    assert none is None
+    assert_allclose(m2, rv.multipliers, rtol=0, atol=0)

@@ -186,3 +186,69 @@ def test_rational_frequency_ratio_uses_the_common_period():
     sim = simulate(system, 0.7, initial=orbit.state(0.0), transient=40, periods=16)
     assert sim.period_multiple == 1  # one common excitation period
     np.testing.assert_allclose(sim.rms, orbit.rms, rtol=1e-3)
+
+
+# ---------------------------------------------------------------------------
+# The numpy evaluator against the MX graph it replaces in the solvers
+# ---------------------------------------------------------------------------
+
+def _with_nonlinear_damping(system):
+    """The baseline plus a cubic damper on coordinate 0 and a time-varying one coupling both:
+    da/dv varies over the orbit, so the evaluator's da/dv gathers are exercised too."""
+    import dataclasses
+
+    acc = system.acceleration
+    p, v = ca.SX.sym("p", 2), ca.SX.sym("v", 2)
+    t, lam, th = ca.SX.sym("t"), ca.SX.sym("mesh_frequency"), ca.SX.sym("theta", system.layout.size)
+    a = acc(p, v, t, lam, th) - ca.vertcat(0.05 * v[0] ** 3, 0.02 * ca.sin(lam * t) * v[0])
+    new = ca.Function("acceleration", [p, v, t, lam, th], [a], ["p", "v", "t", "mesh_frequency", "theta"], ["a"])
+    return dataclasses.replace(system, acceleration=new)
+
+
+@pytest.mark.parametrize("variant", ["baseline", "nonlinear damping"])
+@pytest.mark.parametrize("R, eta, Q", [(5, 2, 64), (12, 1, None)])
+def test_evaluator_matches_the_casadi_jacobian_function(variant, R, eta, Q):
+    from gear_casadi.periodic.harmonic_balance import _BufferedJacobian
+
+    system = load_model(BASELINE).system()
+    if variant != "baseline":
+        system = _with_nonlinear_damping(system)
+    fns = hb_functions(system, harmonics=R, period_multiple=eta, samples=Q)
+    kinds = {k for k, _, _ in dict(fns.sample_layout)["varying"]}
+    assert kinds == ({"p"} if variant == "baseline" else {"p", "v"})
+    ref = _BufferedJacobian(fns.jacobian)
+    rng = np.random.default_rng(3)
+    u = np.zeros(fns.n_unknowns)
+    u[0], u[fns.n_coefficients] = 1.02, 1.03
+    for lam in (0.7, 2.3):
+        x = u + 0.4 * rng.standard_normal(fns.n_unknowns) / (1 + np.arange(fns.n_unknowns) % fns.n_coefficients)
+        r0, ju0, jl0 = ref(x, lam, system.theta)
+        r, ju, jl = fns.evaluate(x, lam, system.theta)
+        scale = np.abs(ju0).max()
+        np.testing.assert_allclose(r, r0, rtol=0, atol=1e-13 * max(1.0, np.abs(r0).max()))
+        np.testing.assert_allclose(ju, ju0, rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(jl, jl0, rtol=0, atol=1e-13 * max(1.0, np.abs(jl0).max()))
+        # the bordered form writes the same numbers into one column-major matrix
+        ev = fns.bordered()
+        rb = ev.into(x, lam, system.theta)
+        n = fns.n_unknowns
+        assert ev.matrix.flags.f_contiguous
+        np.testing.assert_array_equal(rb, r)
+        np.testing.assert_array_equal(ev.matrix[:n, :n], ju)
+        np.testing.assert_array_equal(ev.matrix[:n, n], jl)
+
+
+def test_compiled_evaluator_matches_the_virtual_machine(tmp_path):
+    import shutil
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    from gear_casadi.periodic.compiled import compiled_hb_functions
+
+    system = load_model(BASELINE).system()
+    vm = hb_functions(system, harmonics=6, period_multiple=1)
+    c = compiled_hb_functions(system, harmonics=6, period_multiple=1, cache_dir=tmp_path)
+    assert c.compiled and not vm.compiled and c.sample_function.is_a("External")
+    u = solve_orbit(system, 1.9, harmonics=6).coefficients.ravel()
+    for a, b in zip(c.evaluate(u, 1.9, system.theta), vm.evaluate(u, 1.9, system.theta)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * max(1.0, np.abs(b).max()))

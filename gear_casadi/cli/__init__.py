@@ -15,7 +15,7 @@ import traceback
 from ..errors import ConvergenceError, GearCasadiError
 
 # Subcommand modules, each with ``register(subparsers)`` and ``run(args) -> int``.
-_SUBCOMMANDS = ("info", "models", "simulate", "hbm", "bifurcation", "study", "figure", "codegen")
+_SUBCOMMANDS = ("info", "models", "simulate", "hbm", "bifurcation", "study", "chart", "figure", "codegen")
 
 
 class _Parser(argparse.ArgumentParser):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 import numpy as np
@@ -11,13 +12,24 @@ from ._common import (STATE_HELP, STATE_METAVAR, add_model_argument, branch_dyna
                       save_coordinate_panels)
 
 
+def harmonics_count(text: str):
+    """``--harmonics``: a positive integer, or ``auto`` (R chosen per branch by error)."""
+    if text.strip().lower() == "auto":
+        return "auto"
+    return positive_int(text)
+
+
 def register(sub) -> None:
     p = sub.add_parser("hbm", help="harmonic-balance branches of nT motions with Floquet stability")
     add_model_argument(p)
     p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
                    help="eta of the eta-T motion to start with (default 1)")
-    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R",
-                   help="harmonics R of Lambda/eta per coordinate (default 12)")
+    p.add_argument("--harmonics", type=harmonics_count, default=12, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate (default 12), or 'auto': R per branch chosen "
+                        "so that the HB orbits lie within --target-distance of the shot exact orbits")
+    p.add_argument("--target-distance", type=positive_float, default=1e-4, metavar="D",
+                   help="with --harmonics auto: largest distance max_t |x_HB - x_shoot| accepted at the "
+                        "sample points of a branch (default 1e-4)")
     p.add_argument("--samples", type=positive_int, default=None, metavar="Q",
                    help="time samples per motion period (default: next power of two of 8(R + eta), >= 128)")
     p.add_argument("--from", dest="start", type=positive_float, default=0.5, metavar="LAMBDA",
@@ -48,6 +60,10 @@ def register(sub) -> None:
                         "the branch files of an earlier run in DIR are replaced")
     p.add_argument("--plot", metavar="FILE",
                    help="write the frequency-response figure (PNG, one panel per coordinate)")
+    p.add_argument("--certify", action=argparse.BooleanOptionalAction, default=None,
+                   help="relocate every special point on the exact orbit (shooting on the CVODES flow map) and "
+                        "report the certified Lambda, the exact multiplier and the distance from the HB location "
+                        "(default: on with --out, off otherwise; --no-certify turns it off)")
     p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
     p.set_defaults(run=run)
 
@@ -63,12 +79,15 @@ def run(args) -> int:
     system = model.system()
     step = min(args.step, args.max_step)
     opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
+    if args.certify is None:
+        args.certify = bool(args.out)
     meta = {"model": {"name": model.name, "source": model.source, "form": model.form},
             "options": {"period_multiple": args.period_multiple, "harmonics": args.harmonics,
                         "samples": args.samples, "from": args.start, "to": args.stop, "switch": args.switch,
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
-                        "compiled": args.compiled}}
+                        "compiled": args.compiled, "certify": args.certify,
+                        **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})}}
     # largest mesh force over each orbit / static mesh force (None for a dimensionless model),
     # per branch as it is finished: (branch, factor) pairs, matched by identity below
     computed: list[tuple[object, dict | None]] = []
@@ -122,7 +141,12 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
     stability = None if args.stability == "none" else args.stability
     eta = check_period_multiple(args.period_multiple, "--period-multiple")
     check_period_multiple(args.max_period_multiple, "--max-period-multiple")
+    certify = bool(getattr(args, "certify", False))
+    auto = {"target_distance": args.target_distance} if args.harmonics == "auto" else {}
     if args.start_state is not None:
+        if args.harmonics == "auto":
+            raise ParameterError("--harmonics auto applies to branches traced from the static configuration; "
+                                 "give a number with --start-state")
         if args.at is None:
             raise ParameterError("--start-state needs --at LAMBDA, the mesh frequency to integrate at")
         check_state("--start-state", args.start_state, system)
@@ -131,7 +155,7 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
             raise ParameterError(f"--at {args.at:g} must lie within [--from, --to] = [{lo:g}, {hi:g}]")
         br = branch_from_state(system, args.start_state, args.at, period_multiple=eta, bounds=(lo, hi),
                                harmonics=args.harmonics, options=opts, stability=stability,
-                               progress=progress, compiled=args.compiled)
+                               progress=progress, compiled=args.compiled, certify=certify)
         if on_branch is not None:
             on_branch(br)
         return FrequencyResponse((br,), br.success, br.message)
@@ -146,7 +170,7 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         fr = frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                                 samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
                                 stability=stability, progress=progress, compiled=args.compiled,
-                                on_branch=kept)
+                                on_branch=kept, certify=certify, **auto)
         if not args.switch:
             keep = tuple(b for b in fr.branches if b.period_multiple == eta)
             fr = FrequencyResponse(keep, fr.success, fr.message)
@@ -158,7 +182,8 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
     return frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                               samples=args.samples, switch=args.switch,
                               max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
-                              progress=progress, compiled=args.compiled, on_branch=on_branch)
+                              progress=progress, compiled=args.compiled, on_branch=on_branch, certify=certify,
+                              **auto)
 
 
 def _print_text(fr, model, factors) -> None:
@@ -170,7 +195,7 @@ def _print_text(fr, model, factors) -> None:
         if b.origin:
             print(f"  origin: {b.origin}")
         known = bool(np.all(np.isfinite(b.max_multiplier)))
-        unstable = b.stability_intervals(stable=False) if known else []
+        unstable = b.stability_intervals(stable=False, exact=True) if known else []
         if not known:
             print("  stability not computed")
         elif unstable:
@@ -184,11 +209,40 @@ def _print_text(fr, model, factors) -> None:
                     worst.append(f"{mesh} {v[i]:.3g} at Lambda = {lam[i]:.4f}")
             if worst:
                 print("  largest dynamic factor: " + ", ".join(worst))
+        if b.accuracy is not None and b.accuracy.get("distance") is not None:
+            acc = b.accuracy
+            print(f"  harmonics R = {b.harmonics} chosen by error: HB-vs-shooting distance {acc['distance']:.2g} "
+                  f"({'within' if acc['reached'] else 'NOT within'} the target {acc['target']:.2g}; tried "
+                  + ", ".join(f"R = {r}: {d:.2g}" for r, d in acc["tried"]) + ")")
         for p in b.special_points:
-            check = "" if p.cross_check is None else f", CVODES check {p.cross_check:.1e}"
-            print(f"  {p.kind:16s} Lambda = {p.mesh_frequency:.5f}  |mu| = {abs(p.multiplier):.4f}{check}")
+            print("  " + _special_line(p, b.parameter))
     if not fr.success:
         print(f"warning: {fr.message}", file=sys.stderr)
+
+
+def _multiplier_text(mu: complex) -> str:
+    if abs(mu.imag) > 5e-7:
+        return f"mu = {mu.real:.6f}{mu.imag:+.6f}i, |mu| = {abs(mu):.6f}"
+    return f"mu = {mu.real:+.6f}"
+
+
+def _special_line(p, parameter: str = "mesh_frequency") -> str:
+    """One special point: certified (exact location, exact multiplier, distance, method) or the HB one."""
+    name = "Lambda" if parameter == "mesh_frequency" else parameter
+    if p.certified:
+        other = "" if p.certified_kind in (None, p.kind) else f"; on the exact orbit a {p.certified_kind}"
+        line = (f"{p.kind:16s} {name} = {p.certified_parameter:.6f}  {_multiplier_text(p.exact_multiplier)}  "
+                f"(exact, {p.certification}; HB {p.parameter:.6f}, distance {p.distance:.1e}{other})")
+        mu, kind = p.exact_multiplier, p.certified_kind or p.kind
+        target = -1.0 if kind == "period-doubling" else 1.0
+        off = abs(abs(mu) - 1.0) if kind == "neimark-sacker" else abs(mu - target)
+        if off > 1e-5 or p.certification != "shooting":
+            line += f"\n    {p.certification_message}"  # why the multiplier is not at its critical value
+        return line
+    check = "" if p.cross_check is None else f", CVODES check {p.cross_check:.1e}"
+    why = ("not certified" if p.certification is None
+           else f"certification failed: {p.certification_message}")
+    return f"{p.kind:16s} {name} = {p.parameter:.5f}  |mu| = {abs(p.multiplier):.4f}{check}  (HB, {why})"
 
 
 def _plot(fr, model, path) -> None:

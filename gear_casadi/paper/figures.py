@@ -113,6 +113,9 @@ class Resolution:
     prerun_3t : extra periods at the first step of the Fig. 17 sweep.
     orbit_transient, orbit_periods : mesh periods discarded and recorded by the orbit figures.
     lyapunov_transient, lyapunov_periods : periods of the orbit figures' Lyapunov exponent.
+    certify : relocate the special points of the HB branches on the exact orbit
+        (:mod:`gear_casadi.periodic.certify`); their summaries then give the certified
+        Lambda, the exact multiplier and the distance from the HB location.
     """
 
     name: str
@@ -132,6 +135,7 @@ class Resolution:
     orbit_periods: int
     lyapunov_transient: int
     lyapunov_periods: int
+    certify: bool = True
 
     def as_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
@@ -254,7 +258,7 @@ def _hb_study(ctx: _Context, res: Resolution) -> HBStudy:
     opts = ContinuationOptions(max_step=res.hb_max_step)
     # From 4.5 downwards: starting inside a resonance from the static guess can fail.
     fr = frequency_response(system, start=hi, stop=lo, harmonics=res.harmonics, switch=True,
-                            max_period_multiple=2, options=opts)
+                            max_period_multiple=2, options=opts, certify=res.certify)
     branches, dropped = _distinct_branches(fr.branches)
     messages = ([] if fr.success else [fr.message]) + dropped
     R3 = 3 * res.harmonics
@@ -268,7 +272,7 @@ def _hb_study(ctx: _Context, res: Resolution) -> HBStudy:
         isl_opts = ContinuationOptions(max_step=min(res.hb_max_step, 0.03))
         try:
             br = branch_from_orbit(system, m.fourier, ISLAND_MESH_FREQUENCY, period_multiple=3, bounds=_LAMBDA_RANGE,
-                                   harmonics=R3, options=isl_opts)
+                                   harmonics=R3, options=isl_opts, certify=res.certify)
             branches.append(br)
         except Exception as exc:  # the island is one figure element; report and carry on
             messages.append(f"3T island: {exc}")
@@ -643,9 +647,20 @@ def _branch_record(br: Branch) -> dict:
         "mesh_frequency_range": [float(lam.min()), float(lam.max())], "origin": br.origin, "message": br.message,
         "unstable_intervals": br.stability_intervals(stable=False) if known else None,
         "stable_intervals": br.stability_intervals(stable=True) if known else None,
-        "special_points": [{"type": p.kind, "mesh_frequency": float(p.mesh_frequency),
-                            "multiplier_modulus": float(abs(p.multiplier))} for p in br.special_points],
+        "special_points": [_special_record(p) for p in br.special_points],
     }
+
+
+def _special_record(p) -> dict:
+    """A special point in a figure summary: the HB location and, when certified, the exact one."""
+    rec = {"type": p.kind, "mesh_frequency": float(p.mesh_frequency), "multiplier_modulus": float(abs(p.multiplier)),
+           "certification": p.certification}
+    if p.certified:
+        rec.update(certified_type=p.certified_kind, certified_mesh_frequency=float(p.certified_mesh_frequency),
+                   exact_multiplier=[p.exact_multiplier.real, p.exact_multiplier.imag], distance=float(p.distance))
+    elif p.certification == "failed":
+        rec["certification_message"] = p.certification_message
+    return rec
 
 
 def _hb_summary(hb: HBStudy) -> dict:

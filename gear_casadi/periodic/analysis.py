@@ -89,12 +89,82 @@ def _odd_indices(n_dof: int, harmonics: int) -> np.ndarray:
     return np.array(idx, dtype=int)
 
 
+#: The harmonic counts ``harmonics="auto"`` chooses from.
+HARMONICS_LADDER = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+#: The first R of ``harmonics="auto"`` (1T; a branch born at a period-doubling starts at twice its parent's).
+AUTO_START = 12
+#: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance.
+AUTO_POINTS = 8
+
+
+def _next_harmonics(R: int, distance: float, target: float, max_harmonics: int) -> int:
+    """The R expected to bring ``distance`` (measured at R) below ``target``.
+
+    With contact loss the HB orbit converges about like R^-2 (docs/stability.md, "HB accuracy
+    against R"); the estimate carries a 15 % margin and is rounded up to the ladder.
+    """
+    need = R * math.sqrt(distance / target) * 1.15
+    for r in HARMONICS_LADDER:
+        if r > R and r >= need:
+            return min(r, max_harmonics)
+    return max_harmonics
+
+
+def _check_harmonics(harmonics, target_distance):
+    if harmonics == "auto":
+        if (isinstance(target_distance, bool) or not isinstance(target_distance, (int, float))
+                or not (math.isfinite(target_distance) and target_distance > 0)):
+            raise ParameterError(f"target_distance must be a positive number, got {target_distance!r}")
+        return
+    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
+        raise ParameterError(f"harmonics must be a positive integer or 'auto', got {harmonics!r}")
+
+
+def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS):
+    """Trace with ``trace(R)``, raising R until the HB orbits are within ``target`` of the shot ones.
+
+    Returns the last branch with its ``accuracy`` record.  Stops when the target is reached,
+    when R reaches ``max_harmonics``, when no orbit could be shot, or when a branch was
+    interrupted (Ctrl-C).
+    """
+    from .certify import branch_distance
+
+    tried = []
+    while True:
+        br = trace(R)
+        if br.end == BranchEnd.INTERRUPTED:
+            return br
+        try:
+            acc = branch_distance(system, br, points=points)
+        except KeyboardInterrupt:
+            # the branch is kept, at the R traced last, its accuracy unknown
+            return replace(br, accuracy={"target": target, "distance": None, "reached": False,
+                                         "harmonics": br.harmonics, "tried": tried, "interrupted": True})
+        d = acc["distance"]
+        tried.append([R, d])
+        reached = bool(math.isfinite(d) and d <= target)
+        if reached or not math.isfinite(d) or R >= max_harmonics:
+            break
+        R = _next_harmonics(R, d, target, max_harmonics)
+    return replace(br, accuracy={"target": target, "distance": d, "reached": reached, "harmonics": br.harmonics,
+                                 "tried": tried, "samples": acc["samples"], "measure": acc["measure"]})
+
+
+def _certified(system, branch: Branch, certify, certify_options) -> Branch:
+    """The branch with its special points certified on the exact orbit (when asked to)."""
+    if not certify or not branch.special_points:
+        return branch
+    from .certify import certify_branch
+
+    return certify_branch(branch, system, options=certify_options)
+
+
 def frequency_response(
     model_or_system,
     *,
     start: float,
     stop: float,
-    harmonics: int = 12,
+    harmonics: int | str = 12,
     period_multiple: int = 1,
     samples: int | None = None,
     switch: bool = False,
@@ -107,6 +177,9 @@ def frequency_response(
     callback=None,
     compiled: bool = False,
     on_branch=None,
+    certify: bool = False,
+    certify_options=None,
+    target_distance: float = 1e-4,
 ) -> FrequencyResponse:
     """The eta-T frequency-response branch from Lambda = ``start`` towards ``stop``.
 
@@ -124,6 +197,21 @@ def frequency_response(
     (so a caller can store each at once; what it raises propagates, KeyboardInterrupt
     ending the analysis like Ctrl-C).
 
+    ``certify=True`` relocates every special point of every branch on the exact orbit
+    (shooting on the CVODES flow map, see :mod:`gear_casadi.periodic.certify`;
+    ``certify_options`` a :class:`~gear_casadi.periodic.certify.CertifyOptions`) before the
+    branch is handed to ``on_branch``; the HB location is kept, the certified one, the exact
+    multiplier and their distance are added to each :class:`SpecialPoint`.
+
+    ``harmonics="auto"`` chooses R per branch by error: the branch is traced at
+    :data:`AUTO_START` harmonics (a branch born at a period-doubling at twice its parent's),
+    its HB orbits are compared with the orbits shot from them at :data:`AUTO_POINTS` points
+    spread along it (:func:`~gear_casadi.periodic.certify.branch_distance`), and while the
+    largest distance exceeds ``target_distance`` the branch is traced again at the R that the
+    R^-2 convergence of the series predicts (from :data:`HARMONICS_LADDER`, at most
+    ``max_harmonics``).  Each branch's ``harmonics`` is the R used and its ``accuracy`` what
+    was measured.
+
     Raises
     ------
     ConvergenceError
@@ -137,40 +225,69 @@ def frequency_response(
     check_period_multiple(period_multiple)
     check_period_multiple(max_period_multiple, "max_period_multiple")
     check_excited(system)
+    _check_harmonics(harmonics, target_distance)
     if start == stop:
         raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
-    fns = _hb(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples, compiled=compiled)
-    first = solve_orbit(system, start, initial=initial, functions=fns,
-                        tol=(options or ContinuationOptions()).tol)
-    if not first.success:
-        raise ConvergenceError(f"no {period_multiple}T orbit at mesh_frequency = {start:g}: {first.message}")
     bounds = (min(start, stop), max(start, stop))
-    main = continue_branch(system, first, bounds=bounds, direction=1 if stop > start else -1,
-                           options=options, stability=stability, functions=fns, progress=progress,
-                           callback=callback, label=f"{period_multiple}T: ")
+    auto = harmonics == "auto"
+
+    def trace(R):
+        fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
+        first = solve_orbit(system, start, initial=initial, functions=fns,
+                            tol=(options or ContinuationOptions()).tol)
+        if not first.success:
+            raise ConvergenceError(f"no {period_multiple}T orbit at mesh_frequency = {start:g}: {first.message}")
+        return continue_branch(system, first, bounds=bounds, direction=1 if stop > start else -1,
+                               options=options, stability=stability, functions=fns, progress=progress,
+                               callback=callback, label=f"{period_multiple}T: ")
+
+    if auto:
+        main = _adapted(trace, system, min(AUTO_START, max_harmonics), target=target_distance,
+                        max_harmonics=max_harmonics)
+    else:
+        main = trace(harmonics)
     main = replace(main, origin=f"{period_multiple}T from mesh_frequency = {start:g}")
+    messages = [] if main.success else [main.message]
+    interrupted = main.end == BranchEnd.INTERRUPTED or _measure_interrupted(main)
+    cut_short = interrupted and main.end != BranchEnd.INTERRUPTED
+    if cut_short:
+        messages.append("interrupted while measuring the HB-vs-shooting distance")
+    try:
+        if not interrupted:
+            main = _certified(system, main, certify, certify_options)
+    except KeyboardInterrupt:
+        interrupted = cut_short = True
+        messages.append("interrupted while certifying the special points")
     branches = [main]
     if on_branch is not None:
         on_branch(main)
-    messages = [] if main.success else [main.message]
-    interrupted = main.end == BranchEnd.INTERRUPTED
     if switch and not interrupted:
         try:
             _follow_period_doublings(system, main, branches, messages, bounds=bounds, options=options,
                                      max_period_multiple=max_period_multiple, max_harmonics=max_harmonics,
                                      compiled=compiled, stability=stability, progress=progress,
-                                     callback=callback, on_branch=on_branch)
+                                     callback=callback, on_branch=on_branch, certify=certify,
+                                     certify_options=certify_options,
+                                     target_distance=target_distance if auto else None)
         except KeyboardInterrupt:
             # a long analysis that is interrupted keeps every branch it finished
             messages.append(f"interrupted after {len(branches)} branches")
             return FrequencyResponse(tuple(branches), False, "; ".join(messages))
-    ok = all(b.success for b in branches)
+    ok = all(b.success for b in branches) and not cut_short
     return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed")
 
 
+def _measure_interrupted(branch: Branch) -> bool:
+    return bool(branch.accuracy and branch.accuracy.get("interrupted"))
+
+
 def _follow_period_doublings(system, main, branches, messages, *, bounds, options, max_period_multiple,
-                             max_harmonics, compiled, stability, progress, callback, on_branch=None):
-    """Switch at every period-doubling, breadth first, appending to ``branches`` as each finishes."""
+                             max_harmonics, compiled, stability, progress, callback, on_branch=None,
+                             certify=False, certify_options=None, target_distance=None):
+    """Switch at every period-doubling, breadth first, appending to ``branches`` as each finishes.
+
+    ``target_distance`` not None: each child's R is chosen by error (``harmonics="auto"``).
+    """
     queue = [main]
     while queue:
         parent = queue.pop(0)
@@ -182,13 +299,34 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
             if k in done:
                 continue
             done.add(k)
+
+            def trace(R, parent=parent, sp=sp):
+                return switch_at_period_doubling(system, parent, sp, bounds=bounds, harmonics=R, options=options,
+                                                 max_harmonics=max_harmonics, compiled=compiled,
+                                                 stability=stability, progress=progress, callback=callback)
+
             try:
-                child = switch_at_period_doubling(system, parent, sp, bounds=bounds, options=options,
-                                                  max_harmonics=max_harmonics, compiled=compiled,
-                                                  stability=stability, progress=progress, callback=callback)
+                if target_distance is None:
+                    child = trace(None)
+                else:
+                    R0 = min(2 * parent.harmonics, max(max_harmonics, parent.harmonics))
+                    child = _adapted(trace, system, R0, target=target_distance, max_harmonics=max(max_harmonics, R0))
             except ConvergenceError as exc:
                 messages.append(str(exc))
                 continue
+            if _measure_interrupted(child):
+                branches.append(child)
+                if on_branch is not None:
+                    on_branch(child)
+                raise KeyboardInterrupt
+            if child.end != BranchEnd.INTERRUPTED:
+                try:
+                    child = _certified(system, child, certify, certify_options)
+                except KeyboardInterrupt:
+                    branches.append(child)
+                    if on_branch is not None:
+                        on_branch(child)
+                    raise
             branches.append(child)
             if on_branch is not None:
                 on_branch(child)
@@ -406,6 +544,8 @@ def branch_from_orbit(
     progress=None,
     callback=None,
     compiled: bool = False,
+    certify: bool = False,
+    certify_options=None,
 ) -> Branch:
     """A branch through a given orbit, traced in both directions (closed loops detected).
 
@@ -414,7 +554,8 @@ def branch_from_orbit(
     from a numerically integrated steady state; it only starts Newton.  A closed
     loop is recognised when the branch passes through the starting orbit again,
     moving the way it started, or when its two halves stop at one point (a
-    non-smooth turning point the corrector cannot pass).
+    non-smooth turning point the corrector cannot pass).  ``certify=True`` relocates its
+    special points on the exact orbit (see :func:`frequency_response`).
     """
     c = coefficients.coefficients if isinstance(coefficients, PeriodicOrbit) else np.asarray(coefficients, float)
     R = harmonics or (c.shape[1] - 1) // 2
@@ -449,8 +590,10 @@ def branch_from_orbit(
               progress=progress, callback=callback)
     up = continue_branch(system, orbit, direction=1, **kw)
     # a closed loop is complete in one direction; after Ctrl-C the other direction is not traced
-    if up.end in (BranchEnd.CLOSED_LOOP, BranchEnd.INTERRUPTED):
+    if up.end == BranchEnd.INTERRUPTED:
         return replace(up, origin=origin)
+    if up.end == BranchEnd.CLOSED_LOOP:
+        return _certified(system, replace(up, origin=origin), certify, certify_options)
     state.clear()
     down = continue_branch(system, orbit, direction=-1, **kw)
     joined = _join(down.reversed(), up)
@@ -462,7 +605,8 @@ def branch_from_orbit(
             joined = replace(joined, success=True, end=BranchEnd.CLOSED_LOOP,
                              message=f"closed loop: both ends meet at a non-smooth turning point near "
                                      f"mesh_frequency = {lam_c:.5g}")
-    return replace(joined, origin=origin)
+    joined = replace(joined, origin=origin)
+    return joined if joined.end == BranchEnd.INTERRUPTED else _certified(system, joined, certify, certify_options)
 
 
 def branch_from_state(
@@ -478,6 +622,8 @@ def branch_from_state(
     stability="product",
     progress=None,
     compiled: bool = False,
+    certify: bool = False,
+    certify_options=None,
 ) -> Branch:
     """Integrate from ``state`` at ``mesh_frequency``, then trace the branch through the steady motion.
 
@@ -499,7 +645,7 @@ def branch_from_state(
     coeffs = sim.coefficients[:, : 2 * harmonics + 1]
     return branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, bounds=bounds,
                              harmonics=harmonics, options=options, stability=stability, progress=progress,
-                             compiled=compiled)
+                             compiled=compiled, certify=certify, certify_options=certify_options)
 
 
 def _join(left: Branch, right: Branch) -> Branch:

@@ -46,8 +46,8 @@ def compiled_hb_functions(
     Takes the system; ``harmonics``, ``period_multiple``, ``samples`` as for ``hb_functions``;
     ``cache_dir``, ``compiler``, ``cflags`` as for :func:`gear_casadi.native.compile_functions`;
     ``hb``, in-memory functions already built (then the three sizes are theirs).  Returns the
-    functions object with the compiled residual and Jacobian (same inputs and outputs, no
-    derivatives).  Raises ParameterError for bad arguments, CompilerError if compiling fails.
+    functions object with the compiled residual, Jacobian and sample function (same inputs and
+    outputs, no derivatives).  Raises ParameterError for bad arguments, CompilerError if compiling fails.
     """
     if not isinstance(system, MechanicalSystem):
         raise ParameterError(f"system: expected a MechanicalSystem, got {type(system).__name__}")
@@ -61,10 +61,10 @@ def compiled_hb_functions(
     hit = _LOADED.get(key)
     if hit is not None and hit[0] is hb and hit[2].is_file():
         return hit[1]
-    loaded, library = compile_functions(
-        {"residual": hb.residual, "jacobian": hb.jacobian}, stem="hb", cache_dir=cache_dir,
-        compiler=compiler, cflags=cflags,
-    )
-    compiled = dataclasses.replace(hb, residual=loaded["residual"], jacobian=loaded["jacobian"])
+    functions = {"residual": hb.residual, "jacobian": hb.jacobian}
+    if hb.sample_function is not None:
+        functions["sample_function"] = hb.sample_function  # what evaluate() runs (the model at the samples)
+    loaded, library = compile_functions(functions, stem="hb", cache_dir=cache_dir, compiler=compiler, cflags=cflags)
+    compiled = dataclasses.replace(hb, **loaded, compiled=True)
     _LOADED[key] = (hb, compiled, library)  # hb kept alive so its id is not reused
     return compiled

@@ -15,6 +15,14 @@ Every point gets its Floquet multipliers (a pluggable stability method, by
 default the cheap product method of :mod:`gear_casadi.floquet`); changes of
 stability and folds are located by regula falsi (Illinois) on the arclength to
 ``|Delta Lambda| <= locate_tol`` and stored as :class:`SpecialPoint`.
+
+The per-point work is arranged for speed without changing a single decision of the
+algorithm (the accepted points and special points are those of a plain Newton on
+``HarmonicBalanceFunctions.evaluate``, to rounding): the corrector writes residual and
+Jacobian straight into one column-major bordered matrix and solves it in place with LAPACK
+(``_solve``); Floquet multipliers are computed without eigenvectors at ordinary points
+(those of a special point come from the solver's last monodromy); the regula falsi of a
+stability change skips the tangent it does not use; and one interrupt guard covers the run.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
+from ..interrupt import guard
 from ..stability.shooting import shoot
 from .harmonic_balance import (
     HarmonicBalanceFunctions,
@@ -142,6 +151,8 @@ class _Problem:
                 raise ParameterError("mesh_frequency is required when continuing in a model parameter")
         self.parameter = parameter
         self.fixed_mesh_frequency = mesh_frequency
+        # continuation in Lambda: residual and Jacobian written straight into the bordered matrix
+        self.ev = fns.bordered() if self.index is None else None
 
     def split(self, y):
         u, lam = y[: self.n], float(y[self.n])
@@ -164,22 +175,102 @@ class _Problem:
         return r, np.hstack([ju, jl[:, None]])
 
     def tangent(self, y, t_prev, J=None):
-        """Unit tangent at y, oriented like t_prev; J = [J_U, J_lambda] at y if already known."""
+        """Unit tangent at y, oriented like t_prev.
+
+        ``J``: [J_U, J_lambda] at y if already known, or the bordered matrix that
+        :meth:`correct` returned (then it is overwritten).
+        """
+        n = self.n
         if J is None:
             _, J = self.evaluate(y)
-        M = np.vstack([J[: self.n], t_prev[None, :]])
-        rhs = np.zeros(self.n + 1)
+        if J.shape[0] == n + 1:
+            M = J
+            M[n] = t_prev
+        else:
+            M = np.vstack([J[:n], t_prev[None, :]])
+        rhs = np.zeros(n + 1)
         rhs[-1] = 1.0
-        t = np.linalg.solve(M, rhs)
-        return t / np.linalg.norm(t)
+        t = _solve(M, rhs)
+        if t is None:  # as np.linalg.solve would
+            raise np.linalg.LinAlgError("singular bordered matrix")
+        return t / math.sqrt(float(t @ t))
 
-    def correct(self, y_pred, t, *, tol, max_iter):
-        def fun(y):
-            r, J = self.evaluate(y)
-            F = np.concatenate([r, [t @ (y - y_pred)]])
-            return F, np.vstack([J, t[None, :]]), residual_norm(r, self.scale)
+    def correct(self, y_pred, t, *, tol, max_iter, step_tol=1e-13):
+        """Newton on the bordered system from y_pred; ``(y, norm, iterations, converged, M)``.
 
-        return newton_solve(fun, y_pred, tol=tol, max_iter=max_iter)
+        The iteration of :func:`~gear_casadi.harmonic_balance.newton_solve` (same tests, same
+        iterates), with the Jacobian written into one preallocated column-major matrix and
+        solved in place by LAPACK.  M is the bordered matrix [J_U, J_lambda; t] at the returned
+        y (a copy, for :meth:`tangent`).
+        """
+        if self.ev is None:
+            def fun(y):
+                r, J = self.evaluate(y)
+                F = np.concatenate([r, [t @ (y - y_pred)]])
+                return F, np.vstack([J, t[None, :]]), residual_norm(r, self.scale)
+
+            return newton_solve(fun, y_pred, tol=tol, max_iter=max_iter, step_tol=step_tol)
+        ev, n, theta = self.ev, self.n, self.theta
+        M, F = ev.matrix, ev.rhs
+        into = ev.into
+        norm_scale = math.sqrt(n) * self.scale
+        t_pred = float(t @ y_pred)
+
+        def evaluate(y):
+            r = into(y[:n], y[n], theta)
+            M[n] = t
+            F[n] = float(t @ y) - t_pred
+            return math.sqrt(float(r @ r)) / norm_scale
+
+        y = np.array(y_pred, dtype=float)
+        nrm = evaluate(y)
+        it = 0
+        root_n1 = math.sqrt(n + 1)
+        while nrm > tol and it < max_iter:
+            dy = _solve(M, F)  # M and F are overwritten; evaluate() fills them again
+            dd = float(dy @ dy) if dy is not None else math.nan
+            if not math.isfinite(dd):
+                return y, nrm, it, False, None
+            y = y - dy
+            dy = dy.copy()  # a view of F, which the next evaluation overwrites
+            it += 1
+            nrm_new = evaluate(y)
+            if not math.isfinite(nrm_new) or nrm_new > 1e3 * max(nrm, tol):
+                return y, nrm_new, it, False, None
+            nrm = nrm_new
+            # stagnation above the tolerance: max|dy| < step_tol (1 + max|y|); the 2-norms
+            # bound both sides (max|dy| >= |dy|/sqrt(n+1), max|y| <= |y|), so the exact test
+            # is needed only when that bound does not already rule it out
+            if nrm > tol and math.sqrt(dd) / root_n1 < step_tol * (1 + math.sqrt(float(y @ y))):
+                if np.max(np.abs(dy)) < step_tol * (1 + np.max(np.abs(y))):
+                    break
+        ok = bool(nrm <= tol)
+        return y, nrm, it, ok, (M.copy(order="F") if ok else None)
+
+
+_DGESV = []
+
+
+def _solve(M: np.ndarray, b: np.ndarray):
+    """x with M x = b by LU (LAPACK dgesv, in place when M is column-major); None if singular.
+
+    M and b may be overwritten.  scipy's LAPACK wrapper is used when scipy is installed (it
+    solves a column-major M without copying), else numpy's.
+    """
+    if not _DGESV:
+        try:
+            from scipy.linalg.lapack import dgesv
+        except ImportError:  # scipy is optional
+            dgesv = None
+        _DGESV.append(dgesv)
+    dgesv = _DGESV[0]
+    if dgesv is not None:
+        _, _, x, info = dgesv(M, b, overwrite_a=1, overwrite_b=1)
+        return x if info == 0 else None
+    try:
+        return np.linalg.solve(M, b)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def _theta_index(system: MechanicalSystem, parameter: str) -> int:
@@ -314,7 +405,7 @@ def continue_branch(
         if stab is None:
             return None, None
         u, lam, thv = prob.split(yv)
-        return stab(u.reshape(N, -1), lam, thv)
+        return _call_stability(stab, u.reshape(N, -1), lam, thv, vectors=False)  # vectors: at special points
 
     def accept(yv, tv, res):
         m, vec = stability_at(yv)
@@ -323,7 +414,11 @@ def continue_branch(
         pts_res.append(res)
         pts_mult.append(m)
         pts_vec.append(vec)
-        arc.append(0.0 if len(arc) == 0 else arc[-1] + float(np.linalg.norm(yv - pts_y[-2])))
+        if arc:
+            d = yv - pts_y[-2]
+            arc.append(arc[-1] + math.sqrt(float(d @ d)))
+        else:
+            arc.append(0.0)
 
     r0, _ = prob.evaluate(y)
     accept(y, t, residual_norm(r0, prob.scale))
@@ -331,58 +426,61 @@ def continue_branch(
     message, success, end = "", True, BranchEnd.REACHED
     t_start = time.perf_counter()
     try:
-        while True:
-            if len(pts_y) >= opts.max_points:
-                message, end = f"stopped at max_points = {opts.max_points}", BranchEnd.MAX_POINTS
-                break
-            y_prev, t_prev = pts_y[-1], pts_t[-1]
-            y_pred = y_prev + ds * t_prev
-            y_new, nrm, it, ok, J_new = prob.correct(y_pred, t_prev, tol=opts.tol, max_iter=opts.max_iter)
-            if ok:
-                drift = np.linalg.norm(y_new - y_pred)
-                t_new = prob.tangent(y_new, t_prev, J_new)
-                if ds <= opts.corner_step:
-                    ok = drift <= 5.0 * ds and float(t_new @ t_prev) > 0.0
-                elif drift > opts.max_drift * ds or float(t_new @ t_prev) < opts.min_cos_angle:
-                    ok = False
-            if not ok:
-                ds *= opts.shrink
-                if ds < opts.min_step:
-                    success, end = False, BranchEnd.MIN_STEP
-                    message = (f"step fell below min_step = {opts.min_step:g} at "
-                               f"{prob.parameter} = {y_prev[-1]:.6g}")
+        # one guard for the whole run: the guards inside (CVODES, rootfinders) then cost nothing
+        with guard():
+            while True:
+                if len(pts_y) >= opts.max_points:
+                    message, end = f"stopped at max_points = {opts.max_points}", BranchEnd.MAX_POINTS
                     break
-                continue
-            # the point just past a bound is corrected onto it
-            lam_new = y_new[-1]
-            outside = lam_new < lo or lam_new > hi
-            if outside:
-                bound = lo if lam_new < lo else hi
-                y_b = _correct_at_parameter(prob, y_new, bound, opts)
-                if y_b is not None:
-                    y_new = y_b
-                    t_new = prob.tangent(y_new, t_prev)
-            accept(y_new, t_new, nrm)
-            _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
-            if callback is not None:
-                m = pts_mult[-1]
-                if callback(ContinuationPoint(len(pts_y) - 1, float(y_new[-1]), prob.mesh_frequency(y_new),
-                                              y_new[:-1].reshape(N, -1), m, ds)):
-                    message, end = "stopped by callback", BranchEnd.CALLBACK
+                y_prev, t_prev = pts_y[-1], pts_t[-1]
+                y_pred = y_prev + ds * t_prev
+                y_new, nrm, it, ok, J_new = prob.correct(y_pred, t_prev, tol=opts.tol, max_iter=opts.max_iter)
+                if ok:
+                    d = y_new - y_pred
+                    drift = math.sqrt(float(d @ d))
+                    t_new = prob.tangent(y_new, t_prev, J_new)
+                    if ds <= opts.corner_step:
+                        ok = drift <= 5.0 * ds and float(t_new @ t_prev) > 0.0
+                    elif drift > opts.max_drift * ds or float(t_new @ t_prev) < opts.min_cos_angle:
+                        ok = False
+                if not ok:
+                    ds *= opts.shrink
+                    if ds < opts.min_step:
+                        success, end = False, BranchEnd.MIN_STEP
+                        message = (f"step fell below min_step = {opts.min_step:g} at "
+                                   f"{prob.parameter} = {y_prev[-1]:.6g}")
+                        break
+                    continue
+                # the point just past a bound is corrected onto it
+                lam_new = y_new[-1]
+                outside = lam_new < lo or lam_new > hi
+                if outside:
+                    bound = lo if lam_new < lo else hi
+                    y_b = _correct_at_parameter(prob, y_new, bound, opts)
+                    if y_b is not None:
+                        y_new = y_b
+                        t_new = prob.tangent(y_new, t_prev)
+                accept(y_new, t_new, nrm)
+                _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
+                if callback is not None:
+                    m = pts_mult[-1]
+                    if callback(ContinuationPoint(len(pts_y) - 1, float(y_new[-1]), prob.mesh_frequency(y_new),
+                                                  y_new[:-1].reshape(N, -1), m, ds)):
+                        message, end = "stopped by callback", BranchEnd.CALLBACK
+                        break
+                frac = (y_new[-1] - lo) / (hi - lo)
+                meter.update(frac if direction > 0 else 1 - frac,
+                             f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
+                if outside:
+                    message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
                     break
-            frac = (y_new[-1] - lo) / (hi - lo)
-            meter.update(frac if direction > 0 else 1 - frac,
-                         f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
-            if outside:
-                message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
-                break
-            if stop_condition is not None:
-                why = stop_condition(y_new, y_prev)
-                if why:
-                    end, message = _stop_status(why)
-                    break
-            if it <= opts.fast_iterations:
-                ds = min(ds * opts.growth, opts.max_step)
+                if stop_condition is not None:
+                    why = stop_condition(y_new, y_prev)
+                    if why:
+                        end, message = _stop_status(why)
+                        break
+                if it <= opts.fast_iterations:
+                    ds = min(ds * opts.growth, opts.max_step)
     except KeyboardInterrupt:
         success, end = False, BranchEnd.INTERRUPTED
         message = f"interrupted after {len(pts_y)} points"
@@ -435,7 +533,7 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     fold = t0[-1] * t1[-1] < 0
     if fold:
         sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab, t0[-1], t1[-1],
-                     test_needs_stability=False)
+                     test_needs_stability=False, test_needs_tangent=True)
         y_sp, t_sp, m_sp, vec_sp = sp
         mu, v = _nearest(m_sp, vec_sp, 1.0)
         specials.append(_special("fold", len(pts_y) - 1, prob, y_sp, mu, v, None, fns, N))
@@ -473,7 +571,7 @@ def _nearest(m, vec, target):
     return complex(m[j]), (None if vec is None else np.asarray(vec)[:, j])
 
 
-def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=True):
+def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=True, test_needs_tangent=False):
     """Locate the sign change of a continuous ``test(y, t, m)`` between two accepted points.
 
     Regula falsi with the Illinois modification in the arclength along the
@@ -482,22 +580,23 @@ def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=
     at the two points.  Stops when the bracket is narrower than ``locate_tol``
     in the parameter.  Returns ``(y, t, multipliers, eigenvectors)`` at the last
     point evaluated (inside the final bracket); multipliers are computed at every
-    step only when the test needs them, otherwise once at the end.
+    step only when the test needs them, otherwise once at the end.  The tangent is
+    computed only for a test that needs it (otherwise the returned one is t0).
     """
     N = prob.system.n_dof
 
-    def multipliers(y):
+    def multipliers(y, vectors=True):
         if stab is None:
             return None, None
         u, lam, th = prob.split(y)
-        return stab(u.reshape(N, -1), lam, th)
+        return _call_stability(stab, u.reshape(N, -1), lam, th, vectors)
 
     def at(s):
         y, nrm, it, ok, J = prob.correct(y0 + s * t0, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
         if not ok:
             return None
-        m, vec = multipliers(y) if test_needs_stability else (None, None)
-        return y, prob.tangent(y, t0, J), m, vec
+        m, vec = multipliers(y, vectors=False) if test_needs_stability else (None, None)
+        return y, (prob.tangent(y, t0, J) if test_needs_tangent else t0), m, vec
 
     a, b = 0.0, float(t0 @ (y1 - y0))
     fa, fb = float(f0), float(f1)
@@ -533,7 +632,8 @@ def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=
             break
     if best is None:
         best = at(b) or (y1, t0, None, None)
-    if not test_needs_stability or best[2] is None:
+    if not test_needs_stability or best[2] is None or best[3] is None:
+        # the eigenvectors at the located point (the same monodromy: the solver keeps the last one)
         best = (best[0], best[1]) + tuple(multipliers(best[0]))
     return best
 
@@ -582,13 +682,22 @@ def _stability_method(system, fns, stability):
         return stability
     if stability not in ("product", "cvodes"):
         raise ParameterError(f"stability must be 'product', 'cvodes', a callable or None, got {stability!r}")
-    solver = FloquetSolver(system, period_multiple=fns.period_multiple, harmonics=fns.harmonics, method=stability)
+    solver = FloquetSolver(system, period_multiple=fns.period_multiple, harmonics=fns.harmonics, method=stability,
+                           compiled=fns.compiled)
 
-    def method(coeffs, lam, th):
-        res = solver.compute(coeffs, lam, theta=th)
-        return np.asarray(res.multipliers), np.asarray(res.eigenvectors)
+    def method(coeffs, lam, th, vectors=True):
+        return solver.multipliers(np.ascontiguousarray(coeffs, dtype=float), lam,
+                                  np.ascontiguousarray(th, dtype=float), vectors=vectors)
 
+    method.vectors = True  # takes vectors=False (multipliers only)
     return method
+
+
+def _call_stability(stab, coeffs, lam, th, vectors):
+    """(multipliers, eigenvectors or None) from a stability method (a user's callable takes three arguments)."""
+    if getattr(stab, "vectors", False):
+        return stab(coeffs, lam, th, vectors=vectors)
+    return stab(coeffs, lam, th)
 
 
 def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, success, message, end, method,

@@ -22,6 +22,18 @@ one forward AD sweep.  Differentiating the whole mapped graph with
 ``casadi.jacobian`` gives the same matrix (checked to 1e-12 in the tests) but
 costs about 10x more per evaluation at R = 12.
 
+The solvers evaluate the same mathematics through :meth:`HarmonicBalanceFunctions.evaluate`
+(``_AFTEvaluator``): only the model at the Q samples runs in CasADi (one call of
+``sample_function``: compiled C or the virtual machine), the linear maps around it --
+synthesis, analysis, the spectral sums and the gathers of the Galerkin blocks -- are BLAS
+products and precomputed index arrays in numpy, written straight into a preallocated bordered
+matrix (:meth:`HarmonicBalanceFunctions.bordered`).  dS/dLambda comes from the per-sample
+derivative at fixed phase (one forward sweep), and entries of da/dp, da/dv that do not vary
+over the orbit (linear springs and dampers) give ``d I`` and ``d D`` directly.  The MX
+Functions stay the reference (the tests compare both to 1e-13) and serve every other caller;
+at R = 12 an evaluation costs about 0.4x the generated C of the MX graph (compiled) and 0.25x
+its virtual-machine run.
+
 Samples: Q must exceed 2R for the DFT to invert; the dead zone makes g(p) a
 non-band-limited signal, so Q is chosen well above that (default: the next
 power of two of ``8 (R + K_max)``, at least 128) so that the aliasing of
@@ -80,6 +92,13 @@ class HarmonicBalanceFunctions:
     residual: ca.Function
     jacobian: ca.Function
     jacobian_theta: ca.Function
+    #: the model at every sample, ``(X[N x 3Q], mesh_frequency, theta) -> (Z, U)`` (see
+    #: :func:`_sample_function`); :meth:`evaluate` does the linear maps around it in numpy
+    sample_function: ca.Function | None = None
+    sample_layout: tuple = ()
+    #: True for :func:`~gear_casadi.periodic.compiled.compiled_hb_functions` (solvers built
+    #: alongside, e.g. the Floquet multipliers of the continuation, then compile theirs too)
+    compiled: bool = False
 
     @property
     def n_coefficients(self) -> int:
@@ -99,7 +118,21 @@ class HarmonicBalanceFunctions:
 
     @functools.cached_property
     def _evaluator(self):
+        if self.sample_function is not None:
+            return _AFTEvaluator(self)
         return _BufferedJacobian(self.jacobian)
+
+    def bordered(self):
+        """An evaluator that writes [J_U, J_Lambda] into a preallocated bordered matrix.
+
+        ``ev = fns.bordered(); r = ev.into(u, Lambda, theta)`` fills ``ev.matrix[:n, :n]``
+        with J_U and ``ev.matrix[:n, n]`` with J_Lambda (row n is the caller's) and
+        returns the residual (a view of ``ev.rhs[:n]``).  Each call of ``bordered()`` has
+        its own buffers; values are those of :meth:`evaluate`.
+        """
+        if self.sample_function is not None:
+            return _AFTEvaluator(self)
+        return _BorderedFallback(self)
 
     @functools.cached_property
     def rootfinder(self) -> ca.Function:
@@ -147,6 +180,323 @@ class _BufferedJacobian:
             a[:] = np.ravel(v)
         self.trigger()
         return tuple(r.copy() if r.shape[1] > 1 else r[:, 0].copy() for r in self.res)
+
+
+class _BorderedFallback:
+    """:meth:`HarmonicBalanceFunctions.bordered` through the CasADi Jacobian Function."""
+
+    def __init__(self, fns: HarmonicBalanceFunctions):
+        n = fns.n_unknowns
+        self.n = n
+        self.fns = fns
+        self.matrix = np.zeros((n + 1, n + 1), order="F")
+        self.rhs = np.zeros(n + 1)
+
+    def into(self, coefficients, mesh_frequency, theta):
+        r, ju, jl = self.fns._evaluator(coefficients, mesh_frequency, theta)
+        n = self.n
+        self.matrix[:n, :n] = ju
+        self.matrix[:n, n] = jl
+        self.rhs[:n] = r
+        return self.rhs[:n]
+
+
+class _AFTEvaluator:
+    """Residual and exact Jacobian of the harmonic-balance equations, linear maps in numpy.
+
+    The same mathematics as the MX graph of :func:`_build` (whose Functions stay the
+    reference; the tests check one against the other to 1e-12): p, p', p'' synthesised at
+    the Q samples (one matrix product), the model and its derivatives at every sample in
+    one call of ``sample_function`` (compiled C, or CasADi's virtual machine), then
+
+    * residual and dS/dLambda: one product with the analysis matrix A^T;
+    * dS/dU: each Galerkin matrix ``A diag(d) E`` gathered from the 4R+1 discrete spectral
+      sums of d (:func:`fourier.galerkin_gather`: two terms per entry), the sums from one
+      product with the spectrum matrix; entries of da/dp, da/dv that do not vary over the
+      orbit (linear springs and dampers) give ``d I`` and ``d D`` directly.
+
+    Dense products go to BLAS and every gather is a precomputed index array: an evaluation
+    costs a fraction of the generated C of the MX graph at these sizes.  ``into`` writes
+    [J_U, J_Lambda] into ``matrix`` ((n+1) x (n+1), column-major; row n is the caller's) and the
+    residual into ``rhs[:n]``.
+    """
+
+    # the buffers of one evaluator; everything else is a read-only plan shared per Functions
+    _OWN = ("X", "XT", "lam", "theta", "Z", "U", "buf", "trigger", "params", "matrix", "rhs", "_flat", "_blocks")
+
+    def __init__(self, fns: HarmonicBalanceFunctions):
+        plan = fns.__dict__.get("_aft_plan")
+        if plan is None:
+            self._plan(fns)
+            # cached on the (frozen) Functions object, as functools.cached_property does
+            fns.__dict__["_aft_plan"] = {k: v for k, v in self.__dict__.items() if k not in self._OWN}
+        else:
+            self.__dict__.update(plan)
+        self._buffers(fns)
+
+    def _buffers(self, fns: HarmonicBalanceFunctions) -> None:
+        N, nc, n, Q = self.N, self.nc, self.n, fns.samples
+        fn = self.fn
+        # CasADi buffers: X (N x 3Q, column-major) is a (3Q, N) C array, Z ((2N+m) x Q) a (Q, 2N+m) one
+        self.X = np.zeros((3 * Q, N))
+        self.XT = self.X.T
+        self.lam = np.zeros(1)
+        self.theta = np.zeros(max(1, fn.nnz_in(2)))
+        self.Z = np.zeros((Q, 2 * N + self.m))
+        self.U = np.zeros(max(1, self.n_uniform))
+        self.buf, self.trigger = fn.buffer()
+        for i, arr in enumerate((self.X, self.lam, self.theta)):
+            if fn.nnz_in(i):
+                self.buf.set_arg(i, memoryview(arr))
+        self.buf.set_res(0, memoryview(self.Z.reshape(-1)))
+        if fn.nnz_out(1):
+            self.buf.set_res(1, memoryview(self.U))
+        self.params = np.zeros(1 + self.n_uniform)
+        self.matrix = np.zeros((n + 1, n + 1), order="F")  # column-major: LAPACK takes it as is
+        self.rhs = np.zeros(n + 1)
+        self._flat = self.matrix.reshape(-1, order="F")
+        if not np.shares_memory(self._flat, self.matrix):
+            raise AssertionError("the bordered matrix must be one column-major block")
+        it, stride = self.matrix.itemsize, n + 1
+        self._blocks = np.lib.stride_tricks.as_strided(  # J_U by blocks: [i, :, j, :] is block (i, j)
+            self.matrix, shape=(N, nc, N, nc), strides=(nc * it, it, nc * stride * it, stride * it))
+
+    def _plan(self, fns: HarmonicBalanceFunctions) -> None:
+        """Index arrays and constant matrices of the evaluation (read-only, shared)."""
+        N, R, Q = fns.n_dof, fns.harmonics, fns.samples
+        nc = 2 * R + 1
+        n = N * nc
+        ns = 4 * R + 1  # spectral sums C_0..C_2R, S_1..S_2R
+        self.N, self.nc, self.n = N, nc, n
+        self.eta_b = float(fns.period_multiple * fns.excitation_period)
+        lay = dict(fns.sample_layout)
+        var, uni = lay["varying"], lay["uniform"]
+        fn = fns.sample_function
+        if not fn.is_a("External"):
+            fn = _expanded_samples(fn)  # the virtual machine runs one flat SX algorithm fastest
+        self.fn = fn
+        E = fourier.synthesis_matrix(R, Q)
+        D = fourier.derivative_matrix(R, 1.0)
+        syn = np.empty((Q, 3, nc))
+        syn[:, 0], syn[:, 1], syn[:, 2] = E, E @ D, E @ D @ D
+        # column 3q + k of X^T = C syn^T: derivative k at sample q (X's column order)
+        self.synT = np.ascontiguousarray(syn.reshape(3 * Q, nc).T)
+        self.AT = np.ascontiguousarray(fourier.analysis_matrix(R, Q).T)
+        self.n_uniform = len(uni)
+
+        # Galerkin gather: entry (r, s) of A diag(d) E = c1 spec[i1] + c2 spec[i2] (row-major k = r nc + s)
+        rows, cols, vals, _ = fourier.galerkin_gather(R)
+        i1, i2 = np.zeros(nc * nc, int), np.zeros(nc * nc, int)
+        c1, c2 = np.zeros(nc * nc), np.zeros(nc * nc)
+        count = np.zeros(nc * nc, int)
+        for pos, c, v in zip(rows, cols, vals):
+            col, row = divmod(int(pos), nc)
+            k = row * nc + col
+            if count[k] == 0:
+                i1[k], c1[k] = c, v
+            else:
+                if count[k] != 1:
+                    raise AssertionError("a Galerkin entry with more than two spectral terms")
+                i2[k], c2[k] = c, v
+            count[k] += 1
+        # (Gal D)[r, s] = dfac(s) Gal[r, partner(s)]  (D[2q-1, 2q] = q, D[2q, 2q-1] = -q)
+        partner, dfac = np.zeros(nc, int), np.zeros(nc)
+        for q in range(1, R + 1):
+            partner[2 * q], dfac[2 * q] = 2 * q - 1, q
+            partner[2 * q - 1], dfac[2 * q - 1] = 2 * q, -q
+        rr, ss = np.divmod(np.arange(nc * nc), nc)
+        kv = rr * nc + partner[ss]
+        stride = n + 1
+
+        def at(row, col):  # flat position of entry (row, col) of the column-major ``matrix``
+            return col * stride + row
+
+        blk = at(rr, ss)  # block (0, 0)
+        self.m = len(var)
+        p_rows = [k for k, e in enumerate(var) if e[0] == "p"]
+        v_rows = [k for k, e in enumerate(var) if e[0] == "v"]
+        self.p_rows, self.v_rows = np.array(p_rows, int), np.array(v_rows, int)
+        # da/dp entries: the block is -Gal(d).  Every coefficient is +-1 or +-2 (a single term
+        # 2 C_k or 2 S_k), so the spectrum matrix is laid out as [W^T, -W^T, 0]: one product
+        # gives both signs, and an entry is the sum of two plain takes (+-2: the same one twice).
+        Wt = fourier.product_spectrum_matrix(R, Q).T
+        width = 2 * ns + 1
+        self.WT_ext = np.ascontiguousarray(np.hstack([Wt, -Wt, np.zeros((Q, 1))]))
+
+        def column(c, g):  # the column holding -c * spec[g] for c = +-1
+            return (0 if -c > 0 else ns) + g
+
+        col1, col2 = np.empty(nc * nc, int), np.empty(nc * nc, int)
+        for k in range(nc * nc):
+            if c2[k] != 0.0:
+                if abs(c1[k]) != 1.0 or abs(c2[k]) != 1.0:
+                    raise AssertionError("unexpected Galerkin coefficients")
+                col1[k], col2[k] = column(c1[k], i1[k]), column(c2[k], i2[k])
+            elif abs(c1[k]) == 2.0:
+                col1[k] = col2[k] = column(c1[k] / 2.0, i1[k])
+            elif abs(c1[k]) == 1.0:
+                col1[k], col2[k] = column(c1[k], i1[k]), width - 1
+            elif c1[k] == 0.0:
+                col1[k] = col2[k] = width - 1
+            else:
+                raise AssertionError("unexpected Galerkin coefficients")
+        self.take_p1 = np.concatenate([a * width + col1 for a in range(len(p_rows))]) if p_rows else None
+        self.take_p2 = np.concatenate([a * width + col2 for a in range(len(p_rows))]) if p_rows else None
+        self.pos_p = (np.concatenate([at(var[k][1] * nc, var[k][2] * nc) + blk for k in p_rows])
+                      if p_rows else None)
+        # da/dv entries: the block is -w Gal(d) D: plain spectrum, coefficients c dfac
+        self.WT = np.ascontiguousarray(Wt)
+        if v_rows:
+            self.take_v1 = np.concatenate([a * ns + i1[kv] for a in range(len(v_rows))])
+            self.take_v2 = np.concatenate([a * ns + i2[kv] for a in range(len(v_rows))])
+            self.coef_v1 = np.tile(-c1[kv] * dfac[ss], len(v_rows))
+            self.coef_v2 = np.tile(-c2[kv] * dfac[ss], len(v_rows))
+            self.pos_v = np.concatenate([at(var[k][1] * nc, var[k][2] * nc) + blk for k in v_rows])
+        # every block written by the da/dp gathers (no zeroing needed): the usual case
+        self.full_cover = bool(p_rows) and len(np.unique(self.pos_p)) == n * n
+
+        # entries that do not depend on U: w^2 D^2 on the diagonal blocks, -d I, -w d D
+        terms: dict[int, dict[int, float]] = {}
+
+        def add(pos, par, coef):
+            entry = terms.setdefault(int(pos), {})
+            entry[par] = entry.get(par, 0.0) + coef
+
+        DD = D @ D
+        for i in range(N):
+            for r in range(nc):
+                if DD[r, r] != 0.0:
+                    add(at(i * nc + r, i * nc + r), 0, DD[r, r])
+        for u, (kind, i, j) in enumerate(uni):
+            for r in range(nc):
+                if kind == "p":
+                    add(at(i * nc + r, j * nc + r), 1 + u, -1.0)
+                else:
+                    for s_ in range(nc):
+                        if D[r, s_] != 0.0:
+                            add(at(i * nc + r, j * nc + s_), 1 + u, -D[r, s_])
+        self.uni_w = 1 + np.array([u for u, e in enumerate(uni) if e[0] == "v"], dtype=int)
+        self.flat_pos = np.array(sorted(terms), dtype=int)
+        self.flat_L = np.zeros((len(self.flat_pos), 1 + len(uni)))
+        for a, pos in enumerate(self.flat_pos):
+            for par, coef in terms[int(pos)].items():
+                self.flat_L[a, par] = coef
+
+    def into(self, coefficients, mesh_frequency, theta):
+        """Fill ``matrix[:n, :n+1]`` with [J_U, J_Lambda]; return the residual (``rhs[:n]``)."""
+        N, n = self.N, self.n
+        np.matmul(np.reshape(coefficients, (N, self.nc)), self.synT, out=self.XT)
+        lam = float(mesh_frequency)
+        self.lam[0] = lam
+        self.theta[:] = theta
+        self.trigger()
+        if self.buf.ret() != 0:
+            raise RuntimeError("evaluation of the harmonic-balance sample function failed")
+        Z = self.Z
+        RJ = np.matmul(Z[:, : 2 * N].T, self.AT)  # rows: residual (N), dS/dLambda (N)
+        w = lam / self.eta_b
+        flat = self._flat
+        if not self.full_cover:
+            self._blocks[...] = 0.0
+        if self.pos_p is not None:
+            sc = np.matmul(Z[:, 2 * N + self.p_rows[0]: 2 * N + self.p_rows[-1] + 1].T
+                           if self._p_contiguous else Z[:, 2 * N + self.p_rows].T, self.WT_ext).reshape(-1)
+            vals = sc.take(self.take_p1)
+            vals += sc.take(self.take_p2)
+            flat[self.pos_p] = vals
+        if self.v_rows.size:
+            sv = np.matmul(Z[:, 2 * N + self.v_rows].T, self.WT).reshape(-1)
+            flat[self.pos_v] += w * (sv.take(self.take_v1) * self.coef_v1 + sv.take(self.take_v2) * self.coef_v2)
+        p = self.params
+        p[0] = w * w
+        if p.size > 1:
+            p[1:] = self.U
+            p[self.uni_w] *= w
+        flat[self.flat_pos] += self.flat_L @ p
+        self.matrix[:n, n] = RJ[N:].reshape(-1)
+        r = self.rhs[:n]
+        r[:] = RJ[:N].reshape(-1)
+        return r
+
+    @functools.cached_property
+    def _p_contiguous(self) -> bool:
+        return bool(self.p_rows.size) and bool(np.all(np.diff(self.p_rows) == 1))
+
+    def __call__(self, coefficients, mesh_frequency, theta):
+        r = self.into(coefficients, mesh_frequency, theta)
+        n = self.n
+        return r.copy(), self.matrix[:n, :n].copy(), self.matrix[:n, n].copy()
+
+
+@functools.lru_cache(maxsize=16)
+def _expanded_samples(fn: ca.Function) -> ca.Function:
+    """The mapped sample Function as one flat SX algorithm, common subexpressions shared.
+
+    For the virtual machine: evaluating Q copies of the model in one SX instruction list
+    (subexpressions of the parameters shared between samples) runs about twice as fast as
+    the Map of a per-sample Function.  Same operations, same results.
+    """
+    ex = fn.expand()
+    ins = ex.sx_in()
+    outs = ca.cse(ex.call(ins))
+    return ca.Function(fn.name(), ins, outs, fn.name_in(), fn.name_out())
+
+
+def _sample_function(acceleration: ca.Function, N: int, n_theta: int, b: int, eta: int, Q: int):
+    """The model at the Q samples of one orbit, for :class:`_AFTEvaluator`.
+
+    ``(X, mesh_frequency, theta) -> (Z, U)``.  X (N x 3Q) holds, for every sample q, the
+    columns [p, p'/w, p''/w^2] (coefficients synthesised with unit fundamental); Z
+    ((2N + m) x Q) holds per sample the residual samples ``p'' - a``, the samples of
+    dS/dLambda before analysis, ``2 p''/Lambda - (da/dv p')/Lambda + t (da/dt)/Lambda - da/dLambda``
+    (Lambda enters through w = Lambda/(eta b) in p', p'' and t_q = phi_q/w, and directly),
+    and the m entries of da/dp, da/dv that vary over the orbit; U the entries that do not
+    (no dependence on p, p', t: linear springs and dampers), at sample 0.  Structural zeros
+    are left out.  Returns (Function, layout) with layout
+    ``(("varying", ((kind, i, j), ...)), ("uniform", (...)))``, kind "p" or "v".
+    """
+    p1, v1, t1 = ca.SX.sym("p", N), ca.SX.sym("v", N), ca.SX.sym("t")
+    l1, th1 = ca.SX.sym("mesh_frequency"), ca.SX.sym("theta", n_theta)
+    a1 = acceleration(p1, v1, t1, l1, th1)
+    Jp, Jv = ca.jacobian(a1, p1), ca.jacobian(a1, v1)
+    moving = ca.vertcat(p1, v1, t1)
+    var, uni = [], []
+    for kind, Jx in (("p", Jp), ("v", Jv)):
+        for j in range(N):
+            for i in range(N):
+                if not Jx.sparsity().has_nz(i, j):
+                    continue
+                e = Jx[i, j]
+                if e.is_zero():
+                    continue
+                (var if ca.depends_on(e, moving) else uni).append((kind, i, j))
+    # Lambda moves the samples' times t_q = phi_q / w (w = Lambda / (eta b)) and enters directly:
+    # the derivative at fixed phase, -t/Lambda da/dt + da/dLambda, is one forward sweep
+    dphase = ca.jtimes(a1, ca.vertcat(t1, l1), ca.vertcat(-t1 / l1, 1.0))
+    model = ca.Function("hb_model", [p1, v1, t1, l1, th1], [a1, Jp, Jv, dphase])
+    x = ca.SX.sym("x", N, 3)  # [p, p'/w, p''/w^2] at one sample
+    phi = ca.SX.sym("phi")
+    w = l1 / (eta * b)
+    p, v, acc = x[:, 0], w * x[:, 1], (w * w) * x[:, 2]
+    t = phi / w
+    a, jp, jv, dphase = model(p, v, t, l1, th1)
+    res = acc - a
+    # dS/dLambda: d(acc)/dLambda = 2 acc/Lambda, dv/dLambda = v/Lambda, and a at fixed phase
+    jl = (2.0 * acc - ca.mtimes(jv, v)) / l1 - dphase
+    pick = {"p": jp, "v": jv}
+    zvar = [pick[k][i, j] for k, i, j in var]
+    z = ca.vertcat(res, jl, *zvar)
+    local = ca.Function("hb_sample_z", [x, phi, l1, th1], [z])
+    uvals = [pick[k][i, j] for k, i, j in uni]
+    ufun = ca.Function("hb_sample_u", [x, phi, l1, th1], [ca.vertcat(*uvals) if uvals else ca.SX(0, 1)])
+    X = ca.MX.sym("x", N, 3 * Q)
+    L = ca.MX.sym("mesh_frequency")
+    TH = ca.MX.sym("theta", n_theta)
+    phis = ca.DM(2 * np.pi * np.arange(Q).reshape(1, Q) / Q)
+    Z = local.map(Q)(X, phis, L, TH)
+    U = ufun(X[:, :3], 0.0, L, TH)
+    fn = ca.Function("hb_samples", [X, L, TH], [Z, U], ["x", "mesh_frequency", "theta"], ["z", "u"])
+    return fn, (("varying", tuple(var)), ("uniform", tuple(uni)))
 
 
 def hb_functions(
@@ -239,7 +589,8 @@ def _build(acceleration: ca.Function, N: int, n_theta: int, b: int, R: int, eta:
                            ["residual", "jac_coefficients", "jac_mesh_frequency"])
     jacobian_theta = ca.Function("hb_jacobian_theta", [U, lam, theta, direction], [JT],
                                  names_in + ["direction"], ["jac_theta_direction"])
-    return HarmonicBalanceFunctions(R, eta, Q, N, b, residual, jacobian, jacobian_theta)
+    samples_fn, layout = _sample_function(acceleration, N, n_theta, b, eta, Q)
+    return HarmonicBalanceFunctions(R, eta, Q, N, b, residual, jacobian, jacobian_theta, samples_fn, layout)
 
 
 # ---------------------------------------------------------------------------

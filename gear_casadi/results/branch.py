@@ -128,6 +128,29 @@ class SpecialPoint(ValueEquality):
     cross_check : largest multiplier difference between the bulk method and the
         CVODES monodromy of the shot exact orbit at the located point (None when
         not checked, inf when shooting failed).
+
+    ``parameter``, ``mesh_frequency``, ``multiplier``, ``state`` and ``coefficients`` are
+    those of the harmonic-balance (HB) series where the bulk method located the point.
+    Certification (:mod:`gear_casadi.periodic.certify`) relocates it on the exact
+    periodic orbit and fills in (all None when it was not certified):
+
+    certified_parameter, certified_mesh_frequency : where the exact test function
+        vanishes (the continuation parameter and the mesh frequency; the same number
+        on a branch in the mesh frequency).
+    exact_multiplier : the critical multiplier of the exact orbit there (+1 at a fold
+        or branch point, -1 at a period-doubling, on the unit circle at a
+        Neimark-Sacker point, to the location's tolerance).
+    certified_kind : the kind on the exact orbit, read off its critical multiplier
+        (it can differ: a "branch-point" of the HB bulk multipliers may be a
+        period-doubling of the exact orbit, or the fold itself seen off the HB fold).
+    exact_state : the state [p; p'] at t = 0 of the exact orbit there.
+    distance : ``|parameter - certified_parameter|``, how far the HB location is
+        from the exact one.
+    certification : how it was certified: ``"shooting"`` (Newton on the CVODES flow
+        map with the exact test function), ``"harmonics R=<R>"`` (HB relocated at
+        growing R until it moved less than the settling tolerance; where shooting
+        failed) or ``"failed"`` (``certification_message`` says why).
+    certification_message : what was done, or why it failed.
     """
 
     kind: str
@@ -140,8 +163,22 @@ class SpecialPoint(ValueEquality):
     eigenvector: np.ndarray | None
     cross_check: float | None
     period_multiple: int
+    certified_parameter: float | None = None
+    certified_mesh_frequency: float | None = None
+    certified_kind: str | None = None
+    exact_multiplier: complex | None = None
+    exact_state: np.ndarray | None = None
+    distance: float | None = None
+    certification: str | None = None
+    certification_message: str = ""
+
+    @property
+    def certified(self) -> bool:
+        """Relocated on the exact orbit (by shooting or by growing R)."""
+        return self.certification is not None and self.certification != "failed"
 
     def to_dict(self) -> dict[str, Any]:
+        ex = self.exact_multiplier
         return {
             "type": self.kind,
             "index": self.index,
@@ -151,6 +188,15 @@ class SpecialPoint(ValueEquality):
             "multiplier": [self.multiplier.real, self.multiplier.imag],
             "multiplier_modulus": abs(self.multiplier),
             "cross_check": self.cross_check,
+            "certification": self.certification,
+            "certified_parameter": self.certified_parameter,
+            "certified_mesh_frequency": self.certified_mesh_frequency,
+            "certified_type": self.certified_kind,
+            "exact_multiplier": None if ex is None else [ex.real, ex.imag],
+            "exact_multiplier_modulus": None if ex is None else abs(ex),
+            "distance": self.distance,
+            "certification_message": self.certification_message,
+            "exact_state": None if self.exact_state is None else np.asarray(self.exact_state).tolist(),
             "state": self.state.tolist(),
             "coefficients": self.coefficients.tolist(),
         }
@@ -168,7 +214,11 @@ class Branch(ValueEquality):
     ``mean``, ``amplitudes`` (Eq. 14b), ``max_multiplier`` (largest ``|mu|`` per point).
     ``end`` says how the tracing ended (a :class:`BranchEnd`), ``message`` the same for a
     reader.  ``coordinate_names`` has one name per coordinate (N of them); left empty it
-    becomes p1, ..., pN.
+    becomes p1, ..., pN.  ``accuracy`` is None, or -- for a branch whose R was chosen by
+    error (``frequency_response(harmonics="auto")``) -- how far its HB orbits lie from the
+    shot exact orbits: ``{"target", "distance", "reached", "harmonics", "tried": [[R,
+    distance], ...], "samples": [[index, parameter, distance], ...], "measure"}`` (see
+    :func:`gear_casadi.periodic.certify.branch_distance`).
     """
 
     period_multiple: int
@@ -191,6 +241,7 @@ class Branch(ValueEquality):
     coordinate_names: tuple[str, ...] = ()
     elapsed: float = 0.0
     origin: str = ""
+    accuracy: dict | None = None
 
     def __post_init__(self):
         n_dof = int(np.shape(self.coefficients)[1]) if np.ndim(self.coefficients) == 3 else None
@@ -293,17 +344,19 @@ class Branch(ValueEquality):
                      multipliers=self.multipliers[::-1], stable=None if self.stable is None else self.stable[::-1],
                      arclength=arc, special_points=sp)
 
-    def stability_intervals(self, stable: bool = False) -> list[tuple[float, float]]:
+    def stability_intervals(self, stable: bool = False, *, exact: bool = False) -> list[tuple[float, float]]:
         """Parameter intervals where the branch is (un)stable, as (start, end) along the branch.
 
-        Ends are the located special points where stability changes (to 1e-4),
-        or the first/last branch point of the run where none was located.  Raises
-        ParameterError when stability was not computed (``stable`` is None).
+        Ends are the located special points where stability changes (to 1e-4 on the HB
+        series; with ``exact=True`` the certified locations on the exact orbit where the
+        points were certified), or the first/last branch point of the run where none was
+        located.  Raises ParameterError when stability was not computed (``stable`` is None).
         """
         if self.stable is None:
             raise ParameterError("stability_intervals: this branch has no stability (stable is None: it was "
                                  "traced with stability=None); trace it with stability='product' or 'cvodes'")
-        changes = {p.index: p.parameter for p in self.special_points}
+        changes = {p.index: (p.certified_parameter if exact and p.certified else p.parameter)
+                   for p in self.special_points}
         out, start, first = [], None, 0
         n = len(self.stable)
         mu = self.max_multiplier
@@ -357,6 +410,8 @@ class Branch(ValueEquality):
         d["special_points"] = [
             {k: v for k, v in p.to_dict().items() if k not in ("coefficients", "state")} for p in self.special_points
         ]
+        if self.accuracy is not None:
+            d["accuracy"] = jsonable(self.accuracy)
         return d
 
 
@@ -428,6 +483,7 @@ def _branch_record(br: Branch, name: str) -> dict[str, Any]:
         "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
         "elapsed_seconds": br.elapsed,
         "special_points": [p.to_dict() for p in br.special_points],
+        **({} if br.accuracy is None else {"accuracy": jsonable(br.accuracy)}),
         "coordinates": list(br.coordinate_names),
         "mesh_frequency": br.mesh_frequency.tolist(),
         "rms": br.rms.T.tolist(),
@@ -588,13 +644,7 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
     while f"multiplier_{k}_re" in col:
         mult.append(col[f"multiplier_{k}_re"] + 1j * col[f"multiplier_{k}_im"])
         k += 1
-    sps = tuple(
-        SpecialPoint(kind=p["type"], index=p["index"], parameter=p["parameter"], mesh_frequency=p["mesh_frequency"],
-                     coefficients=np.array(p["coefficients"]), state=np.array(p["state"]),
-                     multiplier=complex(*p["multiplier"]), eigenvector=None, cross_check=p["cross_check"],
-                     period_multiple=p["period_multiple"])
-        for p in record["special_points"]
-    )
+    sps = tuple(_special_point_from_record(p) for p in record["special_points"])
     unknown = np.isnan(col["stable"]).all() or record.get("stability_method") == "none"
     stable = None if unknown else col["stable"].astype(bool)
     return Branch(
@@ -607,6 +657,25 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
         end=record["end"] if "end" in record else _end_from_message(record["message"]),
         stability_method=record["stability_method"],
         coordinate_names=names, elapsed=record.get("elapsed_seconds", 0.0), origin=record.get("origin", ""),
+        accuracy=record.get("accuracy"),
+    )
+
+
+def _special_point_from_record(p: Mapping[str, Any]) -> SpecialPoint:
+    """A SpecialPoint from its ``branch.json`` entry (records without certification: not certified)."""
+    ex = p.get("exact_multiplier")
+    state = p.get("exact_state")
+    return SpecialPoint(
+        kind=p["type"], index=p["index"], parameter=p["parameter"], mesh_frequency=p["mesh_frequency"],
+        coefficients=np.array(p["coefficients"]), state=np.array(p["state"]),
+        multiplier=complex(*p["multiplier"]), eigenvector=None, cross_check=p["cross_check"],
+        period_multiple=p["period_multiple"],
+        certified_parameter=p.get("certified_parameter"), certified_mesh_frequency=p.get("certified_mesh_frequency"),
+        certified_kind=p.get("certified_type"),
+        exact_multiplier=None if ex is None else complex(*ex),
+        exact_state=None if state is None else np.array(state, dtype=float),
+        distance=p.get("distance"), certification=p.get("certification"),
+        certification_message=p.get("certification_message", ""),
     )
 
 

@@ -15,6 +15,13 @@ CVODES tolerance 1e-11 the flow map is reproducible to ~1e-10, so ``tol`` of
 :func:`orbit_distance` measures how far a harmonic-balance orbit is from the
 true periodic orbit: it shoots from the series' x(0) and compares both over
 one period.
+
+:func:`flow_jacobian` gives the flow map with its derivatives with respect to
+the initial state *and* the continuation parameter (the mesh frequency, which
+also sets the period, or one entry of theta): the Jacobian of the augmented
+shooting system ``phi_P(x0; q) - x0 = 0`` in ``(x0, q)`` that
+:mod:`gear_casadi.periodic.certify` follows to locate special points on the
+exact orbit.
 """
 
 from __future__ import annotations
@@ -50,7 +57,7 @@ from .floquet import (
     period_of,
 )
 
-__all__ = ["OrbitDistance", "ShootingResult", "orbit_distance", "shoot"]
+__all__ = ["FlowJacobian", "OrbitDistance", "ShootingResult", "flow_jacobian", "orbit_distance", "shoot"]
 
 #: CVODES tolerance of the flow map that shooting solves on.
 FLOW_TOL = 1e-11
@@ -277,3 +284,107 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
         absolute=absolute, relative=absolute / scale if scale > 0 else math.inf,
         displacement=float(np.max(diff[:N])), shooting=sh, success=True, message="ok", samples=samples,
     )
+
+
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class FlowJacobian(ValueEquality):
+    """The flow map over one period and its derivatives (see :func:`flow_jacobian`).
+
+    Attributes
+    ----------
+    xf : (2N,) array
+        ``phi_P(x0; q)``.
+    monodromy : (2N, 2N) array
+        ``d phi_P / d x0``: the monodromy matrix when x0 lies on the orbit.
+    parameter_derivative : (2N,) array
+        ``d phi_P / d q`` (for the mesh frequency including the change of the period).
+    success : bool
+    message : str
+    """
+
+    xf: np.ndarray
+    monodromy: np.ndarray
+    parameter_derivative: np.ndarray
+    success: bool
+    message: str
+
+
+@functools.lru_cache(maxsize=32)
+def _flow_jacobian_function(rhs: ca.Function, n_state: int, n_theta: int, tol: float, integrator: str,
+                            index: int) -> ca.Function:
+    """``(x0, lam, theta, eta_b) -> (xf, d xf / d[x0; q])``; q is Lambda (index < 0) or theta[index].
+
+    The flow and its derivatives come from one CVODES run of the state augmented with the
+    variational equation ``X' = A X + [0, d f / d q]``, ``X(0) = [I, 0]``, in scaled time
+    tau = t / P.  Measured on the baseline's 1T, 2T and 4T orbits with contact loss, it is 3-4x
+    cheaper than ``casadi.jacobian`` of the integrator (CVODES forward sensitivities) at the same
+    tolerance, with the same or better accuracy (monodromy within 1e-8 of a 1e-13 reference at 1e-11).
+    """
+    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
+    x = sym.sym("x", n_state)
+    X = sym.sym("X", n_state, n_state + 1)
+    tau = sym.sym("tau")
+    lam = sym.sym("lam")
+    th = sym.sym("theta", n_theta)
+    etab = sym.sym("eta_b")
+    P = 2.0 * math.pi * etab / lam
+    g = P * rhs(x, P * tau, lam, th)
+    gx = ca.jacobian(g, x)
+    gq = ca.jacobian(g, lam if index < 0 else th[index])
+    dX = ca.horzcat(gx @ X[:, :n_state], gx @ X[:, n_state] + gq)
+    dae = {"x": ca.vertcat(x, ca.vec(X)), "t": tau, "p": ca.vertcat(lam, th, etab), "ode": ca.vertcat(g, ca.vec(dX))}
+    # a run that stalls (e.g. started exactly on a backlash edge) fails within about a second
+    opts = {"abstol": tol, "reltol": tol, "linear_multistep_method": integrator, "max_num_steps": 100_000}
+    F = ca.integrator("flow_jacobian", "cvodes", dae, 0.0, 1.0, opts)
+    x0 = ca.MX.sym("x0", n_state)
+    lam0 = ca.MX.sym("lam")
+    th0 = ca.MX.sym("theta", n_theta)
+    etab0 = ca.MX.sym("eta_b")
+    X0 = np.hstack([np.eye(n_state), np.zeros((n_state, 1))]).ravel(order="F")
+    out = F(x0=ca.vertcat(x0, ca.DM(X0)), p=ca.vertcat(lam0, th0, etab0))["xf"]
+    jac = ca.reshape(out[n_state:], n_state, n_state + 1)
+    return ca.Function("flow_jacobian", [x0, lam0, th0, etab0], [out[:n_state], jac])
+
+
+def flow_jacobian(system: MechanicalSystem, x0, mesh_frequency: float, *, period_multiple: int = 1, theta=None,
+                  parameter_index: int | None = None, flow_tol: float = FLOW_TOL,
+                  integrator: str = "bdf") -> FlowJacobian:
+    """The flow over one eta-T period from x0 and its derivatives in x0 and in one parameter.
+
+    Takes
+        system; x0: state [p; p'] at t = 0; mesh_frequency: Lambda (it sets
+        the period ``P = 2 pi eta b / Lambda``); period_multiple: eta; theta:
+        parameter vector (default ``system.theta``); parameter_index: None to
+        differentiate with respect to Lambda (period included), or the flat
+        index of the entry of theta; flow_tol: CVODES tolerance; integrator:
+        ``"bdf"`` (default: on the baseline's orbits with contact loss its
+        monodromy at 1e-11 is within ~1e-8 of a 1e-13 reference, Adams's within
+        ~1e-6) or ``"adams"``.
+    Returns
+        a :class:`FlowJacobian` (``success=False`` with NaN arrays when CVODES failed).
+    Raises
+        ParameterError for invalid arguments.
+    """
+    system = _check_system(system)
+    x = _check_state(system, x0)
+    lam = _check_frequency(mesh_frequency)
+    eta = _check_int("period_multiple", period_multiple, 1)
+    th = _check_theta(system, theta)
+    flow_tol = _check_tol("flow_tol", flow_tol)
+    integrator = _check_cvodes_method(integrator)
+    n, n_theta = system.n_state, system.layout.size
+    if parameter_index is None:
+        index = -1
+    else:
+        index = _check_int("parameter_index", parameter_index, 0)
+        if index >= n_theta:
+            raise ParameterError(f"parameter_index must be below {n_theta} (the size of theta), got {index}")
+    fn = _flow_jacobian_function(system.rhs, n, n_theta, flow_tol, integrator, index)
+    try:
+        with _CVODES_LOCK, guard():
+            xf, J = fn(x, lam, th, float(eta * system.excitation_period))
+    except RuntimeError as exc:
+        nan = np.full(n, np.nan)
+        return FlowJacobian(nan, np.full((n, n), np.nan), nan.copy(), False, f"CVODES failed: {_first_line(exc)}")
+    J = np.array(J, dtype=float)
+    return FlowJacobian(np.array(xf, dtype=float).ravel(), J[:, :n], J[:, n].copy(), True, "ok")

@@ -1,0 +1,273 @@
+"""``gear-casadi chart MODEL --parameter NAME --from-value A --to-value B``: stability charts in (Lambda, p)."""
+
+from __future__ import annotations
+
+import sys
+
+from ._common import (add_model_argument, check_outputs, finite_float, nonnegative_int, positive_float, positive_int,
+                      print_json, read_model)
+
+_KINDS = ("fold", "period-doubling", "neimark-sacker")
+
+
+def _kinds(text: str) -> list[str]:
+    import argparse
+
+    parts = [p.strip() for p in text.split(",") if p.strip()]
+    bad = [p for p in parts if p not in _KINDS]
+    if not parts or bad:
+        raise argparse.ArgumentTypeError(f"expected comma-separated kinds among {', '.join(_KINDS)}, got {text!r}")
+    return parts
+
+
+def register(sub) -> None:
+    from .study import assignment
+
+    p = sub.add_parser(
+        "chart", help="stability chart: special points continued in (Lambda, a model parameter)",
+        description="Finds the special points (folds, period-doublings, Neimark-Sacker points) of the eta-T "
+                    "harmonic-balance branch at --from-value and continues each in two parameters, the mesh "
+                    "frequency and NAME (any parameter a study can vary: a model-file field such as "
+                    "load.input_torque or meshes.damping, damping_ratio, stiffness_amplitude), within the box "
+                    "[--from, --to] x [--from-value, --to-value]; codimension-two points on the curves are "
+                    "located and the critical multiplier of the exact orbit is checked by shooting.")
+    add_model_argument(p)
+    p.add_argument("--parameter", required=True, metavar="NAME", help="the second parameter")
+    p.add_argument("--from-value", dest="value_from", required=True, type=finite_float, metavar="A",
+                   help="its value where the special points are found (one edge of the box)")
+    p.add_argument("--to-value", dest="value_to", required=True, type=finite_float, metavar="B",
+                   help="the other edge of the box")
+    p.add_argument("--seed-value", type=finite_float, default=None, metavar="V",
+                   help="find the special points at NAME = V instead of --from-value (a value inside the box: "
+                        "every curve is then followed both ways)")
+    p.add_argument("--mark", action="append", default=[], metavar="LABEL=LAMBDA",
+                   help="with --plot: a vertical guide at LAMBDA labelled LABEL (repeatable), e.g. "
+                        "--mark '2 omega_n1=1.921'")
+    p.add_argument("--kinds", type=_kinds, default=["fold", "period-doubling"], metavar="KIND,...",
+                   help="which special points to continue: fold, period-doubling, neimark-sacker "
+                        "(default fold,period-doubling)")
+    p.add_argument("--set", dest="fixed", type=assignment, action="append", default=[], metavar="KEY=VALUE",
+                   help="a fixed change of the model for the whole chart (repeatable)")
+    p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
+                   help="eta of the eta-T branch (default 1)")
+    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate (default 12)")
+    p.add_argument("--from", dest="start", type=positive_float, default=0.5, metavar="LAMBDA",
+                   help="low edge of the mesh-frequency range (default 0.5)")
+    p.add_argument("--to", dest="stop", type=positive_float, default=4.5, metavar="LAMBDA",
+                   help="high edge of the mesh-frequency range (default 4.5)")
+    p.add_argument("--switch", action="store_true",
+                   help="also continue the special points of the branches born at period-doublings")
+    p.add_argument("--max-points", type=positive_int, default=2000, help="points per curve at most (default 2000)")
+    p.add_argument("--max-step", type=positive_float, default=0.1,
+                   help="largest arclength step in (coefficients, Lambda, p / |B - A|) (default 0.1)")
+    p.add_argument("--criticality", type=nonnegative_int, default=5, metavar="K",
+                   help="estimate the criticality of period-doublings at K points per curve (default 5; 0: none)")
+    p.add_argument("--no-check", action="store_true",
+                   help="do not shoot the exact orbit at the ends and codim-2 points")
+    p.add_argument("--no-regions", action="store_true",
+                   help="do not probe the stability inside closed curves (tongues)")
+    p.add_argument("--json", action="store_true", help="print the curves and codim-2 points as JSON on stdout")
+    p.add_argument("--out", metavar="DIR",
+                   help="write each curve to DIR as soon as it is finished (curve_K.csv, curve_K.json, listed "
+                        "with their SHA-256 in chart.json)")
+    p.add_argument("--resume", action="store_true",
+                   help="with --out: keep the intact curves of an earlier run with the same options")
+    p.add_argument("--plot", metavar="FILE", help="write the chart (PNG)")
+    p.add_argument("--progress", action="store_true", help="show a progress meter on stderr")
+    p.set_defaults(run=run)
+
+
+def _options(args) -> dict:
+    return {"parameter": args.parameter, "from_value": args.value_from, "to_value": args.value_to,
+            "kinds": list(args.kinds), "set": [[k, v] for k, v in args.fixed],
+            "period_multiple": args.period_multiple, "harmonics": args.harmonics, "from": args.start,
+            "to": args.stop, "switch": args.switch, "max_points": args.max_points, "max_step": args.max_step,
+            "criticality": args.criticality, "check": not args.no_check, "seed_value": _seed_value(args)}
+
+
+def _seed_value(args) -> float:
+    return args.value_from if args.seed_value is None else args.seed_value
+
+
+def run(args) -> int:
+    from ..errors import ParameterError
+    from ..periodic import codim2
+    from ..progress import TextProgress
+
+    if args.resume and not args.out:
+        raise ParameterError("--resume needs --out DIR (the directory of the run to continue)")
+    if args.value_from == args.value_to:
+        raise ParameterError(f"--from-value and --to-value must differ, got {args.value_from:g} twice")
+    if args.start == args.stop:
+        raise ParameterError(f"--from and --to must differ, got {args.start:g} twice")
+    _marks(args.mark)  # a bad guide fails now, not after the computation
+    check_outputs(out=args.out, plot=args.plot, resume=args.resume,
+                  holds=("chart.json", "a chart") if args.out else None)
+    model = read_model(args)
+    overrides = dict(args.fixed)
+    options = _options(args)
+    meta = {"model": {"name": model.name, "source": model.source, "form": model.form}, "options": options}
+    step = min(0.02, args.max_step)
+    opts = codim2.CurveOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2),
+                               criticality=args.criticality, check=not args.no_check)
+
+    stored: dict = {}
+    old_records: dict = {}
+    if args.resume:
+        manifest, stored, old_records = codim2.load_chart(args.out)
+        if manifest is not None and manifest.get("options") != options:
+            print("warning: the chart in --out was computed with other options; starting afresh", file=sys.stderr)
+            stored, old_records = {}, {}
+    writer = codim2.ChartWriter(args.out, metadata=meta, records=old_records) if args.out else None
+    seeds_seen: list = []
+
+    def skip(k):
+        c = stored.get(k)
+        if c is None:
+            return None
+        sp = seeds_seen[k] if k < len(seeds_seen) else None
+        if sp is not None and (c.type != sp.kind or abs(c.seed[0] - sp.mesh_frequency) > 1e-6 * max(1, abs(c.seed[0]))):
+            return None
+        print(f"curve {k}: kept from the earlier run ({len(c)} points)", file=sys.stderr)
+        return c
+
+    def on_curve(k, curve):
+        if writer is not None and (k not in stored or stored[k] is not curve):
+            path = writer.add(k, curve)
+            print(f"wrote {path}", file=sys.stderr)
+
+    progress = TextProgress() if args.progress else None
+    try:
+        pmap = codim2.ParameterMap(model, args.parameter, overrides)
+        lo, hi = min(args.value_from, args.value_to), max(args.value_from, args.value_to)
+        if not lo <= _seed_value(args) <= hi:
+            raise ParameterError(f"--seed-value {args.seed_value:g} must lie within [{lo:g}, {hi:g}]")
+        system = pmap.system(_seed_value(args))
+        seeds = codim2.chart_seeds(system, kinds=args.kinds, period_multiple=args.period_multiple,
+                                   harmonics=args.harmonics, mesh_bounds=(args.start, args.stop), switch=args.switch)
+        seeds_seen.extend(seeds)
+        curves, seeds, indices = _run_chart(model, args, overrides, opts, progress, on_curve, skip, seeds)
+    finally:
+        if progress is not None:
+            progress.close()
+    regions = []
+    if not args.no_regions:
+        regions = codim2.tongue_regions(curves, model, args.parameter, overrides=overrides)
+    ok = all(c.success for c in curves)
+    if writer is not None:
+        writer.finish(success=ok, regions=[_region_dict(r, indices) for r in regions],
+                      seeds=[_seed_dict(s) for s in seeds])
+        print(f"wrote {writer.manifest}", file=sys.stderr)
+    if args.plot:
+        _plot(curves, regions, model, args)
+    if args.json:
+        print_json({**meta, "success": ok, "seeds": [_seed_dict(s) for s in seeds],
+                    "curves": [{**c.to_dict(), "seed_index": k} for k, c in zip(indices, curves)],
+                    "codim2_points": [{**q.to_dict(c.parameter), "curve": k, "curve_type": c.type}
+                                      for k, c in zip(indices, curves) for q in c.codim2],
+                    "regions": [_region_dict(r, indices) for r in regions]})
+    else:
+        _print_text(curves, seeds, indices, regions, model, args)
+    return 0 if ok else 1
+
+
+def _run_chart(model, args, overrides, opts, progress, on_curve, skip, seeds):
+    """The curves of every seed (the seeds already found), in the manner of :func:`codim2.stability_chart`."""
+    from ..errors import ConvergenceError
+    from ..periodic import codim2
+
+    pmap = codim2.ParameterMap(model, args.parameter, overrides)
+    curves, indices = [], []
+    bounds = (args.value_from, args.value_to)
+    for k, sp in enumerate(seeds):
+        c = skip(k)
+        v = _seed_value(args)
+        if c is None and any(codim2._passes(q, sp, v) for q in curves):
+            print(f"curve {k}: the {sp.kind} point at Lambda = {sp.mesh_frequency:.5f} lies on an earlier curve",
+                  file=sys.stderr)
+            continue
+        if c is None:
+            R = args.harmonics * sp.period_multiple // args.period_multiple
+            try:
+                c = codim2.continue_special_point(model, sp, args.parameter, value=v, bounds=bounds,
+                                                  mesh_bounds=(args.start, args.stop), harmonics=R, options=opts,
+                                                  parameter_map=pmap, progress=progress,
+                                                  label=f"curve {k + 1}/{len(seeds)} ")
+            except ConvergenceError as exc:
+                c = codim2._failed_curve(sp, args.parameter, v, R, str(exc))
+        if c.end == "interrupted":
+            raise KeyboardInterrupt  # the finished curves are written; the interrupted one is not
+        curves.append(c)
+        indices.append(k)
+        on_curve(k, c)
+    return curves, seeds, indices
+
+
+def _region_dict(r, indices) -> dict:
+    """A region as written: the curves by their seed index, without the polygon (the curves give it)."""
+    return {**{k: v for k, v in r.items() if k not in ("polygon", "curve")},
+            "curves": [indices[k] for k in r["curves"]]}
+
+
+def _seed_dict(sp) -> dict:
+    return {"type": sp.kind, "mesh_frequency": float(sp.mesh_frequency), "period_multiple": int(sp.period_multiple),
+            "multiplier": [float(sp.multiplier.real), float(sp.multiplier.imag)]}
+
+
+def _print_text(curves, seeds, indices, regions, model, args) -> None:
+    print(f"model: {model.name}; chart in (Lambda, {args.parameter}) over [{args.start:g}, {args.stop:g}] x "
+          f"[{min(args.value_from, args.value_to):g}, {max(args.value_from, args.value_to):g}]")
+    print(f"{len(seeds)} special points at {args.parameter} = {_seed_value(args):g}: "
+          + ", ".join(f"{s.kind} {s.mesh_frequency:.4f} ({s.period_multiple}T)" for s in seeds))
+    for k, c in zip(indices, curves):
+        lam, p = c.mesh_frequency, c.values
+        print(f"curve {k}: {c.type} of {c.period_multiple}T from Lambda = {c.seed[0]:.5f}, {len(c)} points, "
+              f"Lambda in [{lam.min():.4f}, {lam.max():.4f}], {args.parameter} in [{p.min():.4g}, {p.max():.4g}], "
+              f"{c.elapsed:.1f} s, {c.message}")
+        for q in c.codim2:
+            chk = ""
+            if q.check is not None:
+                chk = (f", exact orbit: |mu - target| = {q.check['distance']:.1e}"
+                       + (" (contact loss)" if q.check.get("contact_loss") else ""))
+            print(f"  {q.type:28s} Lambda = {q.mesh_frequency:.6f}  {args.parameter} = {q.parameter:.6g}{chk}")
+        crit = [x for x in c.criticality if x.get("criticality") in ("supercritical", "subcritical")]
+        if crit:
+            print("  criticality: " + ", ".join(f"{x['criticality'][:3]} at {x['mesh_frequency']:.4f}" for x in crit))
+    for r in regions:
+        state = "unknown" if r["unstable"] is None else f"{r['unstable']} unstable multiplier(s)"
+        which = " and ".join(str(indices[k]) for k in r["curves"])
+        print(f"region inside curve{'s' if len(r['curves']) > 1 else ''} {which} ({r['type']}): {state}")
+
+
+def _marks(texts) -> dict:
+    from ..errors import ParameterError
+
+    marks = {}
+    for text in texts:
+        label, sep, x = text.rpartition("=")
+        try:
+            if not sep or not label:
+                raise ValueError(text)
+            marks[label] = float(x)
+        except ValueError:
+            raise ParameterError(f"--mark: expected LABEL=LAMBDA, got {text!r}") from None
+    return marks
+
+
+def _plot(curves, regions, model, args) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plotting.charts import plot_chart
+    from ._common import save_figure
+
+    marks = _marks(args.mark)
+    fig, ax = plt.subplots(figsize=(8.0, 5.5))
+    plot_chart(curves, ax, regions=regions, title=f"{model.name}: stability chart, R = {args.harmonics}",
+               mesh_bounds=(args.start, args.stop), value_bounds=(args.value_from, args.value_to), marks=marks)
+    fig.tight_layout()
+    save_figure(fig, args.plot)
+    plt.close(fig)
