@@ -5,9 +5,10 @@ Run:  python benchmarks/bench_floquet.py [--repeat N]
 For harmonic-balance orbits of the baseline model (R = 12) it prints, per orbit:
 
 * time per orbit of ``FloquetSolver.compute`` with method "product" (the bulk
-  method, automatic steps) and "cvodes" (forward sensitivities, the default
-  BDF at 1e-10), and their ratio -- both measured in this process, on the
-  same orbit;
+  method, automatic steps; numpy kernels, and ``compiled=True``: one generated C
+  loop over the Magnus steps, what the continuation uses with compiled equations)
+  and "cvodes" (forward sensitivities, the default BDF at 1e-10), and the ratio
+  cvodes / product (numpy) -- all measured in this process, on the same orbit;
 * |mu_product - mu_cvodes| on the same HB orbit (both see the series'
   truncation error differently: "product" linearises along the series,
   "cvodes" integrates the true flow from its x(0));
@@ -79,8 +80,8 @@ def main(argv=None) -> int:
         ("3T, contact loss", 2.3, 3),
     ]
     print(f"baseline model, R = {R}; times per orbit (median), product with automatic steps")
-    head = (f"{'orbit':20s} {'Lambda':>6s} {'K':>4s} {'product':>9s} {'cvodes':>9s} {'ratio':>6s} "
-            f"{'|prod-cvodes|':>13s} {'prod vs 4K':>10s} {'prod-true':>9s} {'cvodes-true':>11s}")
+    head = (f"{'orbit':20s} {'Lambda':>6s} {'K':>4s} {'product':>9s} {'compiled':>9s} {'cvodes':>9s} {'ratio':>6s} "
+            f"{'|prod-cvodes|':>13s} {'prod vs 4K':>10s} {'prod-true':>9s} {'cvodes-true':>11s} {'C vs numpy':>10s}")
     print(head)
     print("-" * len(head))
     for label, lam, eta in cases:
@@ -96,16 +97,20 @@ def main(argv=None) -> int:
             print(f"{label:20s} {lam:6.2f}  (orbit not found: {orb.message}; {sh.message})")
             continue
         prod = FloquetSolver(system, period_multiple=eta, harmonics=R)
+        comp = FloquetSolver(system, period_multiple=eta, harmonics=R, compiled=True)
         cvod = FloquetSolver(system, period_multiple=eta, harmonics=R, method="cvodes")
         rp = prod.compute(orb.coefficients, lam)
+        rcc = comp.compute(orb.coefficients, lam)
         rc = cvod.compute(orb.coefficients, lam)
         fine = FloquetSolver(system, period_multiple=eta, harmonics=R, steps=4 * rp.steps).compute(orb.coefficients, lam)
         true = monodromy_from_state(system, sh.x0, lam, eta, tol=1e-12, integrator="adams")
         tp = per_call(lambda: prod.compute(orb.coefficients, lam), args.repeat)
+        tcc = per_call(lambda: comp.compute(orb.coefficients, lam), args.repeat)
         tc = per_call(lambda: cvod.compute(orb.coefficients, lam), max(5, args.repeat // 50))
-        print(f"{label:20s} {lam:6.2f} {rp.steps:4d} {tp * 1e3:7.3f}ms {tc * 1e3:7.2f}ms {tc / tp:6.1f} "
+        print(f"{label:20s} {lam:6.2f} {rp.steps:4d} {tp * 1e3:7.3f}ms {tcc * 1e3:7.3f}ms {tc * 1e3:7.2f}ms {tc / tp:6.1f} "
               f"{multiplier_distance(rp.multipliers, rc.multipliers):13.1e} {multiplier_distance(rp.multipliers, fine.multipliers):10.1e} "
-              f"{multiplier_distance(rp.multipliers, true.multipliers):9.1e} {multiplier_distance(rc.multipliers, true.multipliers):11.1e}")
+              f"{multiplier_distance(rp.multipliers, true.multipliers):9.1e} {multiplier_distance(rc.multipliers, true.multipliers):11.1e} "
+              f"{multiplier_distance(rp.multipliers, rcc.multipliers):10.1e}")
 
     print()
     print("CVODES monodromy settings on the shot 2T orbit at Lambda = 3.8 (contact loss), "

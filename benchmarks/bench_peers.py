@@ -14,7 +14,8 @@ runs the same branch upwards), stability at every point:
 
 * gear_casadi: ``frequency_response(system, start=4.5, stop=0.5, harmonics=12)`` with
   bench_hbm.py's options (default ContinuationOptions: shooting cross-checks of the
-  special points), compiled C and CasADi VM, compiled without the cross-checks, and
+  special points), compiled C and CasADi VM, each also without the cross-checks
+  (stability at every point and every special point located all the same), and
   compiled without stability (the like-for-like job for pyHarm).
 * AUTO-07p through bifpy (``transpile=True``: the model is traced with sympy and
   compiled with gfortran into an AUTO executable, exact Jacobian ``AUTO_JACOBIAN``).
@@ -162,6 +163,7 @@ GC_VARIANTS = (  # label, compiled, shooting cross-checks, stability
     ("compiled C", True, True, "product"),
     ("CasADi VM", False, True, "product"),
     ("compiled C, no cross-checks", True, False, "product"),
+    ("CasADi VM, no cross-checks", False, False, "product"),
     ("compiled C, no stability", True, False, None),
 )
 
@@ -175,6 +177,8 @@ def run_gear_casadi_hb(system, repeat):
         what = "stability at every point" if stab else "no stability"
         print(f"  gear_casadi ({label}): {t:.3f} s (best of {repeat}), {len(br)} points, {what}, "
               f"{len(br.special_points)} special points")
+    print(f"  VM / compiled: {out['CasADi VM, no cross-checks'][0] / out['compiled C, no cross-checks'][0]:.2f} "
+          f"without the cross-checks, {out['CasADi VM'][0] / out['compiled C'][0]:.2f} with them")
     br = out["compiled C"][1]
     for sp in br.special_points:
         print(f"    {sp.kind:16s} Lambda = {sp.mesh_frequency:.4f}  |mu| = {abs(sp.multiplier):.4f}")
