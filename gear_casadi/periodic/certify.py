@@ -63,6 +63,7 @@ import numpy as np
 
 from .._equality import ValueEquality
 from ..errors import ParameterError
+from .bracket import illinois_update
 from ..model.system import MechanicalSystem
 from ..results import Branch, SpecialPoint
 from ..stability.shooting import FLOW_TOL, SHOOTING_TOL, flow_jacobian
@@ -452,16 +453,7 @@ def _by_shooting(system, branch: Branch, point: SpecialPoint, index, theta, opts
                            "test function is noisy here: a singular or non-smooth point)" if budget["spent"]
                            else "; Newton failed inside the bracket")
                 break
-            if np.sign(fs) == np.sign(fb):
-                b, fb = s, fs
-                if side == -1:
-                    fa *= 0.5
-                side = -1
-            else:
-                a, fa = s, fs
-                if side == 1:
-                    fb *= 0.5
-                side = 1
+            a, fa, b, fb, side = illinois_update(a, fa, b, fb, s, fs, side)
         if (np.sign(pts[a][2]) != np.sign(pts[b][2]) and abs(b - a) <= 1e-7
                 and min(abs(pts[a][2]), abs(pts[b][2])) > 1e3 * opts.multiplier_tol):
             jump = (a, b)

@@ -78,6 +78,7 @@ import numpy as np
 
 from .._equality import ValueEquality
 from ..errors import ConvergenceError, ParameterError
+from .bracket import illinois_update
 from ..model.system import MechanicalSystem
 from ..progress import as_meter
 from . import fourier
@@ -1321,16 +1322,7 @@ class _Tracker:
                 fs = f_at(*r)
                 if fs == 0.0:
                     break
-                if np.sign(fs) == np.sign(fb):
-                    b, fb = s, fs
-                    if side == -1:
-                        fa *= 0.5
-                    side = -1
-                else:
-                    a, fa = s, fs
-                    if side == 1:
-                        fb *= 0.5
-                    side = 1
+                a, fa, b, fb, side = illinois_update(a, fa, b, fb, s, fs, side)
         aug.b, aug.c, aug._dtheta = borders
         y, t, info = best
         self.codim2.append(self._point(typ, i, y, info))

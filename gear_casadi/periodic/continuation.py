@@ -38,6 +38,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
+from .bracket import illinois_update
 from ..interrupt import guard
 from ..stability.shooting import shoot
 from .harmonic_balance import (
@@ -618,16 +619,11 @@ def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=
         fs = float(test(r[0], r[1], r[2]))
         if fs == 0.0:
             break
-        if np.sign(fs) == np.sign(fb):
-            b, fb, lam_b = s, fs, r[0][-1]
-            if side == -1:
-                fa *= 0.5
-            side = -1
+        a, fa, b, fb, side = illinois_update(a, fa, b, fb, s, fs, side)
+        if side == -1:
+            lam_b = r[0][-1]
         else:
-            a, fa, lam_a = s, fs, r[0][-1]
-            if side == 1:
-                fb *= 0.5
-            side = 1
+            lam_a = r[0][-1]
         if abs(b - a) < 1e-12:
             break
     if best is None:
