@@ -16,11 +16,17 @@ stability is computed at every point and every special point located in all of
 them.  "no stability" is the harmonic balance and continuation alone (folds only).
 Every time is the best of ``--repeat`` runs after a warm-up run (builds and C
 compilation are not counted).
+
+``--breakdown`` prints where the time of the downward branch (4.5 -> 0.5, the direction of
+benchmarks/bench_peers.py) goes, compiled and in the VM: how many residual-and-Jacobian
+evaluations, bordered LU solves (corrector steps and tangents) and Floquet monodromies it
+takes, and the unit cost of each (best of many calls at Lambda = 3.0, 1.0 and 0.7).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -50,6 +56,94 @@ def continuation_run(system, compiled=False, cross_check=True, stability="produc
     return time.perf_counter() - t0, fr.branches[0]
 
 
+def _best_us(fn, calls=200, repeat=15):
+    best = math.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return 1e6 * best
+
+
+def cost_breakdown(system, compiled):
+    """Counts and unit costs (us) of the downward branch's evaluations, LU solves and monodromies."""
+    import gear_casadi.periodic.continuation as continuation
+    from gear_casadi.periodic.analysis import _hb
+    from gear_casadi.stability.floquet import FloquetSolver
+
+    opts = ContinuationOptions(cross_check=False)
+
+    def run():
+        return frequency_response(system, start=4.5, stop=0.5, harmonics=12, compiled=compiled,
+                                  options=opts).branches[0]
+
+    run()
+    fns = _hb(system, harmonics=12, period_multiple=1, compiled=compiled)
+    counts = {"evaluations": 0, "solves": 0, "monodromies": 0}
+    solve, monodromy, bordered = continuation._solve, FloquetSolver._monodromy, type(fns).bordered
+
+    def counted_solve(M, b):
+        counts["solves"] += 1
+        return solve(M, b)
+
+    def counted_monodromy(self, *args):
+        counts["monodromies"] += 1
+        return monodromy(self, *args)
+
+    evaluators = []
+
+    def counted_bordered(self):
+        ev = bordered(self)
+        into = ev.into
+        evaluators.append(ev)
+
+        def counted_into(*args):
+            counts["evaluations"] += 1
+            return into(*args)
+
+        ev.into = counted_into
+        return ev
+
+    continuation._solve, FloquetSolver._monodromy, type(fns).bordered = (counted_solve, counted_monodromy,
+                                                                         counted_bordered)
+    try:
+        br = run()
+    finally:
+        continuation._solve, FloquetSolver._monodromy, type(fns).bordered = solve, monodromy, bordered
+    for ev in evaluators:  # what the compiled corrector did without calling back into Python
+        inside = getattr(ev, "corrector_counts", (0, 0))
+        counts["evaluations"] += inside[0]
+        counts["solves"] += inside[1]
+    ev = fns.bordered()
+    stability = continuation._stability_method(system, fns, "product")
+    th = system.theta
+    unit = {"evaluations": [], "solves": [], "monodromies": []}
+    for lam in (3.0, 1.0, 0.7):
+        C = solve_orbit(system, lam, harmonics=12, functions=fns).coefficients
+        u = C.ravel()
+        unit["evaluations"].append(_best_us(lambda: ev.into(u, lam, th)))
+        ev.into(u, lam, th)
+        ev.matrix[-1] = 1.0 / ev.matrix.shape[0]
+        M0, b0 = ev.matrix.copy(order="F"), ev.rhs.copy()
+        M, b = M0.copy(order="F"), b0.copy()
+
+        def lu():
+            M[...] = M0
+            b[:] = b0
+            solve(M, b)
+
+        unit["solves"].append(_best_us(lu))
+        orbits = [C, C * (1 + 1e-9)]  # two orbits in turn: no cached monodromy
+
+        def floquet():
+            orbits.reverse()
+            stability(orbits[0], lam, th, vectors=False)
+
+        unit["monodromies"].append(_best_us(floquet, calls=50))
+    return len(br), counts, {k: float(np.mean(v)) for k, v in unit.items()}
+
+
 def fsolve_sweep(system, grid):
     from scipy.optimize import fsolve
 
@@ -71,8 +165,18 @@ def fsolve_sweep(system, grid):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--breakdown", action="store_true", help="only the cost breakdown of the downward branch")
     args = ap.parse_args(argv)
     system = load_model(ROOT / "models" / "al_shyyab_2005.toml").system()
+    if args.breakdown:
+        for label, compiled in (("compiled C", True), ("CasADi VM", False)):
+            n, counts, unit = cost_breakdown(system, compiled)
+            print(f"where the time goes ({label}, 4.5 -> 0.5, {n} points, no cross-checks): "
+                  f"{counts['evaluations']} residual-and-Jacobian evaluations at {unit['evaluations']:.1f} us, "
+                  f"{counts['solves']} bordered LU solves at {unit['solves']:.1f} us, "
+                  f"{counts['monodromies']} Floquet monodromies at {unit['monodromies']:.1f} us "
+                  f"(a multipliers call)")
+        return
     best, branches = {}, {}
     for label, compiled, cc, stab in VARIANTS:
         continuation_run(system, compiled, cc, stab)  # build (and compile) and warm every cached Function once

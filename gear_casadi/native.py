@@ -8,6 +8,7 @@ CasADi version, so models that differ in parameter values only share one library
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import shutil
@@ -21,7 +22,7 @@ import casadi as ca
 from .errors import GearCasadiError, ParameterError
 from .storage import atomic_path
 
-__all__ = ["CompilerError", "cache_directory", "compile_functions", "find_compiler"]
+__all__ = ["CompilerError", "c_function", "cache_directory", "compile_functions", "find_compiler"]
 
 DEFAULT_CFLAGS = ("-O2",)
 _SHARED_FLAGS = ("-shared", "-fPIC")
@@ -66,12 +67,15 @@ def compile_functions(
     cache_dir=None,
     compiler: str | None = None,
     cflags: Sequence[str] = DEFAULT_CFLAGS,
+    extra_source: str = "",
 ) -> tuple[dict[str, ca.Function], Path]:
     """Compile ``functions`` (name -> Function) into one cached shared library and load them.
 
     Takes the functions, a file-name ``stem`` for the library, and optionally the cache
-    directory (default :func:`cache_directory`), the compiler (default $CC or gcc) and its
-    optimisation flags.  Returns ``({name: casadi.external Function}, library path)``; the
+    directory (default :func:`cache_directory`), the compiler (default $CC or gcc), its
+    optimisation flags and ``extra_source``: hand-written C appended to the generated file
+    (it may call the generated functions by name and use ``casadi_real``/``casadi_int``;
+    the caller loads its symbols from the returned library with ctypes).  Returns ``({name: casadi.external Function}, library path)``; the
     external functions have the inputs and outputs of the originals, without derivatives.
     Raises ParameterError for bad arguments, CompilerError when no compiler is found or
     compiling fails.
@@ -92,6 +96,10 @@ def compile_functions(
             cg.add(f)
         cg.generate(tmp + os.sep)
         source = (Path(tmp) / f"{stem}.c").read_text()
+    if not isinstance(extra_source, str):
+        raise ParameterError(f"extra_source: expected C source text, got {type(extra_source).__name__}")
+    if extra_source:
+        source += "\n" + extra_source
     flags = (*cflags, *_SHARED_FLAGS)
     digest = hashlib.sha256("\0".join([source, os.path.basename(cc), *flags, ca.__version__]).encode()).hexdigest()[:20]
     cache = _writable(cache) if cache_dir is None else cache
@@ -113,3 +121,22 @@ def compile_functions(
         finally:
             src.unlink(missing_ok=True)
     return {key: ca.external(f.name(), str(lib)) for key, f in functions.items()}, lib
+
+
+_C_FUNCTIONS: dict = {}
+
+
+def c_function(library, symbol: str, restype, argtypes):
+    """The ctypes function ``symbol`` of a compiled library (loaded once per library and symbol).
+
+    For the hand-written C that :func:`compile_functions` appends (``extra_source``): takes the
+    library path, the exported name and the ctypes result and argument types.
+    """
+    key = (str(library), symbol)
+    fn = _C_FUNCTIONS.get(key)
+    if fn is None:
+        fn = getattr(ctypes.CDLL(str(library)), symbol)
+        fn.restype = restype
+        fn.argtypes = list(argtypes)
+        _C_FUNCTIONS[key] = fn
+    return fn

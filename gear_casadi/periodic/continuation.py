@@ -20,9 +20,12 @@ The per-point work is arranged for speed without changing a single decision of t
 algorithm (the accepted points and special points are those of a plain Newton on
 ``HarmonicBalanceFunctions.evaluate``, to rounding): the corrector writes residual and
 Jacobian straight into one column-major bordered matrix and solves it in place with LAPACK
-(``_solve``); Floquet multipliers are computed without eigenvectors at ordinary points
-(those of a special point come from the solver's last monodromy); the regula falsi of a
-stability change skips the tangent it does not use; and one interrupt guard covers the run.
+(``_solve``), and with compiled functions the whole corrector is one call of their C library
+(the same iteration, evaluations and LAPACK solves; see ``_AFTEvaluator.correct``); a step that
+the drift test rejects gets no tangent; Floquet multipliers are computed without eigenvectors at
+ordinary points (those of a special point come from the solver's last monodromy); the regula
+falsi of a stability change skips the tangent it does not use; and one interrupt guard covers
+the run.
 """
 
 from __future__ import annotations
@@ -213,6 +216,14 @@ class _Problem:
             return newton_solve(fun, y_pred, tol=tol, max_iter=max_iter, step_tol=step_tol)
         ev, n, theta = self.ev, self.n, self.theta
         M, F = ev.matrix, ev.rhs
+        native = getattr(ev, "correct", None)
+        if native is not None:
+            # the same iteration in one call of the compiled library (no Python per step)
+            got = native(y_pred, t, theta, tol=tol, max_iter=max_iter, step_tol=step_tol,
+                         norm_scale=math.sqrt(n) * self.scale)
+            if got is not None:
+                y, nrm, it, ok = got
+                return y, nrm, it, ok, (M.copy(order="F") if ok else None)
         into = ev.into
         norm_scale = math.sqrt(n) * self.scale
         t_pred = float(t @ y_pred)
@@ -439,11 +450,14 @@ def continue_branch(
                 if ok:
                     d = y_new - y_pred
                     drift = math.sqrt(float(d @ d))
+                    # the drift test first: a step it rejects needs no tangent (one solve saved)
+                    ok = drift <= (5.0 if ds <= opts.corner_step else opts.max_drift) * ds
+                if ok:
                     t_new = prob.tangent(y_new, t_prev, J_new)
                     if ds <= opts.corner_step:
-                        ok = drift <= 5.0 * ds and float(t_new @ t_prev) > 0.0
-                    elif drift > opts.max_drift * ds or float(t_new @ t_prev) < opts.min_cos_angle:
-                        ok = False
+                        ok = float(t_new @ t_prev) > 0.0
+                    else:
+                        ok = float(t_new @ t_prev) >= opts.min_cos_angle
                 if not ok:
                     ds *= opts.shrink
                     if ds < opts.min_step:

@@ -32,7 +32,13 @@ derivative at fixed phase (one forward sweep), and entries of da/dp, da/dv that 
 over the orbit (linear springs and dampers) give ``d I`` and ``d D`` directly.  The MX
 Functions stay the reference (the tests compare both to 1e-13) and serve every other caller;
 at R = 12 an evaluation costs about 0.4x the generated C of the MX graph (compiled) and 0.25x
-its virtual-machine run.
+its virtual-machine run.  With compiled functions
+(:func:`~gear_casadi.periodic.compiled.compiled_hb_functions`) the same plan runs as one C
+kernel around the generated model (``compiled.BORDERED_SOURCE``: the products as vectorised
+loops, the Galerkin gathers by one block pattern): 15-18 us instead of 35-45 us at R = 12, and
+the continuation's whole Newton corrector (:meth:`_AFTEvaluator.correct`: evaluations, LAPACK
+solves through scipy's exported dgesv, the tests of ``continuation._Problem.correct``) is one
+call of the same library.
 
 Samples: Q must exceed 2R for the DFT to invert; the dead zone makes g(p) a
 non-band-limited signal, so Q is chosen well above that (default: the next
@@ -63,6 +69,13 @@ __all__ = [
     "newton_solve",
     "solve_orbit",
 ]
+
+
+#: The exported name of the C kernel of :meth:`HarmonicBalanceFunctions.evaluate` in a compiled
+#: library (its source: ``gear_casadi.periodic.compiled.BORDERED_SOURCE``).
+BORDERED_SYMBOL = "gear_casadi_hb_bordered"
+#: The exported name of the Newton corrector on the bordered system in the same library.
+CORRECTOR_SYMBOL = "gear_casadi_hb_correct"
 
 
 def default_samples(harmonics: int, period_multiple: int = 1, stiffness_order: int = 1) -> int:
@@ -99,6 +112,9 @@ class HarmonicBalanceFunctions:
     #: True for :func:`~gear_casadi.periodic.compiled.compiled_hb_functions` (solvers built
     #: alongside, e.g. the Floquet multipliers of the continuation, then compile theirs too)
     compiled: bool = False
+    #: the shared library whose C kernel does the whole :meth:`evaluate` (synthesis, the model at
+    #: the samples, analysis and Galerkin gathers) in one call (compiled functions only)
+    native_library: str | None = None
 
     @property
     def n_coefficients(self) -> int:
@@ -201,6 +217,32 @@ class _BorderedFallback:
         return self.rhs[:n]
 
 
+_LAPACK: list = []
+
+
+def _lapack_pointers():
+    """(dgesv, ddot) addresses of scipy's LAPACK and BLAS (the routines of the numpy path), or None."""
+    if not _LAPACK:
+        try:
+            import ctypes
+
+            import scipy.linalg.cython_blas as blas
+            import scipy.linalg.cython_lapack as lapack
+
+            get_name = ctypes.pythonapi.PyCapsule_GetName
+            get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]
+            get_pointer = ctypes.pythonapi.PyCapsule_GetPointer
+            get_pointer.restype, get_pointer.argtypes = ctypes.c_void_p, [ctypes.py_object, ctypes.c_char_p]
+            pointers = []
+            for module, name in ((lapack, "dgesv"), (blas, "ddot")):
+                capsule = module.__pyx_capi__[name]
+                pointers.append(get_pointer(capsule, get_name(capsule)))
+            _LAPACK.append(tuple(pointers) if all(pointers) else None)
+        except (ImportError, AttributeError, KeyError, ValueError):  # scipy is optional
+            _LAPACK.append(None)
+    return _LAPACK[0]
+
+
 class _AFTEvaluator:
     """Residual and exact Jacobian of the harmonic-balance equations, linear maps in numpy.
 
@@ -233,6 +275,8 @@ class _AFTEvaluator:
         else:
             self.__dict__.update(plan)
         self._buffers(fns)
+        if fns.native_library is not None:
+            self._native_setup(fns)
 
     def _buffers(self, fns: HarmonicBalanceFunctions) -> None:
         N, nc, n, Q = self.N, self.nc, self.n, fns.samples
@@ -381,6 +425,157 @@ class _AFTEvaluator:
         for a, pos in enumerate(self.flat_pos):
             for par, coef in terms[int(pos)].items():
                 self.flat_L[a, par] = coef
+
+    def _native_setup(self, fns: HarmonicBalanceFunctions) -> None:
+        """Bind :meth:`into` to the C kernel of ``fns.native_library`` (same plan, same buffers).
+
+        The kernel (``gear_casadi.periodic.compiled.BORDERED_SOURCE``) runs the linear maps of
+        :meth:`into` as loops around the generated sample function, in one call.  It takes
+        four arrays, in the order of its enums: sizes, addresses of the float arrays, of the
+        (int64) index arrays and of the (int32) block patterns.
+        """
+        import ctypes
+
+        from ..native import c_function
+
+        # kernel(sizes, reals, indices, patterns, Lambda, eta b) -> 0, nonzero when the sample function failed
+        kernel = c_function(fns.native_library, BORDERED_SYMBOL, ctypes.c_int,
+                            [ctypes.c_void_p] * 4 + [ctypes.c_double] * 2)
+        N, nc, n, Q = self.N, self.nc, self.n, fns.samples
+        ns = 4 * fns.harmonics + 1
+        fn = self.fn
+        n_p, n_v = len(self.p_rows), len(self.v_rows)
+        keep = []  # every array whose address the kernel holds
+
+        def real(a):
+            a = np.ascontiguousarray(a, dtype=float)
+            if a.size == 0:
+                a = np.zeros(1)
+            keep.append(a)
+            return a.ctypes.data
+
+        def index(a):
+            a = np.ascontiguousarray(np.asarray(a if a is not None else [], dtype=np.int64).reshape(-1))
+            if a.size == 0:
+                a = np.zeros(1, np.int64)
+            keep.append(a)
+            return a.ctypes.data
+
+        # the gathers of every Galerkin block follow one pattern (built so in _plan): entry k of
+        # block a is flat[origin_a + offset[k]] = sums_a[col1[k]] + sums_a[col2[k]]; ordered
+        # column-major, the writes are contiguous
+        nb = nc * nc
+        stride = n + 1
+        rr, ss = np.divmod(np.arange(nb), nc)
+        offset = ss * stride + rr
+        order = np.argsort(offset, kind="stable")
+        width = 2 * ns + 1
+
+        def pattern(take, pos, rows, row_width, *coefs):
+            if not rows:
+                return None, None, [None] * len(coefs)
+            take, pos = np.asarray(take).reshape(rows, nb), np.asarray(pos).reshape(rows, nb)
+            cols = take[0].copy()
+            origins = pos[:, 0] - offset[0]
+            if (np.any(take != cols + row_width * np.arange(rows)[:, None])
+                    or np.any(pos != origins[:, None] + offset)):
+                raise AssertionError("the Galerkin gathers do not share one pattern")
+            return cols[order], origins, [np.asarray(c).reshape(rows, nb)[0][order] for c in coefs]
+
+        col1, origin_p, _ = pattern(self.take_p1, self.pos_p, n_p, width)
+        col2, _, _ = pattern(self.take_p2, self.pos_p, n_p, width)
+        if n_v:
+            v_col1, origin_v, (coef_v1, coef_v2) = pattern(self.take_v1, self.pos_v, n_v, ns,
+                                                          self.coef_v1, self.coef_v2)
+            v_col2, _, _ = pattern(self.take_v2, self.pos_v, n_v, ns)
+        else:
+            v_col1 = v_col2 = origin_v = coef_v1 = coef_v2 = None
+
+        def small(a):
+            a = np.ascontiguousarray(np.asarray(a if a is not None else [0]), dtype=np.int32)
+            keep.append(a)
+            return a.ctypes.data
+
+        self._u = np.zeros(n)
+        dims = np.array([N, nc, Q, n, 2 * N + self.m, n_p, n_v, ns, self.n_uniform, len(self.flat_pos),
+                         len(self.uni_w), int(self.full_cover), int(fn.nnz_out(1) > 0), fn.sz_arg(), fn.sz_res()],
+                        dtype=np.int64)
+        none = np.zeros(0)
+        reals = np.array([
+            real(self.synT), real(np.ascontiguousarray(self.AT)), real(self.WT), real(self.flat_L),
+            real(coef_v1 if n_v else none), real(coef_v2 if n_v else none),
+            self._u.ctypes.data, self.theta.ctypes.data, self.X.ctypes.data, self.Z.ctypes.data,
+            self.U.ctypes.data, self.matrix.ctypes.data, self.rhs.ctypes.data,
+            real(np.zeros(max(1, n_p) * (2 * ns + 1))), real(np.zeros(max(1, n_v) * ns)),
+            real(np.zeros(2 * N * nc)), self.params.ctypes.data, real(np.zeros(max(1, fn.sz_w()))),
+            real(np.zeros(1)), real(np.zeros(N * 3 * Q)),
+        ], dtype=np.uint64)
+        indices = np.array([
+            index(self.p_rows), index(self.v_rows), index(origin_p), index(origin_v), index(self.flat_pos),
+            index(self.uni_w), index(np.zeros(max(1, fn.sz_iw()))),
+        ], dtype=np.uint64)
+        patterns = np.array([small(col1), small(col2), small(offset[order]), small(v_col1), small(v_col2)],
+                            dtype=np.uint64)
+        keep += [dims, reals, indices, patterns]
+        self._native_keep = keep
+        self._native_args = (dims.ctypes.data, reals.ctypes.data, indices.ctypes.data, patterns.ctypes.data)
+        self._native = kernel
+        self._residual = self.rhs[:n]
+        self.into = self._into_native
+        self._corrector = None
+        lapack = _lapack_pointers()
+        if lapack is not None:
+            self._corrector = c_function(
+                fns.native_library, CORRECTOR_SYMBOL, ctypes.c_int,
+                [ctypes.c_void_p] * 4 + [ctypes.c_double] + [ctypes.c_void_p] * 3
+                + [ctypes.c_double, ctypes.c_longlong, ctypes.c_double, ctypes.c_double] + [ctypes.c_void_p] * 5)
+            self._y = np.zeros(n + 1)
+            self._y_pred = np.zeros(n + 1)
+            self._t = np.zeros(n + 1)
+            self._corrector_vectors = (self._y.ctypes.data, self._y_pred.ctypes.data, self._t.ctypes.data)
+            self._dy = np.zeros(n + 1)
+            self._pivots = np.zeros(n + 1, np.int32)
+            self._out = np.zeros(5)  # [norm, iterations, converged, evaluations, solves]
+            self._corrector_args = (lapack[0], lapack[1], self._pivots.ctypes.data, self._dy.ctypes.data,
+                                    self._out.ctypes.data)
+
+    def correct(self, y_pred: np.ndarray, t: np.ndarray, theta, *, tol: float, max_iter: int, step_tol: float,
+                norm_scale: float):
+        """Newton on [S(U, Lambda); t . (y - y_pred)] = 0 from y_pred, in one call of the C corrector.
+
+        The iteration of ``continuation._Problem.correct`` (same solves, same tests); returns
+        ``(y, norm, iterations, converged)`` with ``matrix`` holding [J_U, J_Lambda; t] at y, or
+        None when this evaluator has no corrector (no compiled library or no scipy).
+        """
+        if getattr(self, "_corrector", None) is None:
+            return None
+        self.theta[:] = theta
+        self._y_pred[:] = y_pred  # into buffers whose addresses the call takes
+        self._t[:] = t
+        d, r, i, p = self._native_args
+        if self._corrector(d, r, i, p, self.eta_b, *self._corrector_vectors, float(tol), int(max_iter),
+                           float(step_tol), float(norm_scale), *self._corrector_args) != 0:
+            raise RuntimeError("evaluation of the harmonic-balance sample function failed")
+        out = self._out
+        return self._y.copy(), float(out[0]), int(out[1]), bool(out[2])
+
+    @property
+    def corrector_counts(self) -> tuple[int, int]:
+        """(evaluations, LU solves) done inside the C corrector so far (0, 0 without one)."""
+        out = getattr(self, "_out", None)
+        return (0, 0) if out is None else (int(out[3]), int(out[4]))
+
+    def _into_native(self, coefficients, mesh_frequency, theta):
+        """:meth:`into` in one call of the C kernel."""
+        try:
+            self._u[:] = coefficients  # the continuation passes a flat vector
+        except ValueError:
+            self._u[:] = np.reshape(coefficients, -1)
+        self.theta[:] = theta
+        d, r, i, p = self._native_args
+        if self._native(d, r, i, p, float(mesh_frequency), self.eta_b) != 0:
+            raise RuntimeError("evaluation of the harmonic-balance sample function failed")
+        return self._residual
 
     def into(self, coefficients, mesh_frequency, theta):
         """Fill ``matrix[:n, :n+1]`` with [J_U, J_Lambda]; return the residual (``rhs[:n]``)."""

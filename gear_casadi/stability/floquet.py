@@ -35,7 +35,14 @@ the :class:`~gear_casadi.equations.MechanicalSystem` interface):
     CasADi (:func:`_fold_step`, folded over chunks of 64, 8 and 1 steps, variants for
     0..3 squarings) over the same nodes and with the same step rule, scaling and
     polynomial; it agrees with the numpy kernels to ~1e-14 and takes ~0.6 us a step
-    (the baseline's K = 96 orbits: ~60 us instead of ~0.5 ms).  Otherwise the node
+    (the baseline's K = 96 orbits: ~60 us instead of ~0.5 ms).  Around it, two small
+    hand-written C routines replace the Python steps of one orbit: the switching roots
+    of affine switching functions and the smooth pieces (:data:`_PIECES_SOURCE`: grid
+    signs, the safeguarded Newton of :func:`_root_functions`, roots mod 2 pi, sorted),
+    and the driver of the product (:data:`_PRODUCT_DRIVER_SOURCE`: steps allocated to
+    the pieces, Gauss nodes placed, the chunk folds chained, step count and scaling
+    corrected) -- the same arithmetic (the multipliers agree bit for bit on the
+    baseline's 1T branch), about 10 us less Python per orbit.  Otherwise the node
     Jacobians run as one flat SX algorithm in the virtual machine and the numpy
     kernels work on transposed, contiguous stacks.
 
@@ -859,6 +866,176 @@ def _fold_step(system: MechanicalSystem, harmonics: int, squarings: int) -> ca.F
 
 _FOLD_FUNCTIONS: dict = {}
 
+#: C driver of the compiled product, appended to the fold library (GC_FOLD_CALL dispatches to the
+#: generated folds).  The loop of FloquetSolver._monodromy_compiled: steps allocated to the smooth
+#: pieces (_allocate's rule), Gauss nodes and step lengths placed (_FoldBatch.place), the chunk
+#: folds chained (64, 8, 1 steps), and the step count and the scaling corrected from the rate and
+#: max ||Omega|| that come out of the loop -- the same arithmetic, in one call.
+_PRODUCT_DRIVER_SOURCE = r"""
+#include <math.h>
+static casadi_int gc_bucket(casadi_int k) {  /* _bucket: 2^j or 1.5 2^j, at least MIN_STEPS */
+  casadi_int j = 0, p;
+  if (k < GC_MIN_STEPS) k = GC_MIN_STEPS;
+  while ((k >> (j + 1)) > 0) ++j;
+  p = (casadi_int) 1 << j;
+  if (p >= k) return p;
+  if (3 * (p >> 1) >= k) return 3 * (p >> 1);
+  return 2 * p;
+}
+
+/* status in out[2]: 0 done, 1 the numpy kernels must do it, 2 more than cap steps (out[0]),
+   3 an allocation _allocate's fast rule does not cover; out[0], out[1] the steps and squarings */
+CASADI_SYMBOL_EXPORT int gear_casadi_floquet_product(
+    casadi_int n, casadi_int m, const casadi_real* edges, const casadi_real* lengths, casadi_int K,
+    casadi_int adapt, casadi_int s, casadi_real P, casadi_real omega, casadi_real lam, const casadi_real* c,
+    const casadi_real* theta, casadi_int cap, casadi_real* u, casadi_real* acc_a, casadi_real* acc_b,
+    casadi_int* ks, casadi_int* iw, casadi_real* w, casadi_int* out, casadi_real* M) {
+  const casadi_real g0 = 0.5 - sqrt(15.0) / 10.0, g2 = 0.5 + sqrt(15.0) / 10.0;
+  casadi_int k_changes = 0, s_changes = 0, i, j, q;
+  casadi_real omega_buf[1], lam_buf[1], *acc = acc_a;
+  omega_buf[0] = omega;
+  lam_buf[0] = lam;
+  for (;;) {
+    casadi_int done, sum = 0, imax = 0, chunk_index;
+    if (K > cap) { out[0] = K; out[1] = s; out[2] = 2; return 0; }
+    if (m == 1) {
+      ks[0] = K;
+    } else {
+      casadi_real tot = 0.0;
+      if (m >= 8) { out[0] = K; out[1] = s; out[2] = 3; return 0; }
+      for (i = 0; i < m; ++i) tot += lengths[i];
+      for (i = 0; i < m; ++i) {
+        casadi_real v = nearbyint((casadi_real) K * lengths[i] / tot);  /* round half to even */
+        ks[i] = v < 1.0 ? 1 : (casadi_int) v;
+        sum += ks[i];
+        if (lengths[i] > lengths[imax]) imax = i;
+      }
+      ks[imax] += K - sum;
+      if (ks[imax] < 1) { out[0] = K; out[1] = s; out[2] = 3; return 0; }
+    }
+    for (i = 0, q = 0; i < m; ++i) {
+      const casadi_real hph = lengths[i] / (casadi_real) ks[i];
+      for (j = 0; j < ks[i]; ++j, ++q) {
+        const casadi_real start = edges[i] + (casadi_real) j * hph;
+        u[4 * q] = start + hph * g0;
+        u[4 * q + 1] = start + hph * 0.5;
+        u[4 * q + 2] = start + hph * g2;
+        u[4 * q + 3] = hph / omega;
+      }
+    }
+    for (i = 0; i < n * n + 2; ++i) acc_a[i] = 0.0;
+    for (i = 0; i < n; ++i) acc_a[i * n + i] = 1.0;
+    acc = acc_a;
+    for (done = 0, chunk_index = 0; chunk_index < 3; ++chunk_index) {
+      const casadi_int chunk = chunk_index == 0 ? 64 : chunk_index == 1 ? 8 : 1;
+      while (K - done >= chunk) {
+        const casadi_real* arg[GC_SZ_ARG];
+        casadi_real* res[GC_SZ_RES];
+        casadi_real* next = acc == acc_a ? acc_b : acc_a;
+        arg[0] = acc; arg[1] = u + 4 * done; arg[2] = c; arg[3] = omega_buf; arg[4] = lam_buf; arg[5] = theta;
+        res[0] = next;
+        if (GC_FOLD_CALL(chunk, s, arg, res, iw, w)) return 1;
+        acc = next;
+        done += chunk;
+      }
+    }
+    if (adapt && k_changes < 2) {  /* the step rule h max(rho, Lambda) <= STEP_RATE */
+      const casadi_real rho = sqrt(acc[n * n]);
+      casadi_int need = (casadi_int) ceil(P * (rho >= lam ? rho : lam) / GC_STEP_RATE);
+      if (need < 2 * m) need = 2 * m;
+      need = gc_bucket(need);
+      if (need > K || 2 * need <= K) { K = need; ++k_changes; continue; }
+    }
+    {
+      const casadi_real norm = acc[n * n + 1];
+      casadi_int need_s = 0;
+      if (!isfinite(norm)) { out[0] = K; out[1] = s; out[2] = 1; return 0; }
+      if (norm > 0.5) {
+        need_s = (casadi_int) ceil(log2(norm / 0.5));
+        if (need_s < 0) need_s = 0;
+      }
+      if (need_s > GC_MAX_SQUARINGS || s_changes > 2) { out[0] = K; out[1] = s; out[2] = 1; return 0; }
+      if (need_s != s) { s = need_s; ++s_changes; continue; }
+    }
+    break;
+  }
+  for (i = 0; i < n; ++i)
+    for (j = 0; j < n; ++j) M[i * n + j] = acc[j * n + i];  /* acc holds vec(M) column-major */
+  out[0] = K; out[1] = s; out[2] = 0;
+  return 0;
+}
+"""
+
+
+def _product_driver_source(funcs: dict, sz_arg: int, sz_res: int) -> str:
+    """:data:`_PRODUCT_DRIVER_SOURCE` with its dispatch to the generated folds ``funcs``."""
+    cases = "\n".join(f"    case {c * 8 + sq}: return {f.name()}(arg, res, iw, w, 0);"
+                      for (c, sq), f in sorted(funcs.items()))
+    return (f"#define GC_MIN_STEPS {_MIN_STEPS}\n#define GC_STEP_RATE {_STEP_RATE!r}\n"
+            f"#define GC_MAX_SQUARINGS {_FOLD_SQUARINGS[-1]}\n#define GC_SZ_ARG {max(sz_arg, 6)}\n"
+            f"#define GC_SZ_RES {max(sz_res, 1)}\n"
+            "static int GC_FOLD_CALL(casadi_int chunk, casadi_int s, const casadi_real** arg, casadi_real** res,\n"
+            "                        casadi_int* iw, casadi_real* w) {\n"
+            "  switch (chunk * 8 + s) {\n" + cases + "\n    default: return 1;\n  }\n}\n"
+            + _PRODUCT_DRIVER_SOURCE)
+
+
+class _ProductDriver:
+    """The C driver of one fold library: ``(M, K, s)`` or a status for the Python paths."""
+
+    def __init__(self, library, loaded: dict, n: int):
+        import ctypes
+
+        from ..native import c_function
+
+        P, L, D = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
+        self.fn = c_function(library, "gear_casadi_floquet_product", ctypes.c_int,
+                             [L, L, P, P, L, L, L, D, D, D, P, P, L, P, P, P, P, P, P, P, P])
+        self.n = n
+        self.iw = np.zeros(max(1, max(f.sz_iw() for f in loaded.values())), np.int64)
+        self.w = np.zeros(max(1, max(f.sz_w() for f in loaded.values())))
+        self.acc_a, self.acc_b = np.zeros(n * n + 2), np.zeros(n * n + 2)
+        self.ks = np.zeros(8, np.int64)
+        self.out = np.zeros(3, np.int64)
+        self.M = np.zeros((n, n))
+        self.lengths = None
+        self._grow(256)
+
+    def _grow(self, cap: int) -> None:
+        self.cap = cap
+        self.u = np.zeros((cap, 4))
+        self._work = (self.u.ctypes.data, self.acc_a.ctypes.data, self.acc_b.ctypes.data, self.ks.ctypes.data,
+                      self.iw.ctypes.data, self.w.ctypes.data, self.out.ctypes.data, self.M.ctypes.data)
+
+    def _inputs(self, m: int, n_c: int, n_theta: int) -> None:
+        """Buffers for the per-call inputs (their addresses are taken once)."""
+        self.edges, self.lengths = np.zeros(m + 1), np.zeros(m)
+        self.c, self.theta = np.zeros(n_c), np.zeros(max(1, n_theta))
+        self._in = (self.edges.ctypes.data, self.lengths.ctypes.data, self.c.ctypes.data, self.theta.ctypes.data)
+
+    def __call__(self, edges, lengths, K, adapt, s, P, omega, lam, c, theta):
+        """``(M, K, s, status)``; status 0 done, 1 numpy kernels, 3 Python's allocation."""
+        m = len(lengths)
+        if getattr(self, "lengths", None) is None or self.lengths.size != m or self.c.size != c.size \
+                or self.theta.size != max(1, theta.size):
+            self._inputs(m, c.size, theta.size)
+        self.edges[:] = edges
+        self.lengths[:] = lengths
+        self.c[:] = c
+        self.theta[: theta.size] = theta
+        e, l_, c_, th = self._in
+        out = self.out
+        while True:
+            if self.fn(self.n, m, e, l_, K, int(adapt), s, P, omega, lam, c_, th, self.cap, *self._work) != 0:
+                raise RuntimeError("evaluation of the compiled Floquet product failed")
+            if out[2] != 2:
+                return self.M.copy(), int(out[0]), int(out[1]), int(out[2])
+            self._grow(max(2 * self.cap, int(out[0])))
+
+
+_FOLD_DRIVERS: dict = {}
+
+
 
 def _product_fold_functions(system: MechanicalSystem, harmonics: int):
     """Compiled folds of :func:`_fold_step` over 64, 8 and 1 steps, {(chunk, s): Function}, or None.
@@ -888,16 +1065,36 @@ def _product_fold_functions(system: MechanicalSystem, harmonics: int):
                 raw[f"{c}_{sq}"] = ca.Function(f"floquet_fold_{c}_s{sq}", [acc0, U, CF, OM, L, TH],
                                                [F(acc0, U, CF, OM, L, TH)],
                                                ["acc", "u", "c", "omega", "mesh_frequency", "theta"], ["acc_out"])
+        by_step = {(int(k.split("_")[0]), int(k.split("_")[1])): f for k, f in raw.items()}
+        driver_source = _product_driver_source(by_step, max(f.sz_arg() for f in raw.values()),
+                                               max(f.sz_res() for f in raw.values()))
+        driver = None
         try:
-            loaded, _ = compile_functions(raw, stem="floquet_fold")
+            try:
+                loaded, library = compile_functions(raw, stem="floquet_fold", extra_source=driver_source)
+                _ProductDriver(library, loaded, n)  # loads the symbol: a library without it falls back here
+                driver = (library, loaded, n)
+            except (CompilerError, OSError, AttributeError):  # the folds without their C driver
+                loaded, _ = compile_functions(raw, stem="floquet_fold")
             funcs = {(int(k.split("_")[0]), int(k.split("_")[1])): f for k, f in loaded.items()}
         except (CompilerError, RuntimeError) as exc:
             import sys
 
             print(f"gear_casadi: compiling the Floquet product failed ({exc}); using numpy", file=sys.stderr)
+        with _NODE_LOCK:
+            _FOLD_DRIVERS[key] = (jac, driver if funcs is not None else None)
     with _NODE_LOCK:
         _FOLD_FUNCTIONS[key] = (jac, funcs)
     return funcs
+
+
+def _product_driver(system: MechanicalSystem, harmonics: int):
+    """A C driver of :func:`_product_fold_functions`' library with its own buffers, or None."""
+    key = (id(system.rhs_jacobian), system.n_state, system.layout.size, harmonics)
+    hit = _FOLD_DRIVERS.get(key)
+    if hit is None or hit[0] is not system.rhs_jacobian or hit[1] is None:
+        return None
+    return _ProductDriver(*hit[1])
 
 
 class _FoldBatch:
@@ -1108,13 +1305,115 @@ def _compiled_root_functions(R: int) -> dict:
     return {c: loaded[str(c)] for c in fns}
 
 
+#: C of the affine switching roots and the smooth pieces in one call: the arithmetic of
+#: _SwitchingRoots.phases (grid signs, the iteration of _root_functions per bracket, roots taken
+#: mod 2 pi and sorted) and FloquetSolver._pieces, written out so that one call replaces about
+#: twenty numpy and CasADi calls per orbit.
+_PIECES_SOURCE = r"""
+#include <math.h>
+/* D: n_switch x nc rows of the switching series (S C with s0 added to the mean), G: n_switch x grid
+   their values on the grid (D E_T, from BLAS as in the numpy path).  Writes the sorted roots (phases in [0, 2 pi)),
+   their number, the piece edges and lengths; returns the number of pieces, or -1 if there are
+   more than cap roots. */
+CASADI_SYMBOL_EXPORT casadi_int gear_casadi_switching_pieces(
+    casadi_int n_switch, casadi_int nc, casadi_int grid, casadi_int max_newton, casadi_int cap,
+    const casadi_real* D, const casadi_real* G, casadi_real* roots, casadi_real* edges,
+    casadi_real* lengths, casadi_int* n_roots) {
+  const casadi_real two_pi = 2.0 * 3.14159265358979323846, h = two_pi / (casadi_real) grid;
+  const casadi_int R = (nc - 1) / 2;
+  casadi_int i, q, k, r, it, count = 0, m, kept;
+  for (i = 0; i < n_switch; ++i) {
+    const casadi_real *g = G + i * grid, *d = D + i * nc;
+    for (q = 0; q < grid; ++q) {
+      const casadi_int next = (q + 1) % grid;
+      casadi_real a, b, fa, fb, x;
+      if ((g[q] >= 0.0) == (g[next] >= 0.0)) continue;
+      if (count == cap) return -1;
+      a = q * h;
+      b = a + h;
+      fa = g[q];
+      fb = g[next];
+      /* safeguarded Newton from the secant of the bracket (_root_functions) */
+      x = a - fa * (b - a) / (fb - fa);
+      for (it = 0; it < max_newton; ++it) {
+        const casadi_real c1 = cos(x), s1 = sin(x);
+        casadi_real cr = c1, sr = s1, f = d[0], df = 0.0, xn, t;
+        int left;
+        for (r = 1; r <= R; ++r) {
+          f = f + d[2 * r - 1] * cr + d[2 * r] * sr;
+          df = df + r * (d[2 * r] * cr - d[2 * r - 1] * sr);
+          t = cr * c1 - sr * s1;
+          sr = sr * c1 + cr * s1;
+          cr = t;
+        }
+        left = (f > 0.0) == (fa > 0.0);
+        if (left) { a = x; fa = f; } else { b = x; }
+        xn = x - f / df;
+        x = (xn >= a && xn <= b) ? xn : 0.5 * (a + b);
+      }
+      /* np.mod: the remainder with the divisor's sign */
+      x = fmod(x, two_pi);
+      if (x != 0.0 && x < 0.0) x += two_pi;
+      roots[count++] = x;
+    }
+  }
+  *n_roots = count;
+  for (i = 1; i < count; ++i) { /* insertion sort: a few roots */
+    const casadi_real v = roots[i];
+    for (k = i - 1; k >= 0 && roots[k] > v; --k) roots[k + 1] = roots[k];
+    roots[k + 1] = v;
+  }
+  /* FloquetSolver._pieces: [0, roots, 2 pi], pieces shorter than 1e-12 dropped */
+  if (count == 0) {
+    edges[0] = 0.0; edges[1] = two_pi; lengths[0] = two_pi;
+    return 1;
+  }
+  edges[0] = 0.0;
+  for (i = 0; i < count; ++i) edges[i + 1] = roots[i];
+  edges[count + 1] = two_pi;
+  m = count + 1;
+  for (i = 0; i < m; ++i) lengths[i] = edges[i + 1] - edges[i];
+  for (i = 0, kept = 0; i < m; ++i) kept += lengths[i] > 1e-12;
+  if (kept != m) {
+    casadi_int j = 0;
+    for (i = 0; i < m; ++i)
+      if (lengths[i] > 1e-12) edges[j++] = edges[i];
+    edges[j] = two_pi;
+    edges[0] = 0.0;
+    m = j;
+    for (i = 0; i < m; ++i) lengths[i] = edges[i + 1] - edges[i];
+  }
+  return m;
+}
+"""
+
+
+@functools.lru_cache(maxsize=1)
+def _pieces_kernel():
+    """The ctypes function of :data:`_PIECES_SOURCE` (compiled once), or None without a compiler."""
+    import ctypes
+
+    from ..native import CompilerError, c_function, compile_functions
+
+    try:
+        _, library = compile_functions({}, stem="floquet_pieces", extra_source=_PIECES_SOURCE)
+        return c_function(library, "gear_casadi_switching_pieces", ctypes.c_longlong,
+                          [ctypes.c_longlong] * 5 + [ctypes.c_void_p] * 6)
+    except (CompilerError, OSError, AttributeError, RuntimeError):
+        return None
+
+
 class _SwitchingRoots:
     """Times where a switching function changes sign along a Fourier-series orbit.
 
     Affine switching functions s = S(theta) p + s0(theta) (the dead zone's
     p_i -+ b_i) give trigonometric polynomials whose roots are found in numpy;
     any other switching function is evaluated through CasADi with
-    Illinois-regula-falsi refinement.
+    Illinois-regula-falsi refinement.  A system with ``switching_offset`` (the
+    transmission errors that closed loops carry) switches where
+    ``switching(p) + switching_offset(t)`` changes sign: the offset along the orbit,
+    t = phase / omega, enters as its Fourier series in the phase (R harmonics, from
+    its values on the grid), added to the series of the switching functions.
     """
 
     _MAX_NEWTON = 12
@@ -1126,6 +1425,7 @@ class _SwitchingRoots:
         self.compiled = compiled
         sw = system.switching
         self.fn = sw
+        self._time_offset = getattr(system, "switching_offset", None)
         self.n_switch = int(sw.size1_out(0) * sw.size2_out(0))
         ph = 2.0 * math.pi * np.arange(grid) / grid
         r = np.arange(1, harmonics + 1)
@@ -1136,6 +1436,11 @@ class _SwitchingRoots:
         self.E_T = np.ascontiguousarray(E.T)
         self.r = r.astype(float)
         self._next = (np.arange(grid) + 1) % grid
+        # the discrete analysis on the grid: coefficients = values @ analysis (R < grid / 2)
+        self._analysis = E * np.where(np.arange(2 * harmonics + 1) == 0, 1.0, 2.0) / grid
+        self._grid_phases = ph
+        self._offset_map = self._time_offset.map(grid) if self._time_offset is not None else None
+        self._offset_key = None
         self.affine = None
         if self.n_switch == 0:
             return
@@ -1160,19 +1465,83 @@ class _SwitchingRoots:
             self._theta_key = key
         return self._S, self._s0
 
-    def phases(self, C: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """Sorted phases omega*t in (0, 2 pi) of the sign changes."""
+    def _offset_series(self, theta: np.ndarray, mesh_frequency, omega) -> np.ndarray | None:
+        """(n_switch, 2R+1) series in the phase of ``switching_offset`` along t = phase / omega, or None."""
+        if self._offset_map is None:
+            return None
+        if mesh_frequency is None or omega is None:
+            raise ParameterError("a system with switching offsets needs the mesh frequency and omega for its roots")
+        key = (theta.tobytes(), float(mesh_frequency), float(omega))
+        if key != self._offset_key:
+            t = (self._grid_phases / float(omega))[None, :]
+            values = np.array(self._offset_map(t, float(mesh_frequency), theta), dtype=float)
+            self._offset_coefficients = values.reshape(self.n_switch, self.grid) @ self._analysis
+            self._offset_key = key
+        return self._offset_coefficients
+
+    def pieces(self, C: np.ndarray, theta: np.ndarray, mesh_frequency=None, omega=None):
+        """``(edges, lengths, phases)``: the smooth pieces of [0, 2 pi] and the sorted switching phases.
+
+        :meth:`phases` and :meth:`FloquetSolver._pieces` in one C call (:data:`_PIECES_SOURCE`) for
+        compiled solvers with affine switching functions; the numpy path otherwise.
+        """
+        kernel = self._kernel() if self.compiled and self.affine is not None and self.n_switch else None
+        if kernel is None:
+            ph = self.phases(C, theta, mesh_frequency, omega)
+            return FloquetSolver._pieces(ph) + (ph,)
+        S, s0 = self._affine_parts(theta)
+        D = self._D
+        np.matmul(S, C, out=D)
+        D[:, 0] += s0
+        offset = self._offset_series(theta, mesh_frequency, omega)
+        if offset is not None:
+            D += offset
+        np.matmul(D, self.E_T, out=self._G)
+        while True:
+            m = kernel(self.n_switch, D.shape[1], self.grid, self._MAX_NEWTON, self._roots_out.size,
+                       *self._kernel_args)
+            if m >= 0:
+                break
+            self._kernel_buffers(2 * self._roots_out.size)
+        count = int(self._n_roots[0])
+        return self._edges[: m + 1].copy(), self._lengths[:m].copy(), self._roots_out[:count].copy()
+
+    def _kernel(self):
+        if getattr(self, "_kernel_fn", False) is False:
+            self._kernel_fn = _pieces_kernel()
+            if self._kernel_fn is not None:
+                self._D = np.zeros((self.n_switch, self.E_T.shape[0]))  # n_switch x (2R + 1)
+                self._kernel_buffers(64)
+        return self._kernel_fn
+
+    def _kernel_buffers(self, cap: int) -> None:
+        self._G = np.zeros((self.n_switch, self.grid))
+        self._roots_out = np.zeros(cap)
+        self._edges = np.zeros(cap + 2)
+        self._lengths = np.zeros(cap + 1)
+        self._n_roots = np.zeros(1, np.int64)
+        self._kernel_args = (self._D.ctypes.data, self._G.ctypes.data,
+                             self._roots_out.ctypes.data, self._edges.ctypes.data, self._lengths.ctypes.data,
+                             self._n_roots.ctypes.data)
+
+    def phases(self, C: np.ndarray, theta: np.ndarray, mesh_frequency=None, omega=None) -> np.ndarray:
+        """Sorted phases omega*t in (0, 2 pi) of the sign changes (Lambda and omega: for switching offsets)."""
         if self.n_switch == 0:
             return np.zeros(0)
+        offset = self._offset_series(theta, mesh_frequency, omega)
         if self.affine is not None:
             S, s0 = self._affine_parts(theta)
             D = S @ C
             D[:, 0] += s0
+            if offset is not None:
+                D += offset
             G = D @ self.E_T
             return self._refine_affine(D, G)
         P = C @ self.E_T
         G = np.array(self.fn(P, theta), dtype=float).reshape(self.n_switch, self.grid)
-        return self._refine_general(C, G, theta)
+        if offset is not None:
+            G = G + offset @ self.E_T
+        return self._refine_general(C, G, theta, offset)
 
     def _brackets(self, G: np.ndarray):
         pos = G >= 0.0
@@ -1246,7 +1615,7 @@ class _SwitchingRoots:
                     break
         return np.sort(np.mod(x, 2.0 * math.pi))
 
-    def _refine_general(self, C: np.ndarray, G: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    def _refine_general(self, C: np.ndarray, G: np.ndarray, theta: np.ndarray, offset=None) -> np.ndarray:
         i, a, b, fa, fb = self._brackets(G)
         if i.size == 0:
             return np.zeros(0)
@@ -1259,6 +1628,9 @@ class _SwitchingRoots:
             ph = x[:, None] * r
             p = C[:, :1] + C[:, 1::2] @ np.cos(ph).T + C[:, 2::2] @ np.sin(ph).T
             f = np.array(self.fn(p, theta), dtype=float).reshape(self.n_switch, i.size)[i, cols]
+            if offset is not None:  # the offset's series of switching function i at x
+                f = f + offset[i, 0] + np.einsum("kr,kr->k", offset[i, 1::2], np.cos(ph)) \
+                    + np.einsum("kr,kr->k", offset[i, 2::2], np.sin(ph))
             same = np.sign(f) == np.sign(fb)
             fa = np.where(same, 0.5 * fa, fb)
             a = np.where(same, a, b)
@@ -1337,8 +1709,10 @@ class FloquetSolver:
         if self.method == "product":
             self._node_functions, self.compiled = _node_jacobian_functions(system, bool(compiled))
             self._roots = _SwitchingRoots(system, self.harmonics, self.grid, compiled=self.compiled)
+            self._driver = None
             if self.compiled:
                 self._folds = _product_fold_functions(system, self.harmonics)
+                self._driver = _product_driver(system, self.harmonics) if self._folds is not None else None
             self._fold_batches: dict[int, _FoldBatch] = {}
             self._squarings = 1
             self._last_K = 0
@@ -1474,8 +1848,7 @@ class FloquetSolver:
 
     def _monodromy(self, C, lam, th, P, omega):
         """(M, steps K, switching phases) of the product method; raises _ProductFailure."""
-        ph_roots = self._roots.phases(C, th)
-        edges, lengths = self._pieces(ph_roots)
+        edges, lengths, ph_roots = self._roots.pieces(C, th, lam, omega)
         m = len(lengths)
         K = self.steps if self.steps is not None else self._auto_steps
         K = max(K, m) if self.steps is not None else _bucket(max(K, 2 * m))
@@ -1508,6 +1881,21 @@ class FloquetSolver:
         wrong (rarely: both follow the previous orbit) is corrected by running it again.
         """
         n, m = self.system.n_state, len(lengths)
+        if self._driver is not None:  # the loop below in one C call
+            try:
+                M, K_out, s_out, status = self._driver(edges, lengths, K, self.steps is None, self._squarings, P,
+                                                        omega, lam, C.reshape(-1), th)
+            except RuntimeError as exc:
+                raise _ProductFailure(str(exc), K) from None
+            if status == 0:
+                self._squarings = s_out
+                if self.steps is None:
+                    self._auto_steps = K_out
+                return M, K_out
+            if status == 1:
+                self._squarings = s_out
+                return None
+            # status 3: an allocation beyond the driver's rule; the loop below, from the same start
         s = self._squarings
         k_changes = s_changes = 0
         while True:
