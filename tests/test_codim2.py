@@ -229,6 +229,73 @@ def test_neimark_sacker_curve_of_a_combination_tongue():
     assert np.angle(complex(*ch["multiplier"])) == pytest.approx(np.angle(complex(*ch["target"])), abs=1e-6)
 
 
+def test_neimark_sacker_tongue_of_the_shipped_idler_train():
+    """The idler train of models/ with its second mesh in anti-phase (phase 0.5) loses its 1T motion
+    to a combination resonance bounded by two Neimark-Sacker points; followed in (Lambda, phase) the
+    tongue closes as the meshes come back towards phase.  Against one-parameter frequency responses
+    (multipliers along the branch, an independent location) on both sides of the tip."""
+    model = gc.load_model("models/idler_train.toml")
+    name = "mesh.idler-wheel.phase"
+    pmap = codim2.ParameterMap(model, name)
+    fr = gc.frequency_response(pmap.system(0.5), start=2.5, stop=0.9, harmonics=12)
+    ns = sorted((p for p in fr.special_points if p.kind == "neimark-sacker"), key=lambda p: p.mesh_frequency)
+    assert [round(p.mesh_frequency, 3) for p in ns] == [1.582, 1.718]
+    c = codim2.continue_special_point(model, ns[1], name, value=0.5, bounds=(0.5, 0.25), mesh_bounds=(0.9, 2.5),
+                                      harmonics=12, options=codim2.CurveOptions(criticality=0))
+    assert c.type == "neimark-sacker" and c.end == "boundary"
+    assert c.mesh_frequency[-1] == pytest.approx(ns[0].mesh_frequency, abs=1e-4)  # the tongue's other side
+    (tip,) = c.points_of_type("tip")
+    assert tip.parameter == pytest.approx(0.2793, abs=5e-4) and tip.mesh_frequency == pytest.approx(1.6475, abs=1e-3)
+    checks = list(c.checks) + [q.check for q in c.codim2]
+    assert max(ch["distance"] for ch in checks) < 1e-6  # |mu| = 1 on the exact orbit
+    # above the tip the frequency response has its two Neimark-Sacker points on the curve, below none
+    crossings = codim2.curve_crossings(c, 0.35, model)
+    fr = gc.frequency_response(pmap.system(0.35), start=1.9, stop=1.4, harmonics=12)
+    located = sorted(p.mesh_frequency for p in fr.special_points if p.kind == "neimark-sacker")
+    assert len(located) == 2 and np.allclose(sorted(crossings), located, atol=2e-4)
+    fr = gc.frequency_response(pmap.system(0.27), start=1.9, stop=1.4, harmonics=12)
+    assert not [p for p in fr.special_points if p.kind == "neimark-sacker"]
+
+
+def test_switch_at_a_fold_flip_onto_the_period_doubling_curve():
+    """The fold curve of the baseline's second softening resonance in (Lambda, zeta) crosses a
+    period-doubling of the unstable middle branch of its hysteresis (a fold-flip), which no
+    one-parameter branch at the chart's seed value reaches.  Switched onto there, the
+    period-doubling curve passes through the same point, and where it crosses zeta = 0.03 the
+    frequency response at zeta = 0.03 (multipliers along the branch, through its folds) locates
+    period-doublings."""
+    model = gc.load_model("models/al_shyyab_2005.toml")
+    pmap = codim2.ParameterMap(model, "damping_ratio")
+    fr = gc.frequency_response(pmap.system(0.05), start=1.0, stop=2.0, harmonics=12)
+    fold = min((p for p in fr.special_points if p.kind == "fold"), key=lambda p: abs(p.mesh_frequency - 1.2405))
+    box = {"bounds": (0.02, 0.2), "mesh_bounds": (0.5, 4.5)}
+    c = codim2.continue_special_point(model, fold, "damping_ratio", value=0.05, harmonics=12, parameter_map=pmap,
+                                      options=codim2.CurveOptions(check=False, criticality=0), **box)
+    (ff,) = c.points_of_type("fold-flip")
+    assert ff.mesh_frequency == pytest.approx(1.0582, abs=1e-3) and ff.parameter == pytest.approx(0.0339, abs=1e-3)
+    where = {"mesh_bounds": box["mesh_bounds"], "value_bounds": box["bounds"]}
+    assert codim2.codim2_switches([c], **where) == [(0, ff)]
+    pd = codim2.switch_at_codim2(model, c, ff, parameter_map=pmap,
+                                 options=codim2.CurveOptions(check=False, criticality=0), **box)
+    assert codim2.codim2_switches([c, pd], **where) == []  # each passes the other's fold-flip
+    assert pd.type == "period-doubling" and pd.end == "boundary"
+    (back,) = pd.points_of_type("fold-flip")
+    assert back.mesh_frequency == pytest.approx(ff.mesh_frequency, abs=1e-8)
+    assert back.parameter == pytest.approx(ff.parameter, abs=1e-8)
+    (tip,) = pd.points_of_type("tip")
+    assert tip.parameter == pytest.approx(0.0403, abs=5e-4)
+    crossings = codim2.curve_crossings(pd, 0.03, model)
+    assert len(crossings) == 2
+    # traced down from above the 2 omega_n1 tongue through the hysteresis (its middle branch, already
+    # unstable through a multiplier > 1, calls the second crossing a branch point)
+    fr = gc.frequency_response(pmap.system(0.03), start=2.2, stop=0.95, harmonics=12)
+    located = [p.mesh_frequency for p in fr.special_points if p.kind in ("period-doubling", "branch-point")]
+    for x in crossings:
+        assert min(abs(x - y) for y in located) < 1e-3
+    with pytest.raises(ParameterError):
+        codim2.switch_at_codim2(model, c, c.codim2[0] if c.codim2[0].type == "boundary" else tip, **box)
+
+
 def write_mathieu_model(path):
     text = open("models/gear_pair.toml").read()
     text = text.replace("half_backlash = 30e-6", "half_backlash = 0.0")
@@ -251,7 +318,15 @@ def test_cli_chart_json_out_resume_and_plot(tmp_path, capsys):
     tips = [q for q in data["codim2_points"] if q["type"] == "tip"]
     assert len(tips) == 1 and tips[0]["parameter"] == pytest.approx(4 * ZETA, rel=1e-3)
     assert {"type", "mesh_frequency", "parameter"} <= set(tips[0])
-    assert data["regions"] and data["regions"][0]["unstable"] == 1
+    assert data["tongue_regions"] and data["tongue_regions"][0]["unstable"] == 1
+    # the cells between the curves: outside the tongue the forced response, inside none (a linear train)
+    probed = [r for r in data["regions"] if r["probe"] is not None]
+    assert len({r["between_curves"] for r in probed}) == 2  # inside and outside the tongue, in 4 bands
+    assert len(probed) >= 7 and all(r["band"][0] <= r["probe"][1] <= r["band"][1] for r in probed)
+    for r in probed:
+        assert {"cell", "area", "probe", "stable_motions", "motions", "attractors", "method"} <= set(r)
+        inside = mathieu_pd_test(r["probe"][0], r["probe"][1]) < 0
+        assert r["stable_motions"] == (0 if inside else 1) and r["motions"] == ([] if inside else ["1T"])
     assert png.stat().st_size > 1000
     manifest = json.loads((out / "chart.json").read_text())
     assert manifest["complete"] and manifest["format"] == codim2.CHART_FORMAT
@@ -279,6 +354,8 @@ def test_cli_chart_rejects_bad_arguments(tmp_path, capsys):
     assert main([*base, "--from-value", "0.3", "--to-value", "0.3"]) == 2
     assert main([*base, "--from-value", "0.3", "--to-value", "0", "--kinds", "hopf"]) == 2
     assert main([*base, "--from-value", "0.3", "--to-value", "0", "--resume"]) == 2
+    assert main([*base, "--from-value", "0.3", "--to-value", "0", "--mark-value", "no-value"]) == 2
+    assert main([*base, "--from-value", "0.3", "--to-value", "0", "--count-motions", "guess"]) == 2
     assert "error" in capsys.readouterr().err
 
 
@@ -299,6 +376,61 @@ def test_plot_chart_draws_every_curve(mathieu):
     assert plot_chart([c], ax, regions=regions, marks={"2": 2.0}) is ax
     assert len(ax.lines) >= 2 and ax.patches
     plt.close(fig)
+
+
+def test_chart_cells_cut_the_box_along_the_curves():
+    from types import SimpleNamespace
+
+    # a parabola from the top edge down to a tip and back, and a vertical line across the box
+    lam = np.linspace(1.0, 3.0, 41)
+    tongue = SimpleNamespace(mesh_frequency=lam, values=0.1 + 0.4 * (lam - 2.0) ** 2 / 1.0 + 0.0 * lam)
+    line = SimpleNamespace(mesh_frequency=np.array([3.5, 3.5]), values=np.array([0.0, 0.5]))
+    cells = codim2.chart_cells([tongue, line], mesh_bounds=(0.5, 4.5), value_bounds=(0.0, 0.5), resolution=(200, 100))
+    assert cells.count == 3
+    inside, left, right = cells.cell_at(2.0, 0.3), cells.cell_at(0.7, 0.05), cells.cell_at(4.0, 0.25)
+    assert len({inside, left, right}) == 3 and 0 not in (inside, left, right)
+    assert cells.cell_at(2.0, 0.05) == left  # below the tip: outside the tongue, left of the line
+    # the inside of the parabola: its share of the box against the exact area
+    area = 2 * (2 / 3) * 0.4 * (0.4 / 0.4) ** 1.5 * (1.0) / (4.0 * 0.5)  # int (0.5 - y(l)) over |l - 2| < 1
+    share = np.mean(cells.labels == inside)
+    assert share == pytest.approx(area, rel=0.05)
+    filled = cells.filled()
+    assert np.all(filled > 0)
+    # a curve that ends inside the box does not separate anything
+    half = SimpleNamespace(mesh_frequency=np.array([1.0, 2.0]), values=np.array([0.25, 0.25]))
+    assert codim2.chart_cells([half], mesh_bounds=(0.5, 4.5), value_bounds=(0.0, 0.5)).count == 1
+    with pytest.raises(ParameterError):
+        codim2.chart_cells([half], mesh_bounds=(1.0, 1.0), value_bounds=(0.0, 0.5))
+
+
+def test_motion_label():
+    from gear_casadi.plotting.charts import motion_label
+
+    assert motion_label(["1T", "1T", "2T"]) == "2x1T+2T"
+    assert motion_label([]) == "none"
+    assert motion_label(["2T", "chaotic"]) == "2T+chaos"
+
+
+@pytest.mark.slow
+def test_baseline_motion_regions_hb_against_integration():
+    """The stable motions of every region of the baseline's (Lambda, kappa) chart: HB branches against NI."""
+    model = gc.load_model("models/al_shyyab_2005.toml")
+    curves, _ = codim2.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
+                                       options=codim2.CurveOptions(check=False, criticality=0))
+    box = {"mesh_bounds": (0.5, 4.5), "value_bounds": (0.0, 0.5)}
+    hb, cells = codim2.motion_regions(curves, model, "stiffness_amplitude", method="hb", **box)
+    ni, _ = codim2.motion_regions(curves, model, "stiffness_amplitude", method="ni", **box)
+    big = [k for k, r in enumerate(hb) if r["probe"] is not None and r["area"] > 0.02]
+    assert len(big) >= 6
+    for k in big:
+        # every stable HB orbit (1T, or 2T of a branch born at a period-doubling) is an attractor of the
+        # integration, and the integration finds no other 1T or 2T motion there (it may find longer
+        # periods, quasi-periodic or chaotic motions, which the branches do not have)
+        short = sorted(m for m in ni[k]["motions"] if m in ("1T", "2T"))
+        assert sorted(hb[k]["motions"]) == short, (hb[k], ni[k])
+    assert hb[cells.cell_at(2.8, 0.15) - 1]["motions"] == ["1T"]
+    # inside the 2 omega_n2 tongue at kappa = 0.3: the stable 2T born at its supercritical flip, alone
+    assert ni[cells.cell_at(3.72, 0.31) - 1]["motions"] == ["2T"]
 
 
 @pytest.mark.slow

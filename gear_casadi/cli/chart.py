@@ -43,6 +43,9 @@ def register(sub) -> None:
     p.add_argument("--mark", action="append", default=[], metavar="LABEL=LAMBDA",
                    help="with --plot: a vertical guide at LAMBDA labelled LABEL (repeatable), e.g. "
                         "--mark '2 omega_n1=1.921'")
+    p.add_argument("--mark-value", action="append", default=[], metavar="LABEL=VALUE",
+                   help="with --plot: a horizontal guide at NAME = VALUE labelled LABEL (repeatable), e.g. "
+                        "--mark-value 'Fig. 23=0.075'")
     p.add_argument("--kinds", type=_kinds, default=["fold", "period-doubling"], metavar="KIND,...",
                    help="which special points to continue: fold, period-doubling, neimark-sacker "
                         "(default fold,period-doubling)")
@@ -58,6 +61,9 @@ def register(sub) -> None:
                    help="high edge of the mesh-frequency range (default 4.5)")
     p.add_argument("--switch", action="store_true",
                    help="also continue the special points of the branches born at period-doublings")
+    p.add_argument("--switch-codim2", action="store_true",
+                   help="also follow the curve that starts at each fold-flip (the period-doubling curve through "
+                        "it, or the fold curve) and 1:1 / 1:2 resonance when no curve of the chart passes there")
     p.add_argument("--max-points", type=positive_int, default=2000, help="points per curve at most (default 2000)")
     p.add_argument("--max-step", type=positive_float, default=0.1,
                    help="largest arclength step in (coefficients, Lambda, p / |B - A|) (default 0.1)")
@@ -66,7 +72,15 @@ def register(sub) -> None:
     p.add_argument("--no-check", action="store_true",
                    help="do not shoot the exact orbit at the ends and codim-2 points")
     p.add_argument("--no-regions", action="store_true",
-                   help="do not probe the stability inside closed curves (tongues)")
+                   help="do not probe the regions between the curves at all")
+    p.add_argument("--count-motions", choices=("hb", "ni", "none"), default="hb",
+                   help="how the stable motions of each region between the curves are counted: hb (default: the "
+                        "stable orbits of the branches through the region's probe point), ni (the attractors "
+                        "reached by integration from the HB orbits and random states: isolas, quasi-periodic "
+                        "and chaotic motions too; slower), none")
+    p.add_argument("--motion-bands", type=positive_int, default=4, metavar="K",
+                   help="cut the regions between the curves into K bands of the parameter, each probed at "
+                        "its middle value (one frequency response per band; default 4)")
     p.add_argument("--json", action="store_true", help="print the curves and codim-2 points as JSON on stdout")
     p.add_argument("--out", metavar="DIR",
                    help="write each curve to DIR as soon as it is finished (curve_K.csv, curve_K.json, listed "
@@ -79,11 +93,13 @@ def register(sub) -> None:
 
 
 def _options(args) -> dict:
+    # how the regions are probed does not change the curves: not among the options --resume compares
     return {"parameter": args.parameter, "from_value": args.value_from, "to_value": args.value_to,
             "kinds": list(args.kinds), "set": [[k, v] for k, v in args.fixed],
             "period_multiple": args.period_multiple, "harmonics": args.harmonics, "from": args.start,
             "to": args.stop, "switch": args.switch, "max_points": args.max_points, "max_step": args.max_step,
-            "criticality": args.criticality, "check": not args.no_check, "seed_value": _seed_value(args)}
+            "criticality": args.criticality, "check": not args.no_check, "seed_value": _seed_value(args),
+            "switch_codim2": args.switch_codim2}
 
 
 def _seed_value(args) -> float:
@@ -102,6 +118,7 @@ def run(args) -> int:
     if args.start == args.stop:
         raise ParameterError(f"--from and --to must differ, got {args.start:g} twice")
     _marks(args.mark)  # a bad guide fails now, not after the computation
+    _marks(args.mark_value, option="--mark-value")
     check_outputs(out=args.out, plot=args.plot, resume=args.resume,
                   holds=("chart.json", "a chart") if args.out else None)
     model = read_model(args)
@@ -151,24 +168,36 @@ def run(args) -> int:
     finally:
         if progress is not None:
             progress.close()
-    regions = []
+    tongues, regions, cells = [], [], None
     if not args.no_regions:
-        regions = codim2.tongue_regions(curves, model, args.parameter, overrides=overrides)
+        tongues = codim2.tongue_regions(curves, model, args.parameter, overrides=overrides)
+        drawn = [c for c in curves if len(c) >= 2]
+        if args.count_motions != "none" and drawn:
+            progress = TextProgress() if args.progress else None
+            try:
+                regions, cells = codim2.motion_regions(
+                    drawn, model, args.parameter, overrides=overrides, mesh_bounds=(args.start, args.stop),
+                    value_bounds=(args.value_from, args.value_to), method=args.count_motions,
+                    harmonics=args.harmonics, period_multiple=args.period_multiple, bands=args.motion_bands,
+                    progress=progress)
+            finally:
+                if progress is not None:
+                    progress.close()
     ok = all(c.success for c in curves)
+    written = {"regions": regions, "tongue_regions": [_region_dict(r, indices) for r in tongues]}
     if writer is not None:
-        writer.finish(success=ok, regions=[_region_dict(r, indices) for r in regions],
-                      seeds=[_seed_dict(s) for s in seeds])
+        writer.finish(success=ok, seeds=[_seed_dict(s) for s in seeds], **written)
         print(f"wrote {writer.manifest}", file=sys.stderr)
     if args.plot:
-        _plot(curves, regions, model, args)
+        _plot(curves, tongues, regions, cells, model, args)
     if args.json:
         print_json({**meta, "success": ok, "seeds": [_seed_dict(s) for s in seeds],
                     "curves": [{**c.to_dict(), "seed_index": k} for k, c in zip(indices, curves)],
                     "codim2_points": [{**q.to_dict(c.parameter), "curve": k, "curve_type": c.type}
                                       for k, c in zip(indices, curves) for q in c.codim2],
-                    "regions": [_region_dict(r, indices) for r in regions]})
+                    **written})
     else:
-        _print_text(curves, seeds, indices, regions, model, args)
+        _print_text(curves, seeds, indices, tongues, regions, model, args)
     return 0 if ok else 1
 
 
@@ -201,6 +230,28 @@ def _run_chart(model, args, overrides, opts, progress, on_curve, skip, seeds):
         curves.append(c)
         indices.append(k)
         on_curve(k, c)
+    if args.switch_codim2:
+        k = len(seeds)
+        for j, q in codim2.codim2_switches(curves, mesh_bounds=(args.start, args.stop),
+                                           value_bounds=bounds):
+            c = skip(k)
+            if c is None:
+                print(f"curve {k}: from the {q.type} point of curve {indices[j]} at Lambda = {q.mesh_frequency:.5f}, "
+                      f"{args.parameter} = {q.parameter:.5g}", file=sys.stderr)
+                try:
+                    c = codim2.switch_at_codim2(model, curves[j], q, bounds=bounds,
+                                                mesh_bounds=(args.start, args.stop), options=opts,
+                                                parameter_map=pmap, progress=progress)
+                except ConvergenceError as exc:
+                    print(f"curve {k}: {exc}", file=sys.stderr)
+                    k += 1
+                    continue
+            if c.end == "interrupted":
+                raise KeyboardInterrupt
+            curves.append(c)
+            indices.append(k)
+            on_curve(k, c)
+            k += 1
     return curves, seeds, indices
 
 
@@ -215,7 +266,7 @@ def _seed_dict(sp) -> dict:
             "multiplier": [float(sp.multiplier.real), float(sp.multiplier.imag)]}
 
 
-def _print_text(curves, seeds, indices, regions, model, args) -> None:
+def _print_text(curves, seeds, indices, tongues, regions, model, args) -> None:
     print(f"model: {model.name}; chart in (Lambda, {args.parameter}) over [{args.start:g}, {args.stop:g}] x "
           f"[{min(args.value_from, args.value_to):g}, {max(args.value_from, args.value_to):g}]")
     print(f"{len(seeds)} special points at {args.parameter} = {_seed_value(args):g}: "
@@ -234,13 +285,21 @@ def _print_text(curves, seeds, indices, regions, model, args) -> None:
         crit = [x for x in c.criticality if x.get("criticality") in ("supercritical", "subcritical")]
         if crit:
             print("  criticality: " + ", ".join(f"{x['criticality'][:3]} at {x['mesh_frequency']:.4f}" for x in crit))
-    for r in regions:
+    for r in tongues:
         state = "unknown" if r["unstable"] is None else f"{r['unstable']} unstable multiplier(s)"
         which = " and ".join(str(indices[k]) for k in r["curves"])
-        print(f"region inside curve{'s' if len(r['curves']) > 1 else ''} {which} ({r['type']}): {state}")
+        print(f"inside curve{'s' if len(r['curves']) > 1 else ''} {which} ({r['type']}): {state}")
+    for r in regions:
+        if r["probe"] is None:
+            continue
+        lam, v = r["probe"]
+        what = "probe failed" if r["stable_motions"] is None else (
+            f"{r['stable_motions']} stable motion(s) {' '.join(r['motions'])}".rstrip())
+        print(f"region {r['cell']} ({100 * r['area']:.1f} % of the box), probed at Lambda = {lam:.4f}, "
+              f"{args.parameter} = {v:.4g}: {what}")
 
 
-def _marks(texts) -> dict:
+def _marks(texts, *, option: str = "--mark") -> dict:
     from ..errors import ParameterError
 
     marks = {}
@@ -251,11 +310,12 @@ def _marks(texts) -> dict:
                 raise ValueError(text)
             marks[label] = float(x)
         except ValueError:
-            raise ParameterError(f"--mark: expected LABEL=LAMBDA, got {text!r}") from None
+            what = "LAMBDA" if option == "--mark" else "VALUE"
+            raise ParameterError(f"{option}: expected LABEL={what}, got {text!r}") from None
     return marks
 
 
-def _plot(curves, regions, model, args) -> None:
+def _plot(curves, tongues, regions, cells, model, args) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -265,9 +325,12 @@ def _plot(curves, regions, model, args) -> None:
     from ._common import save_figure
 
     marks = _marks(args.mark)
-    fig, ax = plt.subplots(figsize=(8.0, 5.5))
-    plot_chart(curves, ax, regions=regions, title=f"{model.name}: stability chart, R = {args.harmonics}",
-               mesh_bounds=(args.start, args.stop), value_bounds=(args.value_from, args.value_to), marks=marks)
+    counted = bool(regions) and cells is not None
+    fig, ax = plt.subplots(figsize=(11.0, 5.5) if counted else (8.0, 5.5))
+    plot_chart(curves, ax, regions=tongues, motion_regions=regions if counted else None, cells=cells,
+               title=f"{model.name}: stability chart, R = {args.harmonics}",
+               mesh_bounds=(args.start, args.stop), value_bounds=(args.value_from, args.value_to), marks=marks,
+               value_marks=_marks(args.mark_value, option="--mark-value"))
     fig.tight_layout()
     save_figure(fig, args.plot)
     plt.close(fig)

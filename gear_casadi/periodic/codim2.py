@@ -60,7 +60,13 @@ package's residual, unchanged.  Where a gap of the curve remains at a corner, st
 are tried (:func:`_leap`); the gaps crossed are listed in the result.  The result's ``checks``
 say, by shooting the exact orbit (:func:`gear_casadi.stability.shooting.shoot`) at the ends and
 every codim-2 point, how far the critical multiplier of the true orbit is from +1, -1 or the
-unit circle.  docs/charts.md has the method, the checks and the numbers.
+unit circle.
+
+At a fold-flip or a 1:1 / 1:2 resonance the other curve through the point is followed by
+:func:`switch_at_codim2`.  The regions between the curves of a chart (:func:`chart_cells`, cut
+into bands of p) are probed for the number of their stable motions by :func:`motion_regions`
+(the stable orbits of the branches through the probe, or the attractors of integration from
+many initial states).  docs/charts.md has the method, the checks and the numbers.
 """
 
 from __future__ import annotations
@@ -95,28 +101,34 @@ __all__ = [
     "CHART_FORMAT",
     "CURVE_KINDS",
     "CODIM2_TYPES",
+    "MOTION_COUNT_METHODS",
+    "ChartCells",
     "ChartWriter",
     "Codim2Point",
     "CurveOptions",
     "ParameterMap",
     "SpecialPointCurve",
+    "chart_cells",
     "chart_seeds",
+    "codim2_switches",
     "continue_special_point",
     "curve_crossings",
     "curve_from_record",
     "curve_record",
     "load_chart",
+    "motion_regions",
     "period_doubling_criticality",
     "resolved_jacobian",
     "stability_chart",
+    "switch_at_codim2",
     "tongue_regions",
 ]
 
 #: The special points a curve can follow.
 CURVE_KINDS = ("fold", "period-doubling", "neimark-sacker")
 #: The types of the points reported on a curve.
-CODIM2_TYPES = ("boundary", "cusp", "tip", "fold-flip", "grazing", "resonance-1:1", "resonance-1:2", "resonance-1:3",
-                "resonance-1:4", "generalised-period-doubling")
+CODIM2_TYPES = ("boundary", "cusp", "isola", "tip", "fold-flip", "grazing", "resonance-1:1", "resonance-1:2",
+                "resonance-1:3", "resonance-1:4", "generalised-period-doubling")
 _RESONANCES = {"resonance-1:1": 0.0, "resonance-1:2": math.pi, "resonance-1:3": 2 * math.pi / 3,
                "resonance-1:4": math.pi / 2}
 
@@ -263,11 +275,11 @@ def resolved_jacobian(system: MechanicalSystem, harmonics: int, period_multiple:
     """
     return _resolved(system.acceleration, system.switching, system.element_force, system.n_dof,
                      system.layout.size, system.excitation_period, int(harmonics), int(period_multiple),
-                     int(samples), system.layout)
+                     int(samples), system.layout, system.switching_offset)
 
 
 @functools.lru_cache(maxsize=32)
-def _resolved(acceleration, switching, element_force, N, n_theta, b_exc, R, eta, Q, layout):
+def _resolved(acceleration, switching, element_force, N, n_theta, b_exc, R, eta, Q, layout, switching_offset=None):
     nc = 2 * R + 1
     n = N * nc
     U = ca.MX.sym("U", n)
@@ -286,10 +298,7 @@ def _resolved(acceleration, switching, element_force, N, n_theta, b_exc, R, eta,
     ths = ca.SX.sym("theta", n_theta)
     sw = switching(ps, ths)
     Gamma = np.array(ca.evalf(ca.substitute(ca.jacobian(sw[0::2], ps), ths, ca.DM.zeros(n_theta))))
-    n_el = Gamma.shape[0]
-    pinv = np.linalg.pinv(Gamma)
-    if not np.allclose(Gamma @ pinv, np.eye(n_el), atol=1e-10):
-        raise ParameterError("resolved_jacobian needs every element deflection to be independent (a tree train)")
+    n_el = Gamma.shape[0]  # E >= N: a train with closed loops has dependent element deflections
     sl_W, sl_b = layout.slice("stiffness_matrix"), layout.slice("backlash")
     p1 = ca.SX.sym("p", N)
     v1 = ca.SX.sym("v", N)
@@ -301,11 +310,16 @@ def _resolved(acceleration, switching, element_force, N, n_theta, b_exc, R, eta,
     W = ca.reshape(th1[sl_W], n_el, N).T  # (N, E), row-major in theta
     delta = ca.mtimes(ca.DM(Gamma), p1)
     ddelta = ca.mtimes(ca.DM(Gamma), v1)
-    # kappa_e(t) Gamma_e: the element forces' derivative at a state deep in contact (g' = 1)
-    p_contact = ca.mtimes(ca.DM(pinv), bl + 1.0)
+    if switching_offset is not None:  # transmission errors carried by closed loops move the dead zones
+        off = switching_offset(t1, l1, th1)[0::2]
+        delta = delta + off
+        ddelta = ddelta + ca.jacobian(off, t1)
+    # kappa_e(t) Gamma_e: the element forces' derivative in contact (g' = 1), from the dead zone
+    # with backlash -1, whose g(delta) = delta + 1 has derivative 1 for every delta
+    th_contact = ca.vertcat(th1[: sl_b.start], -ca.DM.ones(sl_b.stop - sl_b.start), th1[sl_b.stop:])
     pc = ca.SX.sym("pc", N)
-    Kc = ca.jacobian(element_force(pc, v1, t1, l1, th1), pc)
-    Kc = ca.substitute(Kc, pc, p_contact)
+    Kc = ca.jacobian(element_force(pc, v1, t1, l1, th_contact), pc)
+    Kc = ca.substitute(Kc, pc, ca.DM.zeros(N))
     chi = []
     for e in range(n_el):
         frac = 0.5 + (ca.fabs(delta[e]) - bl[e]) / ca.fmax(ca.fabs(ddelta[e]) * h1, 1e-300)
@@ -514,7 +528,9 @@ class Codim2Point(ValueEquality):
         (an end of the curve), ``tip`` a turning point in p of a period-doubling or
         Neimark-Sacker curve (the tip of a tongue), ``grazing`` where the curve's orbit
         starts to open a clearance (the curve has a corner there: on one side the orbit's
-        neighbourhood is linear, on the other it impacts), the others the codimension-two
+        neighbourhood is linear, on the other it impacts), ``isola`` a fold curve turning in p
+        without a cusp (two folds of a branch are born or die together: a closed branch, an
+        isola, shrinks to a point there, or two branches touch), the others the codimension-two
         bifurcations of the module docstring.
     mesh_frequency, parameter : where it lies (``parameter`` is the value of p).
     index : it lies between curve points ``index - 1`` and ``index`` (the last point for an end).
@@ -565,7 +581,9 @@ class SpecialPointCurve(ValueEquality):
         (dicts with ``index``, ``mesh_frequency``, ``parameter``, ``criticality``, ``shift``).
     seed : (Lambda, p) of the special point the curve was started from.
     end : how the continuation ended ("boundary", "closed", "max-points", "min-step",
-        "interrupted", "returned": back to the seed's value of p at another special point).
+        "interrupted", "returned": back to the seed's value of p at another special point,
+        "degenerate": a fold curve whose orbit stops opening a clearance -- its neighbourhood is
+        linear there, where a branch cannot fold).
     gaps : (index, size) of every gap of the sampled system's curve that was crossed at a
         corner (see the module docstring); empty for an orbit that keeps contact.
     contact_loss : ``(n,)`` bool, whether the orbit at each point opens a clearance (an
@@ -807,8 +825,11 @@ class _Augmented:
         A = np.vstack([DF, t_prev[None, :]])
         rhs = np.zeros(self.size)
         rhs[-1] = 1.0
-        t = np.linalg.solve(A, rhs)
-        return t / np.linalg.norm(t)
+        try:
+            t = np.linalg.solve(A, rhs)
+        except np.linalg.LinAlgError:  # exactly singular (a corner of the sampled system): least squares
+            t = np.linalg.lstsq(A, rhs, rcond=None)[0]
+        return t / (np.linalg.norm(t) or 1.0)
 
 
 # ---------------------------------------------------------------------------
@@ -835,6 +856,8 @@ def _contact_margin(system: MechanicalSystem, coefficients, lam, theta, fns) -> 
     t = np.linspace(0.0, 2 * np.pi / omega, 512, endpoint=False)
     p = fourier.evaluate(np.asarray(coefficients), t, omega)
     s = np.array(system.switching.map(len(t))(p, theta))  # rows (delta_e - b_e, delta_e + b_e)
+    if system.switching_offset is not None:  # errors carried by closed loops
+        s = s + np.array(system.switching_offset.map(len(t))(t[None, :], lam, theta))
     b = system.layout.unpack(theta)["backlash"]
     margin = float("inf")
     for e, be in enumerate(b):
@@ -975,7 +998,7 @@ def _join_curves(down: SpecialPointCurve, up: SpecialPointCurve) -> SpecialPoint
     crit += [{**c, "index": c["index"] + L - 1} for c in up.criticality if c["index"] > 0]
     checks = [{**c, "index": L - 1 - c.get("index", 0)} for c in down.checks if c.get("index", 0) > 0]
     checks += [{**c, "index": c.get("index", 0) + L - 1} for c in up.checks]
-    order = ["boundary", "returned", "closed", "max-points", "min-step", "failed", "interrupted"]
+    order = ["boundary", "returned", "closed", "degenerate", "max-points", "min-step", "failed", "interrupted"]
     ends = sorted((down.end, up.end), key=lambda e: order.index(e) if e in order else len(order))
     return replace(
         up, mesh_frequency=cat(down.mesh_frequency, up.mesh_frequency), values=cat(down.values, up.values),
@@ -1116,6 +1139,15 @@ def _continue_one_way(
                            f"{aug.p_of(y_new):.6g}")
                 tracker.boundary()
                 break
+            margin = tracker.tests[-1]["margin"]
+            if kind == "fold" and np.isfinite(margin) and margin > 0:
+                # the orbit keeps contact: its neighbourhood is linear, where a branch has no fold
+                # (it is vertical, every orbit on it with a multiplier +1): beyond the grazing
+                # point just located the test function vanishes identically
+                end = "degenerate"
+                message = (f"the fold's orbit keeps contact from mesh_frequency = {lam_new:.6g}, {parameter} = "
+                           f"{p_new:.6g}: a linear neighbourhood, no fold beyond")
+                break
             why = tracker.returned(stop_at, arclength)
             if why:
                 end, message = why
@@ -1246,6 +1278,8 @@ class _Tracker:
             cusp_sign = a["cusp"] * b["cusp"] < 0
             if turn_p and (turn_lam or cusp_sign):
                 found.append(("cusp", "cusp" if cusp_sign else "t_p"))
+            elif turn_p and self._steady_turn(i):
+                found.append(("isola", "t_p"))
         elif turn_p:
             found.append(("tip", "t_p"))
         if "other" in a and a["other"] * b["other"] < 0:
@@ -1259,6 +1293,26 @@ class _Tracker:
                     found.append((name, name))
         for typ, key in found:
             self._locate(typ, key, i)
+
+    def _steady_turn(self, i: int, *, points: int = 3, rise: float = 2e-3) -> bool:
+        """Whether p rose (or fell) steadily over the ``points`` points before ``i`` by ``rise`` (scaled).
+
+        A fold curve of impacting orbits wiggles in p where samples cross the backlash edges; a
+        turn in p that is not preceded by a steady stretch is such a wiggle, not an isola point.
+        """
+        if i < points:
+            return False
+        p = np.array([y[self.aug.n + 1] for y in self.y[i - points:i]])
+        d = np.diff(p)
+        return bool((np.all(d > 0) or np.all(d < 0)) and abs(p[-1] - p[0]) > rise)
+
+    def _steady_after(self, i: int, *, points: int = 3, rise: float = 2e-3) -> bool:
+        """As :meth:`_steady_turn`, over the points from ``i`` on (True where the curve ends first)."""
+        p = np.array([y[self.aug.n + 1] for y in self.y[i:i + points]])
+        if len(p) < points:
+            return True
+        d = np.diff(p)
+        return bool((np.all(d > 0) or np.all(d < 0)) and abs(p[-1] - p[0]) > rise)
 
     def _test_of(self, key, y, t, info):
         vals = self.test_values(y, t, info)
@@ -1418,7 +1472,8 @@ class _Tracker:
                 c = _shooting_check(self.kind, self.pmap.system(p), coeffs[k], lam, th, self.fns, bt)
                 c.update(index=k, parameter=p)
                 checks.append(c)
-        codim2 = sorted(self.codim2, key=lambda q: q.index)
+        codim2 = sorted((q for q in self.codim2 if q.type != "isola" or self._steady_after(q.index)),
+                        key=lambda q: q.index)
         crit: list[dict] = []
         if self.kind == "period-doubling" and self.opts.criticality > 0 and len(Y) > 1:
             crit = self._criticality()
@@ -1658,10 +1713,11 @@ def chart_seeds(system: MechanicalSystem, *, kinds=CURVE_KINDS, period_multiple:
     from .analysis import frequency_response
 
     lo, hi = float(min(mesh_bounds)), float(max(mesh_bounds))
-    found = []
+    found, births = [], []
     for start, stop in ((lo, hi), (hi, lo)):
         fr = frequency_response(system, start=start, stop=stop, harmonics=harmonics,
                                 period_multiple=period_multiple, switch=switch)
+        births += [(q.period_multiple, q.mesh_frequency) for q in fr.special_points if q.kind == "period-doubling"]
         for p in fr.special_points:
             if p.kind not in kinds:
                 continue
@@ -1672,6 +1728,12 @@ def chart_seeds(system: MechanicalSystem, *, kinds=CURVE_KINDS, period_multiple:
         main = fr.branches[0]
         if abs(main.mesh_frequency[-1] - stop) < 1e-9 and main.success:
             break
+    # A fold of a 2 eta-T branch at its parent's period-doubling is the branch's own birth seen
+    # again: where the parent orbit keeps contact the new branch leaves it vertically (linear
+    # equations) and only bends once it opens a clearance, so the turning of Lambda there is no
+    # fold of a 2 eta-T motion to follow.
+    found = [p for p in found if not (p.kind == "fold" and any(
+        2 * m == p.period_multiple and abs(lam - p.mesh_frequency) < 2e-3 * max(1.0, lam) for m, lam in births))]
     return sorted(found, key=lambda p: (p.period_multiple, p.mesh_frequency))
 
 
@@ -1687,6 +1749,91 @@ def _passes(curve: SpecialPointCurve, sp, value) -> bool:
             if abs(lx - sp.mesh_frequency) < 2e-3 * max(1.0, abs(sp.mesh_frequency)) and i > 1:
                 return True
     return False
+
+
+#: The curve that passes through a codim-2 point of a curve of the given kind, by the point's type.
+_SWITCHES = {("fold-flip", "fold"): ("period-doubling", -1.0), ("fold-flip", "period-doubling"): ("fold", 1.0),
+             ("resonance-1:2", "neimark-sacker"): ("period-doubling", -1.0),
+             ("resonance-1:1", "neimark-sacker"): ("fold", 1.0)}
+
+
+@dataclass(frozen=True)
+class _Seed:
+    """A special point to start a curve from (the fields :func:`continue_special_point` reads)."""
+
+    kind: str
+    mesh_frequency: float
+    coefficients: np.ndarray
+    period_multiple: int
+    multiplier: complex
+
+
+def switch_at_codim2(source, curve: SpecialPointCurve, point: Codim2Point, *, bounds: tuple[float, float],
+                     mesh_bounds: tuple[float, float], overrides: Mapping[str, Any] | None = None,
+                     options: CurveOptions | None = None, parameter_map: ParameterMap | None = None,
+                     progress=None) -> SpecialPointCurve:
+    """The other curve through a codimension-two point of ``curve``, followed both ways from it.
+
+    At a ``fold-flip`` of a fold curve the period-doubling curve of the same orbit passes
+    (and the fold curve through one found on a period-doubling curve); at a 1:2 resonance of a
+    Neimark-Sacker curve the period-doubling curve, at a 1:1 resonance the fold curve.  The
+    orbit of the point is the seed (its critical multiplier -1 or +1) and the new curve is
+    followed from the point's value of p both ways within ``bounds`` x ``mesh_bounds``, as
+    :func:`continue_special_point` does.  A generalised period-doubling emits the fold curve of
+    the 2 eta-T branch, which is not switched onto here (start a chart with ``switch``).
+
+    Raises ParameterError for a point where no curve is known to start, ConvergenceError when
+    the new curve's seed does not converge.
+    """
+    key = (point.type, curve.type)
+    if key not in _SWITCHES:
+        known = ", ".join(f"{a} of a {b} curve" for a, b in _SWITCHES)
+        raise ParameterError(f"no curve to switch onto at a {point.type} point of a {curve.type} curve "
+                             f"(known: {known})")
+    kind, mult = _SWITCHES[key]
+    seed = _Seed(kind=kind, mesh_frequency=float(point.mesh_frequency),
+                 coefficients=np.asarray(point.coefficients, dtype=float), period_multiple=curve.period_multiple,
+                 multiplier=complex(mult))
+    pmap = parameter_map or ParameterMap(source, curve.parameter, overrides)
+    lo, hi = float(min(bounds)), float(max(bounds))
+    return continue_special_point(source, seed, curve.parameter, value=float(np.clip(point.parameter, lo, hi)),
+                                  bounds=bounds, mesh_bounds=mesh_bounds, harmonics=curve.harmonics,
+                                  options=options, parameter_map=pmap, progress=progress)
+
+
+def codim2_switches(curves: Sequence[SpecialPointCurve], *, mesh_bounds: tuple[float, float],
+                    value_bounds: tuple[float, float], tol: float = 2e-3) -> list[tuple[int, Codim2Point]]:
+    """The codim-2 points of ``curves`` from which :func:`switch_at_codim2` would start a new curve.
+
+    ``(curve index, point)`` for every switchable point (see :func:`switch_at_codim2`) that no
+    curve of the kind it leads to (same period) passes within ``tol`` of the box (scaled norm).
+    """
+    sl = abs(mesh_bounds[1] - mesh_bounds[0]) or 1.0
+    sp = abs(value_bounds[1] - value_bounds[0]) or 1.0
+    out = []
+    for k, c in enumerate(curves):
+        for q in c.codim2:
+            target = _SWITCHES.get((q.type, c.type))
+            if target is None:
+                continue
+            x = np.array([q.mesh_frequency / sl, q.parameter / sp])
+            near = False
+            for other in curves:
+                if other.type != target[0]:
+                    continue
+                if other.period_multiple != c.period_multiple or len(other) < 2:
+                    continue
+                P = np.column_stack([np.asarray(other.mesh_frequency) / sl, np.asarray(other.values) / sp])
+                a, b = P[:-1], P[1:]
+                d = b - a
+                t = np.clip(np.einsum("ij,ij->i", x - a, d) / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300), 0, 1)
+                if np.min(np.linalg.norm(a + t[:, None] * d - x, axis=1)) < tol:
+                    near = True
+                    break
+            if not near and not any(abs(q.mesh_frequency - r.mesh_frequency) < tol * sl
+                                    and abs(q.parameter - r.parameter) < tol * sp for _, r in out):
+                out.append((k, q))
+    return out
 
 
 def _failed_curve(sp, parameter, value, R, message) -> SpecialPointCurve:
@@ -1807,6 +1954,355 @@ def tongue_regions(curves: Sequence[SpecialPointCurve], source, parameter: str |
                         "unstable": _probe_stability(parameter_map, ca_, ia, lam_mid, float(pa[ia])),
                         "probe": [float(lam_mid), float(pa[ia])]})
     return out
+
+
+# ---------------------------------------------------------------------------
+# Regions by the number of stable motions: the cells between the curves, probed
+# ---------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
+class ChartCells(ValueEquality):
+    """The box of a chart cut into cells by its curves (a raster partition).
+
+    ``labels`` ``(ny, nx)``: 0 on the pixels a curve passes through, k = 1 ... ``count`` on
+    the pixels of cell k (4-connected pixels not separated by a curve, nor by the edge of a band
+    of p); pixel (i, j) is the square around ``(mesh_frequency[j], values[i])``.
+    ``mesh_bounds``/``value_bounds``: the box; ``between_curves`` the same labelling without the
+    bands (the regions the curves alone enclose); ``band_rows`` the first row of every band.
+    """
+
+    labels: np.ndarray
+    mesh_frequency: np.ndarray
+    values: np.ndarray
+    mesh_bounds: tuple[float, float]
+    value_bounds: tuple[float, float]
+    between_curves: np.ndarray | None = None
+    band_rows: tuple[int, ...] = ()
+
+    @property
+    def count(self) -> int:
+        return int(self.labels.max())
+
+    def cell_at(self, mesh_frequency: float, value: float) -> int:
+        """The label of the pixel holding (Lambda, p) (0: on a curve or outside the box)."""
+        ny, nx = self.labels.shape
+        j = int(np.floor((mesh_frequency - self.mesh_bounds[0]) / (self.mesh_bounds[1] - self.mesh_bounds[0]) * nx))
+        i = int(np.floor((value - self.value_bounds[0]) / (self.value_bounds[1] - self.value_bounds[0]) * ny))
+        if not (0 <= i < ny and 0 <= j < nx):
+            return 0
+        return int(self.labels[i, j])
+
+    def filled(self) -> np.ndarray:
+        """``labels`` with every curve pixel given the label of its nearest cell (for shading)."""
+        from scipy import ndimage
+
+        if self.count == 0:
+            return self.labels.copy()
+        _, (ii, jj) = ndimage.distance_transform_edt(self.labels == 0, return_indices=True)
+        return self.labels[ii, jj]
+
+
+def chart_cells(curves: Sequence[SpecialPointCurve], *, mesh_bounds: tuple[float, float],
+                value_bounds: tuple[float, float], resolution: tuple[int, int] = (360, 240),
+                bands: int = 1) -> ChartCells:
+    """Cut the box ``mesh_bounds`` x ``value_bounds`` into the cells between ``curves``.
+
+    Every curve (of any kind and period) is drawn on a raster of ``resolution`` = (nx, ny)
+    pixels, segment by segment at half-pixel spacing (an 8-connected chain, which no
+    4-connected path of free pixels crosses); the free pixels are labelled by 4-connected
+    components.  A curve that ends inside the box (a failed or cut-off curve) does not
+    separate the cells on its two sides.  With ``bands`` > 1 the box is also cut into that many
+    equal bands of p, and a region between the curves into its parts in each band (so that a
+    change of the motions inside it, at a curve the chart does not follow, is seen band by band).
+    """
+    from scipy import ndimage
+
+    nx, ny = int(resolution[0]), int(resolution[1])
+    if nx < 4 or ny < 4:
+        raise ParameterError(f"resolution: expected two integers >= 4, got {resolution!r}")
+    l0, l1 = (float(x) for x in mesh_bounds)
+    p0, p1 = (float(x) for x in value_bounds)
+    lo_l, hi_l, lo_p, hi_p = min(l0, l1), max(l0, l1), min(p0, p1), max(p0, p1)
+    if hi_l <= lo_l or hi_p <= lo_p:
+        raise ParameterError(f"chart_cells: empty box {mesh_bounds!r} x {value_bounds!r}")
+    blocked = np.zeros((ny, nx), dtype=bool)
+    for c in curves:
+        x = (np.asarray(c.mesh_frequency, dtype=float) - lo_l) / (hi_l - lo_l) * nx
+        y = (np.asarray(c.values, dtype=float) - lo_p) / (hi_p - lo_p) * ny
+        if len(x) == 1:
+            x, y = np.r_[x, x], np.r_[y, y]
+        for a in range(len(x) - 1):
+            k = int(np.ceil(2.0 * max(abs(x[a + 1] - x[a]), abs(y[a + 1] - y[a])))) + 1
+            if not np.isfinite(k) or k > 100 * (nx + ny):
+                continue
+            f = np.linspace(0.0, 1.0, k + 1)
+            xs, ys = x[a] + f * (x[a + 1] - x[a]), y[a] + f * (y[a + 1] - y[a])
+            j = np.clip(np.floor(xs).astype(int), 0, nx - 1)
+            i = np.clip(np.floor(ys).astype(int), 0, ny - 1)
+            inside = (xs >= -0.5) & (xs <= nx + 0.5) & (ys >= -0.5) & (ys <= ny + 0.5)
+            blocked[i[inside], j[inside]] = True
+    between, _ = ndimage.label(~blocked)  # 4-connectivity
+    nb = max(1, min(int(bands), ny))
+    rows = tuple(int(round(b * ny / nb)) for b in range(nb))
+    labels = np.zeros_like(between)
+    offset = 0
+    for a, b in zip(rows, rows[1:] + (ny,)):
+        part, n = ndimage.label(~blocked[a:b])
+        labels[a:b] = np.where(part > 0, part + offset, 0)
+        offset += n
+    lam = lo_l + (np.arange(nx) + 0.5) / nx * (hi_l - lo_l)
+    val = lo_p + (np.arange(ny) + 0.5) / ny * (hi_p - lo_p)
+    return ChartCells(labels=labels.astype(np.int32), mesh_frequency=lam, values=val, mesh_bounds=(lo_l, hi_l),
+                      value_bounds=(lo_p, hi_p), between_curves=between.astype(np.int32), band_rows=rows)
+
+
+def _probe_points(cells: ChartCells, *, min_pixels: int) -> dict[int, tuple[int, int]]:
+    """One probe pixel (i, j) per cell of at least ``min_pixels`` pixels, far from its boundary.
+
+    Probes are put on a few shared rows (the middle row of every band of ``cells``) so that one
+    frequency response per row serves many cells: a cell takes the pixel of those rows farthest
+    from its boundary, unless the cell is much wider elsewhere (less than half its largest
+    distance, or under 1.5 pixels), in which case its own farthest pixel's row is added.
+    """
+    from scipy import ndimage
+
+    lab = cells.labels
+    ny, _ = lab.shape
+    padded = np.pad(lab > 0, 1, constant_values=False)
+    dist = ndimage.distance_transform_edt(padded)[1:-1, 1:-1]
+    starts = list(cells.band_rows) or [0]
+    rows = sorted({min(ny - 1, (a + b) // 2) for a, b in zip(starts, starts[1:] + [ny])})
+    sizes = np.bincount(lab.ravel(), minlength=cells.count + 1)
+    out: dict[int, tuple[int, int]] = {}
+    extra_rows: list[int] = []
+    for k in range(1, cells.count + 1):
+        if sizes[k] < min_pixels:
+            continue
+        mask = lab == k
+        dk = np.where(mask, dist, 0.0)
+        i_best, j_best = np.unravel_index(int(np.argmax(dk)), dk.shape)
+        top = float(dk[i_best, j_best])
+        best = None
+        for r in rows + extra_rows:
+            j = int(np.argmax(dk[r]))
+            if dk[r, j] > 0 and (best is None or dk[r, j] > dk[best[0], best[1]]):
+                best = (r, j)
+        if best is None or dk[best] < max(1.5, 0.5 * top):
+            best = (int(i_best), int(j_best))
+            extra_rows.append(int(i_best))
+        out[k] = best
+    return out
+
+
+def _motion_key(orbit: PeriodicOrbit) -> np.ndarray:
+    """What tells two periodic motions apart whatever their phase: mean and Eq. (14a) r.m.s. per coordinate."""
+    c = np.asarray(orbit.coefficients, dtype=float)
+    return np.concatenate([c[:, 0], fourier.rms_eq14(c)])
+
+
+def _hb_motions(system: MechanicalSystem, branches, mesh_frequency: float) -> list[dict]:
+    """The distinct periodic orbits of ``branches`` at ``mesh_frequency``, each solved there, with its stability.
+
+    Each crossing of Lambda by a branch is solved at Lambda from the orbit interpolated between
+    the two branch points around it and its multipliers computed (bulk method); a 2 eta-T orbit
+    that collapses onto an eta-T one (odd harmonics < 1e-7 of the orbit) is that orbit.  Motions
+    with the same period multiple and the same means and r.m.s. (to 1e-5 relative) are one.
+    """
+    from ..stability.floquet import FloquetSolver
+
+    lam = float(mesh_frequency)
+    found: list[dict] = []
+    fns_cache: dict = {}
+    for br in branches:
+        f = np.asarray(br.mesh_frequency, dtype=float)
+        for a in range(len(f) - 1):
+            if (f[a] - lam) * (f[a + 1] - lam) > 0 or f[a] == f[a + 1]:
+                continue
+            t = (lam - f[a]) / (f[a + 1] - f[a])
+            guess = (1 - t) * br.coefficients[a] + t * br.coefficients[a + 1]
+            key = (br.period_multiple, br.harmonics)
+            if key not in fns_cache:
+                fns_cache[key] = (hb_functions(system, harmonics=br.harmonics, period_multiple=br.period_multiple),
+                                  FloquetSolver(system, period_multiple=br.period_multiple, harmonics=br.harmonics))
+            fns, solver = fns_cache[key]
+            try:
+                o = solve_orbit(system, lam, initial=guess, functions=fns)
+            except (ConvergenceError, ParameterError):
+                continue
+            if not o.success:
+                continue
+            m = br.period_multiple
+            coeffs = np.asarray(o.coefficients, dtype=float)
+            if m > 1:
+                order = np.r_[0, np.repeat(np.arange(1, coeffs.shape[1] // 2 + 1), 2)]  # [c0, a1, b1, a2, ...]
+                odd = order % 2 == 1
+                if np.linalg.norm(coeffs[:, odd]) <= 1e-7 * max(np.linalg.norm(coeffs), 1e-300):
+                    continue  # the parent orbit, found at its own crossing
+            mu = np.asarray(solver.compute(o.coefficients, o.mesh_frequency).multipliers)
+            k = _motion_key(o)
+            if any(g["period_multiple"] == m and np.linalg.norm(g["_key"] - k) <= 1e-5 * (1 + np.linalg.norm(k))
+                   for g in found):
+                continue
+            found.append({"period_multiple": int(m), "kind": f"{m}T", "stable": bool(np.max(np.abs(mu)) < 1.0),
+                          "max_multiplier": float(np.max(np.abs(mu))), "rms": fourier.rms_eq14(coeffs).tolist(),
+                          "mean": coeffs[:, 0].tolist(), "_key": k, "_orbit": o})
+    return found
+
+
+def _ni_motions(system: MechanicalSystem, mesh_frequency: float, hb: list[dict], *, initial_states: int,
+                transient: int, record: int, max_period: int, seed: int) -> list[dict]:
+    """The attractors reached by fixed-step integration from the HB orbits and random states around them."""
+    from ..ni.coexistence import coexisting_motions, random_initial_states
+
+    N = system.n_dof
+    starts = [np.asarray(g["_orbit"].state(0.0), dtype=float) for g in hb]
+    if starts:
+        S = np.array(starts)
+        lo, hi = S.min(axis=0), S.max(axis=0)
+        half = np.maximum(0.5 * (hi - lo), 0.5 * np.maximum(np.abs(S).max(axis=0), 1e-3))
+        centre = 0.5 * (lo + hi)
+    else:
+        centre, half = np.zeros(2 * N), np.ones(2 * N)
+    n_random = max(0, initial_states - len(starts))
+    X = list(starts)
+    if n_random:
+        X.extend(random_initial_states(np.column_stack([centre - 1.5 * half, centre + 1.5 * half]), n_random,
+                                       seed=seed))
+    res = coexisting_motions(system, mesh_frequency, np.array(X), transient=transient, record=record,
+                             max_period=max_period)
+    out = []
+    for m in res.motions:
+        if m.kind == "diverged":
+            out.append({"kind": "unbounded", "period_multiple": None, "stable": False, "basin_share": m.basin_share})
+            continue
+        periodic = m.period_multiple is not None
+        out.append({"kind": f"{m.period_multiple}T" if periodic else m.kind, "period_multiple": m.period_multiple,
+                    "stable": bool(periodic), "lyapunov": float(m.lyapunov), "rms": np.asarray(m.rms).tolist(),
+                    "mean": np.asarray(m.mean).tolist(), "basin_share": float(m.basin_share)})
+    return out
+
+
+def _frequency_response_both_ways(system: MechanicalSystem, *, harmonics: int, period_multiple: int,
+                                  mesh_bounds: tuple[float, float], switch: bool, max_period_multiple: int,
+                                  max_points: int = 600) -> list:
+    """The branches of :func:`frequency_response` from the low end up and, if it turns back, from the high end down."""
+    from .analysis import frequency_response
+    from .continuation import ContinuationOptions
+
+    # a bounded number of points per branch: the 2T branch of a train that keeps contact is
+    # vertical (linear equations) and would otherwise be followed to the default limit
+    opts = replace(ContinuationOptions(), max_points=max_points)
+    lo, hi = float(min(mesh_bounds)), float(max(mesh_bounds))
+    branches = []
+    for start, stop in ((lo, hi), (hi, lo)):
+        with contextlib.redirect_stderr(io.StringIO()):
+            fr = frequency_response(system, start=start, stop=stop, harmonics=harmonics,
+                                    period_multiple=period_multiple, switch=switch,
+                                    max_period_multiple=max_period_multiple, options=opts)
+        branches.extend(fr.branches)
+        main = fr.branches[0]
+        if abs(main.mesh_frequency[-1] - stop) < 1e-9 and main.success:
+            break
+    return branches
+
+
+#: How the stable motions of a region are counted (see :func:`motion_regions`).
+MOTION_COUNT_METHODS = ("hb", "ni")
+
+
+def motion_regions(curves: Sequence[SpecialPointCurve], source, parameter: str | None = None, *,
+                   mesh_bounds: tuple[float, float], value_bounds: tuple[float, float],
+                   overrides: Mapping[str, Any] | None = None, parameter_map: ParameterMap | None = None,
+                   method: str = "hb", harmonics: int = 12, period_multiple: int = 1, bands: int = 4,
+                   max_period_multiple: int = 2,
+                   resolution: tuple[int, int] = (360, 240), min_area: float = 2e-3, initial_states: int = 12,
+                   transient: int = 500, record: int = 64, max_period: int = 16, seed: int = 0, progress=None
+                   ) -> tuple[list[dict], ChartCells]:
+    """The cells between the curves of a chart, each probed for the number of its stable periodic motions.
+
+    The box is cut into cells by every curve and into ``bands`` equal bands of p
+    (:func:`chart_cells`); in each cell of at least ``min_area`` of the box one probe point is
+    chosen far from its boundary, on the middle value of p of its band where it can (one value
+    shared by the cells of a band, see :func:`_probe_points`).  At each value of p the branches of the
+    eta-T frequency response with ``switch`` (the branches born at its period-doublings, up to
+    ``max_period_multiple``), over ``mesh_bounds`` from both ends, are traced once, and at every probe
+    on that value each crossing of its Lambda is solved and its multipliers computed:
+
+    * ``method="hb"``: the motions counted are the stable orbits of those branches; an isola (a
+      branch connected to none of them) or a motion of another period is not seen;
+    * ``method="ni"``: the attractors reached by fixed-step integration
+      (:func:`gear_casadi.ni.coexistence.coexisting_motions`) from the states of the HB orbits and
+      ``initial_states`` in all, the others random around them (``transient``, ``record``
+      periods, periods up to ``max_period`` told): every periodic attractor is a stable motion,
+      isolas included; quasi-periodic and chaotic attractors (and motions of longer period) are
+      listed too (``aperiodic``, ``chaotic``), and counted out.
+
+    Returns ``(regions, cells)``: one dict per cell, ``cell`` (its label in ``cells``),
+    ``between_curves`` (the label of the region between the curves it is part of), ``band``
+    ([low, high] p of its band), ``area`` (its share of the box), ``probe`` ([Lambda, p], None for a cell too small to
+    probe), ``stable_motions`` (the number of distinct stable periodic motions; None when not
+    probed), ``motions`` (their kinds, e.g. ``["1T", "2T"]``), ``attractors`` (the motions and,
+    ni, the quasi-periodic or chaotic attractors: ``"aperiodic"``, ``"chaotic"``), ``unstable``
+    (the kinds of the unstable orbits of the branches there), ``details`` (per motion: kind, r.m.s.
+    and mean per coordinate, largest multiplier or Lyapunov exponent and basin share), ``method``.
+    """
+    if method not in MOTION_COUNT_METHODS:
+        raise ParameterError(f"method: expected one of {', '.join(MOTION_COUNT_METHODS)}, got {method!r}")
+    if not curves:
+        raise ParameterError("motion_regions: no curves")
+    meter = as_meter(progress)
+    pmap = parameter_map or ParameterMap(source, parameter or curves[0].parameter, overrides)
+    cells = chart_cells(curves, mesh_bounds=mesh_bounds, value_bounds=value_bounds, resolution=resolution,
+                        bands=bands)
+    min_pixels = max(4, int(min_area * cells.labels.size))
+    probes = _probe_points(cells, min_pixels=min_pixels)
+    sizes = np.bincount(cells.labels.ravel(), minlength=cells.count + 1)
+    by_row: dict[int, list[int]] = {}
+    for k, (i, _) in probes.items():
+        by_row.setdefault(i, []).append(k)
+    results: dict[int, dict] = {}
+    done = 0
+    for i, ks in sorted(by_row.items()):
+        value = float(cells.values[i])
+        system = pmap.system(value)
+        try:
+            branches = _frequency_response_both_ways(system, harmonics=harmonics, period_multiple=period_multiple,
+                                                     mesh_bounds=cells.mesh_bounds, switch=True,
+                                                     max_period_multiple=max(max_period_multiple, period_multiple))
+        except (ConvergenceError, ParameterError) as exc:
+            for k in ks:
+                results[k] = {"error": str(exc)}
+            continue
+        for k in sorted(ks, key=lambda k: probes[k][1]):
+            lam = float(cells.mesh_frequency[probes[k][1]])
+            hb = _hb_motions(system, branches, lam)
+            if method == "hb":
+                found = [g for g in hb if g["stable"]]
+            else:
+                found = _ni_motions(system, lam, hb, initial_states=initial_states, transient=transient,
+                                    record=record, max_period=max_period, seed=seed)
+            stable = sorted((g for g in found if g["stable"]), key=lambda g: (g["period_multiple"], g["rms"][0]))
+            results[k] = {
+                "probe": [lam, value], "stable_motions": len(stable), "motions": [g["kind"] for g in stable],
+                "attractors": [g["kind"] for g in stable] + sorted(g["kind"] for g in found if not g["stable"]
+                                                                   and g["kind"] != "unbounded"),
+                "unstable": sorted(g["kind"] for g in hb if not g["stable"]),
+                "details": [{kk: v for kk, v in g.items() if not kk.startswith("_")} for g in found]}
+            done += 1
+            meter.update(done / max(1, len(probes)), f"regions: {done} of {len(probes)} probed")
+    regions = []
+    starts = list(cells.band_rows) + [cells.labels.shape[0]]
+    edges = np.linspace(cells.value_bounds[0], cells.value_bounds[1], cells.labels.shape[0] + 1)
+    for k in range(1, cells.count + 1):
+        ii, jj = np.nonzero(cells.labels == k)
+        b = int(np.searchsorted(starts, ii[0], side="right") - 1)
+        r = {"cell": k, "between_curves": int(cells.between_curves[ii[0], jj[0]]),
+             "band": [float(edges[starts[b]]), float(edges[starts[b + 1]])],
+             "area": float(sizes[k] / cells.labels.size), "method": method, "probe": None,
+             "stable_motions": None, "motions": [], "attractors": [], "unstable": [], "details": []}
+        r.update(results.get(k, {}))
+        regions.append(r)
+    return regions, cells
 
 
 # ---------------------------------------------------------------------------

@@ -2,7 +2,8 @@
 
 Every function takes an optional matplotlib ``ax`` and returns it; nothing here computes
 (the curves come from :mod:`gear_casadi.periodic.codim2`, the regions from
-:func:`gear_casadi.periodic.codim2.tongue_regions`).
+:func:`gear_casadi.periodic.codim2.motion_regions` -- the cells between the curves and the
+number of stable motions in each -- or :func:`gear_casadi.periodic.codim2.tongue_regions`).
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-__all__ = ["CURVE_STYLES", "CODIM2_MARKERS", "SUBHARMONIC_COLOURS", "plot_chart", "plot_curve", "shade_regions"]
+__all__ = ["CURVE_STYLES", "CODIM2_MARKERS", "MOTION_COUNT_COLOURS", "SUBHARMONIC_COLOURS", "motion_label",
+           "plot_chart", "plot_curve", "shade_motion_counts", "shade_regions"]
 
 #: Line colour and label of each kind of curve.
 CURVE_STYLES = {"fold": ("tab:blue", "fold (mu = +1)"), "period-doubling": ("tab:red", "period-doubling (mu = -1)"),
@@ -22,6 +24,7 @@ SUBHARMONIC_COLOURS = {2: {"fold": "tab:cyan", "period-doubling": "tab:purple", 
 #: Marker, colour and label of each type of codim-2 point (the box edge is not marked).
 CODIM2_MARKERS = {
     "cusp": ("v", "black", "cusp"),
+    "isola": ("d", "teal", "isola appears or vanishes"),
     "tip": ("^", "black", "tongue tip"),
     "fold-flip": ("X", "purple", "fold-flip"),
     "generalised-period-doubling": ("P", "darkorange", "generalised PD"),
@@ -31,6 +34,31 @@ CODIM2_MARKERS = {
     "resonance-1:3": ("h", "green", "1:3 resonance"),
     "resonance-1:4": ("*", "green", "1:4 resonance"),
 }
+
+
+#: Fill colour of a region by its number of stable periodic motions (a sequential map; 3 stands for 3 or more).
+MOTION_COUNT_COLOURS = {0: "#fde0c5", 1: "#e0f0f8", 2: "#8fc1e0", 3: "#3f7fbf"}
+_COUNT_LABELS = {0: "0 stable periodic motions (quasi-periodic, chaotic or none)", 1: "1 stable motion",
+                 2: "2 stable motions (coexistence)", 3: "3 or more (coexistence)"}
+
+
+def motion_label(motions: Sequence[str]) -> str:
+    """The motions of a region in short: ``["1T", "1T", "2T"]`` -> ``"2x1T+2T"``, ``[]`` -> ``"none"``.
+
+    ``"chaotic"`` is written ``chaos``, ``"aperiodic"`` (no period found, exponent <= 0:
+    quasi-periodic or not settled) ``QP?``.
+    """
+    if not motions:
+        return "none"
+    parts = []
+    names = {"chaotic": "chaos", "aperiodic": "QP?"}
+    for kind in sorted(set(motions), key=lambda k: (int(k[:-1]) if k[:-1].isdigit() else 10**6, k)):
+        if kind in names:
+            parts.append(names[kind])
+            continue
+        n = list(motions).count(kind)
+        parts.append(f"{n}x{kind}" if n > 1 else kind)
+    return "+".join(parts)
 
 
 def _axes(ax):
@@ -104,14 +132,67 @@ def shade_regions(regions: Iterable[dict], ax=None, *, colour="tab:red", alpha=0
     return ax
 
 
-def plot_chart(curves: Sequence, ax=None, *, regions: Iterable[dict] | None = None, parameter_label=None,
-               title=None, legend: bool = True, mesh_bounds=None, value_bounds=None, marks: dict | None = None):
-    """A stability chart: every curve, its codim-2 points, the unstable regions shaded.
+def shade_motion_counts(regions: Sequence[dict], cells, ax=None, *, alpha: float = 0.75, annotate: float = 0.01,
+                        legend_handles: list | None = None):
+    """Fill every cell of a chart by the number of stable periodic motions found in it.
 
-    ``marks``: ``{label: Lambda}`` vertical guides (e.g. ``{"2 omega_n1": 1.921}``).
+    ``regions`` and ``cells`` are what :func:`~gear_casadi.periodic.codim2.motion_regions`
+    returns; the pixels of the curves take the colour of the nearest cell, a cell that was not
+    probed stays white.  Cells of at least ``annotate`` of the box are labelled with their motions
+    (:func:`motion_label`) at the probe point.  ``legend_handles``, a list, receives one patch per
+    count shown.
+    """
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    ax = _axes(ax)
+    count = {int(r["cell"]): r.get("stable_motions") for r in regions}
+    labels = cells.filled()
+    value = np.full(labels.shape, np.nan)
+    for k, n in count.items():
+        if n is not None:
+            value[labels == k] = min(int(n), 3)
+    cmap = ListedColormap([MOTION_COUNT_COLOURS[k] for k in range(4)])
+    (l0, l1), (p0, p1) = cells.mesh_bounds, cells.value_bounds
+    ax.imshow(np.ma.masked_invalid(value), origin="lower", extent=(l0, l1, p0, p1), aspect="auto", cmap=cmap,
+              vmin=-0.5, vmax=3.5, alpha=alpha, interpolation="nearest", zorder=0)
+    shown = sorted({min(int(n), 3) for n in count.values() if n is not None})
+    if legend_handles is not None:
+        legend_handles.extend(Patch(facecolor=MOTION_COUNT_COLOURS[k], alpha=alpha, label=_COUNT_LABELS[k])
+                              for k in shown)
+    placed: list[tuple[float, float, float]] = []  # (left, right, y) of every label, in axes fractions
+    for r in sorted(regions, key=lambda r: -r.get("area", 0.0)):
+        if r.get("probe") is None or r.get("stable_motions") is None or r.get("area", 0.0) < annotate:
+            continue
+        text = motion_label(r.get("attractors") or r.get("motions", []))
+        x = (r["probe"][0] - l0) / (l1 - l0)
+        y = (r["probe"][1] - p0) / (p1 - p0)
+        width = 0.009 * len(text) + 0.01  # roughly, at fontsize 7 on the chart's axes
+        ha = "left" if x < width / 2 + 0.01 else "right" if x > 1 - width / 2 - 0.01 else "center"  # inside
+        left = {"left": x, "right": x - width, "center": x - width / 2}[ha]
+        if any(left < b and a < left + width and abs(y - c) < 0.04 for a, b, c in placed):
+            continue  # a label of a larger region is there already
+        placed.append((left, left + width, y))
+        ax.annotate(text, tuple(r["probe"]), fontsize=7, ha=ha, va="center", color="black", zorder=4)
+    return ax
+
+
+def plot_chart(curves: Sequence, ax=None, *, regions: Iterable[dict] | None = None, parameter_label=None,
+               title=None, legend: bool = True, mesh_bounds=None, value_bounds=None, marks: dict | None = None,
+               motion_regions: Sequence[dict] | None = None, cells=None, value_marks: dict | None = None):
+    """A stability chart: every curve, its codim-2 points, the regions shaded.
+
+    With ``motion_regions`` and ``cells`` (:func:`~gear_casadi.periodic.codim2.motion_regions`)
+    every cell is filled by its number of stable motions (:func:`shade_motion_counts`); otherwise
+    the unstable ``regions`` of :func:`~gear_casadi.periodic.codim2.tongue_regions` are.
+    ``marks``: ``{label: Lambda}`` vertical guides (e.g. ``{"2 omega_n1": 1.921}``); ``value_marks``:
+    ``{label: p}`` horizontal ones.
     """
     ax = _axes(ax)
-    if regions is not None:
+    handles: list = []
+    if motion_regions is not None and cells is not None:
+        shade_motion_counts(motion_regions, cells, ax, legend_handles=handles)
+    elif regions is not None:
         shade_regions(regions, ax)
     seen: set = set()
     for c in curves:
@@ -121,6 +202,11 @@ def plot_chart(curves: Sequence, ax=None, *, regions: Iterable[dict] | None = No
             ax.axvline(x, color="grey", lw=0.8, ls=":")
             ax.annotate(text, (x, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -12),
                         textcoords="offset points", fontsize=8, color="grey", rotation=90, va="top")
+    if value_marks:
+        for text, y in value_marks.items():
+            ax.axhline(y, color="grey", lw=0.8, ls=":")
+            ax.annotate(text, (1.0, y), xycoords=("axes fraction", "data"), xytext=(-2, 2),
+                        textcoords="offset points", fontsize=8, color="grey", ha="right", va="bottom")
     name = curves[0].parameter if curves else ""
     ax.set_xlabel(r"mesh frequency $\Lambda$")
     ax.set_ylabel(parameter_label or _label(name))
@@ -133,6 +219,9 @@ def plot_chart(curves: Sequence, ax=None, *, regions: Iterable[dict] | None = No
     if title:
         ax.set_title(title)
     if legend:
-        ax.legend(fontsize=8, loc="best")
+        lines, texts = ax.get_legend_handles_labels()
+        where = ({"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "borderaxespad": 0.0} if handles
+                 else {"loc": "best"})
+        ax.legend(handles=lines + handles, labels=texts + [h.get_label() for h in handles], fontsize=7, **where)
     ax.grid(alpha=0.25)
     return ax
