@@ -17,7 +17,9 @@ _os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
 from .model.modelfile import GearTrainModel, load_model, parse_model
-from .model.declaration import Coupling, Gear, GearTrain, Mesh, Shaft
+from .model.declaration import (
+    Carrier, Coupling, Gear, GearTrain, Mesh, PlanetaryStage, Planets, Shaft, StageGear, StageMesh,
+)
 from .model.catalogue import shipped_model_path, shipped_models
 from .model.system import MechanicalSystem, build_system, two_mesh_system
 from .periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
@@ -29,7 +31,8 @@ from .results import Branch, BranchEnd, SpecialPoint, load_branch, save_branches
 from ._version import __version__
 
 __all__ = [
-    "Branch", "BranchEnd", "ContinuationOptions", "Coupling", "Gear", "GearTrain", "Mesh", "Shaft", "build_system",
+    "Branch", "BranchEnd", "Carrier", "ContinuationOptions", "Coupling", "Gear", "GearTrain", "Mesh", "PlanetaryStage",
+    "Planets", "Shaft", "StageGear", "StageMesh", "build_system",
     "shipped_model_path", "shipped_models", "ConvergenceError", "FrequencyResponse", "GearCasadiError",
     "GearTrainModel", "MechanicalSystem", "ModelFileError", "ParameterError", "PeriodicOrbit",
     "SimulationResult", "SpecialPoint", "branch_from_orbit", "continue_branch", "frequency_response",

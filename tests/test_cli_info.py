@@ -23,7 +23,7 @@ COMMON_KEYS = {"name", "form", "source", "omega_squared", "zeta", "force", "back
                "dof", "coordinates", "elements", "stiffness_matrix", "damping_matrix", "mesh_frequency_ratios"}
 DIMENSIONAL_KEYS = {"characteristic_frequency", "characteristic_frequency_source", "characteristic_length",
                     "equivalent_masses", "omega_bar", "output_torque", "zeta_single_pair", "static_mesh_force",
-                    "natural_frequencies_rad_s", "inertia", "inertia_source"}
+                    "natural_frequencies_rad_s", "inertia", "inertia_source", "mode_types"}
 
 
 def info_json(capsys, path) -> dict:
@@ -133,7 +133,7 @@ TOPOLOGY_KEYS = {"name", "form", "source", "dof", "coordinates", "elements", "st
                  "natural_frequencies", "mesh_frequency_ratios", "characteristic_frequency",
                  "characteristic_frequency_source", "characteristic_length", "coupling_twist_scale", "shafts",
                  "balance", "balanced", "net_power_per_unit_speed", "element_stiffness", "element_damping",
-                 "static_mesh_force", "natural_frequencies_rad_s"}
+                 "static_mesh_force", "natural_frequencies_rad_s", "mesh_phases", "mesh_orders", "mode_types"}
 
 
 def test_json_topology_three_mesh_chain(capsys):

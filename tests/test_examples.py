@@ -29,3 +29,27 @@ def test_validation_numbers_fast_mode(tmp_path):
     assert load("validation_numbers").main(["--fast", "--out", str(tmp_path)]) in (0, None)
     assert (tmp_path / "validation_numbers.json").stat().st_size > 1000
     assert (tmp_path / "validation_numbers.md").stat().st_size > 500
+
+
+def test_planetary_frequency_response_fast_mode(tmp_path, capsys):
+    assert load("planetary_frequency_response").main(["--fast", "--out", str(tmp_path)]) in (0, None)
+    assert (tmp_path / "planetary_frequency_response.png").stat().st_size > 10_000
+    out = capsys.readouterr().out
+    assert "fold" in out and "contact lost" in out
+    line = next(x for x in out.splitlines() if x.startswith("largest relative difference HB-NI"))
+    assert float(line.split("rms stage1.sun-planet1 ")[1].split(",")[0]) < 1e-2  # HB and NI agree
+
+
+def test_planetary_phasing_fast_mode_suppresses_the_non_integer_orders(tmp_path, capsys):
+    data = tmp_path / "phasing.json"
+    assert load("planetary_phasing").main(["--fast", "--out", str(tmp_path), "--json", str(data)]) in (0, None)
+    assert (tmp_path / "planetary_phasing.png").stat().st_size > 10_000
+    import json
+
+    stages = json.loads(data.read_text())["stages"]
+    assert stages["planetary_3p"]["surviving_orders"] == [3, 6]
+    assert stages["planetary_4p"]["surviving_orders"] == [4]
+    for stage in stages.values():
+        for ratios in stage["ratios"].values():
+            assert ratios["suppressed"] < 1e-9
+            assert all(abs(r - 1) < 1e-6 for r in ratios["surviving"])

@@ -184,6 +184,41 @@ def test_broken_model_files_give_one_clear_line(tmp_path_factory, doc):
     check_outcome(code, out, err, str(path), json_out=True)
 
 
+BASE_STAGE = tomllib.loads((ROOT / "models" / "planetary_3p.toml").read_text())
+
+
+@st.composite
+def broken_stage(draw):
+    """planetary_3p with one key of the stage or of one of its inline tables replaced, removed or added."""
+    doc = json.loads(json.dumps(BASE_STAGE))
+    stage = doc["planetary"][0]
+    key = draw(st.sampled_from(sorted(stage)))
+    target = stage[key] if isinstance(stage[key], dict) and draw(st.booleans()) else stage
+    action = draw(st.sampled_from(["replace", "remove", "add"]))
+    name = draw(st.sampled_from(sorted(target))) if target is stage[key] or target is stage else "x"
+    name = key if target is stage else name
+    if action == "replace":
+        target[name] = draw(st.one_of(HOSTILE_VALUES, st.just([0.0, 90.0, 180.0]), st.just({"shaft": "input"})))
+    elif action == "remove":
+        target.pop(name, None)
+    else:
+        target[draw(st.sampled_from(["angles", "count", "teeth", "mass", "phase", "sun_ring_phase", "shaft"]))] = \
+            draw(st.one_of(HOSTILE_VALUES, st.just([0.0, 120.0, 240.0])))
+    return doc
+
+
+@SETTINGS
+@given(broken_stage())
+def test_broken_planetary_stages_give_one_clear_line(tmp_path_factory, doc):
+    path = tmp_path_factory.mktemp("m") / "stage.toml"
+    try:
+        path.write_text(to_toml(doc))
+    except TypeError:
+        return
+    code, out, err = run(["info", str(path), "--json"])
+    check_outcome(code, out, err, str(path), json_out=True)
+
+
 # ---------------------------------------------------------------------------
 # Command lines
 # ---------------------------------------------------------------------------

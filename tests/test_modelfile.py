@@ -114,7 +114,9 @@ def test_shipped_models_load(name):
     model = load_model(MODELS / name)
     assert model.source == str(MODELS / name)
     N = model.n_dof
-    assert model.system_parameters.stiffness_matrix.shape == (N, N)
+    E = model.system_parameters.n_elements  # E > N for a train with closed loops (planetary stages)
+    assert model.system_parameters.stiffness_matrix.shape == (N, E)
+    assert model.system_parameters.gamma.shape == (E, N)
     assert len(model.natural_frequencies) == N and np.all(np.isfinite(model.natural_frequencies))
     assert model.system().n_dof == N
 

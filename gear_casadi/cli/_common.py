@@ -137,7 +137,9 @@ def save_coordinate_panels(path, draw, title: str, n_panels: int) -> None:
         draw(ax, i, i == 0)
         if i < n_panels - 1:  # the shared axis is labelled once, under the last panel
             ax.set_xlabel("")
-    axes[0, 0].set_title(title)
+    import textwrap
+
+    axes[0, 0].set_title("\n".join(textwrap.wrap(title, 70)), fontsize=11)
     fig.tight_layout()
     save_figure(fig, path)
     plt.close(fig)
@@ -198,7 +200,7 @@ def coordinate_backlash(model) -> np.ndarray | None:
     return np.asarray(sp.backlash, dtype=float)
 
 
-def contact_summary(model, states) -> dict:
+def contact_summary(model, states, *, times=None, mesh_frequency=None, system=None) -> dict:
     """Per element: whether the motion separates its teeth (or opens its clearance) and hits the back flank.
 
     Takes the model and the recorded states (samples, 2N).  Returns ``{"elements": names,
@@ -209,8 +211,17 @@ def contact_summary(model, states) -> dict:
     """
     sp = model.system_parameters
     N = sp.n_dof
-    p = np.asarray(states, dtype=float)[:, :N]
-    delta = p @ sp.gamma.T
+    system = model.system() if system is None else system
+    if system.switching_offset is not None:
+        if times is None or mesh_frequency is None:
+            raise ValueError("contact_summary: this train's deflections depend on time (transmission errors in a "
+                             "closed loop); pass times and mesh_frequency")
+        from ..model.forces import element_deflections
+
+        delta = element_deflections(system, times, states, mesh_frequency)
+    else:
+        p = np.asarray(states, dtype=float)[:, :N]
+        delta = p @ sp.gamma.T
     # the static load sets which flank is the working one; an unloaded element counts as positive
     sign = np.where(np.asarray(sp.static_deflection()) < 0, -1.0, 1.0)
     low = np.min(delta * sign[None, :], axis=0)

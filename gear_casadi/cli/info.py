@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..model.rotations import natural_modes
 from ..model.topology import fraction_text
 from ._common import add_model_argument, print_json, read_model
 
@@ -74,8 +75,53 @@ def model_summary(model) -> dict:
             "element_damping": red.element_damping.tolist(),
             "static_mesh_force": red.static_element_force.tolist(),
             "natural_frequencies_rad_s": red.natural_frequencies_rad_s.tolist(),
+            "mesh_phases": dict(zip(sp.element_names, red.element_phases)),
+            "mesh_orders": _mesh_orders(red),
         })
+        if red.planet_names:
+            out["planets"] = list(red.planet_names)
+        if red.stages:
+            out["stages"] = [_stage_summary(red, st) for st in red.stages]
+        if sp.element_map is not None:
+            out["coordinate_elements"] = [sp.element_names[i] for i in red.coordinate_elements]
+            out["element_map"] = np.asarray(sp.element_map).tolist()
+    modes = natural_modes(model)
+    if modes is not None:
+        out["mode_types"] = list(modes.types)
     return out
+
+
+def _mesh_orders(red) -> dict:
+    """Reference mesh periods per revolution of each turning shaft (the mesh order an encoder sees)."""
+    rate = red.reference_mesh_rate
+    return {n: float(rate / w) for n, w in zip(red.shaft_names, red.shaft_speeds) if w != 0}
+
+
+def _stage_summary(red, st) -> dict:
+    """A stage's kinematics, phases, load sharing."""
+    speeds = dict(zip(red.shaft_names, red.shaft_speeds))
+    senses = dict(zip(red.shaft_names, red.shaft_senses))
+    signed = {m: float(speeds[s] * senses[s]) for m, s in
+              (("sun", st.sun.shaft), ("ring", st.ring.shaft), ("carrier", st.carrier_shaft))}
+    mesh = st.sun.teeth * abs(signed["sun"] - signed["carrier"])
+    names = list(red.element_names)
+    forces = {n: float(f) for n, f in zip(names, red.static_element_force) if n.startswith(st.name + ".")}
+    sun_f = [forces[f"{st.name}.sun-planet{k + 1}"] for k in range(st.planet_count)]
+    phases = {n: p for n, p in zip(names, red.element_phases) if n.startswith(st.name + ".")}
+    from ..model.planetary import stage_phases
+
+    return {
+        "name": st.name, "sun": st.sun.shaft, "ring": st.ring.shaft, "carrier": st.carrier_shaft,
+        "teeth": {"sun": st.sun.teeth, "planet": st.planet_teeth, "ring": st.ring.teeth},
+        "planets": st.planet_count, "angles_deg": list(st.angles),
+        "speeds": signed,  # signed, relative to the reference driver shaft
+        "ratio_fixed_ring": float(st.ratio_fixed_ring),
+        "mesh_frequency_per_speed": {m: (mesh / abs(w) if w else None) for m, w in signed.items()},
+        "sun_ring_phase": stage_phases(st)[2],
+        "mesh_phases": phases,
+        "static_mesh_force": forces,
+        "load_sharing": [f / sum(sun_f) if sum(sun_f) else None for f in sun_f],
+    }
 
 
 def _fmt(a) -> str:
@@ -121,8 +167,26 @@ def run(args) -> int:
         for e, k, c, f in zip(s["elements"], s["element_stiffness"], s["element_damping"], s["static_mesh_force"]):
             unit = ("N/m", "N s/m", "N") if e["kind"] == "mesh" else ("N m/rad", "N m s/rad", "N m")
             ratio = f", mesh frequency x{s['mesh_frequency_ratios'][e['name']]}" if e["kind"] == "mesh" else ""
+            phase = s["mesh_phases"].get(e["name"], 0.0)
+            ratio += f", phase {phase:.6g} mesh periods" if e["kind"] == "mesh" and phase else ""
             lines.append(f"{e['kind']} {e['name']}: k = {k:.6g} {unit[0]}, c = {c:.6g} {unit[1]}, static force "
                          f"{f:.6g} {unit[2]}{ratio}")
+        for st in s.get("stages", []):
+            sp_ = st["speeds"]
+            per = ", ".join(f"{m} {v:.6g}" for m, v in st["mesh_frequency_per_speed"].items() if v is not None)
+            lines += [
+                f"planetary {st['name']}: sun {st['sun']}, ring {st['ring']}, carrier {st['carrier']}; teeth "
+                f"{st['teeth']['sun']}/{st['teeth']['planet']}/{st['teeth']['ring']}, {st['planets']} planets at "
+                f"{', '.join(f'{a:g}' for a in st['angles_deg'])} deg",
+                f"  speeds (signed, x reference driver): sun {sp_['sun']:.6g}, ring {sp_['ring']:.6g}, carrier "
+                f"{sp_['carrier']:.6g}; ratio with the ring held 1 + Z_r/Z_s = {st['ratio_fixed_ring']:.6g}",
+                f"  mesh frequency Z_s |Omega_s - Omega_c| per unit shaft speed (mesh periods per revolution): {per}",
+                f"  sun-ring phase {st['sun_ring_phase']:.6g}; load sharing of the sun meshes "
+                + ", ".join(f"{x:.6g}" for x in st["load_sharing"] if x is not None),
+            ]
+        if "coordinate_elements" in s:
+            lines.append("closed loops: coordinates are the deflections of " + ", ".join(s["coordinate_elements"])
+                         + "; the other elements' deflections are combinations of them (element_map)")
     if model.parameters is not None:
         lines += [
             f"omega_ij^2 (Eq. 5a): {_fmt(s['omega_squared'])}",
@@ -139,5 +203,8 @@ def run(args) -> int:
     ]
     if "natural_frequencies_rad_s" in s:
         lines.append(f"natural frequencies [rad/s]: {_fmt(s['natural_frequencies_rad_s'])}")
+    if "mode_types" in s and "planet" in s["mode_types"]:
+        lines.append("mode types: " + ", ".join(f"{w:.6g} {t}" for w, t in zip(s["natural_frequencies"],
+                                                                             s["mode_types"])))
     print("\n".join(lines))
     return 0

@@ -70,14 +70,44 @@ def summary(model, result, system=None) -> dict:
     if len(result.x):
         p = result.x[:, :N]
         out.update({"min": p.min(axis=0).tolist(), "max": p.max(axis=0).tolist()})
-        out.update(contact_summary(model, result.x))
+        system = model.system() if system is None else system
+        out.update(contact_summary(model, result.x, times=result.t, mesh_frequency=result.mesh_frequency,
+                                   system=system))
         if result.success and len(result.x) >= 2:
             from ..model.forces import dynamic_factors
 
             system = model.system() if system is None else system
             # every recorded sample lies on the steady motion (the transient was discarded)
             out["dynamic_factor"] = dynamic_factors(model, system, result.t, result.x, result.mesh_frequency)
+    out.update(shaft_harmonics(model, result, system))
     return out
+
+
+def shaft_harmonics(model, result, system=None) -> dict:
+    """``shaft_harmonics``: per turning shaft (and planet), the amplitudes (rad) of its vibratory rotation
+    about the running motion at the ``orders`` of the coordinates' ``amplitudes``, from the same
+    analysis window; ``shaft_mean`` the mean rotation (rad).  Empty, with ``shaft_harmonics_note``,
+    for a dimensionless model (no radii) or a record without a Fourier analysis.
+    """
+    from ..model.rotations import shaft_rotations
+    from ..periodic import fourier
+
+    rot = shaft_rotations(model)
+    keep = int(np.searchsorted(result.orders, _MAX_ORDER + 1e-12))
+    if rot is None:
+        return {"shaft_harmonics": {}, "shaft_harmonics_note": "a dimensionless model has no radii: shaft rotations "
+                                                               "are not defined"}
+    window = getattr(result, "analysis_periods", 0)
+    Q = window * result.samples_per_period
+    if not result.success or not len(result.orders) or Q < 3 or len(result.x) < Q + 1:
+        return {"shaft_harmonics": {}, "shaft_harmonics_note": "no Fourier analysis of this record"}
+    system = model.system() if system is None else system
+    sl = slice(len(result.x) - 1 - Q, len(result.x) - 1)  # the window of the coordinates' analysis
+    theta = rot.rotations(system, result.t[sl], result.x[sl], result.mesh_frequency)
+    coeffs = fourier.coefficients_from_samples(theta, (Q - 1) // 2)
+    amps = fourier.harmonic_amplitudes(coeffs)[:, :keep]
+    return {"shaft_harmonics": {n: amps[i].tolist() for i, n in enumerate(rot.names)},
+            "shaft_mean": {n: float(coeffs[i, 0]) for i, n in enumerate(rot.names)}}
 
 
 def _fmt(values) -> str:

@@ -30,7 +30,7 @@ import numpy as np
 
 from .modelfile import GearTrainModel, parse_model
 
-__all__ = ["Coupling", "Gear", "GearTrain", "Mesh", "Shaft"]
+__all__ = ["Carrier", "Coupling", "Gear", "GearTrain", "Mesh", "PlanetaryStage", "Planets", "Shaft", "StageGear", "StageMesh"]
 
 
 def _pairs(x) -> list[list[float]]:
@@ -127,8 +127,106 @@ class Coupling:
 
 
 @dataclass(frozen=True)
+class StageGear:
+    """The sun or the ring of a planetary stage: its shaft, teeth, base radius (m), inertia (kg m^2)."""
+
+    shaft: str
+    teeth: int
+    base_radius: float
+    inertia: float
+
+    def document(self) -> dict[str, Any]:
+        return {"shaft": self.shaft, "teeth": _plain_number(self.teeth),
+                "base_radius": _plain_number(self.base_radius), "inertia": _plain_number(self.inertia)}
+
+
+@dataclass(frozen=True)
+class Carrier:
+    """The carrier of a planetary stage: its shaft and inertia (kg m^2)."""
+
+    shaft: str
+    inertia: float
+
+    def document(self) -> dict[str, Any]:
+        return {"shaft": self.shaft, "inertia": _plain_number(self.inertia)}
+
+
+@dataclass(frozen=True)
+class Planets:
+    """Identical planets: count, teeth, base radius (m), inertia (kg m^2), mass (kg, 0: not counted in the
+    carrier's inertia), angles (deg from planet 1 in the sense the sun turns relative to the carrier; None:
+    equally spaced) and per-planet phase overrides (mesh periods)."""
+
+    count: int
+    teeth: int
+    base_radius: float
+    inertia: float
+    mass: float = 0.0
+    angles: Sequence[float] | None = None
+    sun_mesh_phases: Sequence[float] | None = None
+    ring_mesh_phases: Sequence[float] | None = None
+
+    def document(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"count": _plain_number(self.count), "teeth": _plain_number(self.teeth),
+                               "base_radius": _plain_number(self.base_radius), "inertia": _plain_number(self.inertia)}
+        if self.mass:
+            out["mass"] = _plain_number(self.mass)
+        for key in ("angles", "sun_mesh_phases", "ring_mesh_phases"):
+            value = getattr(self, key)
+            if value is not None:
+                out[key] = [float(x) for x in value]
+        return out
+
+
+@dataclass(frozen=True)
+class StageMesh:
+    """The sun-planet or ring-planet meshes of a stage: every key of a :class:`Mesh` but name and gears."""
+
+    mean_stiffness: float
+    half_backlash: float
+    damping: float | None = None
+    damping_ratio: float | None = None
+    stiffness_harmonics: Sequence[Sequence[float]] = ()
+    transmission_error_harmonics: Sequence[Sequence[float]] = ()
+    phase: float = 0.0
+
+    def document(self) -> dict[str, Any]:
+        out = Mesh("m", ("a", "b"), self.mean_stiffness, self.half_backlash, self.damping, self.damping_ratio,
+                   self.stiffness_harmonics, self.transmission_error_harmonics, self.phase).document()
+        out.pop("name")
+        out.pop("gears")
+        return out
+
+
+@dataclass(frozen=True)
+class PlanetaryStage:
+    """A planetary stage (docs/planetary.md): sun, ring and carrier on shafts of the train, its planets,
+    and the sun-planet and ring-planet meshes (each planet's with its phase from the tooth counts)."""
+
+    name: str
+    sun: StageGear
+    ring: StageGear
+    carrier: Carrier
+    planets: Planets
+    sun_mesh: StageMesh
+    ring_mesh: StageMesh
+    sun_ring_phase: float | None = None
+    pressure_angle: float | None = None
+
+    def document(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"name": self.name}
+        for key in ("sun", "ring", "carrier", "planets", "sun_mesh", "ring_mesh"):
+            out[key] = getattr(self, key).document()
+        for key in ("sun_ring_phase", "pressure_angle"):
+            if getattr(self, key) is not None:
+                out[key] = _plain_number(getattr(self, key))
+        return out
+
+
+@dataclass(frozen=True)
 class GearTrain:
-    """A gear train: shafts, gears, meshes (the first is the reference mesh) and couplings.
+    """A gear train: shafts, gears, meshes (the first is the reference mesh), couplings and planetary
+    stages (the first stage's first sun-planet mesh is the reference mesh when there is no [[mesh]]).
 
     ``balance`` names the shaft whose mean torque balances the train; ``length_scale`` is b_c
     (m) and ``frequency_scale`` omega_c (rad/s; None: that of the reference mesh).
@@ -136,9 +234,10 @@ class GearTrain:
 
     name: str
     shafts: Sequence[Shaft]
-    gears: Sequence[Gear]
-    meshes: Sequence[Mesh]
+    gears: Sequence[Gear] = ()
+    meshes: Sequence[Mesh] = ()
     couplings: Sequence[Coupling] = ()
+    planetary: Sequence[PlanetaryStage] = ()
     length_scale: float = 30e-6
     frequency_scale: float | None = None
     balance: str | None = None
@@ -151,10 +250,14 @@ class GearTrain:
         if self.description:
             doc["model"]["description"] = self.description
         doc["shaft"] = [s.document() for s in self.shafts]
-        doc["gear"] = [g.document() for g in self.gears]
-        doc["mesh"] = [m.document() for m in self.meshes]
+        if self.gears or not self.planetary:
+            doc["gear"] = [g.document() for g in self.gears]
+        if self.meshes or not self.planetary:
+            doc["mesh"] = [m.document() for m in self.meshes]
         if self.couplings:
             doc["coupling"] = [c.document() for c in self.couplings]
+        if self.planetary:
+            doc["planetary"] = [p.document() for p in self.planetary]
         if self.balance is not None:
             doc["load"] = {"balance": self.balance}
         doc["scales"] = {"length": _plain_number(self.length_scale)}

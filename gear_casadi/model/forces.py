@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import ParameterError
 from .system import MechanicalSystem
 
-__all__ = ["dynamic_factors", "element_forces"]
+__all__ = ["dynamic_factors", "element_deflections", "element_forces"]
 
 
 def element_forces(system: MechanicalSystem, times, states, mesh_frequency: float, *, theta=None) -> np.ndarray:
@@ -55,3 +55,21 @@ def dynamic_factors(model, system: MechanicalSystem, times, states, mesh_frequen
             continue
         out[name] = float(np.max(np.abs(forces[:, j])) / abs(static[j]))
     return out
+
+
+def element_deflections(system: MechanicalSystem, times, states, mesh_frequency: float, *, theta=None) -> np.ndarray:
+    """Dimensionless element deflections delta_e at each time, shape (len(times), E).
+
+    From the switching functions (delta_e -+ b_e), so every model form is covered: the
+    coordinates themselves for a tree train, Gamma q for a train with closed loops, plus the
+    transmission errors that the loops carry (``system.switching_offset``), which is why the
+    times and the mesh frequency are needed.
+    """
+    t = np.atleast_1d(np.asarray(times, dtype=float))
+    x = np.asarray(states, dtype=float).reshape(len(t), system.n_state)
+    th = system.theta if theta is None else np.asarray(theta, dtype=float)
+    N = system.n_dof
+    s = np.asarray(system.switching.map(len(t))(x[:, :N].T, th))
+    if system.switching_offset is not None:
+        s = s + np.asarray(system.switching_offset.map(len(t))(t[None, :], float(mesh_frequency), th))
+    return (0.5 * (s[0::2] + s[1::2])).T

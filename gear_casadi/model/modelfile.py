@@ -16,9 +16,11 @@ file, the dotted field and what was expected.
 from __future__ import annotations
 
 import copy
+import math
 import stat
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -29,6 +31,7 @@ from .parameters import DimensionalParameters, DimensionlessParameters
 from .parameters import SystemParameters
 from .reduction import Reduction, reduce_dimensional
 from .system import MechanicalSystem, build_system, two_mesh_system
+from .planetary import MEMBER_KEYS, MESH_SUBKEYS
 from .topology import KEYS as TOPOLOGY_KEYS
 from .topology import TopologyReduction, is_topology_document, reduce_topology
 from .validation import _Key, _Validator, _did_you_mean, _is_number, _plain, _show, check_reduced
@@ -183,7 +186,9 @@ class GearTrainModel:
         """The model's equations of motion as a :class:`~gear_casadi.model.system.MechanicalSystem`."""
         if self.parameters is not None:
             return two_mesh_system(self.parameters)
-        return build_system(self.system_parameters, name=self.name)
+        system = build_system(self.system_parameters, name=self.name)
+        multiple = _phase_multiple(self.reduction)
+        return system if multiple == 1 else replace(system, sample_multiple=multiple)
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "GearTrainModel":
         """A new model with some fields of the document replaced, validated again.
@@ -217,10 +222,14 @@ class GearTrainModel:
                 target = body
                 doc[table] = body
             else:
-                table, element, name = path
+                table, element, name = path[:3]
                 rows = [dict(row) for row in doc[table]]
                 target = next(row for row in rows if row.get("name") == element)
                 doc[table] = rows
+                if len(path) == 4:  # a stage's member or mesh table: planetary.stage1.sun_mesh.mean_stiffness
+                    sub, name = path[2], path[3]
+                    target[sub] = dict(target.get(sub, {}))
+                    target = target[sub]
             if value is None:
                 target.pop(name, None)
             else:
@@ -239,6 +248,11 @@ class GearTrainModel:
             for table in ("shaft", "gear", "mesh", "coupling"):
                 for row in self.document.get(table, []):
                     out += [f"{table}.{row['name']}.{k}" for k in TOPOLOGY_KEYS[table] if k != "name"]
+            for row in self.document.get("planetary", []):
+                pre = f"planetary.{row['name']}"
+                out += [f"{pre}.{k}" for k in ("sun_ring_phase", "pressure_angle")]
+                out += [f"{pre}.{sub}.{k}" for sub, keys in MEMBER_KEYS.items() for k in keys]
+                out += [f"{pre}.{sub}.{k}" for sub in ("sun_mesh", "ring_mesh") for k in MESH_SUBKEYS]
             return tuple(out) + ("load.balance", "scales.length", "scales.frequency")
         schema = _DIMENSIONAL_SCHEMA if self.form == "dimensional" else _DIMENSIONLESS_SCHEMA
         return tuple(f"{t}.{k}" for t, keys in schema.items() for k in keys)
@@ -248,6 +262,8 @@ class GearTrainModel:
         known = self.fields()
         if isinstance(key, str):
             if key in known:
+                if self.form == "topology" and key.startswith("planetary.") and key.count(".") >= 2:
+                    return tuple(key.split(".", 3))
                 return tuple(key.split(".", 2)) if self.form == "topology" and key.count(".") == 2 else tuple(key.split(".", 1))
             if "." not in key and self.form != "topology":
                 hits = [k for k in known if k.split(".", 1)[1] == key and not k.startswith("model.")]
@@ -260,6 +276,24 @@ class GearTrainModel:
             self.source, str(key),
             f"not a field of this {self.form} model{hint}; expected one of {shown}",
         )
+
+
+def _phase_multiple(reduction) -> int:
+    """The least common denominator of the meshes' delays in reference mesh periods (1 if none is rational).
+
+    A mesh with frequency ratio r delayed by phase mesh periods is delayed by phase / r reference
+    periods; capped at 16 (larger grids gain nothing a power of two does not).
+    """
+    phases = getattr(reduction, "element_phases", ()) or ()
+    out = 1
+    for phase, ratio in zip(phases, reduction.mesh_frequency_ratios):
+        if not phase or not ratio:
+            continue
+        shift = Fraction(phase).limit_denominator(720) / ratio
+        if abs(float(shift) - phase / float(ratio)) > 1e-12:
+            continue
+        out = math.lcm(out, shift.denominator)
+    return out if out <= 16 else 1
 
 
 # ---------------------------------------------------------------------------

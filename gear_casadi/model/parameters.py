@@ -161,6 +161,10 @@ class SystemParameters:
     element_damping : (E,) c_e omega_c / k_e, the damping of each element relative to its
         stiffness, for element forces (``kappa g + element_damping * delta'``).
     element_map : (E, N) Gamma, or None for the identity (every coordinate is an element).
+    coordinate_elements : with an element map, the element each coordinate is the deflection
+        of (a spanning tree of a train with closed loops), or None.  Then the transmission
+        errors e_c of those elements are part of the coordinates (f gets ``+ e_c''``) and
+        every element's deflection is ``(Gamma q)_e + e_e - (Gamma e_c)_e``.
     """
 
     coordinate_names: tuple[str, ...]
@@ -175,6 +179,7 @@ class SystemParameters:
     transmission_error_harmonics: np.ndarray
     element_damping: np.ndarray
     element_map: np.ndarray | None = None
+    coordinate_elements: tuple[int, ...] | None = None
 
     @property
     def n_dof(self) -> int:

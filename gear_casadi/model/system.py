@@ -120,6 +120,14 @@ class MechanicalSystem:
     static_guess: np.ndarray | None = None  # a static configuration p, to start Newton from
     element_names: tuple[str, ...] = ()  # the meshes and couplings whose deflections carry the dead zones
     element_force: ca.Function | None = None  # (p, v, t, mesh_frequency, theta) -> element forces / (k_e s_e)
+    # (t, mesh_frequency, theta) -> s0: a time-dependent part of the switching functions
+    # (switching(p) + s0(t)); None when they depend on p only (every model but a train with
+    # closed loops and transmission errors)
+    switching_offset: ca.Function | None = None
+    # The harmonic-balance samples per period should be a multiple of this: the meshes'
+    # phases are multiples of 1/sample_multiple of a period (sequentially phased planets:
+    # 1/N), and a sampled dead zone keeps the symmetry of their motions only on such a grid.
+    sample_multiple: int = 1
 
     def __post_init__(self):
         if self.static_guess is None:
@@ -187,7 +195,8 @@ def _fourier_sum(coeffs, h_count: int, w, t):
 
 
 @functools.lru_cache(maxsize=64)
-def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None):
+def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None,
+                      coordinate_elements: tuple | None = None):
     """Build the CasADi Functions once per structure (sizes and element map)."""
     layout = system_layout(N, E, K, L, M)
     p = ca.SX.sym("p", N)
@@ -203,17 +212,34 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
     delta = p if G is None else ca.mtimes(G, p)
     delta_dot = v if G is None else ca.mtimes(G, v)
 
-    kappa, error = [], []
+    kappa, error, err, err_dot = [], [], [], []
     for e in range(E):
         w_e = th["frequency_ratio"][e] * lam  # the element's own (mesh) frequency
         kappa.append(1 + _fourier_sum(th["stiffness_harmonics"][2 * K * e: 2 * K * (e + 1)], K, w_e, t))
         # e'' of e(t) = sum_h [c cos(h w t) + s sin(h w t)] is -sum_h (h w)^2 [...]
         te = th["transmission_error_harmonics"][2 * M * e: 2 * M * (e + 1)]
-        e_dd = 0
+        e0, e1, e_dd = 0, 0, 0
         for h in range(M):
             wh = (h + 1) * w_e
-            e_dd = e_dd - wh**2 * (te[2 * h] * ca.cos(wh * t) + te[2 * h + 1] * ca.sin(wh * t))
+            cs, sn = ca.cos(wh * t), ca.sin(wh * t)
+            e0 = e0 + te[2 * h] * cs + te[2 * h + 1] * sn
+            e1 = e1 + wh * (te[2 * h + 1] * cs - te[2 * h] * sn)
+            e_dd = e_dd - wh**2 * (te[2 * h] * cs + te[2 * h + 1] * sn)
         error.append(e_dd)
+        err.append(e0)
+        err_dot.append(e1)
+    offset = None
+    if G is not None and coordinate_elements is not None and M:
+        # A train with closed loops: the coordinates are the deflections of a spanning tree,
+        # errors included; every other element's deflection is Gamma q plus its own error
+        # less the errors the tree's carry into it.
+        Gn = np.array(gamma, dtype=float).reshape(E, N)
+        ec = ca.vertcat(*[err[i] for i in coordinate_elements])
+        ec_dot = ca.vertcat(*[err_dot[i] for i in coordinate_elements])
+        offset = ca.vertcat(*err) - ca.mtimes(ca.DM(Gn), ec)
+        offset_dot = ca.vertcat(*err_dot) - ca.mtimes(ca.DM(Gn), ec_dot)
+        delta = delta + offset
+        delta_dot = delta_dot + offset_dot
     g = ca.vertcat(*[dead_zone(delta[e], b[e]) for e in range(E)])
     kg = ca.vertcat(*[kappa[e] * g[e] for e in range(E)])
     force = []
@@ -221,6 +247,8 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
         f = th["force"][i] + _fourier_sum(th["force_harmonics"][2 * L * i: 2 * L * (i + 1)], L, lam, t)
         if G is None:
             f = f + error[i]  # in a tree train the coordinate is the deflection, error included
+        elif coordinate_elements is not None:
+            f = f + error[coordinate_elements[i]]  # the coordinate is its element's deflection
         force.append(f)
     a = ca.vertcat(*force) - ca.mtimes(D, delta_dot) - ca.mtimes(W, kg)
 
@@ -231,13 +259,21 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
     rhs = ca.Function("rhs", [x, t, lam, theta], [xdot], ["x", "t", "mesh_frequency", "theta"], ["xdot"])
     jac = ca.Function("rhs_jacobian", [x, t, lam, theta], [ca.jacobian(xdot, x)],
                       ["x", "t", "mesh_frequency", "theta"], ["A"])
+    # The switching surfaces in p: delta_e(p, t) -+ b_e less the errors' offset (added back by
+    # switching_offset, which only a train with closed loops and transmission errors has).
+    geo = delta if offset is None else delta - offset
     sw = ca.Function("switching", [p, theta],
-                     [ca.vertcat(*[s for e in range(E) for s in (delta[e] - b[e], delta[e] + b[e])])],
+                     [ca.vertcat(*[s for e in range(E) for s in (geo[e] - b[e], geo[e] + b[e])])],
                      ["p", "theta"], ["s"])
+    sw_offset = None
+    if offset is not None:
+        sw_offset = ca.Function("switching_offset", [t, lam, theta],
+                                [ca.vertcat(*[offset[e] for e in range(E) for _ in range(2)])],
+                                ["t", "mesh_frequency", "theta"], ["s0"])
     # Element forces relative to k_e s_e: kappa g + (c omega_c / k) delta' (the dynamic mesh force).
     fe = ca.Function("element_force", [p, v, t, lam, theta],
                      [kg + th["element_damping"] * delta_dot], ["p", "v", "t", "mesh_frequency", "theta"], ["force"])
-    return layout, acc, rhs, jac, sw, fe
+    return layout, acc, rhs, jac, sw, fe, sw_offset
 
 
 def build_system(params: SystemParameters, *, name: str = "gear train") -> MechanicalSystem:
@@ -250,10 +286,14 @@ def build_system(params: SystemParameters, *, name: str = "gear train") -> Mecha
     K = params.stiffness_harmonics.shape[1]
     L = params.force_harmonics.shape[1]
     M = params.transmission_error_harmonics.shape[1]
-    if params.element_map is not None and M and np.any(params.transmission_error_harmonics):
-        raise ParameterError("transmission errors need every element to be a coordinate (element_map None)")
+    if params.element_map is not None and params.coordinate_elements is None and M \
+            and np.any(params.transmission_error_harmonics):
+        raise ParameterError("transmission errors with an element map need coordinate_elements (the element "
+                             "each coordinate is)")
     gamma = None if params.element_map is None else tuple(np.asarray(params.element_map, dtype=float).ravel())
-    layout, acc, rhs, jac, sw, fe = _system_functions(N, E, K, L, M, gamma)
+    ce = None if params.element_map is None or params.coordinate_elements is None else \
+        tuple(int(i) for i in params.coordinate_elements)
+    layout, acc, rhs, jac, sw, fe, sw_offset = _system_functions(N, E, K, L, M, gamma, ce)
     theta = layout.pack({
         "stiffness_matrix": params.stiffness_matrix,
         "damping_matrix": params.damping_matrix,
@@ -275,7 +315,7 @@ def build_system(params: SystemParameters, *, name: str = "gear train") -> Mecha
         name=name, n_dof=N, coordinate_names=tuple(params.coordinate_names), layout=layout, theta=theta,
         excitation_period=params.excitation_period, acceleration=acc, rhs=rhs, rhs_jacobian=jac,
         switching=sw, forcing_scale=scale, static_guess=static,
-        element_names=tuple(params.element_names), element_force=fe,
+        element_names=tuple(params.element_names), element_force=fe, switching_offset=sw_offset,
     )
 
 

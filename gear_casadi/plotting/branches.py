@@ -41,7 +41,9 @@ def _quantity(branch, quantity, coordinate):
     _check_coordinate(branch, coordinate)
     name, index = _coordinate_label(branch, coordinate)
     if quantity == "rms":
-        return branch.rms[:, coordinate], f"{name} r.m.s. (Eq. 14a, $\\sqrt{{2}}\\times$ statistical)"
+        # a long coordinate name (stage1.sun-planet1) on a line of its own
+        sep = "\n" if len(name) > 10 and not name.startswith("$") else " "
+        return branch.rms[:, coordinate], f"{name}{sep}r.m.s. (Eq. 14a, $\\sqrt{{2}}\\times$ statistical)"
     if quantity == "mean":
         return branch.mean[:, coordinate], f"mean of {name}"
     if isinstance(quantity, tuple) and quantity[0] == "amplitude":
