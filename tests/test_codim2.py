@@ -445,3 +445,25 @@ def test_baseline_kappa_chart_tongues():
     assert t1.parameter == pytest.approx(0.1032, abs=5e-4)
     assert t2.parameter == pytest.approx(0.2001, abs=5e-4)
     assert t1.check["distance"] < 1e-6 and t2.check["distance"] < 1e-6
+
+
+def test_certified_checks_put_impacting_curve_points_on_the_exact_orbit():
+    """On the 2 omega_n1 tongue the orbit impacts: at R = 12 the exact orbit's multiplier at the curve's
+    ends is 1e-6 .. 1e-4 from -1; relocated in the mesh frequency on the exact orbit it is -1 to 1e-6."""
+    import gear_casadi as gc
+
+    model = gc.load_model("models/al_shyyab_2005.toml")
+    curves, _ = codim2.stability_chart(model, "stiffness_amplitude", start_value=0.3, stop_value=0.25,
+                                       kinds=("period-doubling",), mesh_bounds=(1.7, 2.3),
+                                       options=codim2.CurveOptions(certify=True, criticality=0))
+    checks = [ch for c in curves for ch in c.checks]
+    assert len(checks) == 4 and all(ch["contact_loss"] for ch in checks)
+    relocated = [ch for ch in checks if ch["distance"] > codim2.CERTIFY_ABOVE]
+    assert relocated, "no check needed relocation: the test would not exercise it"
+    for ch in relocated:
+        assert ch["certification"] == "shooting", ch
+        assert ch["exact_distance"] < 1e-6
+        assert 0 < ch["certified_distance"] < 1e-3  # the HB curve's error in the mesh frequency at R = 12
+    print("\ncertified tongue ends: " + ", ".join(
+        f"{ch['mesh_frequency']:.6f} -> {ch['certified_mesh_frequency']:.6f} (|mu + 1| {ch['distance']:.1e} -> "
+        f"{ch['exact_distance']:.1e})" for ch in relocated))

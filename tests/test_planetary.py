@@ -622,3 +622,28 @@ def test_floquet_product_method_on_a_loop_with_transmission_errors(mesh_frequenc
     dist = np.max(np.abs(np.sort_complex(prod.multipliers) - np.sort_complex(cv.multipliers)))
     print(f"\nloop with errors at Lambda = {lam}: {crossings} switchings, product vs CVODES multipliers {dist:.1e}")
     assert dist < 1e-6
+
+
+def test_default_samples_keep_the_symmetry_of_sequentially_phased_planets():
+    """Meshes delayed by 1/N period: HB samples a multiple of N, so that with contact loss the sun still
+    sees only the orders l Z_s / N an integer (a power-of-two grid leaks ~1e-3 into order 1)."""
+    from gear_casadi.periodic.harmonic_balance import hb_functions
+
+    doc = raw(P3)
+    doc["planetary"][0]["sun_mesh"]["transmission_error_harmonics"] = [[2e-6, 0.0]]
+    model = model_of(doc)
+    system = model.system()
+    assert system.sample_multiple == 3 and hb_functions(system, harmonics=12).samples == 192
+    lam = 1.2
+    leak = {}
+    for samples in (None, 128):
+        orbit = solve_orbit(system, lam, harmonics=12, samples=samples)
+        assert orbit.success
+        t = np.arange(64) * orbit.period / 64
+        assert np.min(element_deflections(system, t, orbit.state(t).T, lam)) < 1.0  # contact loss
+        sun = shaft_rotations(model).rotations(system, t, orbit.state(t).T, lam)[:, 0]
+        c = np.abs(np.fft.rfft(sun)) / 32
+        leak[samples] = max(c[1], c[2]) / c[3]
+    print(f"\norders 1, 2 over order 3 of the sun's rotation: {leak[None]:.1e} (192 samples), "
+          f"{leak[128]:.1e} (128 samples)")
+    assert leak[None] < 1e-10 < leak[128]

@@ -69,6 +69,10 @@ def register(sub) -> None:
                    help="largest arclength step in (coefficients, Lambda, p / |B - A|) (default 0.1)")
     p.add_argument("--criticality", type=nonnegative_int, default=5, metavar="K",
                    help="estimate the criticality of period-doublings at K points per curve (default 5; 0: none)")
+    p.add_argument("--certify", action="store_true",
+                   help="relocate every checked point (ends, codim-2 points) whose exact orbit's multiplier is more "
+                        "than 1e-6 from +1, -1 or the unit circle on the exact orbit, in the mesh frequency at its "
+                        "parameter value (certified_mesh_frequency, exact_multiplier in the checks)")
     p.add_argument("--no-check", action="store_true",
                    help="do not shoot the exact orbit at the ends and codim-2 points")
     p.add_argument("--no-regions", action="store_true",
@@ -98,7 +102,8 @@ def _options(args) -> dict:
             "kinds": list(args.kinds), "set": [[k, v] for k, v in args.fixed],
             "period_multiple": args.period_multiple, "harmonics": args.harmonics, "from": args.start,
             "to": args.stop, "switch": args.switch, "max_points": args.max_points, "max_step": args.max_step,
-            "criticality": args.criticality, "check": not args.no_check, "seed_value": _seed_value(args),
+            "criticality": args.criticality, "check": not args.no_check, "certify": bool(args.certify),
+            "seed_value": _seed_value(args),
             "switch_codim2": args.switch_codim2}
 
 
@@ -127,7 +132,8 @@ def run(args) -> int:
     meta = {"model": {"name": model.name, "source": model.source, "form": model.form}, "options": options}
     step = min(0.02, args.max_step)
     opts = codim2.CurveOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2),
-                               criticality=args.criticality, check=not args.no_check)
+                               criticality=args.criticality, check=not args.no_check,
+                               certify=bool(args.certify) and not args.no_check)
 
     stored: dict = {}
     old_records: dict = {}

@@ -662,6 +662,10 @@ class CurveOptions:
     locate_tol : codim-2 points are located to this arclength (in the scaled norm).
     multipliers : compute the Floquet multipliers (bulk "product" method) at every point.
     check : shoot the exact orbit at the ends and every codim-2 point.
+    certify : where that exact orbit's critical multiplier is more than 1e-6 from +1, -1 or the
+        unit circle (an impacting orbit: the truncation of R shows), relocate the point on the
+        exact orbit in the mesh frequency at the point's p (:mod:`gear_casadi.periodic.certify`)
+        and report where, with the exact multiplier there.
     criticality : for period-doubling curves, estimate the criticality at this many points
         (ends included; 0: none).
     """
@@ -683,6 +687,7 @@ class CurveOptions:
     multipliers: bool = True
     check: bool = True
     criticality: int = 5
+    certify: bool = False
 
     def __post_init__(self):
         for name in ("step", "min_step", "max_step", "tol", "locate_tol", "max_drift", "corner_step"):
@@ -873,7 +878,7 @@ def _contact_loss(system: MechanicalSystem, coefficients, lam, theta, fns) -> bo
     return _contact_margin(system, coefficients, lam, theta, fns) < 0
 
 
-def _shooting_check(kind, system, coefficients, lam, theta, fns, beta_T=None) -> dict:
+def _shooting_check(kind, system, coefficients, lam, theta, fns, beta_T=None, certify=False) -> dict:
     """Shoot the exact orbit near a curve point and measure its critical multiplier.
 
     Returns ``{"distance", "multiplier", "target", "contact_loss", "success", "method",
@@ -922,7 +927,63 @@ def _shooting_check(kind, system, coefficients, lam, theta, fns, beta_T=None) ->
                distance_plus_one=float(np.min(np.abs(mu - 1.0))), distance_minus_one=float(np.min(np.abs(mu + 1.0))),
                target=[float(np.real(target)), float(np.imag(target))],
                orbit_shift=float(np.max(np.abs(sh.x0 - orbit.state(0.0)))) if sh.success else None)
+    if certify and dist > CERTIFY_ABOVE:
+        out.update(_certify_point(kind, system, orbit, mu, j, theta, fns))
     return out
+
+
+#: A checked curve point whose exact multiplier is farther than this from its critical value is
+#: relocated on the exact orbit (``CurveOptions.certify``).
+CERTIFY_ABOVE = 1e-6
+
+
+def _certify_point(kind, system, orbit, mu, j, theta, fns) -> dict:
+    """Relocate a curve point on the exact orbit at its p (the mesh frequency moves).
+
+    The point is posed as a special point of a two-point branch in the mesh frequency at the
+    same orbit, whose multipliers straddle the critical value (so that the crossing multiplier
+    is the one at position ``rank``), and certified by shooting
+    (:func:`gear_casadi.periodic.certify.certify_special_point`: Newton on the CVODES flow map,
+    the exact test function, +1, -1 or the unit circle).
+    """
+    from ..results import Branch, BranchEnd, SpecialPoint
+    from .certify import CertifyOptions, certify_special_point
+
+    lam = orbit.mesh_frequency
+    mu = np.asarray(mu, dtype=complex)
+    crit = mu[j]
+    before, after = mu.copy(), mu.copy()
+    before[mu == crit] *= 0.999 / max(abs(crit), 1e-300)
+    after[mu == crit] *= 1.001 / max(abs(crit), 1e-300)
+    C = np.asarray(orbit.coefficients, dtype=float)
+    sp_kind = {"fold": "fold", "period-doubling": "period-doubling"}.get(kind, "neimark-sacker")
+    point = SpecialPoint(kind=sp_kind, index=1, parameter=lam, mesh_frequency=lam, coefficients=C,
+                         state=orbit.state(0.0), multiplier=complex(crit), eigenvector=None, cross_check=None,
+                         period_multiple=fns.period_multiple)
+    branch = Branch(period_multiple=fns.period_multiple, harmonics=fns.harmonics, samples=fns.samples,
+                    excitation_period=fns.excitation_period, parameter="mesh_frequency",
+                    parameter_values=np.array([lam, lam]), mesh_frequency=np.array([lam, lam]),
+                    coefficients=np.stack([C, C]), residual_norm=np.zeros(2), multipliers=np.stack([before, after]),
+                    stable=None, arclength=np.zeros(2), special_points=(point,), success=True, message="",
+                    end=BranchEnd.REACHED)
+    with contextlib.redirect_stderr(io.StringIO()):
+        cert = certify_special_point(system, branch, point, theta=theta, options=CertifyOptions(harmonics=False))
+    if not cert.success:
+        return {"certification": "failed", "certification_message": cert.message}
+    ex = complex(cert.multiplier)
+    return {"certification": cert.method, "certified_mesh_frequency": float(cert.mesh_frequency),
+            "certified_distance": abs(float(cert.mesh_frequency) - lam),
+            "exact_multiplier": [ex.real, ex.imag], "certified_kind": cert.kind,
+            "exact_distance": float(_certify_target(cert.kind, ex)),
+            "certification_message": cert.message}
+
+
+def _certify_target(kind: str, mu: complex) -> float:
+    if kind in ("fold", "branch-point"):
+        return abs(mu - 1.0)
+    if kind == "period-doubling":
+        return abs(mu + 1.0)
+    return abs(abs(mu) - 1.0)
 
 
 def continue_special_point(
@@ -1413,7 +1474,7 @@ class _Tracker:
         check = None
         if self.opts.check:
             check = _shooting_check(self.kind, self.pmap.system(p), coeffs, lam, th, self.fns,
-                                    det.get("beta_T"))
+                                    det.get("beta_T"), certify=self.opts.certify)
         return Codim2Point(type=typ, mesh_frequency=lam, parameter=p, index=index, coefficients=coeffs,
                            multipliers=self.floquet(u, lam, th), check=check, detail=det)
 
@@ -1469,7 +1530,8 @@ class _Tracker:
                 u, lam, p, e = aug.split(Y[k])
                 th = self.pmap.theta(p)
                 bt = None if beta_T is None else float(beta_T[k])
-                c = _shooting_check(self.kind, self.pmap.system(p), coeffs[k], lam, th, self.fns, bt)
+                c = _shooting_check(self.kind, self.pmap.system(p), coeffs[k], lam, th, self.fns, bt,
+                                    certify=self.opts.certify)
                 c.update(index=k, parameter=p)
                 checks.append(c)
         codim2 = sorted((q for q in self.codim2 if q.type != "isola" or self._steady_after(q.index)),

@@ -710,6 +710,11 @@ def hb_functions(
     check_period_multiple(period_multiple)
     if samples is None:
         samples = default_samples(int(harmonics), int(period_multiple))
+        # meshes delayed by 1/m of a period (sequentially phased planets): a grid that the
+        # delays map onto itself, so that the sampled dead zone keeps the motions' symmetry
+        unit = int(getattr(system, "sample_multiple", 1)) * int(period_multiple) * int(system.excitation_period)
+        if unit > 1 and samples % unit:
+            samples = unit * 2 ** max(0, int(np.ceil(np.log2(samples / unit))))
     if not isinstance(samples, (int, np.integer)) or samples <= 2 * harmonics:
         raise ParameterError(f"samples must be an integer > 2*harmonics = {2 * harmonics}, got {samples!r}")
     check_hb_memory(system.n_dof, int(harmonics), int(samples))
