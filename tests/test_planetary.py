@@ -533,7 +533,6 @@ def test_overrides_and_studies_reach_the_stage():
     model = load_model(P3)
     stiffer = model.with_overrides({"planetary.stage1.sun_mesh.mean_stiffness": 6e8})
     assert list(stiffer.reduction.element_stiffness[0::2]) == [6e8] * 3
-    st = stiffer.reduction.stages[0]
     w = stiffer.reduction.natural_frequencies_rad_s[[i for i, t in enumerate(natural_modes(stiffer).types)
                                                      if t == "planet"][0]]
     assert w == pytest.approx(math.sqrt((6e8 + 5e8) * 0.035**2 / 0.0008), rel=1e-12)

@@ -29,13 +29,11 @@ and identifiers chosen here, checked against a C-identifier pattern.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
 import os
 import re
-import shutil
 import subprocess
 import tempfile
 import unicodedata

@@ -57,7 +57,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .validation import _Validator, _did_you_mean, _show, check_stiffness_positive
+from .validation import _Validator, _did_you_mean, _show
 
 __all__ = ["MEMBER_KEYS", "MESH_SUBKEYS", "PLANETARY_KEYS", "Stage", "read_stages", "stage_phases"]
 

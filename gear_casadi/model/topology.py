@@ -58,7 +58,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .parameters import SystemParameters
-from .planetary import PLANETARY_KEYS, Stage, read_stages, stage_phases
+from .planetary import Stage, read_stages, stage_phases
 from .validation import _MAX_RATIO_TERM, _Validator, _did_you_mean, _show, check_reduced, check_stiffness_positive
 
 __all__ = ["TOPOLOGY_TABLES", "TopologyReduction", "fraction_text", "is_topology_document", "reduce_topology"]

@@ -1727,8 +1727,6 @@ def stability_chart(
 
     Returns ``(curves, seeds)``: the curves and the special points they started from.
     """
-    from .analysis import frequency_response
-
     for k in kinds:
         if k not in CURVE_KINDS:
             raise ParameterError(f"kinds: expected some of {', '.join(CURVE_KINDS)}, got {k!r}")

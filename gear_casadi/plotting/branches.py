@@ -134,13 +134,23 @@ def plot_frequency_response(
             xs.append(x[i])
             ys.append(y[i])
             st.append(bool(stable[i]) or not have_stability)
+        # one line per run of segments of the same stability (a dashed run drawn segment by
+        # segment restarts its dash pattern at every point and looks solid where points are dense)
+        seg = []
         for k in range(len(xs) - 1):
             s0 = st[k] if st[k] is not None else st[k + 1]
-            is_stable = bool(s0) if s0 is not None else True
-            ax.plot(xs[k:k + 2], ys[k:k + 2], color=colour, lw=1.8 if is_stable else 0.9,
+            seg.append(bool(s0) if s0 is not None else True)
+        k = 0
+        while k < len(seg):
+            end = k
+            while end + 1 < len(seg) and seg[end + 1] == seg[k]:
+                end += 1
+            is_stable = seg[k]
+            ax.plot(xs[k:end + 2], ys[k:end + 2], color=colour, lw=1.8 if is_stable else 0.9,
                     ls="-" if is_stable else "--", solid_capstyle="butt",
                     label=label if label not in seen_labels else None)
             seen_labels.add(label)
+            k = end + 1
         if special_points:
             for p in br.special_points:
                 if p.kind not in _MARKERS:

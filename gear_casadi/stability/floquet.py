@@ -1935,7 +1935,7 @@ class FloquetSolver:
         return acc[: n * n].reshape(n, n).T.copy(), K
 
     def _monodromy_numpy(self, C, lam, th, P, omega, edges, lengths, K):
-        n, m = self.system.n_state, len(lengths)
+        m = len(lengths)
         for attempt in range(3):
             batch = self._batch(K)
             hph = batch.place(edges, lengths)
