@@ -445,7 +445,7 @@ def _mesh_properties(r: _Reader, body, f: str) -> dict[str, Any]:
 # Graph, kinematics and reduction
 # ---------------------------------------------------------------------------
 
-def _element_shafts(e: _Element, gears: Mapping[str, _Gear] | None = None) -> tuple[str, ...]:
+def _element_shafts(e: _Element) -> tuple[str, ...]:
     """The bodies an element moves (shafts, and a planet for a planet mesh)."""
     return tuple(body for body, _, _ in e.row)
 
@@ -655,7 +655,7 @@ def _locked(r: _Reader, shafts, elements, bodies, adjacency, e: _Element):
                     "clash), so the train could not turn; expected the speeds of every closed loop to agree")
 
 
-def _damping(r: _Reader, e: _Element, gears=None) -> float:
+def _damping(r: _Reader, e: _Element) -> float:
     if e.damping is not None:
         return e.damping
     (na, ia, ra), (nb, ib, rb) = e.pair
