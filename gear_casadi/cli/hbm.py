@@ -211,9 +211,19 @@ def _print_text(fr, model, factors) -> None:
                 print("  largest dynamic factor: " + ", ".join(worst))
         if b.accuracy is not None and b.accuracy.get("distance") is not None:
             acc = b.accuracy
-            print(f"  harmonics R = {b.harmonics} chosen by error: HB-vs-shooting distance {acc['distance']:.2g} "
-                  f"({'within' if acc['reached'] else 'NOT within'} the target {acc['target']:.2g}; tried "
-                  + ", ".join(f"R = {r}: {d:.2g}" for r, d in acc["tried"]) + ")")
+            verdict = f"{'within' if acc['reached'] else 'NOT within'} the target {acc['target']:.2g}"
+            if acc.get("segments"):
+                print(f"  harmonics chosen by error per segment: HB-vs-shooting distance {acc['distance']:.2g} "
+                      f"({verdict}; R = {acc['tried'][0][0]} first gave {acc['tried'][0][1]:.2g})")
+                for seg in acc["segments"]:
+                    lo, hi = seg["parameter"]
+                    d = seg["distance"]
+                    print(f"    R = {seg['harmonics']:3d} from {b.parameter} = {lo:.4f} to {hi:.4f} "
+                          f"(points {seg['rows'][0]}-{seg['rows'][1]}): distance "
+                          + ("unknown" if d is None else f"{d:.2g}"))
+            else:
+                print(f"  harmonics R = {b.harmonics} chosen by error: HB-vs-shooting distance {acc['distance']:.2g} "
+                      f"({verdict}; tried " + ", ".join(f"R = {r}: {d:.2g}" for r, d in acc["tried"]) + ")")
         for p in b.special_points:
             print("  " + _special_line(p, b.parameter))
     if not fr.success:
@@ -248,6 +258,10 @@ def _special_line(p, parameter: str = "mesh_frequency") -> str:
 def _plot(fr, model, path) -> None:
     from ..plotting.branches import plot_frequency_response
 
+    what = f"R = {fr.branches[0].harmonics}"
+    if any(b.accuracy is not None for b in fr.branches):
+        used = sorted({b.harmonics_at(i) for b in fr.branches for i in range(len(b))})
+        what = (f"R = {used[0]} to {used[-1]}" if len(used) > 1 else f"R = {used[0]}") + ", chosen by error"
     save_coordinate_panels(
         path, lambda ax, i, legend: plot_frequency_response(fr.branches, ax=ax, coordinate=i, legend=legend),
-        f"{model.name}: harmonic balance, R = {fr.branches[0].harmonics}", n_panels=model.n_dof)
+        f"{model.name}: harmonic balance, {what}", n_panels=model.n_dof)

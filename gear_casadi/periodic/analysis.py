@@ -15,12 +15,13 @@ The entry points a user scripts with:
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .compiled import compiled_hb_functions
-from .continuation import ContinuationOptions, _stability_method, continue_branch
+from .continuation import ContinuationOptions, _Problem, _stability_method, continue_branch
 from ..model.system import MechanicalSystem
 from ..errors import ConvergenceError, ParameterError
 from ..limits import check_excited, check_mesh_frequency, check_period_multiple
@@ -120,16 +121,17 @@ def _check_harmonics(harmonics, target_distance):
         raise ParameterError(f"harmonics must be a positive integer or 'auto', got {harmonics!r}")
 
 
-def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS):
+def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS,
+             tried=None):
     """Trace with ``trace(R)``, raising R until the HB orbits are within ``target`` of the shot ones.
 
     Returns the last branch with its ``accuracy`` record.  Stops when the target is reached,
     when R reaches ``max_harmonics``, when no orbit could be shot, or when a branch was
-    interrupted (Ctrl-C).
+    interrupted (Ctrl-C).  ``tried``: the [[R, distance], ...] measured before (kept first).
     """
     from .certify import branch_distance
 
-    tried = []
+    tried = list(tried or [])
     while True:
         br = trace(R)
         if br.end == BranchEnd.INTERRUPTED:
@@ -148,6 +150,122 @@ def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points
         R = _next_harmonics(R, d, target, max_harmonics)
     return replace(br, accuracy={"target": target, "distance": d, "reached": reached, "harmonics": br.harmonics,
                                  "tried": tried, "samples": acc["samples"], "measure": acc["measure"]})
+
+
+def _trace_from_point(system, fns, b0: Branch, row: int, stop_plane, *, options, **kw) -> Branch | None:
+    """Trace at the R of ``fns`` from point ``row`` of ``b0`` (re-solved on the plane through it
+    normal to ``b0``'s secant) along ``b0``'s direction, until ``stop_plane`` or what
+    ``continue_branch`` ends on; None when the orbit at the new R does not converge."""
+    from . import segments
+
+    opts = options or ContinuationOptions()
+    N, R = system.n_dof, fns.harmonics
+    y0 = segments.resized(segments.point_y(b0, row), N, R)
+    t0 = segments.resized(segments.secant(b0, row), N, R)
+    t0 = t0 / float(np.linalg.norm(t0))
+    prob = _Problem(system, fns, "mesh_frequency", system.theta, None)
+    y, nrm, it, ok, _ = prob.correct(y0, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
+    if not ok:
+        return None
+    orbit = PeriodicOrbit(float(y[-1]), fns.period_multiple, fns.excitation_period, y[:-1].reshape(N, -1),
+                          float(nrm), int(it), True, "", fns.samples)
+    return continue_branch(system, orbit, options=opts, functions=fns, initial_tangent=t0,
+                           stop_plane=stop_plane, **kw)
+
+
+def _by_segments(trace, retrace, system, R: int, *, target: float, max_harmonics: int) -> Branch:
+    """``harmonics="auto"``: one R per branch segment (:mod:`gear_casadi.periodic.segments`).
+
+    ``trace(R)`` traces the whole branch at R; ``retrace(R, row, b0, stop_plane, last)``
+    traces from point ``row`` of the first branch ``b0`` at R up to ``stop_plane`` (None:
+    to where the branch ends), or returns None when it cannot (then the whole branch is
+    traced again at one R, :func:`_adapted`).
+    """
+    from . import segments
+    from .certify import branch_distance
+
+    t0 = time.perf_counter()
+    b0 = trace(R)
+    if b0.end == BranchEnd.INTERRUPTED:
+        return b0
+    try:
+        acc0 = branch_distance(system, b0, points=segments.SEGMENT_POINTS)
+    except KeyboardInterrupt:
+        return replace(b0, accuracy={"target": target, "distance": None, "reached": False,
+                                     "harmonics": b0.harmonics, "tried": [], "interrupted": True})
+    d0 = acc0["distance"]
+    tried = [[R, d0]]
+    reached = bool(math.isfinite(d0) and d0 <= target)
+    if reached or not math.isfinite(d0) or R >= max_harmonics:
+        return replace(b0, accuracy={"target": target, "distance": d0, "reached": reached, "harmonics": R,
+                                     "tried": tried, "samples": acc0["samples"], "measure": acc0["measure"]})
+    raise_R = lambda r, d: _next_harmonics(r, d, target, max_harmonics)  # noqa: E731
+    plan = segments.plan(acc0["samples"], R, target, raise_R, len(b0))
+    whole = lambda: _adapted(trace, system, max(r for _, _, r in plan), target=target,  # noqa: E731
+                             max_harmonics=max_harmonics, tried=tried)
+    if len(plan) <= 1:
+        if not plan:  # a branch of one point
+            plan = [(0, 0, raise_R(R, d0))]
+        return whole()
+    pieces, records, interrupted = [], [], False
+    for k, (i, j, Rk) in enumerate(plan):
+        last = k == len(plan) - 1
+        inside = [s for s in acc0["samples"] if i <= s[0] <= j]
+        if Rk == R:
+            piece = segments.rows(b0, i, j)
+            ds = [s[2] for s in inside if s[2] is not None]
+            d = max(ds) if ds else math.nan
+            rec = {"harmonics": R, "distance": d, "reached": bool(math.isfinite(d) and d <= target),
+                   "tried": [[R, d]], "samples": [[s[0] - i, s[1], s[2]] for s in inside]}
+        else:
+            stop = None if last else segments.plane(b0, j, Rk)
+            seg_tried = []
+            while True:
+                piece = retrace(Rk, i, b0, stop, last)
+                if piece is None:
+                    return whole()
+                if piece.end == BranchEnd.INTERRUPTED:
+                    interrupted = True
+                    m = {"distance": None, "samples": []}
+                    break
+                try:
+                    m = branch_distance(system, piece, points=max(3, len(inside)))
+                except KeyboardInterrupt:
+                    interrupted = True
+                    m = {"distance": None, "samples": []}
+                    break
+                d = m["distance"]
+                seg_tried.append([Rk, d])
+                done = math.isfinite(d) and d <= target
+                if done or not math.isfinite(d) or Rk >= max_harmonics or not (last or segments.on_plane(piece)):
+                    break
+                Rk = raise_R(Rk, d)
+            d = m["distance"]
+            rec = {"harmonics": Rk, "distance": d, "reached": bool(d is not None and math.isfinite(d) and d <= target),
+                   "tried": seg_tried, "samples": m["samples"]}
+        pieces.append(piece)
+        records.append(rec)
+        if interrupted or not (last or segments.on_plane(piece)):
+            # a segment that ended before its join (a bound, a failed step, Ctrl-C) ends the branch
+            break
+    br = segments.assemble(pieces, {})
+    offset, samples = 0, []
+    for p, rec in zip(pieces, records):
+        rec["rows"] = [offset, offset + len(p) - 1]
+        rec["parameter"] = [float(p.parameter_values[0]), float(p.parameter_values[-1])]
+        samples += [[offset + s[0], s[1], s[2]] for s in rec.pop("samples")]
+        offset += len(p)
+    ds = [r["distance"] for r in records if r["distance"] is not None and math.isfinite(r["distance"])]
+    accuracy = {"target": target, "distance": max(ds) if ds else math.nan,
+                "reached": all(r["reached"] for r in records) and not interrupted, "harmonics": br.harmonics,
+                "tried": tried, "samples": samples, "measure": acc0["measure"], "segments": records,
+                "joins": segments.joins(br)}
+    if interrupted:
+        accuracy["interrupted"] = True
+        br = replace(br, end=BranchEnd.INTERRUPTED, success=False,
+                     message=f"interrupted after {len(br)} points (segment {len(pieces)} of {len(plan)})")
+    # the time of the whole: every trace and every distance measured
+    return replace(br, accuracy=accuracy, elapsed=time.perf_counter() - t0)
 
 
 def _certified(system, branch: Branch, certify, certify_options) -> Branch:
@@ -203,14 +321,18 @@ def frequency_response(
     branch is handed to ``on_branch``; the HB location is kept, the certified one, the exact
     multiplier and their distance are added to each :class:`SpecialPoint`.
 
-    ``harmonics="auto"`` chooses R per branch by error: the branch is traced at
-    :data:`AUTO_START` harmonics (a branch born at a period-doubling at twice its parent's),
-    its HB orbits are compared with the orbits shot from them at :data:`AUTO_POINTS` points
-    spread along it (:func:`~gear_casadi.periodic.certify.branch_distance`), and while the
-    largest distance exceeds ``target_distance`` the branch is traced again at the R that the
-    R^-2 convergence of the series predicts (from :data:`HARMONICS_LADDER`, at most
-    ``max_harmonics``).  Each branch's ``harmonics`` is the R used and its ``accuracy`` what
-    was measured.
+    ``harmonics="auto"`` chooses R per branch segment by error: the branch is traced at
+    :data:`AUTO_START` harmonics (a branch born at a period-doubling at twice its parent's
+    there), its HB orbits are compared with the orbits shot from them at
+    :data:`~gear_casadi.periodic.segments.SEGMENT_POINTS` points spread along it
+    (:func:`~gear_casadi.periodic.certify.branch_distance`), and every stretch whose ends
+    exceed ``target_distance`` is traced again at the R that the R^-2 convergence of the
+    series predicts (from :data:`HARMONICS_LADDER`, at most ``max_harmonics``), measured
+    again and raised again while it still exceeds it (:mod:`gear_casadi.periodic.segments`).
+    Each branch's ``harmonics`` is the largest R used, ``point_harmonics`` the R of every
+    point (None when one R served the whole branch) and ``accuracy`` what was measured,
+    per segment in ``accuracy["segments"]``.  A branch born at a period-doubling that
+    returns onto its parent and whose last segment needs more is traced again whole, at one R.
 
     Raises
     ------
@@ -231,19 +353,29 @@ def frequency_response(
     bounds = (min(start, stop), max(start, stop))
     auto = harmonics == "auto"
 
-    def trace(R):
+    def trace(R, seed=None, stop_plane=None):
         fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
-        first = solve_orbit(system, start, initial=initial, functions=fns,
+        first = solve_orbit(system, start, initial=initial if seed is None else seed, functions=fns,
                             tol=(options or ContinuationOptions()).tol)
         if not first.success:
+            if seed is not None:
+                return None
             raise ConvergenceError(f"no {period_multiple}T orbit at mesh_frequency = {start:g}: {first.message}")
         return continue_branch(system, first, bounds=bounds, direction=1 if stop > start else -1,
                                options=options, stability=stability, functions=fns, progress=progress,
-                               callback=callback, label=f"{period_multiple}T: ")
+                               callback=callback, label=f"{period_multiple}T: ", stop_plane=stop_plane)
+
+    def retrace(R, row, b0, stop_plane, last):
+        if row == 0:
+            return trace(R, seed=embed_coefficients(b0.coefficients[0], R), stop_plane=stop_plane)
+        fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
+        return _trace_from_point(system, fns, b0, row, stop_plane, options=options, bounds=bounds,
+                                 stability=stability, progress=progress, callback=callback,
+                                 label=f"{period_multiple}T (R = {R}): ")
 
     if auto:
-        main = _adapted(trace, system, min(AUTO_START, max_harmonics), target=target_distance,
-                        max_harmonics=max_harmonics)
+        main = _by_segments(trace, retrace, system, min(AUTO_START, max_harmonics), target=target_distance,
+                            max_harmonics=max_harmonics)
     else:
         main = trace(harmonics)
     main = replace(main, origin=f"{period_multiple}T from mesh_frequency = {start:g}")
@@ -288,6 +420,8 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
 
     ``target_distance`` not None: each child's R is chosen by error (``harmonics="auto"``).
     """
+    from . import segments
+
     queue = [main]
     while queue:
         parent = queue.pop(0)
@@ -300,17 +434,33 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
                 continue
             done.add(k)
 
-            def trace(R, parent=parent, sp=sp):
+            def trace(R, parent=parent, sp=sp, stop_plane=None, towards=None):
                 return switch_at_period_doubling(system, parent, sp, bounds=bounds, harmonics=R, options=options,
                                                  max_harmonics=max_harmonics, compiled=compiled,
-                                                 stability=stability, progress=progress, callback=callback)
+                                                 stability=stability, progress=progress, callback=callback,
+                                                 stop_plane=stop_plane, towards=towards)
 
             try:
                 if target_distance is None:
                     child = trace(None)
                 else:
-                    R0 = min(2 * parent.harmonics, max(max_harmonics, parent.harmonics))
-                    child = _adapted(trace, system, R0, target=target_distance, max_harmonics=max(max_harmonics, R0))
+                    R_parent = parent.harmonics_at(min(sp.index, len(parent) - 1))
+                    R0 = min(2 * R_parent, max(max_harmonics, R_parent))
+
+                    def retrace(R, row, b0, stop_plane, last, trace=trace):
+                        if row == 0:  # from the switch off the parent, onto the copy b0 followed
+                            ahead = segments.resized(segments.point_y(b0, min(3, len(b0) - 1)), system.n_dof, R)
+                            return trace(R, stop_plane=stop_plane, towards=ahead)
+                        # a last segment that returns onto the parent: the whole branch at one R
+                        if last and b0.end != BranchEnd.REACHED:
+                            return None
+                        fns = _hb(system, harmonics=R, period_multiple=b0.period_multiple, compiled=compiled)
+                        return _trace_from_point(system, fns, b0, row, stop_plane, options=options, bounds=bounds,
+                                                 stability=stability, progress=progress, callback=callback,
+                                                 label=f"{b0.period_multiple}T (R = {R}): ")
+
+                    child = _by_segments(trace, retrace, system, R0, target=target_distance,
+                                         max_harmonics=max(max_harmonics, R0))
             except ConvergenceError as exc:
                 messages.append(str(exc))
                 continue
@@ -359,11 +509,17 @@ def switch_at_period_doubling(
     progress=None,
     callback=None,
     compiled: bool = False,
+    stop_plane=None,
+    towards=None,
 ) -> Branch:
     """The 2 eta-T branch born at a period-doubling point of an eta-T branch.
 
-    ``harmonics`` defaults to twice the parent's (at most ``max_harmonics``), so
-    that the new series covers the same multiples of Lambda.
+    ``harmonics`` defaults to twice the parent's there (at most ``max_harmonics``), so
+    that the new series covers the same multiples of Lambda.  ``stop_plane`` ends the
+    branch on a hyperplane (:func:`~gear_casadi.periodic.continuation.continue_branch`).
+    ``towards``: y = [coefficients; Lambda] of a point the branch should head for (the two
+    copies of a 2 eta-T branch, shifted by one parent period, leave the parent in opposite
+    directions: this picks one); by default the sign of the null vector decides.
 
     In the 2 eta-T harmonic-balance system the parent orbit has only even
     harmonics, a subspace the equations leave invariant (time shift by one
@@ -379,7 +535,8 @@ def switch_at_period_doubling(
     # The 2 eta-T series needs twice the terms to resolve the same frequencies as
     # its parent: with R terms the period-doubling of the truncated 2 eta-T system
     # drifts away from the parent's, and the switch can miss the new branch.
-    R = harmonics or min(2 * parent.harmonics, max(max_harmonics, parent.harmonics))
+    R_parent = parent.harmonics_at(min(point.index, len(parent) - 1)) if len(parent) else parent.harmonics
+    R = harmonics or min(2 * R_parent, max(max_harmonics, R_parent))
     opts = options or ContinuationOptions()
     fns = _hb(system, harmonics=R, period_multiple=eta, compiled=compiled)
     lam = point.mesh_frequency
@@ -393,6 +550,10 @@ def switch_at_period_doubling(
     _, sv, vt = np.linalg.svd(J[np.ix_(odd, odd)])
     phi = np.zeros(fns.n_unknowns + 1)
     phi[odd] = vt[-1]
+    if towards is not None:
+        aim = np.asarray(towards, dtype=float) - np.concatenate([sym.coefficients.ravel(), [lam]])
+        if float(phi @ aim) < 0:
+            phi = -phi
     scale = 1.0 + float(np.linalg.norm(sym.coefficients))
 
     state = {"max_odd": 0.0, "points": 0, "ref": None}
@@ -421,7 +582,7 @@ def switch_at_period_doubling(
         bounds = (float(np.min(parent.mesh_frequency)), float(np.max(parent.mesh_frequency)))
     br = continue_branch(system, sym, bounds=bounds, options=opts, stability=stability, functions=fns,
                          initial_tangent=phi, stop_condition=back_on_parent, progress=progress,
-                         callback=callback, label=f"{eta}T: ")
+                         callback=callback, label=f"{eta}T: ", stop_plane=stop_plane)
     if br.end == BranchEnd.RETURNED_TO_PARENT and len(br) > 3:
         br = _refine_approach(system, br, odd, scale, bounds, opts, stability, fns, parent)
         br = _end_on_parent(system, br, parent, point, fns, stability)

@@ -647,13 +647,20 @@ def certify_special_points(branch_or_response, system, *, theta=None, options: C
                          f"{type(branch_or_response).__name__}")
 
 
+#: A branch point with a multiplier this close to +1 is not shot by :func:`branch_distance`.
+NEAR_ONE = 1e-3
+
+
 def branch_distance(system, branch: Branch, *, points: int = 8, theta=None, samples: int = 1024) -> dict:
     """How far the HB orbits of a branch lie from the exact orbits, at ``points`` branch points.
 
     The points are spread evenly in arclength (both ends included).  At each, the orbit
     is shot from the series' x(0) and both are compared over one period at ``samples``
     times (:func:`gear_casadi.stability.shooting.orbit_distance`, all 2N states, in the
-    model's dimensionless units).  Returns ``{"distance": the largest (NaN when no orbit
+    model's dimensionless units).  A point with a multiplier within :data:`NEAR_ONE` of +1
+    (a fold, or the start of a branch born at a period-doubling, where the period map has
+    +1 and the exact orbit is not isolated: shooting there drifts or fails) is replaced by
+    the nearest point in arclength that has none, when the branch has one.  Returns ``{"distance": the largest (NaN when no orbit
     could be shot), "samples": [[point index, parameter, distance or None], ...], "measure": ...}``.
     """
     from ..stability.shooting import orbit_distance
@@ -666,7 +673,14 @@ def branch_distance(system, branch: Branch, *, points: int = 8, theta=None, samp
     n = len(branch)
     arc = np.asarray(branch.arclength, dtype=float)
     targets = np.linspace(arc[0], arc[-1], min(points, n))
-    picked = sorted({int(np.argmin(np.abs(arc - a))) for a in targets})
+    picked = [int(np.argmin(np.abs(arc - a))) for a in targets]
+    mu = np.asarray(branch.multipliers)
+    if mu.ndim == 2 and mu.shape[1] and np.all(np.isfinite(mu)):
+        shootable = np.min(np.abs(mu - 1.0), axis=1) >= NEAR_ONE
+        if shootable.any():
+            order = np.flatnonzero(shootable)
+            picked = [i if shootable[i] else int(order[np.argmin(np.abs(arc[order] - arc[i]))]) for i in picked]
+    picked = sorted(set(picked))
     out, worst = [], -math.inf
     for i in picked:
         thi = th.copy()

@@ -346,6 +346,7 @@ def continue_branch(
     callback: Callable[[ContinuationPoint], bool | None] | None = None,
     progress=None,
     label: str = "",
+    stop_plane: tuple[np.ndarray, np.ndarray, float] | None = None,
 ) -> Branch:
     """Trace a branch of eta-T motions from ``start`` until the parameter leaves ``bounds``.
 
@@ -373,6 +374,12 @@ def continue_branch(
     progress : a meter of :mod:`gear_casadi.progress`, optional
         Its ``update(fraction, text)`` is called at every accepted point (closing it is
         the caller's).
+    stop_plane : (point, normal, radius), optional
+        Ends the run (status "stopped") at the first step that crosses the hyperplane
+        through ``point`` normal to ``normal`` (both in y = [coefficients; parameter]),
+        going the way ``normal`` points, within ``radius`` of ``point``; that last point is
+        corrected onto the plane, as a point past a bound is corrected onto the bound.
+        The joins of a branch traced with one R per segment (``harmonics="auto"``).
 
     Returns
     -------
@@ -409,6 +416,7 @@ def continue_branch(
         if t[-1] * direction < 0:
             t = -t
 
+    plane = None if stop_plane is None else _check_plane(stop_plane, prob.n + 1)
     N = system.n_dof
     pts_y, pts_t, pts_res, pts_mult, pts_vec, arc = [], [], [], [], [], []
     specials: list[SpecialPoint] = []
@@ -475,6 +483,12 @@ def continue_branch(
                     if y_b is not None:
                         y_new = y_b
                         t_new = prob.tangent(y_new, t_prev)
+                on_plane = False
+                if plane is not None and not outside:
+                    y_p = _correct_on_plane(prob, plane, y_prev, y_new, opts)
+                    if y_p is not None:
+                        y_new, on_plane = y_p, True
+                        t_new = prob.tangent(y_new, t_prev)
                 accept(y_new, t_new, nrm)
                 _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
                 if callback is not None:
@@ -488,6 +502,9 @@ def continue_branch(
                              f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
                 if outside:
                     message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
+                    break
+                if on_plane:
+                    message, end = f"reached the stop plane at {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.STOPPED
                     break
                 if stop_condition is not None:
                     why = stop_condition(y_new, y_prev)
@@ -529,6 +546,39 @@ def _merge_fold_clusters(specials, arc, distance):
     if cluster and len(cluster) % 2 == 1:
         kept.append(cluster[len(cluster) // 2])
     return sorted(kept + others, key=lambda p: p.index)
+
+
+def _check_plane(stop_plane, size: int):
+    """(point, unit normal, radius) of a ``stop_plane`` argument; ParameterError naming it."""
+    try:
+        point, normal, radius = stop_plane
+        point = np.asarray(point, dtype=float).ravel()
+        normal = np.asarray(normal, dtype=float).ravel()
+        radius = float(radius)
+    except (TypeError, ValueError):
+        raise ParameterError("stop_plane: expected (point, normal, radius)") from None
+    length = float(np.linalg.norm(normal)) if normal.shape == (size,) else 0.0
+    if point.shape != (size,) or not (length > 0 and math.isfinite(length)) or not radius > 0:
+        raise ParameterError(f"stop_plane: expected a point and a nonzero normal of {size} entries "
+                             f"(y = [coefficients; parameter]) and a positive radius")
+    return point, normal / length, radius
+
+
+def _correct_on_plane(prob: _Problem, plane, y_prev, y_new, opts):
+    """y_new corrected onto the stop plane when the step y_prev -> y_new crosses it near its point.
+
+    None when the step does not cross it going the way the normal points, crosses it
+    farther than the radius from the point, or the corrector fails there.
+    """
+    point, normal, radius = plane
+    s_prev, s_new = float(normal @ (y_prev - point)), float(normal @ (y_new - point))
+    if not (s_prev <= 0.0 < s_new):
+        return None
+    y_guess = y_new - s_new * normal  # on the plane
+    if float(np.linalg.norm(y_guess - point)) > radius:
+        return None
+    y, nrm, it, ok, _ = prob.correct(y_guess, normal, tol=opts.tol, max_iter=opts.max_iter + 4)
+    return y if ok else None
 
 
 def _correct_at_parameter(prob: _Problem, y_guess, value, opts):

@@ -32,7 +32,10 @@ derivative at fixed phase (one forward sweep), and entries of da/dp, da/dv that 
 over the orbit (linear springs and dampers) give ``d I`` and ``d D`` directly.  The MX
 Functions stay the reference (the tests compare both to 1e-13) and serve every other caller;
 at R = 12 an evaluation costs about 0.4x the generated C of the MX graph (compiled) and 0.25x
-its virtual-machine run.  With compiled functions
+its virtual-machine run.  In the virtual machine the maps run as a closure over the evaluator's
+buffers (:meth:`_AFTEvaluator._numpy_into`; the residual and dS/dLambda written by their products
+straight into the bordered system): about 55 us an evaluation at R = 12, 31 us of which the
+model at the 128 samples.  With compiled functions
 (:func:`~gear_casadi.periodic.compiled.compiled_hb_functions`) the same plan runs as one C
 kernel around the generated model (``compiled.BORDERED_SOURCE``: the products as vectorised
 loops, the Galerkin gathers by one block pattern): 15-18 us instead of 35-45 us at R = 12, and
@@ -275,6 +278,7 @@ class _AFTEvaluator:
         else:
             self.__dict__.update(plan)
         self._buffers(fns)
+        self.into = self._numpy_into()
         if fns.native_library is not None:
             self._native_setup(fns)
 
@@ -427,10 +431,10 @@ class _AFTEvaluator:
                 self.flat_L[a, par] = coef
 
     def _native_setup(self, fns: HarmonicBalanceFunctions) -> None:
-        """Bind :meth:`into` to the C kernel of ``fns.native_library`` (same plan, same buffers).
+        """Bind ``into`` to the C kernel of ``fns.native_library`` (same plan, same buffers).
 
         The kernel (``gear_casadi.periodic.compiled.BORDERED_SOURCE``) runs the linear maps of
-        :meth:`into` as loops around the generated sample function, in one call.  It takes
+        ``into`` as loops around the generated sample function, in one call.  It takes
         four arrays, in the order of its enums: sizes, addresses of the float arrays, of the
         (int64) index arrays and of the (int32) block patterns.
         """
@@ -566,7 +570,7 @@ class _AFTEvaluator:
         return (0, 0) if out is None else (int(out[3]), int(out[4]))
 
     def _into_native(self, coefficients, mesh_frequency, theta):
-        """:meth:`into` in one call of the C kernel."""
+        """``into`` in one call of the C kernel."""
         try:
             self._u[:] = coefficients  # the continuation passes a flat vector
         except ValueError:
@@ -577,41 +581,78 @@ class _AFTEvaluator:
             raise RuntimeError("evaluation of the harmonic-balance sample function failed")
         return self._residual
 
-    def into(self, coefficients, mesh_frequency, theta):
-        """Fill ``matrix[:n, :n+1]`` with [J_U, J_Lambda]; return the residual (``rhs[:n]``)."""
-        N, n = self.N, self.n
-        np.matmul(np.reshape(coefficients, (N, self.nc)), self.synT, out=self.XT)
-        lam = float(mesh_frequency)
-        self.lam[0] = lam
-        self.theta[:] = theta
-        self.trigger()
-        if self.buf.ret() != 0:
-            raise RuntimeError("evaluation of the harmonic-balance sample function failed")
-        Z = self.Z
-        RJ = np.matmul(Z[:, : 2 * N].T, self.AT)  # rows: residual (N), dS/dLambda (N)
-        w = lam / self.eta_b
-        flat = self._flat
-        if not self.full_cover:
-            self._blocks[...] = 0.0
+    def _numpy_into(self):
+        """``into`` in numpy: a closure over this evaluator's buffers and plan (with a compiled
+        library ``into`` is :meth:`_into_native` instead).
+
+        Called once per evaluation of the corrector: every array, view and bound method is bound
+        beforehand, the residual and dS/dLambda are written by their products into ``rhs`` and
+        the matrix's last column (no copies), and the few parameters of the constant entries are
+        formed in plain Python -- the same values as the method, a few microseconds less per
+        evaluation at R = 12.
+        """
+        N, n, nc = self.N, self.n, self.nc
+        matmul = np.matmul
+        synT, XT, lam_buf, theta_buf = self.synT, self.XT, self.lam, self.theta
+        trigger, ret = self.trigger, self.buf.ret
+        Z, AT, eta_b = self.Z, self.AT, self.eta_b
+        flat, blocks = self._flat, self._blocks
+        full_cover = self.full_cover
+        # residual and dS/dLambda straight into rhs[:n] and the matrix's contiguous column n
+        ZS, ZL = Z[:, :N].T, Z[:, N: 2 * N].T
+        r, jl = self.rhs[:n], self.matrix[:n, n]
+        r_rows, jl_rows = r.reshape(N, nc), jl.reshape(N, nc)
+        if not (np.shares_memory(r_rows, self.rhs) and np.shares_memory(jl_rows, self.matrix)):
+            raise AssertionError("the residual and the last column must be views")
+        p_rows, v_rows = self.p_rows, self.v_rows
         if self.pos_p is not None:
-            sc = np.matmul(Z[:, 2 * N + self.p_rows[0]: 2 * N + self.p_rows[-1] + 1].T
-                           if self._p_contiguous else Z[:, 2 * N + self.p_rows].T, self.WT_ext).reshape(-1)
-            vals = sc.take(self.take_p1)
-            vals += sc.take(self.take_p2)
-            flat[self.pos_p] = vals
-        if self.v_rows.size:
-            sv = np.matmul(Z[:, 2 * N + self.v_rows].T, self.WT).reshape(-1)
-            flat[self.pos_v] += w * (sv.take(self.take_v1) * self.coef_v1 + sv.take(self.take_v2) * self.coef_v2)
-        p = self.params
-        p[0] = w * w
-        if p.size > 1:
-            p[1:] = self.U
-            p[self.uni_w] *= w
-        flat[self.flat_pos] += self.flat_L @ p
-        self.matrix[:n, n] = RJ[N:].reshape(-1)
-        r = self.rhs[:n]
-        r[:] = RJ[:N].reshape(-1)
-        return r
+            take_p1, take_p2, pos_p, WT_ext = self.take_p1, self.take_p2, self.pos_p, self.WT_ext
+            ZP = Z[:, 2 * N + p_rows[0]: 2 * N + p_rows[-1] + 1].T if self._p_contiguous else None
+            SC = np.empty((len(p_rows), WT_ext.shape[1]))
+            sc = SC.reshape(-1)
+        if v_rows.size:
+            take_v1, take_v2, coef_v1, coef_v2, pos_v, WT = (self.take_v1, self.take_v2, self.coef_v1,
+                                                              self.coef_v2, self.pos_v, self.WT)
+        U, flat_pos, flat_L = self.U, self.flat_pos, self.flat_L
+        # params = [w^2, U (times w for the entries of da/dv)], built in Python from U's values
+        scaled = [False] * self.n_uniform
+        for u in self.uni_w.tolist():
+            scaled[u - 1] = True
+        scaled = tuple(scaled)
+
+        def into(coefficients, mesh_frequency, theta):
+            """Fill ``matrix[:n, :n+1]`` with [J_U, J_Lambda]; return the residual (``rhs[:n]``)."""
+            try:  # the continuation passes a flat ndarray
+                C = coefficients.reshape(N, nc)
+            except AttributeError:
+                C = np.reshape(coefficients, (N, nc))
+            matmul(C, synT, out=XT)
+            lam = float(mesh_frequency)
+            lam_buf[0] = lam
+            theta_buf[:] = theta
+            trigger()
+            if ret() != 0:
+                raise RuntimeError("evaluation of the harmonic-balance sample function failed")
+            matmul(ZS, AT, out=r_rows)  # residual
+            matmul(ZL, AT, out=jl_rows)  # dS/dLambda
+            w = lam / eta_b
+            if not full_cover:
+                blocks[...] = 0.0
+            if pos_p is not None:
+                matmul(ZP if ZP is not None else Z[:, 2 * N + p_rows].T, WT_ext, out=SC)
+                vals = sc.take(take_p1)
+                vals += sc.take(take_p2)
+                flat[pos_p] = vals
+            if v_rows.size:
+                sv = matmul(Z[:, 2 * N + v_rows].T, WT).reshape(-1)
+                flat[pos_v] += w * (sv.take(take_v1) * coef_v1 + sv.take(take_v2) * coef_v2)
+            params = [w * w]
+            if scaled:
+                params += [u * w if v else u for u, v in zip(U.tolist(), scaled)]
+            flat[flat_pos] += matmul(flat_L, params)
+            return r
+
+        return into
 
     @functools.cached_property
     def _p_contiguous(self) -> bool:

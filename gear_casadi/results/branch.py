@@ -218,7 +218,11 @@ class Branch(ValueEquality):
     error (``frequency_response(harmonics="auto")``) -- how far its HB orbits lie from the
     shot exact orbits: ``{"target", "distance", "reached", "harmonics", "tried": [[R,
     distance], ...], "samples": [[index, parameter, distance], ...], "measure"}`` (see
-    :func:`gear_casadi.periodic.certify.branch_distance`).
+    :func:`gear_casadi.periodic.certify.branch_distance`); with one R per segment it also
+    holds ``"segments"``, one record per stretch traced at one R.  ``point_harmonics`` is
+    None (every point has ``harmonics`` terms) or the R each point was solved with, (n,)
+    ints: a branch whose R was chosen per segment keeps every series in ``coefficients``
+    padded with zero harmonics up to ``harmonics``, the largest R (:meth:`harmonics_at`).
     """
 
     period_multiple: int
@@ -242,6 +246,7 @@ class Branch(ValueEquality):
     elapsed: float = 0.0
     origin: str = ""
     accuracy: dict | None = None
+    point_harmonics: np.ndarray | None = None
 
     def __post_init__(self):
         n_dof = int(np.shape(self.coefficients)[1]) if np.ndim(self.coefficients) == 3 else None
@@ -259,6 +264,18 @@ class Branch(ValueEquality):
                 raise ParameterError(f"stable: expected None or {len(self.parameter_values)} booleans (one per "
                                      f"branch point), got shape {np.shape(self.stable)}")
             object.__setattr__(self, "stable", stable)
+        if self.point_harmonics is not None:
+            ph = np.asarray(self.point_harmonics)
+            n = len(self.parameter_values)
+            if (ph.shape != (n,) or (n and not np.issubdtype(ph.dtype, np.number))
+                    or np.any(ph != np.round(ph)) or np.any(ph < 1) or np.any(ph > self.harmonics)):
+                raise ParameterError(f"point_harmonics: expected None or {n} integers from 1 to harmonics = "
+                                     f"{self.harmonics} (one per branch point), got {self.point_harmonics!r}")
+            object.__setattr__(self, "point_harmonics", ph.astype(int))
+
+    def harmonics_at(self, i: int) -> int:
+        """The number of harmonics R the series of branch point ``i`` was solved with."""
+        return int(self.harmonics if self.point_harmonics is None else self.point_harmonics[i])
 
     @property
     def n_dof(self) -> int:
@@ -342,7 +359,8 @@ class Branch(ValueEquality):
         return _with(self, parameter_values=self.parameter_values[::-1], mesh_frequency=self.mesh_frequency[::-1],
                      coefficients=self.coefficients[::-1], residual_norm=self.residual_norm[::-1],
                      multipliers=self.multipliers[::-1], stable=None if self.stable is None else self.stable[::-1],
-                     arclength=arc, special_points=sp)
+                     arclength=arc, special_points=sp,
+                     point_harmonics=None if self.point_harmonics is None else self.point_harmonics[::-1])
 
     def stability_intervals(self, stable: bool = False, *, exact: bool = False) -> list[tuple[float, float]]:
         """Parameter intervals where the branch is (un)stable, as (start, end) along the branch.
@@ -412,6 +430,8 @@ class Branch(ValueEquality):
         ]
         if self.accuracy is not None:
             d["accuracy"] = jsonable(self.accuracy)
+        if self.point_harmonics is not None:
+            d["point_harmonics"] = self.point_harmonics.tolist()
         return d
 
 
@@ -448,6 +468,8 @@ def _columns(branch: Branch):
     cols["max_multiplier"] = branch.max_multiplier
     cols["residual_norm"] = branch.residual_norm
     cols["arclength"] = branch.arclength
+    if branch.point_harmonics is not None:
+        cols["harmonics"] = branch.point_harmonics
     for k in range(branch.multipliers.shape[1]):
         cols[f"multiplier_{k}_re"] = branch.multipliers[:, k].real
         cols[f"multiplier_{k}_im"] = branch.multipliers[:, k].imag
@@ -658,6 +680,7 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
         stability_method=record["stability_method"],
         coordinate_names=names, elapsed=record.get("elapsed_seconds", 0.0), origin=record.get("origin", ""),
         accuracy=record.get("accuracy"),
+        point_harmonics=col["harmonics"].astype(int) if "harmonics" in col else None,
     )
 
 

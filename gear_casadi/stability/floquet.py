@@ -43,8 +43,15 @@ the :class:`~gear_casadi.equations.MechanicalSystem` interface):
     the pieces, Gauss nodes placed, the chunk folds chained, step count and scaling
     corrected) -- the same arithmetic (the multipliers agree bit for bit on the
     baseline's 1T branch), about 10 us less Python per orbit.  Otherwise the node
-    Jacobians run as one flat SX algorithm in the virtual machine and the numpy
-    kernels work on transposed, contiguous stacks.
+    Jacobians run as one flat SX algorithm in the virtual machine (chunks of 64, 32, 16, 8
+    and 1 steps) and the numpy kernels work on transposed, contiguous stacks: the linear
+    combinations of the Magnus nodes and of the Taylor blocks are BLAS products over stacked
+    work slots, each commutator and W^2 [W, W^2] one batched product, the state at the nodes
+    one real product with the powers z^r (those of the unswitched nodes computed once), and
+    the switching roots and smooth pieces of a few roots are laid out in plain Python -- the
+    same formulas (the multipliers move by ~1e-14).  Measured on the baseline's 1T branch:
+    about 0.23 ms an orbit with the multipliers (0.29 ms before these kernels), 0.08 ms
+    compiled.
 
 ``"cvodes"`` (reference; the continuation checks stability changes with it)
     CVODES forward sensitivities of the flow over one period from x(0):
@@ -604,36 +611,51 @@ def _magnus6(A: np.ndarray, h: np.ndarray) -> np.ndarray:
 
 
 _S15 = math.sqrt(15.0) / 3.0
+# the combinations of :func:`_magnus6_t`, each one BLAS product over the stacked work slots
+# [u, a1, a2, a3, c1, c2, y x, x y] (transposes): a_i from the nodes, u = 2 a3 + c1,
+# [x; y] = [c1 - 20 a1 - a3; a2 - c2 / 60], Omega = a1 + a3 / 12 + (y x - x y) / 240
+_MAGNUS_NODES = np.array([[0.0, 1.0, 0.0], [-_S15, 0.0, _S15], [10.0 / 3.0, -20.0 / 3.0, 10.0 / 3.0]])
+_MAGNUS_U = np.array([[2.0, 1.0]])  # over [a3, c1]
+_MAGNUS_XY = np.array([[-20.0, 0.0, -1.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0, -1.0 / 60.0]])  # over [a1 .. c2]
+_MAGNUS_OMEGA = np.array([[1.0, 0.0, 1.0 / 12.0, 0.0, 0.0, 1.0 / 240.0, -1.0 / 240.0]])  # over [a1 .. x y]
 
 
-def _magnus6_t(At: np.ndarray, h: np.ndarray) -> np.ndarray:
+def _magnus6_t(At: np.ndarray, h: np.ndarray, work: np.ndarray | None = None,
+               out: np.ndarray | None = None) -> np.ndarray:
     """:func:`_magnus6` on transposed matrices: ``At[i, k] = A_k(c_i)^T`` (3, K, n, n); returns Omega_k^T.
 
-    The same formulas with [x, y]^T = -[x^T, y^T]; every operand is contiguous (about
-    twice as fast as strided views of (K, 3, n, n)).
+    The same formulas with [x, y]^T = -[x^T, y^T], on contiguous stacks: the linear
+    combinations are BLAS products over stacked slots (``work``, (10, K, n, n)), and each
+    commutator's two products are one batched matmul of a stacked pair (a view of ``work``).
+    ``out`` (K, n, n) receives Omega^T; both are allocated when not given.
     """
-    hh = h[:, None, None]
-    A0, A1, A2 = At[0], At[1], At[2]
-    a1 = hh * A1
-    a2 = (_S15 * hh) * (A2 - A0)
-    a3 = ((10.0 / 3.0) * hh) * (A2 + A0)
-    a3 -= (20.0 / 3.0) * a1
-    c1 = a2 @ a1  # c1^T = -[a1^T, a2^T]
-    c1 -= a1 @ a2
-    u = 2.0 * a3
-    u += c1
-    c2 = u @ a1  # c2^T
-    c2 -= a1 @ u
-    x = c1 - 20.0 * a1
-    x -= a3
-    y = c2 / -60.0
-    y += a2
-    om = y @ x  # (Omega - a1 - a3/12)^T * 240
-    om -= x @ y
-    om /= 240.0
-    om += a1
-    om += a3 / 12.0
-    return om
+    K, n = At.shape[1], At.shape[-1]
+    if work is None:
+        work = np.empty((10, K, n, n))
+    S = work[:8]  # [u, a1, a2, a3, c1, c2, y x, x y]
+    XY = work[8:10]
+    flat = S.reshape(8, -1)
+    np.matmul(_MAGNUS_NODES, At.reshape(3, -1), out=flat[1:4])
+    S[1:4] *= h[:, None, None]
+    np.matmul(S[2:0:-1], S[1:3], out=S[6:8])  # (a2 a1, a1 a2)
+    np.subtract(S[6], S[7], out=S[4])  # c1^T = -[a1^T, a2^T]
+    np.matmul(_MAGNUS_U, flat[3:5], out=flat[0:1])  # u^T = 2 a3^T + c1^T
+    np.matmul(S[0:2], S[1::-1], out=S[6:8])  # (u a1, a1 u)
+    np.subtract(S[6], S[7], out=S[5])  # c2^T
+    np.matmul(_MAGNUS_XY, flat[1:6], out=XY.reshape(2, -1))
+    np.matmul(XY[::-1], XY, out=S[6:8])  # (y x, x y)
+    if out is None:
+        out = np.empty((K, n, n))
+    np.matmul(_MAGNUS_OMEGA, flat[1:8], out=out.reshape(1, -1))
+    return out
+
+
+@functools.lru_cache(maxsize=8)
+def _column_sums(n: int) -> np.ndarray:
+    """(n^2, n) 0/1 matrix: vec_row(X) @ it = the column sums of an n x n X (row-major)."""
+    S = np.zeros((n * n, n))
+    S[np.arange(n * n), np.tile(np.arange(n), n)] = 1.0
+    return S
 
 
 def _max_inf_norm_t(Xt: np.ndarray) -> float:
@@ -641,7 +663,7 @@ def _max_inf_norm_t(Xt: np.ndarray) -> float:
     if Xt.size == 0:
         return 0.0
     n = Xt.shape[-1]
-    return float(np.matmul(np.ones((1, n)), np.abs(Xt)).max())
+    return float((np.abs(Xt).reshape(-1, n * n) @ _column_sums(n)).max())
 
 
 def _ordered_product_t(Et: np.ndarray) -> np.ndarray:
@@ -656,41 +678,57 @@ def _ordered_product_t(Et: np.ndarray) -> np.ndarray:
 
 # Taylor coefficients 1/k!, k = 0..12
 _TAYLOR = np.array([1.0 / math.factorial(k) for k in range(13)])
-_TAYLOR_BLOCKS = _TAYLOR[:12].reshape(3, 4)  # B_j = sum_i c_{4j+i} W^i, i = 0..3
+# B_j = sum_i c_{4j+i} W^i, i = 0..3 (and c_12 W^4 in B_2): rows over the stacked [I, W, W^2, W^3, W^4]
+_TAYLOR_ROWS = np.zeros((3, 5))
+_TAYLOR_ROWS[:, :4] = _TAYLOR[:12].reshape(3, 4)
+_TAYLOR_ROWS[2, 4] = _TAYLOR[12]
 
 
-def _expm_batch(W: np.ndarray, transposed: bool = False) -> np.ndarray:
+def _expm_work(K: int, n: int) -> np.ndarray:
+    """Work stack of :func:`_expm_batch`, (9, K, n, n), slot 0 the identities."""
+    work = np.empty((9, K, n, n))
+    work[0] = np.eye(n)
+    return work
+
+
+def _expm_batch(W: np.ndarray, transposed: bool = False, work: np.ndarray | None = None) -> np.ndarray:
     """exp of a stack of small matrices: degree-12 Taylor, Paterson-Stockmeyer, scaling and squaring.
 
     After scaling to ||W||_inf <= 1/2 the truncation error is below
-    0.5^13/13! ~ 2e-14 per step; five batched products evaluate the polynomial.
-    ``transposed``: W holds transposes (exp(W^T) = exp(W)^T), so the scaling is decided on
-    the largest column sum instead.
+    0.5^13/13! ~ 2e-14 per step; five batched products evaluate the polynomial (W^3 and
+    W^4 as one product W^2 [W, W^2], the blocks B_j as one BLAS product over the stacked
+    powers).  ``transposed``: W holds transposes (exp(W^T) = exp(W)^T), so the scaling is
+    decided on the largest column sum instead.  ``work`` (:func:`_expm_work`) holds the
+    powers and the result (a view of it is returned); allocated when not given.
     """
     K, n = W.shape[0], W.shape[-1]
-    if transposed:
+    if work is None:
+        work = _expm_work(K, n)
+    if W.size == 0:
+        norm = 0.0
+    elif transposed:
         norm = _max_inf_norm_t(W)
     else:
-        norm = float(np.max(np.sum(np.abs(W), axis=-1))) if W.size else 0.0
+        norm = float(np.max(np.sum(np.abs(W), axis=-1)))
     s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    P = np.empty((K, 4, n, n))  # I, W, W^2, W^3 of every step
-    P[:, 0] = np.eye(n)
-    Ws = P[:, 1]
+    P = work  # I, W, W^2, W^3, W^4 of every step, then B_0, B_1, B_2 and the result
     if s:
-        np.multiply(W, 0.5 ** s, out=Ws)
+        np.multiply(W, 0.5 ** s, out=P[1])
     else:
-        Ws[...] = W
-    np.matmul(Ws, Ws, out=P[:, 2])
-    np.matmul(P[:, 2], Ws, out=P[:, 3])
-    W4 = P[:, 2] @ P[:, 2]
-    B = np.matmul(_TAYLOR_BLOCKS, P.reshape(K, 4, n * n)).reshape(K, 3, n, n)
-    E = B[:, 2] + _TAYLOR[12] * W4
-    E = W4 @ E
-    E += B[:, 1]
-    E = W4 @ E
-    E += B[:, 0]
-    for _ in range(s):
-        E = E @ E
+        P[1] = W
+    np.matmul(P[1], P[1], out=P[2])
+    np.matmul(P[2], P[1:3], out=P[3:5])  # W^3, W^4
+    B = P[5:8]
+    np.matmul(_TAYLOR_ROWS, P[:5].reshape(5, -1), out=B.reshape(3, -1))
+    E = P[8]
+    np.matmul(P[4], B[2], out=E)
+    E += B[1]
+    np.matmul(P[4], E, out=B[2])
+    np.add(B[2], B[0], out=E)
+    spare = B[0]
+    for _ in range(s):  # squarings, between two slots of the stack
+        np.matmul(E, E, out=spare)
+        E, spare = spare, E
     return E
 
 
@@ -743,6 +781,8 @@ def _allocate(lengths: np.ndarray, total: int) -> np.ndarray:
 
 
 _CHUNKS = (64, 8, 1)  # steps per call of the node Jacobians (3 nodes a step); any K is a sum of these
+# the virtual machine's chunks: the same per-node work, fewer calls for the usual K (2^j, 1.5 2^j)
+_VM_CHUNKS = (64, 32, 16, 8, 1)
 
 
 def _expand_cse(fn: ca.Function) -> ca.Function:
@@ -762,7 +802,8 @@ _NODE_LOCK = threading.Lock()
 def _node_jacobian_functions(system: MechanicalSystem, compiled: bool) -> tuple[dict, bool]:
     """``rhs_jacobian`` mapped over 3c nodes for each chunk c, compiled to C or flattened for the VM.
 
-    Returns ({c: Function (x[n x 3c], t[1 x 3c], Lambda, theta) -> A[n x 3c n]}, compiled).
+    Returns ({c: Function (x[n x 3c], t[1 x 3c], Lambda, theta) -> A[n x 3c n]}, compiled), c in
+    :data:`_CHUNKS` (compiled) or :data:`_VM_CHUNKS` (virtual machine: fewer calls per orbit).
     Cached per structure; a failed compilation falls back to the virtual machine (and says so).
     """
     jac, n, nth = system.rhs_jacobian, system.n_state, system.layout.size
@@ -773,7 +814,7 @@ def _node_jacobian_functions(system: MechanicalSystem, compiled: bool) -> tuple[
             return hit[1], hit[2]
     dense = _dense_jacobian(jac, n, nth)
     funcs = {}
-    for c in _CHUNKS:
+    for c in (_CHUNKS if compiled else _VM_CHUNKS):
         mapped = dense.map(3 * c, [False, False, True, True], [False])
         X, T = ca.MX.sym("x", n, 3 * c), ca.MX.sym("t", 1, 3 * c)
         L, TH = ca.MX.sym("mesh_frequency"), ca.MX.sym("theta", nth)
@@ -1181,9 +1222,11 @@ class _FoldBatch:
 class _JacobianBatch:
     """``rhs_jacobian`` at 3K nodes (K Magnus steps), evaluated through CasADi buffers.
 
-    The nodes are split into chunks of 64, 8 and 1 steps (one Function each, compiled or a
-    flat SX algorithm for the virtual machine); arguments and results are bound to slices
-    of numpy arrays, so an evaluation converts nothing.
+    The nodes are split into chunks of 64, 8 and 1 steps (compiled) or 64, 32, 16, 8 and 1
+    (a flat SX algorithm each for the virtual machine), one Function each; arguments and results
+    are bound to slices of numpy arrays, so an evaluation converts nothing.  The batch also holds
+    the work stacks of :func:`_magnus6_t` and :func:`_expm_batch` for its K, and the powers
+    z^r at its nodes (those of the unswitched layout, which never change, computed once).
     """
 
     def __init__(self, functions: dict, K: int, n_state: int, n_theta: int):
@@ -1197,7 +1240,7 @@ class _JacobianBatch:
         self.out = np.zeros((n_nodes * n_state, n_state))
         self.calls = []
         done = 0
-        for c in _CHUNKS:
+        for c in sorted(functions, reverse=True):  # _CHUNKS, or _VM_CHUNKS: any K is a sum of these
             q, K = divmod(K, c)
             for _ in range(q):
                 fn = functions[c]
@@ -1214,11 +1257,20 @@ class _JacobianBatch:
         self.nodes = np.zeros(n_nodes)  # phases omega t of the nodes
         self._placed = None
         self._layouts: dict = {}
+        self.fixed = False  # nodes of the last place(): the unswitched layout (the same every time)
+        self.powers = None  # z^r at the nodes (FloquetSolver._powers), and those of the unswitched layout
+        self.fixed_powers = None
+        K, n = self.K, n_state
+        self.magnus_work = np.empty((10, K, n, n))
+        self.omega = np.empty((K, n, n))
+        self.expm_work = _expm_work(K, n)
+        self.square = np.empty((K, n, n))
 
     def place(self, edges: np.ndarray, lengths: np.ndarray) -> np.ndarray:
         """Gauss nodes of K steps spread over the smooth pieces into ``nodes``; returns the step lengths in phase."""
         K = self.K
-        if len(lengths) == 1:  # no switching: the same nodes every time
+        self.fixed = len(lengths) == 1
+        if self.fixed:  # no switching: the same nodes every time
             if self._placed is None:
                 hph = np.full(K, lengths[0] / K)
                 start = np.arange(K) * hph
@@ -1441,6 +1493,7 @@ class _SwitchingRoots:
         self._grid_phases = ph
         self._offset_map = self._time_offset.map(grid) if self._time_offset is not None else None
         self._offset_key = None
+        self._change = None  # sign changes between grid neighbours (_brackets)
         self.affine = None
         if self.n_switch == 0:
             return
@@ -1543,29 +1596,73 @@ class _SwitchingRoots:
             G = G + offset @ self.E_T
         return self._refine_general(C, G, theta, offset)
 
-    def _brackets(self, G: np.ndarray):
+    def _sign_changes(self, G: np.ndarray) -> np.ndarray:
+        """Flat indices, in the (n_switch, grid) array, of the cells where a function changes sign.
+
+        Cell (i, q) runs from grid point q to q + 1 of function i; the last one wraps around
+        the period.
+        """
         pos = G >= 0.0
-        i, q = np.nonzero(pos != pos[:, self._next])  # the period wraps around
-        h = 2.0 * math.pi / self.grid
+        change = self._change
+        if change is None or change.shape != pos.shape:
+            change = self._change = np.empty(pos.shape, bool)
+        np.not_equal(pos[:, :-1], pos[:, 1:], out=change[:, :-1])
+        np.not_equal(pos[:, -1], pos[:, 0], out=change[:, -1])  # the period wraps around
+        return change.reshape(-1).nonzero()[0]
+
+    def _brackets(self, G: np.ndarray):
+        """(function, left end, right end, f(left), f(right)) of every grid cell where a sign changes.
+
+        Positions in the flattened (n_switch, grid) array: one 1-D nonzero and plain takes
+        instead of 2-D fancy indexing (the same cells, the same values).
+        """
+        grid = self.grid
+        k = self._sign_changes(G)
+        i, q = np.divmod(k, grid)
+        h = 2.0 * math.pi / grid
         a = q * h
-        return i, a, a + h, G[i, q], G[i, self._next[q]]
+        flat = G.reshape(-1)
+        k_next = k + 1
+        k_next[q == grid - 1] -= grid
+        return i, a, a + h, flat[k], flat[k_next]
 
     def _refine_affine(self, D: np.ndarray, G: np.ndarray) -> np.ndarray:
-        i, a, b, fa, fb = self._brackets(G)
-        if i.size == 0:
+        """The roots of the affine switching functions by :func:`_root_functions` (CasADi).
+
+        The brackets of :meth:`_brackets`, laid into the CasADi input root by root in plain
+        Python when there are a few (the usual case: the same numbers, fewer numpy calls).
+        """
+        grid = self.grid
+        cells = self._sign_changes(G)
+        k = cells.size
+        if k == 0:
             return np.zeros(0)
-        k = i.size
         if k > self._cap:
             self._grow(k)
         V = self._V  # per root [a, b, f(a), f(b), row of D]: CasADi's (nc + 4) x k, column-major
-        V[:k, 0], V[:k, 1], V[:k, 2], V[:k, 3] = a, b, fa, fb
-        V[:k, 4:] = D[i]
+        if k <= 16:
+            h = 2.0 * math.pi / grid
+            flat = G.reshape(-1)
+            for j, cell in enumerate(cells.tolist()):
+                i, q = divmod(cell, grid)
+                a = q * h
+                V[j, :4] = (a, a + h, flat[cell], flat[cell + 1 if q != grid - 1 else cell + 1 - grid])
+                V[j, 4:] = D[i]
+        else:
+            i, a, b, fa, fb = self._brackets(G)
+            V[:k, 0], V[:k, 1], V[:k, 2], V[:k, 3] = a, b, fa, fb
+            V[:k, 4:] = D[i]
         done = 0
         for chunk in (8, 1):
             for _ in range((k - done) // chunk):
                 buf, trigger = self._calls[(chunk, done)]
                 trigger()
                 done += chunk
+        if k <= 16:
+            x = self._x[:k].tolist()
+            if all(map(math.isfinite, x)):  # Python's float % is numpy's mod (fmod, then the sign of 2 pi)
+                two_pi = 2.0 * math.pi
+                return np.array(sorted(v % two_pi for v in x))
         return np.sort(np.mod(self._x[:k], 2.0 * math.pi))
 
     def _grow(self, k: int) -> None:
@@ -1702,6 +1799,10 @@ class FloquetSolver:
         self._batches: dict[int, _JacobianBatch] = {}
         self._auto_steps = _MIN_STEPS
         self._r = np.arange(1, self.harmonics + 1, dtype=float)
+        # the factors (r, -r) of p' = omega r (b_r cos - a_r sin), and the coefficients of _state_at
+        self._rsign = (self._r[:, None] * np.array([1.0, -1.0])).reshape(self.harmonics, 2)
+        self._rscale = np.empty_like(self._rsign)
+        self._wt = np.zeros((2 * system.n_dof, 2 * self.harmonics + 2))
         self._n_theta = system.layout.size
         self.compiled = False
         self._last = None  # (key, monodromy) of the last multipliers() call
@@ -1740,13 +1841,15 @@ class FloquetSolver:
             self._batches[K] = b
         return b
 
-    def _state_at(self, C: np.ndarray, phase: np.ndarray, omega: float, out: np.ndarray) -> None:
+    def _state_at(self, C: np.ndarray, phase: np.ndarray, omega: float, out: np.ndarray, powers=None) -> None:
         """x = [p; p'] at the given phases omega*t into ``out`` (nodes, 2N); fourier.py's convention.
 
         a cos(r ph) + b sin(r ph) = Re[(a - i b) z^r] with z = exp(i ph): the powers
-        come from a few products of powers (z^(k+j) = z^k z^j, rounding grows like r * eps),
-        which is cheaper than 2R trigonometric evaluations per node, and the real part of
-        the complex product from two real matrix products.
+        (:meth:`_powers`, or ``powers`` when the caller has them) come from a few products of
+        powers (z^(k+j) = z^k z^j, rounding grows like r * eps), which is cheaper than 2R
+        trigonometric evaluations per node.  Their real and imaginary parts, interleaved as
+        [0, 1, cos ph, sin ph, cos 2 ph, ...] per node (a leading i carries the mean), meet the
+        coefficients in one real product.
         """
         N = C.shape[0]
         R = self.harmonics
@@ -1755,24 +1858,37 @@ class FloquetSolver:
             out[..., N:] = 0.0
             return
         n_nodes = phase.size
-        Z = np.empty((R, n_nodes), complex)
-        Z[0] = np.exp(1j * phase)
+        Z = self._powers(phase) if powers is None else powers
+        W = self._wt  # (2N, 2R + 2): row j of p holds [0, c0, a1, b1, ...], of p' [0, 0, omega r (b_r, -a_r)]
+        W[:N, 1:] = C
+        np.multiply(C[:, 1:].reshape(N, R, 2)[:, :, ::-1], np.multiply(self._rsign, omega, out=self._rscale),
+                    out=W[N:, 2:].reshape(N, R, 2))
+        np.matmul(Z.view(float).reshape(n_nodes, 2 * R + 2), W.T, out=out.reshape(n_nodes, 2 * N))
+
+    def _powers(self, phase: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """(nodes, R + 1) complex: i, then z^r, z = cos(phase) + i sin(phase), by products of powers.
+
+        Formed harmonic by harmonic (contiguous rows of an (R, nodes) stack, the fast layout
+        for these products) and transposed once; the leading column i picks the mean in
+        :meth:`_state_at`.
+        """
+        R = self.harmonics
+        if out is None:
+            out = np.empty((phase.size, R + 1), complex)
+            out[:, 0] = 1j
+        # (a given ``out`` holds i in its first column already: only columns 1..R are written)
+        T = getattr(self, "_zbuf", None)
+        if T is None or T.shape != (R, phase.size):
+            T = self._zbuf = np.empty((R, phase.size), complex)
+        np.cos(phase, out=T[0].real)
+        np.sin(phase, out=T[0].imag)
         k = 1
         while k < R:  # z^(k+1..2k) = z^(1..k) z^k
             m = min(k, R - k)
-            np.multiply(Z[:m], Z[k - 1], out=Z[k:k + m])
+            np.multiply(T[:m], T[k - 1], out=T[k:k + m])
             k += m
-        cz = C[:, 1::2] - 1j * C[:, 2::2]
-        W = np.concatenate([cz, (1j * omega * self._r) * cz])  # (2N, R)
-        A = np.concatenate([W.real, -W.imag]) @ Z.view(float)  # Z.view(float): (R, 2 nodes), re and im interleaved
-        np.add(A[:2 * N, 0::2], A[2 * N:, 1::2], out=self._q(2 * N, n_nodes))  # Re(W Z) = Wr Zr - Wi Zi
-        np.copyto(out, self._qbuf.T.reshape(out.shape))
-        out[..., :N] += C[:, 0]
-
-    def _q(self, rows: int, cols: int) -> np.ndarray:
-        if getattr(self, "_qbuf", None) is None or self._qbuf.shape != (rows, cols):
-            self._qbuf = np.empty((rows, cols))
-        return self._qbuf
+        np.copyto(out[:, 1:], T.T)
+        return out
 
     # -- main entry --------------------------------------------------------
     def compute(self, coefficients, mesh_frequency: float, theta=None) -> FloquetResult:
@@ -1864,6 +1980,11 @@ class FloquetSolver:
         """Edges and lengths (in phase) of the smooth pieces of [0, 2 pi]."""
         if ph_roots.size == 0:
             return _WHOLE_PERIOD
+        if ph_roots.size <= 16:  # the usual few roots: the same differences in plain Python
+            edges = [0.0] + ph_roots.tolist() + [2.0 * math.pi]
+            lengths = [b - a for a, b in zip(edges, edges[1:])]
+            if min(lengths) > 1e-12:
+                return np.array(edges), np.array(lengths)
         edges = np.concatenate([[0.0], ph_roots, [2.0 * math.pi]])
         lengths = np.diff(edges)
         keep = lengths > 1e-12
@@ -1939,7 +2060,19 @@ class FloquetSolver:
         for attempt in range(3):
             batch = self._batch(K)
             hph = batch.place(edges, lengths)
-            self._state_at(C, batch.nodes, omega, batch.x)
+            if self.harmonics:
+                if batch.fixed:  # the powers of the unswitched nodes are computed once
+                    if batch.fixed_powers is None:
+                        batch.fixed_powers = self._powers(batch.nodes)
+                    powers = batch.fixed_powers
+                else:
+                    if batch.powers is None:
+                        batch.powers = np.empty((batch.n_nodes, self.harmonics + 1), complex)
+                        batch.powers[:, 0] = 1j
+                    powers = self._powers(batch.nodes, batch.powers)
+                self._state_at(C, batch.nodes, omega, batch.x, powers)
+            else:
+                self._state_at(C, batch.nodes, omega, batch.x)
             np.divide(batch.nodes, omega, out=batch.t)
             batch.lam[0] = lam
             batch.theta[: th.size] = th
@@ -1950,7 +2083,7 @@ class FloquetSolver:
             if self.steps is not None or attempt == 2:
                 break
             Am = A[1]  # the middle node of every step is enough for a rate estimate (A^T here)
-            rho = math.sqrt(_max_inf_norm_t(Am @ Am))
+            rho = math.sqrt(_max_inf_norm_t(np.matmul(Am, Am, out=batch.square)))
             need = _bucket(max(2 * m, math.ceil(P * max(rho, lam) / _STEP_RATE)))
             if need > K or 2 * need <= K:
                 K = need
@@ -1959,8 +2092,8 @@ class FloquetSolver:
         if self.steps is None:
             self._auto_steps = K
         self._last_K = K
-        Wt = _magnus6_t(A, hph / omega)
-        return _ordered_product_t(_expm_batch(Wt, transposed=True)).T.copy()
+        Wt = _magnus6_t(A, hph / omega, batch.magnus_work, batch.omega)
+        return _ordered_product_t(_expm_batch(Wt, transposed=True, work=batch.expm_work)).T.copy()
 
 
 class _ProductFailure(Exception):
@@ -1986,9 +2119,11 @@ def _eigen(M: np.ndarray, vectors: bool = True):
         wr, wi, _, vr, info = geev(M, compute_vl=0, compute_vr=int(vectors))
         if info != 0:
             raise np.linalg.LinAlgError("eigenvalue computation did not converge")
+        if not vectors:  # a handful of values: sorted in Python (stable, by the same moduli)
+            wl = [complex(a, b) for a, b in zip(wr.tolist(), wi.tolist())]
+            wl.sort(key=abs, reverse=True)
+            return np.array(wl, dtype=complex), None
         w = wr + 1j * wi
-        if not vectors:
-            return w[np.argsort(-np.abs(w), kind="stable")], None
         V = None
         if vectors:
             V = vr.astype(complex)
