@@ -14,9 +14,10 @@ import numpy as np
 from .errors import ParameterError
 
 __all__ = [
-    "MAX_MEMORY_BYTES", "MAX_MESH_FREQUENCY", "MAX_PERIOD_MULTIPLE", "MAX_PERIODS", "MAX_TOLERANCE",
-    "MIN_TOLERANCE", "check_excited", "check_hb_memory", "check_integration_size", "check_mesh_frequency",
-    "check_period_multiple", "check_tolerance",
+    "DEFAULT_HARMONICS", "EXCITATION_MARGIN", "MAX_MEMORY_BYTES", "MAX_MESH_FREQUENCY", "MAX_PERIOD_MULTIPLE",
+    "MAX_PERIODS", "MAX_TOLERANCE", "MIN_TOLERANCE", "check_excited", "check_harmonics", "check_hb_memory",
+    "check_integration_size", "check_mesh_frequency", "check_period_multiple", "check_tolerance",
+    "default_harmonics", "excitation_harmonics", "hb_memory_bytes", "resolve_harmonics",
 ]
 
 #: Mesh frequencies are in units of omega_c, near which the natural frequencies lie; a run at
@@ -34,6 +35,15 @@ MAX_TOLERANCE = 1e-3
 MIN_TOLERANCE = 1e-14
 #: The largest allocation a single harmonic-balance or integration set-up may need.
 MAX_MEMORY_BYTES = 4 << 30
+#: Harmonics of a harmonic balance whose count the caller did not choose, on a train whose
+#: excitation repeats every mesh period (12 orders of the mesh frequency: within 1e-9 of the
+#: exact orbit in contact, docs/stability.md).
+DEFAULT_HARMONICS = 12
+#: The default count reaches this multiple of the highest excitation frequency: on a train whose
+#: excitation repeats every b > 1 mesh periods the series must reach past its mesh frequencies
+#: (harmonic b of Lambda/b) to their harmonics and combination tones.  On the 23/62, 19/71
+#: reducer (b = 62) at Lambda = 0.6, 3 gave r.m.s. 3.8e-3 off long integration, 4 within 5e-4.
+EXCITATION_MARGIN = 4
 
 
 def _gib(n: float) -> str:
@@ -70,22 +80,135 @@ def check_tolerance(value, name: str) -> float:
     return x
 
 
-def hb_memory_bytes(n_dof: int, harmonics: int, samples: int) -> float:
-    """Peak memory of a harmonic-balance set-up: the dense Jacobian of N(2R+1) unknowns (a few copies:
-    CasADi's output, the solver's, its LU) and the sample matrices of Q samples."""
+def hb_memory_bytes(n_dof: int, harmonics: int, samples: int, *, model_instructions: int = 0) -> float:
+    """Peak memory of a harmonic-balance set-up (bytes), an upper bound measured against the real peak.
+
+    Four parts, each calibrated on the peak resident size of a fresh process building and solving
+    the system (tests/test_excitation_coverage.py checks the bound against one):
+
+    * the DFT matrices of Q samples and 2R+1 coefficients, in the reference MX graph and in the
+      numpy plan of the evaluator (synthesis with its derivatives, analysis, spectral sums);
+    * the Galerkin gathers: index arrays of (2R+1)^2 entries per pair of coordinates;
+    * the model at the Q samples as one SX algorithm (the virtual machine's), about
+      ``model_instructions`` (of the acceleration Function) times two per sample;
+    * the dense Jacobian of N(2R+1) unknowns, a few copies (the evaluator's, the solver's, its LU).
+    """
     nc = 2 * harmonics + 1
     n = n_dof * nc
-    return 8.0 * (4.0 * n * n + 6.0 * samples * nc + (4.0 * harmonics + 1) * samples + 3.0 * nc * nc)
+    dft = samples * nc * (300.0 + 60.0 * n_dof)
+    gathers = nc * nc * (250.0 + 64.0 * n_dof * n_dof)
+    model = 1200.0 * model_instructions * samples
+    dense = 32.0 * n * n
+    return dft + gathers + model + dense
 
 
-def check_hb_memory(n_dof: int, harmonics: int, samples: int) -> None:
+def check_hb_memory(n_dof: int, harmonics: int, samples: int, *, model_instructions: int = 0) -> None:
     """Refuse a harmonic-balance system whose memory estimate exceeds MAX_MEMORY_BYTES."""
-    need = hb_memory_bytes(n_dof, harmonics, samples)
+    need = hb_memory_bytes(n_dof, harmonics, samples, model_instructions=model_instructions)
     if need > MAX_MEMORY_BYTES:
         raise ParameterError(
             f"harmonics = {harmonics} (with {samples} samples, {n_dof} coordinates) would need about {_gib(need)} "
-            f"for the dense Jacobian of {n_dof * (2 * harmonics + 1)} unknowns; expected at most "
-            f"{_gib(MAX_MEMORY_BYTES)}: use fewer harmonics")
+            f"for the harmonic-balance system of {n_dof * (2 * harmonics + 1)} unknowns; expected at most "
+            f"{_gib(MAX_MEMORY_BYTES)}: use fewer harmonics or samples")
+
+
+def excitation_harmonics(system, period_multiple: int = 1) -> tuple[tuple[str, int], ...]:
+    """Where the excitation of a system sits in a harmonic balance of its eta-T motions.
+
+    Returns ``((source, r), ...)``, one per excitation present: every element with a non-zero
+    stiffness or transmission-error harmonic (its highest order h at its frequency ratio n_e:
+    ``r = h n_e eta b``) and every coordinate with a non-zero force harmonic (``r = l eta b``),
+    r in units of the harmonic-balance fundamental ``Lambda / (eta b)``, b the excitation period.
+    A series of R harmonics sees none of the excitation of a source with r > R.
+    """
+    names = dict(system.layout.entries)
+    th = system.layout.unpack(np.asarray(system.theta, dtype=float))
+    unit = int(period_multiple) * int(system.excitation_period)
+    out: list[tuple[str, int]] = []
+
+    def index(frequency: float, what: str) -> int:
+        r = frequency * unit
+        k = int(round(r))
+        if abs(r - k) > 1e-6 * max(1.0, abs(r)):
+            raise ParameterError(f"{system.name}: {what} at {frequency:g} Lambda does not repeat every "
+                                 f"{system.excitation_period} mesh periods (the excitation period); expected "
+                                 "frequency ratios of integers")
+        return k
+
+    def highest(coefficients) -> int:
+        c = np.asarray(coefficients, dtype=float).reshape(-1, 2)
+        live = np.flatnonzero(np.any(c != 0.0, axis=1))
+        return int(live[-1]) + 1 if live.size else 0
+
+    elements = tuple(getattr(system, "element_names", ()) or ())
+    ratio = np.atleast_1d(th["frequency_ratio"]) if "frequency_ratio" in names else ()
+    for e, n_e in enumerate(ratio):
+        h = 0
+        for key in ("stiffness_harmonics", "transmission_error_harmonics"):
+            if key in names and np.size(th[key]):
+                h = max(h, highest(th[key][e]))
+        if h and n_e != 0.0:
+            name = elements[e] if e < len(elements) else f"element {e + 1}"
+            out.append((f"mesh {name}", index(h * float(n_e), f"the excitation of {name}")))
+    if "force_harmonics" in names and np.size(th["force_harmonics"]):
+        coords = tuple(system.coordinate_names)
+        for i, f in enumerate(th["force_harmonics"]):
+            lh = highest(f)
+            if lh:
+                out.append((f"force on {coords[i]}", index(float(lh), f"the force on {coords[i]}")))
+    return tuple(out)
+
+
+def default_harmonics(system, period_multiple: int = 1) -> int:
+    """The harmonic count to use when the caller did not choose one.
+
+    DEFAULT_HARMONICS on a train whose excitation repeats every mesh period; on one whose excitation
+    sits higher in the series (excitation period b > 1, high orders of stiffness, error or force),
+    EXCITATION_MARGIN times its highest harmonic, so that the series reaches past every excitation
+    frequency to its harmonics and combination tones.
+    """
+    top = max((r for _, r in excitation_harmonics(system, period_multiple)), default=0)
+    return max(DEFAULT_HARMONICS, EXCITATION_MARGIN * top)
+
+
+def _fundamental(system, period_multiple: int) -> str:
+    unit = int(period_multiple) * int(system.excitation_period)
+    return "Lambda" if unit == 1 else f"Lambda/{unit}"
+
+
+def check_harmonics(system, harmonics, period_multiple: int = 1, name: str = "harmonics") -> int:
+    """A harmonic count that can represent the system's excitation, as int; ParameterError otherwise.
+
+    A series whose highest harmonic lies below an excitation frequency does not see that
+    excitation at all: the balance would return an unexcited orbit (r.m.s. 0) as converged.
+    """
+    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
+        raise ParameterError(f"{name} must be a positive integer, got {harmonics!r}")
+    R = int(harmonics)
+    missed = [(src, r) for src, r in excitation_harmonics(system, period_multiple) if r > R]
+    if missed:
+        top = max(r for _, r in missed)
+        where = ", ".join(f"{src} at harmonic {r}" for src, r in missed)
+        raise ParameterError(
+            f"{name} = {R} of {_fundamental(system, period_multiple)} cannot represent the excitation of "
+            f"{system.name} (it repeats every {system.excitation_period} mesh periods): {where}; expected "
+            f"{name} >= {top} (the default for this model is {default_harmonics(system, period_multiple)})")
+    return R
+
+
+def resolve_harmonics(system, harmonics, period_multiple: int = 1, name: str = "harmonics") -> tuple[int, str | None]:
+    """``(R, note)``: ``harmonics`` checked (:func:`check_harmonics`), or for None the default count.
+
+    ``note`` says when the default differs from DEFAULT_HARMONICS and why (for the output); None otherwise.
+    """
+    if harmonics is not None:
+        return check_harmonics(system, harmonics, period_multiple, name), None
+    R = default_harmonics(system, period_multiple)
+    if R == DEFAULT_HARMONICS:
+        return R, None
+    where = ", ".join(f"{src} at harmonic {r}" for src, r in excitation_harmonics(system, period_multiple))
+    return R, (f"harmonics raised from {DEFAULT_HARMONICS} to {R} of {_fundamental(system, period_multiple)} to "
+               f"represent the excitation ({where}; {EXCITATION_MARGIN} x the highest)")
 
 
 def check_integration_size(periods: int, transient: int, samples_per_period: int, n_state: int) -> None:

@@ -24,7 +24,7 @@ from .compiled import compiled_hb_functions
 from .continuation import ContinuationOptions, _Problem, _stability_method, continue_branch
 from ..model.system import MechanicalSystem
 from ..errors import ConvergenceError, ParameterError
-from ..limits import check_excited, check_mesh_frequency, check_period_multiple
+from ..limits import check_excited, check_mesh_frequency, check_period_multiple, resolve_harmonics
 from ..ni.integration import simulate
 from .harmonic_balance import (
     PeriodicOrbit,
@@ -50,12 +50,14 @@ class FrequencyResponse(ValueEquality):
     """All branches of one analysis, in the order they were traced.
 
     ``success`` is True when every branch succeeded; ``message`` says what did not work
-    (each branch's own ending is its ``end``).
+    (each branch's own ending is its ``end``).  ``notes``: what was chosen for the caller that
+    the caller should know (a harmonic count raised to represent the excitation).
     """
 
     branches: tuple[Branch, ...]
     success: bool
     message: str
+    notes: tuple[str, ...] = ()
 
     def of_period(self, period_multiple: int) -> tuple[Branch, ...]:
         return tuple(b for b in self.branches if b.period_multiple == period_multiple)
@@ -112,13 +114,15 @@ def _next_harmonics(R: int, distance: float, target: float, max_harmonics: int) 
 
 
 def _check_harmonics(harmonics, target_distance):
+    if harmonics is None:
+        return
     if harmonics == "auto":
         if (isinstance(target_distance, bool) or not isinstance(target_distance, (int, float))
                 or not (math.isfinite(target_distance) and target_distance > 0)):
             raise ParameterError(f"target_distance must be a positive number, got {target_distance!r}")
         return
     if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
-        raise ParameterError(f"harmonics must be a positive integer or 'auto', got {harmonics!r}")
+        raise ParameterError(f"harmonics must be a positive integer, 'auto' or None, got {harmonics!r}")
 
 
 def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS,
@@ -282,7 +286,7 @@ def frequency_response(
     *,
     start: float,
     stop: float,
-    harmonics: int | str = 12,
+    harmonics: int | str | None = None,
     period_multiple: int = 1,
     samples: int | None = None,
     switch: bool = False,
@@ -321,9 +325,13 @@ def frequency_response(
     branch is handed to ``on_branch``; the HB location is kept, the certified one, the exact
     multiplier and their distance are added to each :class:`SpecialPoint`.
 
+    ``harmonics``: R of the eta-T series; None (the default) is
+    :func:`gear_casadi.limits.default_harmonics`, 12 on a train whose excitation repeats every
+    mesh period and more on one whose excitation sits higher in the series (then ``notes`` says
+    so); a count below an excitation frequency is refused (the balance would not see it).
     ``harmonics="auto"`` chooses R per branch segment by error: the branch is traced at
-    :data:`AUTO_START` harmonics (a branch born at a period-doubling at twice its parent's
-    there), its HB orbits are compared with the orbits shot from them at
+    :data:`AUTO_START` harmonics, or at the raised default (a branch born at a period-doubling
+    at twice its parent's there), its HB orbits are compared with the orbits shot from them at
     :data:`~gear_casadi.periodic.segments.SEGMENT_POINTS` points spread along it
     (:func:`~gear_casadi.periodic.certify.branch_distance`), and every stretch whose ends
     exceed ``target_distance`` is traced again at the R that the R^-2 convergence of the
@@ -352,6 +360,9 @@ def frequency_response(
         raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
     bounds = (min(start, stop), max(start, stop))
     auto = harmonics == "auto"
+    # None: the default count, raised (and said so in ``notes``) where 12 would not see the excitation
+    R_default, note = resolve_harmonics(system, None if auto else harmonics, period_multiple)
+    notes = (note,) if note else ()
 
     def trace(R, seed=None, stop_plane=None):
         fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
@@ -374,10 +385,13 @@ def frequency_response(
                                  label=f"{period_multiple}T (R = {R}): ")
 
     if auto:
-        main = _by_segments(trace, retrace, system, min(AUTO_START, max_harmonics), target=target_distance,
+        first = min(AUTO_START, max_harmonics)
+        if note:  # a raised default: every R tried represents the excitation
+            first, max_harmonics = R_default, max(max_harmonics, R_default)
+        main = _by_segments(trace, retrace, system, first, target=target_distance,
                             max_harmonics=max_harmonics)
     else:
-        main = trace(harmonics)
+        main = trace(R_default)
     main = replace(main, origin=f"{period_multiple}T from mesh_frequency = {start:g}")
     messages = [] if main.success else [main.message]
     interrupted = main.end == BranchEnd.INTERRUPTED or _measure_interrupted(main)
@@ -404,9 +418,10 @@ def frequency_response(
         except KeyboardInterrupt:
             # a long analysis that is interrupted keeps every branch it finished
             messages.append(f"interrupted after {len(branches)} branches")
-            return FrequencyResponse(tuple(branches), False, "; ".join(messages))
+            return FrequencyResponse(tuple(branches), False, "; ".join(messages), notes)
     ok = all(b.success for b in branches) and not cut_short
-    return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed")
+    return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed",
+                             notes)
 
 
 def _measure_interrupted(branch: Branch) -> bool:

@@ -62,7 +62,8 @@ from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
-from ..limits import check_excited, check_hb_memory, check_mesh_frequency, check_period_multiple
+from ..limits import (check_excited, check_hb_memory, check_mesh_frequency, check_period_multiple,
+                      resolve_harmonics)
 
 __all__ = [
     "HarmonicBalanceFunctions",
@@ -736,19 +737,23 @@ def _sample_function(acceleration: ca.Function, N: int, n_theta: int, b: int, et
 
 
 def hb_functions(
-    system: MechanicalSystem, *, harmonics: int, period_multiple: int = 1, samples: int | None = None
+    system: MechanicalSystem, *, harmonics: int | None, period_multiple: int = 1, samples: int | None = None
 ) -> HarmonicBalanceFunctions:
     """Build (or fetch from cache) the harmonic-balance Functions for a system.
+
+    ``harmonics=None``: :func:`gear_casadi.limits.default_harmonics` (12, or more on a train whose
+    excitation sits higher in the series).
 
     Raises
     ------
     ParameterError
-        If harmonics < 1, period_multiple not in [1, 64], samples <= 2*harmonics, or the
-        system would need more memory than gear_casadi.limits.MAX_MEMORY_BYTES.
+        If harmonics < 1 or below an excitation frequency of the system
+        (:func:`gear_casadi.limits.check_harmonics`), period_multiple not in [1, 64],
+        samples <= 2*harmonics, or the system would need more memory than
+        gear_casadi.limits.MAX_MEMORY_BYTES.
     """
-    if not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
-        raise ParameterError(f"harmonics must be a positive integer, got {harmonics!r}")
     check_period_multiple(period_multiple)
+    harmonics, _ = resolve_harmonics(system, harmonics, period_multiple)
     if samples is None:
         samples = default_samples(int(harmonics), int(period_multiple))
         # meshes delayed by 1/m of a period (sequentially phased planets): a grid that the
@@ -758,9 +763,27 @@ def hb_functions(
             samples = unit * 2 ** max(0, int(np.ceil(np.log2(samples / unit))))
     if not isinstance(samples, (int, np.integer)) or samples <= 2 * harmonics:
         raise ParameterError(f"samples must be an integer > 2*harmonics = {2 * harmonics}, got {samples!r}")
-    check_hb_memory(system.n_dof, int(harmonics), int(samples))
+    check_hb_memory(system.n_dof, int(harmonics), int(samples),
+                    model_instructions=system.acceleration.n_instructions())
     return _build(system.acceleration, system.n_dof, system.layout.size, system.excitation_period,
                   int(harmonics), int(period_multiple), int(samples))
+
+
+def galerkin_dm(harmonics: int) -> ca.DM:
+    """The map G of :func:`fourier.galerkin_gather` as a sparse CasADi matrix.
+
+    Built from its triplets: G has (2R+1)^2 rows and 4R+1 columns but about two entries a
+    row, and a dense copy (about 0.8 GB at R = 186, several times that while CasADi converts
+    it) was the peak memory of a harmonic-balance set-up.
+    """
+    rows, cols, vals, (n_rows, n_cols) = fourier.galerkin_gather(harmonics)
+    rows, cols, vals = np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64), np.asarray(vals)
+    # column-major keys: the order of a CasADi matrix's nonzeros; duplicates add up, as np.add.at
+    key, inverse = np.unique(cols * n_rows + rows, return_inverse=True)
+    total = np.bincount(inverse.ravel(), weights=vals, minlength=len(key))
+    keep = total != 0.0
+    c, r = np.divmod(key[keep], n_rows)
+    return ca.DM(ca.Sparsity.triplet(int(n_rows), int(n_cols), r.tolist(), c.tolist()), total[keep].tolist())
 
 
 @functools.lru_cache(maxsize=64)
@@ -798,10 +821,7 @@ def _build(acceleration: ca.Function, N: int, n_theta: int, b: int, R: int, eta:
     # each Galerkin matrix A diag(d) E gathered from the 4R+1 discrete spectral sums of
     # d (fourier.galerkin_gather): exact, and O(R Q) instead of a dense O(R^2 Q) product.
     W = ca.DM(fourier.product_spectrum_matrix(R, Q))
-    g_rows, g_cols, g_vals, g_shape = fourier.galerkin_gather(R)
-    G_dense = np.zeros(g_shape)
-    np.add.at(G_dense, (g_rows, g_cols), g_vals)
-    G = ca.sparsify(ca.DM(G_dense))
+    G = galerkin_dm(R)
     Dsp = ca.sparsify(ca.DM(D))
     spec_p = ca.mtimes(W, dadp.T)  # (4R+1) x N^2, one column per (i, j)
     spec_v = ca.mtimes(W, dadv.T)
@@ -960,7 +980,7 @@ def solve_orbit(
     system: MechanicalSystem,
     mesh_frequency: float,
     *,
-    harmonics: int = 12,
+    harmonics: int | None = None,
     period_multiple: int = 1,
     samples: int | None = None,
     initial=None,
@@ -974,6 +994,9 @@ def solve_orbit(
 
     Parameters
     ----------
+    harmonics : int, optional
+        R; default :func:`gear_casadi.limits.default_harmonics` (12 on a train whose excitation
+        repeats every mesh period).  A count below an excitation frequency is refused.
     initial : (N, 2R'+1) array or PeriodicOrbit, optional
         Starting coefficients (re-sized to ``harmonics``); default: the static
         configuration.
