@@ -53,8 +53,10 @@ def register(sub) -> None:
                    help="a fixed change of the model for the whole chart (repeatable)")
     p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
                    help="eta of the eta-T branch (default 1)")
-    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R",
-                   help="harmonics R of Lambda/eta per coordinate (default 12)")
+    p.add_argument("--harmonics", type=positive_int, default=None, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate (default 12, raised to 4 times the highest "
+                        "excitation harmonic where the excitation sits higher in the series, and said so; a count "
+                        "below an excitation frequency is refused)")
     p.add_argument("--from", dest="start", type=positive_float, default=0.5, metavar="LAMBDA",
                    help="low edge of the mesh-frequency range (default 0.5)")
     p.add_argument("--to", dest="stop", type=positive_float, default=4.5, metavar="LAMBDA",
@@ -113,6 +115,7 @@ def _seed_value(args) -> float:
 
 def run(args) -> int:
     from ..errors import ParameterError
+    from ..limits import check_period_multiple, resolve_harmonics
     from ..periodic import codim2
     from ..progress import TextProgress
 
@@ -128,6 +131,10 @@ def run(args) -> int:
                   holds=("chart.json", "a chart") if args.out else None)
     model = read_model(args)
     overrides = dict(args.fixed)
+    eta = check_period_multiple(args.period_multiple, "--period-multiple")
+    args.harmonics, note = resolve_harmonics(model.system(), args.harmonics, eta, "--harmonics")
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     options = _options(args)
     meta = {"model": {"name": model.name, "source": model.source, "form": model.form}, "options": options}
     step = min(0.02, args.max_step)

@@ -17,7 +17,10 @@ def register(sub) -> None:
     )
     add_model_argument(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R", help="harmonics R (default 12)")
+    p.add_argument("--harmonics", type=positive_int, default=None, metavar="R",
+                   help="harmonics R of Lambda/eta (default 12, raised to 4 times the highest excitation harmonic "
+                        "where the excitation sits higher in the series, and said so; a count below an excitation "
+                        "frequency is refused)")
     p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
                    help="period multiple eta of the eta-T motion (default 1)")
     p.add_argument("--samples", type=positive_int, default=None, metavar="Q",
@@ -32,9 +35,14 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..codegen import build, generate_code
+    from ..limits import check_period_multiple, resolve_harmonics
 
     check_outputs(out=args.out)  # an existing file or an unwritable folder fails before code is generated
     model = read_model(args)
+    eta = check_period_multiple(args.period_multiple, "--period-multiple")
+    args.harmonics, note = resolve_harmonics(model.system(), args.harmonics, eta, "--harmonics")
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     result = generate_code(
         model, args.out, harmonics=args.harmonics, period_multiple=args.period_multiple,
         samples=args.samples, name=args.name, mesh_frequency=args.mesh_frequency,

@@ -24,9 +24,12 @@ def register(sub) -> None:
     add_model_argument(p)
     p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
                    help="eta of the eta-T motion to start with (default 1)")
-    p.add_argument("--harmonics", type=harmonics_count, default=12, metavar="R",
-                   help="harmonics R of Lambda/eta per coordinate (default 12), or 'auto': R per branch chosen "
-                        "so that the HB orbits lie within --target-distance of the shot exact orbits")
+    p.add_argument("--harmonics", type=harmonics_count, default=None, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate, or 'auto': R per branch chosen so that the HB "
+                        "orbits lie within --target-distance of the shot exact orbits (default 12, raised to 4 "
+                        "times the highest excitation harmonic where the excitation sits higher in the series, "
+                        "e.g. 248 of Lambda/62 on a train whose excitation repeats every 62 mesh periods, and "
+                        "said so; a count below an excitation frequency is refused)")
     p.add_argument("--target-distance", type=positive_float, default=1e-4, metavar="D",
                    help="with --harmonics auto: largest distance max_t |x_HB - x_shoot| accepted at the "
                         "sample points of a branch (default 1e-4)")
@@ -71,12 +74,20 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..periodic.continuation import ContinuationOptions
     from ..progress import TextProgress
+    from ..limits import resolve_harmonics
     from ..results.branch import BranchWriter
 
     # a path that cannot be written fails now, not after the computation
     check_outputs(out=args.out, plot=args.plot)
     model = read_model(args)
     system = model.system()
+    notes = []
+    if args.harmonics != "auto":
+        # the 1T series from the static configuration, or the eta-T series through --start-state
+        eta = args.period_multiple if args.start_state is not None else 1
+        args.harmonics, note = resolve_harmonics(system, args.harmonics, eta, "--harmonics")
+        if note:
+            notes.append(note)  # in the text and the JSON
     step = min(args.step, args.max_step)
     opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
     if args.certify is None:
@@ -87,7 +98,8 @@ def run(args) -> int:
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
-                        **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})}}
+                        **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})},
+            **({"notes": notes} if notes else {})}
     # largest mesh force over each orbit / static mesh force (None for a dimensionless model),
     # per branch as it is finished: (branch, factor) pairs, matched by identity below
     computed: list[tuple[object, dict | None]] = []
@@ -125,7 +137,7 @@ def run(args) -> int:
         print_json({**meta, "success": fr.success, "message": fr.message,
                     "branches": [{**b.summary(), "dynamic_factor": f} for b, f in zip(fr.branches, factors)]})
     else:
-        _print_text(fr, model, factors)
+        _print_text(fr, model, factors, notes)
     return 0 if fr.success else 1
 
 
@@ -186,8 +198,10 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
                               **auto)
 
 
-def _print_text(fr, model, factors) -> None:
+def _print_text(fr, model, factors, notes=()) -> None:
     print(f"model: {model.name}")
+    for note in notes:
+        print(f"note: {note}")
     for k, (b, factor) in enumerate(zip(fr.branches, factors)):
         lam = b.mesh_frequency
         print(f"branch {k}: {b.period_multiple}T, {len(b)} points, Lambda in [{lam.min():.4f}, {lam.max():.4f}], "

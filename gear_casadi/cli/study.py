@@ -66,8 +66,10 @@ def register(sub) -> None:
                    help="a fixed change for every value, e.g. --set backlash=1/3 (repeatable)")
     p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
                    help="eta of the eta-T motion to start with (default 1)")
-    p.add_argument("--harmonics", type=positive_int, default=12, metavar="R",
-                   help="harmonics R of Lambda/eta per coordinate (default 12)")
+    p.add_argument("--harmonics", type=positive_int, default=None, metavar="R",
+                   help="harmonics R of Lambda/eta per coordinate (default 12, raised to 4 times the highest "
+                        "excitation harmonic where the excitation sits higher in the series, and said so; a count "
+                        "below an excitation frequency is refused)")
     p.add_argument("--from", dest="start", type=positive_float, default=4.5, metavar="LAMBDA",
                    help="mesh frequency to start at (default 4.5: outside the resonances)")
     p.add_argument("--to", dest="stop", type=positive_float, default=0.5, metavar="LAMBDA",
@@ -101,6 +103,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..periodic.continuation import ContinuationOptions
     from ..errors import ParameterError
+    from ..limits import check_period_multiple, resolve_harmonics
     from ..progress import TextProgress
     from ..studies.study import run_study
 
@@ -111,6 +114,10 @@ def run(args) -> int:
     model = read_model(args)
     if args.dask_address and args.executor != "dask":
         raise ParameterError("--dask-address needs --executor dask")
+    eta = check_period_multiple(args.period_multiple, "--period-multiple")
+    args.harmonics, note = resolve_harmonics(model.system(), args.harmonics, eta, "--harmonics")
+    if note:
+        print(f"note: {note}", file=sys.stderr)
     step = min(args.step, args.max_step)
     opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
     progress = TextProgress() if args.progress else None

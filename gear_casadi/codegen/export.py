@@ -48,6 +48,7 @@ from .._equality import ValueEquality
 from ..model.system import MechanicalSystem
 from ..errors import GearCasadiError, ParameterError
 from ..native import CompilerError
+from ..limits import resolve_harmonics
 from ..storage import atomic_path, atomic_write_text
 from ..periodic.harmonic_balance import hb_functions
 
@@ -377,8 +378,12 @@ def _check_expected_io(f: ca.Function, role: str, inputs: Sequence[tuple[str, in
 
 
 def _build_hb(system: MechanicalSystem, harmonics, period_multiple, samples):
-    R = _positive_int(harmonics, "harmonics")
+    if harmonics is not None:
+        _positive_int(harmonics, "harmonics")
     eta = _positive_int(period_multiple, "period_multiple")
+    # None: the default count (raised where 12 would not reach the excitation); a count below an
+    # excitation frequency is refused: the exported balance would not see that excitation
+    R, _ = resolve_harmonics(system, harmonics, eta)
     Q = None
     if samples is not None:
         Q = _positive_int(samples, "samples")
@@ -390,7 +395,7 @@ def _build_hb(system: MechanicalSystem, harmonics, period_multiple, samples):
 def describe(
     model_or_system,
     *,
-    harmonics: int = 12,
+    harmonics: int | None = None,
     period_multiple: int = 1,
     samples: int | None = None,
     name: str | None = None,
@@ -400,9 +405,10 @@ def describe(
 ) -> CodegenPlan:
     """Decide what to export, without writing anything.
 
-    Takes: a GearTrainModel or MechanicalSystem; ``harmonics`` R, ``period_multiple``
-    eta and ``samples`` Q (None: the harmonic-balance module's default) for the
-    HB functions; ``name``, the text the C prefix is derived from (default:
+    Takes: a GearTrainModel or MechanicalSystem; ``harmonics`` R (None:
+    :func:`gear_casadi.limits.default_harmonics`; a count below an excitation frequency is
+    refused), ``period_multiple`` eta and ``samples`` Q (None: the harmonic-balance module's
+    default) for the HB functions; ``name``, the text the C prefix is derived from (default:
     the model's name; always passed through :func:`c_identifier`);
     ``mesh_frequency``, the Lambda of the driver's example point;
     ``functions``, a subset of :data:`FUNCTION_ROLES`; ``hb``, already built
@@ -902,7 +908,7 @@ def generate_code(
     model_or_system,
     out_dir,
     *,
-    harmonics: int = 12,
+    harmonics: int | None = None,
     period_multiple: int = 1,
     samples: int | None = None,
     name: str | None = None,
