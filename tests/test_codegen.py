@@ -375,12 +375,13 @@ def test_missing_compiler_is_reported(system, tmp_path):
 
 def test_cli_codegen_writes_the_files(tmp_path, capsys):
     out = tmp_path / "c"
-    assert main(["codegen", str(MODEL), "--out", str(out), "--harmonics", "1", "--period-multiple", "2"]) == 0
+    # 2 harmonics of Lambda/2: the least that reaches the mesh frequency (1 is refused)
+    assert main(["codegen", str(MODEL), "--out", str(out), "--harmonics", "2", "--period-multiple", "2"]) == 0
     captured = capsys.readouterr()
     assert captured.out.strip() == "al_shyyab_kahraman_2005"
     assert f"wrote {out / 'al_shyyab_kahraman_2005.c'}" in captured.err
     manifest = json.loads((out / "manifest.json").read_text())
-    assert (manifest["harmonics"], manifest["period_multiple"]) == (1, 2)
+    assert (manifest["harmonics"], manifest["period_multiple"]) == (2, 2)
 
 
 def test_cli_codegen_bad_input_exits_2(tmp_path, capsys):

@@ -18,6 +18,19 @@ from ._common import (
 
 # Harmonics listed in the output, in orders of the mesh frequency.
 _MAX_ORDER = 4.0
+# Excitation periods a default record spans at least: the period detection tells up to 4T apart
+# (it compares m + min(m, 8) Poincaré samples for an mT motion).
+_MIN_RECORD_EXCITATION_PERIODS = 8
+
+
+def default_record(excitation_period: int) -> tuple[int, int]:
+    """(periods, transient) in mesh periods when the command line gives neither: the library's
+    defaults rounded up to whole excitation periods (the integration records and samples the
+    Poincaré section once an excitation period), the record at least
+    ``_MIN_RECORD_EXCITATION_PERIODS`` of them."""
+    E = int(excitation_period)
+    periods = E * max(-(-DEFAULT_PERIODS // E), _MIN_RECORD_EXCITATION_PERIODS)
+    return periods, E * -(-DEFAULT_TRANSIENT // E)
 
 
 def register(sub) -> None:
@@ -30,10 +43,13 @@ def register(sub) -> None:
     add_model_argument(p)
     p.add_argument("--mesh-frequency", "-L", type=positive_float, required=True, metavar="LAMBDA",
                    help="dimensionless mesh frequency Lambda")
-    p.add_argument("--periods", type=positive_int, default=DEFAULT_PERIODS, metavar="N",
-                   help=f"mesh periods recorded after the transient (default {DEFAULT_PERIODS})")
-    p.add_argument("--transient", type=nonnegative_int, default=DEFAULT_TRANSIENT, metavar="M",
-                   help=f"mesh periods integrated and discarded first (default {DEFAULT_TRANSIENT})")
+    p.add_argument("--periods", type=positive_int, default=None, metavar="N",
+                   help=f"mesh periods recorded after the transient, a multiple of the excitation period (default "
+                        f"{DEFAULT_PERIODS}, rounded up to whole excitation periods, at least "
+                        f"{_MIN_RECORD_EXCITATION_PERIODS} of them)")
+    p.add_argument("--transient", type=nonnegative_int, default=None, metavar="M",
+                   help=f"mesh periods integrated and discarded first, a multiple of the excitation period "
+                        f"(default {DEFAULT_TRANSIENT}, rounded up to whole excitation periods)")
     p.add_argument("--initial", type=float_list(), default=None, metavar=STATE_METAVAR,
                    help=f"initial state [p; p']: {STATE_HELP} (default rest, all zeros)")
     p.add_argument("--samples-per-period", type=positive_int, default=DEFAULT_SAMPLES_PER_PERIOD, metavar="S",
@@ -176,13 +192,18 @@ def run(args) -> int:
     model = read_model(args)
     system = model.system()
     check_state("--initial", args.initial, system)
+    periods, transient = default_record(system.excitation_period)
+    if args.periods is not None:
+        periods = args.periods
+    if args.transient is not None:
+        transient = args.transient
     coordinate = 0
     if args.coordinate is not None:
         coordinate = coordinate_index("--coordinate", args.coordinate, system.coordinate_names)
     meter = TextProgress() if args.progress else None
     try:
         result = simulate(
-            system, args.mesh_frequency, periods=args.periods, transient=args.transient, initial=args.initial,
+            system, args.mesh_frequency, periods=periods, transient=transient, initial=args.initial,
             samples_per_period=args.samples_per_period, max_period=args.max_period, rtol=args.rtol,
             atol=args.atol, method=args.method, progress=meter,
         )
