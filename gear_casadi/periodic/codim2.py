@@ -92,6 +92,7 @@ from .harmonic_balance import (
     HarmonicBalanceFunctions,
     PeriodicOrbit,
     embed_coefficients,
+    galerkin_dm,
     hb_functions,
     residual_norm,
     solve_orbit,
@@ -331,10 +332,7 @@ def _resolved(acceleration, switching, element_force, N, n_theta, b_exc, R, eta,
     local = ca.Function("resolved_sample", [p1, v1, t1, l1, th1, h1], [ca.vec(ap), ca.vec(av)])
     dadp, dadv = local.map(Q)(P, V, tq, lam, th, h)
     Wsp = ca.DM(fourier.product_spectrum_matrix(R, Q))
-    g_rows, g_cols, g_vals, g_shape = fourier.galerkin_gather(R)
-    G_dense = np.zeros(g_shape)
-    np.add.at(G_dense, (g_rows, g_cols), g_vals)
-    G = ca.sparsify(ca.DM(G_dense))
+    G = galerkin_dm(R)  # sparse from its triplets: a dense copy is (2R+1)^2 x (4R+1)
     Dsp = ca.sparsify(ca.DM(D))
     gal_p = ca.mtimes(G, ca.mtimes(Wsp, dadp.T))
     gal_v = ca.mtimes(G, ca.mtimes(Wsp, dadv.T))
