@@ -844,7 +844,9 @@ class PeriodicOrbit(ValueEquality):
 
     ``coefficients`` is ``(N, 2R+1)``; ``rms`` is Eq. (14a) (mean excluded,
     sqrt(2) times the statistical r.m.s.); ``amplitudes[i, r-1]`` is
-    ``A_{r/eta}`` of coordinate i (Eq. 14b) for n = 1.
+    ``A_{r/eta}`` of coordinate i (Eq. 14b) for n = 1.  ``start_method`` is the start that
+    converged (:data:`gear_casadi.periodic.starts.START_METHODS`; "" when not recorded or not
+    converged).
     """
 
     mesh_frequency: float
@@ -856,6 +858,7 @@ class PeriodicOrbit(ValueEquality):
     success: bool
     message: str
     samples: int = 0
+    start_method: str = ""
 
     @property
     def harmonics(self) -> int:
@@ -969,6 +972,8 @@ def solve_orbit(
     max_iter: int = 30,
     functions: HarmonicBalanceFunctions | None = None,
     newton: str = "numpy",
+    start_on=None,
+    options=None,
 ) -> PeriodicOrbit:
     """Solve the harmonic-balance equations (Eq. 9) at one mesh frequency by Newton.
 
@@ -988,17 +993,39 @@ def solve_orbit(
         exact Jacobian and reach the same point; the rootfinder measured about
         10x slower per solve on this system (its sparse linear algebra and call
         overhead dominate at these sizes), so continuation uses the former.
+    start_on : None, "auto", "ni", "lowest", "highest" or a state [p; p']
+        None (default): one Newton run from ``initial`` or the static configuration.
+        Otherwise (``initial`` must be None) the start ladder of
+        :func:`gear_casadi.periodic.starts.find_orbit`: damped Newton, continuation from a
+        nearby mesh frequency, integration to the steady state, excitation homotopy; the
+        value picks among coexisting orbits.  ``options`` (ContinuationOptions) serves its
+        continuation rung.
 
     Returns
     -------
     PeriodicOrbit
         ``success`` is False (and the coefficients are the last iterate) when
-        the norm did not reach ``tol``.
+        the norm did not reach ``tol``; ``start_method`` says which start converged.
+
+    Raises
+    ------
+    ConvergenceError
+        With ``start_on`` given, when no start of the ladder converged (the message names
+        every start tried).
     """
     mesh_frequency = check_mesh_frequency(mesh_frequency)
     check_excited(system)
     fns = functions or hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
+    if start_on is not None:
+        if initial is not None:
+            raise ParameterError("give either initial or start_on, not both")
+        if newton != "numpy":
+            raise ParameterError(f"start_on needs newton='numpy', got {newton!r}")
+        from .starts import find_orbit
+
+        return find_orbit(system, mesh_frequency, functions=fns, theta=th, tol=tol, max_iter=max_iter,
+                          start_on=start_on, options=options)
     if initial is None:
         c0 = initial_coefficients(system, fns.harmonics)
     else:
@@ -1030,4 +1057,5 @@ def solve_orbit(
         mesh_frequency=float(mesh_frequency), period_multiple=fns.period_multiple,
         excitation_period=fns.excitation_period, coefficients=u.reshape(system.n_dof, -1),
         residual_norm=nrm, iterations=it, success=ok, message=msg, samples=fns.samples,
+        start_method=("newton" if initial is None else "initial") if ok else "",
     )
