@@ -19,6 +19,18 @@ def harmonics_count(text: str):
     return positive_int(text)
 
 
+def start_choice(text: str):
+    """``--start-on``: lowest, highest, ni, auto, or a state (comma-separated numbers)."""
+    word = text.strip().lower()
+    if word in ("lowest", "highest", "ni", "auto"):
+        return word
+    try:
+        return float_list()(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected lowest, highest, ni, auto or a state ({STATE_HELP}), got {text!r}") from None
+
+
 def register(sub) -> None:
     p = sub.add_parser("hbm", help="harmonic-balance branches of nT motions with Floquet stability")
     add_model_argument(p)
@@ -41,6 +53,11 @@ def register(sub) -> None:
                         "it both ways within [--from, --to] (isolated branches such as 3T islands)")
     p.add_argument("--at", type=positive_float, default=None, metavar="LAMBDA",
                    help="mesh frequency of the --start-state integration")
+    p.add_argument("--start-on", type=start_choice, default="ni", metavar="lowest|highest|ni|auto|STATE",
+                   help="which orbit at --from starts the branch where several coexist: 'ni' (default) the one "
+                        "integration from rest reaches, 'lowest' / 'highest' the smallest / largest r.m.s. of "
+                        "those the starts find, 'auto' the first start that converges (Newton from the static "
+                        f"configuration first), or STATE the one integration from that state reaches ({STATE_HELP})")
     p.add_argument("--switch", action="store_true",
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
@@ -87,6 +104,7 @@ def run(args) -> int:
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
+                        "start_on": args.start_on,
                         **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})}}
     # largest mesh force over each orbit / static mesh force (None for a dimensionless model),
     # per branch as it is finished: (branch, factor) pairs, matched by identity below
@@ -161,6 +179,9 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         return FrequencyResponse((br,), br.success, br.message)
     if args.at is not None:
         raise ParameterError("--at only applies with --start-state")
+    start_on = args.start_on
+    if not isinstance(start_on, str):
+        check_state("--start-on", start_on, system)
     if eta > 1 and eta & (eta - 1) == 0:
         # 2^k T branches are born at period-doublings of the 1T branch: follow them there
         def kept(branch):  # only the branches the result keeps are reported
@@ -170,7 +191,7 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         fr = frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                                 samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
                                 stability=stability, progress=progress, compiled=args.compiled,
-                                on_branch=kept, certify=certify, **auto)
+                                on_branch=kept, certify=certify, start_on=start_on, **auto)
         if not args.switch:
             keep = tuple(b for b in fr.branches if b.period_multiple == eta)
             fr = FrequencyResponse(keep, fr.success, fr.message)
@@ -183,7 +204,7 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
                               samples=args.samples, switch=args.switch,
                               max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
                               progress=progress, compiled=args.compiled, on_branch=on_branch, certify=certify,
-                              **auto)
+                              start_on=start_on, **auto)
 
 
 def _print_text(fr, model, factors) -> None:
@@ -194,6 +215,8 @@ def _print_text(fr, model, factors) -> None:
               f"{b.elapsed:.2f} s, {b.message}")
         if b.origin:
             print(f"  origin: {b.origin}")
+        if b.start_method:
+            print(f"  first orbit found by: {b.start_method}")
         known = bool(np.all(np.isfinite(b.max_multiplier)))
         unstable = b.stability_intervals(stable=False, exact=True) if known else []
         if not known:

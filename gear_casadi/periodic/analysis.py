@@ -32,6 +32,7 @@ from .harmonic_balance import (
     hb_functions,
     solve_orbit,
 )
+from .starts import _check_start_on, find_orbit
 from .._equality import ValueEquality
 from ..progress import as_meter
 from ..results import Branch, BranchEnd, SpecialPoint
@@ -298,11 +299,18 @@ def frequency_response(
     certify: bool = False,
     certify_options=None,
     target_distance: float = 1e-4,
+    start_on="auto",
 ) -> FrequencyResponse:
     """The eta-T frequency-response branch from Lambda = ``start`` towards ``stop``.
 
-    The first orbit is solved at ``start`` from the static configuration (the
-    linear solution there) or from ``initial`` coefficients.  With
+    The first orbit is solved at ``start`` by the start ladder of
+    :func:`~gear_casadi.periodic.starts.find_orbit` (Newton from the static configuration,
+    the linear solution there, first; then damped Newton, continuation from a nearby mesh
+    frequency, integration to the steady state, excitation homotopy), or by Newton from
+    ``initial`` coefficients.  ``start_on`` picks among coexisting orbits: "auto" (the first
+    start that converges), "ni" (the orbit integration from rest reaches), "lowest" /
+    "highest" (r.m.s.), or a state [p; p'] to integrate from; the main branch's
+    ``start_method`` records the start that served.  With
     ``switch=True`` every branch born at a located period-doubling is followed
     too, recursively up to ``max_period_multiple``; each child series has twice
     its parent's harmonics, at most ``max_harmonics``.  ``compiled=True`` runs the
@@ -352,15 +360,33 @@ def frequency_response(
         raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
     bounds = (min(start, stop), max(start, stop))
     auto = harmonics == "auto"
+    if initial is None:
+        _check_start_on(start_on, system)
+    found: dict = {}  # the first orbit the ladder found (a later R starts from it)
+
+    def first_orbit(fns):
+        tol = (options or ContinuationOptions()).tol
+        if initial is not None:
+            return solve_orbit(system, start, initial=initial, functions=fns, tol=tol)
+        if "orbit" in found:
+            o = solve_orbit(system, start, initial=found["orbit"], functions=fns, tol=tol)
+            if o.success:
+                return replace(o, start_method=found["orbit"].start_method)
+        o = find_orbit(system, start, functions=fns, tol=tol, start_on=start_on, options=options)
+        found["orbit"] = o
+        return o
 
     def trace(R, seed=None, stop_plane=None):
         fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
-        first = solve_orbit(system, start, initial=initial if seed is None else seed, functions=fns,
-                            tol=(options or ContinuationOptions()).tol)
+        if seed is None:
+            first = first_orbit(fns)
+        else:
+            first = solve_orbit(system, start, initial=seed, functions=fns, tol=(options or ContinuationOptions()).tol)
         if not first.success:
             if seed is not None:
                 return None
             raise ConvergenceError(f"no {period_multiple}T orbit at mesh_frequency = {start:g}: {first.message}")
+        found.setdefault("method", first.start_method)
         return continue_branch(system, first, bounds=bounds, direction=1 if stop > start else -1,
                                options=options, stability=stability, functions=fns, progress=progress,
                                callback=callback, label=f"{period_multiple}T: ", stop_plane=stop_plane)
@@ -378,7 +404,8 @@ def frequency_response(
                             max_harmonics=max_harmonics)
     else:
         main = trace(harmonics)
-    main = replace(main, origin=f"{period_multiple}T from mesh_frequency = {start:g}")
+    main = replace(main, origin=f"{period_multiple}T from mesh_frequency = {start:g}",
+                   start_method=found.get("method", ""))
     messages = [] if main.success else [main.message]
     interrupted = main.end == BranchEnd.INTERRUPTED or _measure_interrupted(main)
     cut_short = interrupted and main.end != BranchEnd.INTERRUPTED
@@ -804,9 +831,10 @@ def branch_from_state(
             f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(state, dtype=float))}] at mesh_frequency = "
             f"{mesh_frequency:g} settled on {found}, not {period_multiple}T; choose another start state")
     coeffs = sim.coefficients[:, : 2 * harmonics + 1]
-    return branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, bounds=bounds,
-                             harmonics=harmonics, options=options, stability=stability, progress=progress,
-                             compiled=compiled, certify=certify, certify_options=certify_options)
+    br = branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, bounds=bounds,
+                           harmonics=harmonics, options=options, stability=stability, progress=progress,
+                           compiled=compiled, certify=certify, certify_options=certify_options)
+    return replace(br, start_method="integration")
 
 
 def _join(left: Branch, right: Branch) -> Branch:

@@ -227,7 +227,7 @@ class NearbyContinuation:
 
         A = problem.mesh_frequency
         opts = problem.options if problem.options is not None else ContinuationOptions(tol=problem.tol)
-        opts = replace(opts, max_points=min(opts.max_points, self.max_points))
+        opts = replace(opts, max_points=self.max_points)  # the caller's max_points bounds its branch, not this
         notes, found = [], []
         for f in self.factors:
             lam = A * f
@@ -274,6 +274,7 @@ class IntegrationSeed:
     name: str = "integration"
     state: tuple | None = None
     transient: int = 400
+    period_atol: float = 1e-4
 
     def simulate(self, problem: _Problem):
         from ..ni.integration import simulate
@@ -282,8 +283,11 @@ class IntegrationSeed:
         eta, E = problem.functions.period_multiple, s.excitation_period
         transient = max(E, (self.transient // E) * E)
         periods = E * max(16 // E + (16 % E > 0), 2 * eta)
+        # the detection tolerance sits above the jitter that impacts leave in the Poincaré samples
+        # (~1e-5 at CVODES's default tolerances): a seed only has to be close, Newton decides
         return simulate(s, problem.mesh_frequency, initial=None if self.state is None else list(self.state),
-                        transient=transient, periods=periods, max_period=max(64, 2 * eta))
+                        transient=transient, periods=periods, max_period=max(64, 2 * eta),
+                        period_atol=self.period_atol)
 
     def __call__(self, problem: _Problem, sim=None) -> StartAttempt:
         eta = problem.functions.period_multiple

@@ -223,6 +223,9 @@ class Branch(ValueEquality):
     None (every point has ``harmonics`` terms) or the R each point was solved with, (n,)
     ints: a branch whose R was chosen per segment keeps every series in ``coefficients``
     padded with zero harmonics up to ``harmonics``, the largest R (:meth:`harmonics_at`).
+    ``start_method`` is the start that found the branch's first orbit
+    (:data:`gear_casadi.periodic.starts.START_METHODS`; "" when none is recorded, e.g. a
+    branch born at a period-doubling, or a file written before it was recorded).
     """
 
     period_multiple: int
@@ -247,6 +250,7 @@ class Branch(ValueEquality):
     origin: str = ""
     accuracy: dict | None = None
     point_harmonics: np.ndarray | None = None
+    start_method: str = ""
 
     def __post_init__(self):
         n_dof = int(np.shape(self.coefficients)[1]) if np.ndim(self.coefficients) == 3 else None
@@ -410,6 +414,7 @@ class Branch(ValueEquality):
             "end": str(self.end),
             "message": self.message,
             "origin": self.origin,
+            "start_method": self.start_method,
             "points": len(self),
             "mesh_frequency": self.mesh_frequency.tolist(),
         }
@@ -502,7 +507,7 @@ def _branch_record(br: Branch, name: str) -> dict[str, Any]:
         "file": name, "period_multiple": br.period_multiple, "harmonics": br.harmonics,
         "samples": br.samples, "excitation_period": br.excitation_period, "parameter": br.parameter,
         "success": br.success, "end": str(br.end), "message": br.message, "origin": br.origin,
-        "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
+        "start_method": br.start_method, "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
         "elapsed_seconds": br.elapsed,
         "special_points": [p.to_dict() for p in br.special_points],
         **({} if br.accuracy is None else {"accuracy": jsonable(br.accuracy)}),
@@ -681,6 +686,7 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
         coordinate_names=names, elapsed=record.get("elapsed_seconds", 0.0), origin=record.get("origin", ""),
         accuracy=record.get("accuracy"),
         point_harmonics=col["harmonics"].astype(int) if "harmonics" in col else None,
+        start_method=record.get("start_method", ""),
     )
 
 
