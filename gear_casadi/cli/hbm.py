@@ -53,11 +53,13 @@ def register(sub) -> None:
                         "it both ways within [--from, --to] (isolated branches such as 3T islands)")
     p.add_argument("--at", type=positive_float, default=None, metavar="LAMBDA",
                    help="mesh frequency of the --start-state integration")
-    p.add_argument("--start-on", type=start_choice, default="ni", metavar="lowest|highest|ni|auto|STATE",
+    p.add_argument("--start-on", type=start_choice, default=None, metavar="lowest|highest|ni|auto|STATE",
                    help="which orbit at --from starts the branch where several coexist: 'ni' (default) the one "
                         "integration from rest reaches, 'lowest' / 'highest' the smallest / largest r.m.s. of "
                         "those the starts find, 'auto' the first start that converges (Newton from the static "
-                        f"configuration first), or STATE the one integration from that state reaches ({STATE_HELP})")
+                        f"configuration first), or STATE the one integration from that state reaches ({STATE_HELP}); "
+                        "given with --period-multiple ETA > 1, the ETA-T orbit is sought at --from directly "
+                        "(e.g. a rattle 2T seeded by integration) instead of through the 1T period-doublings")
     p.add_argument("--switch", action="store_true",
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
@@ -104,7 +106,7 @@ def run(args) -> int:
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
-                        "start_on": args.start_on,
+                        "start_on": "ni" if args.start_on is None else args.start_on,
                         **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})}}
     # largest mesh force over each orbit / static mesh force (None for a dimensionless model),
     # per branch as it is finished: (branch, factor) pairs, matched by identity below
@@ -179,10 +181,10 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         return FrequencyResponse((br,), br.success, br.message)
     if args.at is not None:
         raise ParameterError("--at only applies with --start-state")
-    start_on = args.start_on
+    start_on = "ni" if args.start_on is None else args.start_on
     if not isinstance(start_on, str):
         check_state("--start-on", start_on, system)
-    if eta > 1 and eta & (eta - 1) == 0:
+    if eta > 1 and args.start_on is None and eta & (eta - 1) == 0:
         # 2^k T branches are born at period-doublings of the 1T branch: follow them there
         def kept(branch):  # only the branches the result keeps are reported
             if on_branch is not None and (args.switch or branch.period_multiple == eta):
@@ -196,11 +198,13 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
             keep = tuple(b for b in fr.branches if b.period_multiple == eta)
             fr = FrequencyResponse(keep, fr.success, fr.message)
         return fr
-    if eta > 1:
+    if eta > 1 and args.start_on is None:
         raise ParameterError(f"--period-multiple {eta}: {eta}T motions are not reached from the static "
-                             "configuration or by period-doubling; give --start-state and --at (an initial "
+                             "configuration or by period-doubling; give --start-on (e.g. ni: the {eta}T motion "
+                             "integration from rest reaches at --from) or --start-state and --at (an initial "
                              "state that integrates to a {eta}T motion)".replace("{eta}", str(eta)))
     return frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
+                              period_multiple=eta,
                               samples=args.samples, switch=args.switch,
                               max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
                               progress=progress, compiled=args.compiled, on_branch=on_branch, certify=certify,
