@@ -203,3 +203,20 @@ def test_rattle_branches_from_the_cli(capsys):
                  "--harmonics", "48", "--stability", "none", "--json"]) == 0
     two = json.loads(capsys.readouterr().out)["branches"][0]
     assert two["period_multiple"] == 2 and two["start_method"] == "integration"
+
+
+def test_homotopy_passes_folds_in_the_amplitude():
+    """gear_pair at 0.85: the orbit grows through a fold in s; the arclength homotopy reaches the orbit the
+    continuation from a nearby mesh frequency finds (two independent starts, one orbit)."""
+    system = _system("gear_pair")
+    fns = hb_functions(system, harmonics=12)
+    problem = starts._Problem(system, fns, 0.85, system.theta, 1e-10, 30)
+    hom = starts.AmplitudeHomotopy()(problem)
+    cont = starts.NearbyContinuation()(problem)
+    assert hom.success and cont.success and hom.orbit.start_method == "homotopy"
+    assert np.max(np.abs(hom.orbit.coefficients - cont.orbit.coefficients)) < 1e-9
+    # a rattle pair has no static orbit to start from: said so, not attempted
+    rattle = _system("gear_rattle")
+    fr = hb_functions(rattle, harmonics=12)
+    miss = starts.AmplitudeHomotopy()(starts._Problem(rattle, fr, 0.5, rattle.theta, 1e-10, 30))
+    assert not miss.success and "s = 0" in miss.detail

@@ -19,16 +19,16 @@ in ``PeriodicOrbit.start_method`` the one that succeeded:
     pseudo-arclength continuation to ``A``, where it stops on the bound -- measured the most
     robust rung: a fold between the nearby orbit and A just sends the run back to its own
     start, and the other side is tried;
+``"homotopy"``
+    pseudo-arclength continuation in the excitation amplitude: every stiffness, force and
+    transmission-error harmonic scaled by ``s`` from 0 (where the static configuration is an
+    exact orbit) to 1, through the folds in s;
 ``"integration"``
     numerical integration (CVODES, :func:`~gear_casadi.ni.integration.simulate`) from rest,
     or from a given state, to the steady state at A; its period is detected on the Poincaré
     section and the samples of the last period are fitted (DFT) to the series, which starts
     Newton (damped Newton when plain Newton does not converge).  A steady state of another
-    period is said so and not used;
-``"homotopy"``
-    continuation in the excitation amplitude: every stiffness, force and
-    transmission-error harmonic scaled by ``s`` from 0 (where the static configuration is an
-    exact orbit) to 1, each step Newton from the last orbit, the step halved on failure.
+    period is said so and not used.
 
 ``start_on`` picks among coexisting motions: ``"auto"`` the first rung that converges;
 ``"ni"`` the orbit integration from rest reaches (the plain-Newton orbit when it is the same
@@ -307,55 +307,111 @@ class IntegrationSeed:
 
 @dataclass(frozen=True)
 class AmplitudeHomotopy:
-    """Continuation in the excitation amplitude s from 0 (the static orbit) to 1."""
+    """Pseudo-arclength continuation in the excitation amplitude s from 0 (the static orbit) to 1.
+
+    theta(s) scales every stiffness, force and transmission-error harmonic by s.  The curve
+    (U(s), s) is followed by arclength, so it passes folds in s (where the orbit's amplitude
+    jumps as the excitation grows); dS/ds is a central difference (exact where s enters
+    affinely: stiffness, force and error harmonics outside a closed loop).  Where the curve
+    crosses s = 1 the point is corrected onto it by Newton at s = 1.
+    """
 
     name: str = "homotopy"
-    first_step: float = 0.125
-    min_step: float = 1.0 / 1024
-    max_solves: int = 200
+    first_step: float = 0.05
+    max_step: float = 0.5
+    min_step: float = 1e-5
+    max_steps: int = 400
+    corrector_iter: int = 8
 
     def __call__(self, problem: _Problem) -> StartAttempt:
-        s_sys = problem.system
-        names = dict(s_sys.layout.entries)
+        sys_ = problem.system
+        names = dict(sys_.layout.entries)
         mask = np.zeros(len(problem.theta), dtype=bool)
         for k in _EXCITATION:
             if k in names:
-                mask[s_sys.layout.slice(k)] = True
+                mask[sys_.layout.slice(k)] = True
         th1 = np.asarray(problem.theta, dtype=float)
+        fns, lam, scale, tol = problem.functions, problem.mesh_frequency, sys_.forcing_scale, problem.tol
 
         def theta(s):
             t = th1.copy()
             t[mask] *= s
             return t
 
-        u = problem.static()
-        s, ds, solves = 0.0, self.first_step, 0
-        while s < 1.0 and solves < self.max_solves:
-            s_new = min(1.0, s + ds)
-            fun = problem.fun(theta=theta(s_new))
-            un, nrm, it, ok, _ = newton_solve(fun, u, tol=problem.tol, max_iter=problem.max_iter)
-            if not ok:
-                un, nrm, it, ok, _ = damped_newton_solve(fun, u, tol=problem.tol, max_iter=problem.max_iter)
-            solves += 1
-            if ok:
-                u, s = un, s_new
-                if it <= 4:
-                    ds = min(2 * ds, 0.5)
-            else:
-                ds *= 0.5
-                if ds < self.min_step:
+        def F(y):
+            r, ju, _ = fns.evaluate(y[:-1], lam, theta(y[-1]))
+            eps = 1e-6
+            rp = fns.evaluate(y[:-1], lam, theta(y[-1] + eps))[0]
+            rm = fns.evaluate(y[:-1], lam, theta(y[-1] - eps))[0]
+            return r, np.column_stack([ju, (rp - rm) / (2 * eps)])
+
+        def tangent(J, t_prev):
+            A = np.vstack([J, t_prev[None, :]])
+            b = np.zeros(len(t_prev))
+            b[-1] = 1.0
+            t = np.linalg.solve(A, b)
+            return t / np.linalg.norm(t)
+
+        y = np.concatenate([problem.static(), [0.0]])
+        r, J = F(y)
+        if residual_norm(r, scale) > tol:  # the static configuration is not an orbit (no mean load)
+            return StartAttempt(self.name, False, "excitation homotopy: the static configuration is not an "
+                                                  f"orbit without excitation (residual {residual_norm(r, scale):.3g})")
+        t0 = np.zeros(len(y))
+        t0[-1] = 1.0
+        try:
+            t = tangent(J, t0)
+        except np.linalg.LinAlgError:
+            return StartAttempt(self.name, False, "excitation homotopy: singular at s = 0")
+        h, steps = self.first_step, 0
+        while steps < self.max_steps:
+            steps += 1
+            yp = y + h * t
+            yc, ok = yp.copy(), False
+            for it in range(self.corrector_iter):
+                r, Jc = F(yc)
+                nrm = residual_norm(r, scale)
+                if not np.isfinite(nrm):
                     break
-        if s < 1.0:
-            return StartAttempt(self.name, False, f"excitation homotopy stopped at amplitude s = {s:.3g} "
-                                                  f"after {solves} solves")
-        o = problem.newton(u, self.name)
-        return StartAttempt(self.name, o.success, f"excitation homotopy: {solves} solves from s = 0 to 1",
-                            o if o.success else None)
+                if nrm <= tol:
+                    ok = True
+                    break
+                try:
+                    dy = np.linalg.solve(np.vstack([Jc, t[None, :]]), np.concatenate([r, [t @ (yc - yp)]]))
+                except np.linalg.LinAlgError:
+                    break
+                yc = yc - dy
+            if ok and np.linalg.norm(yc - yp) <= 0.5 * h + 1e-12:
+                try:
+                    t_new = tangent(Jc, t)
+                except np.linalg.LinAlgError:
+                    t_new = None
+                if t_new is not None and t_new @ t > 0.5:
+                    if yc[-1] >= 1.0:
+                        # crossed s = 1: Newton at s = 1 from the point interpolated on the chord
+                        a = (1.0 - y[-1]) / (yc[-1] - y[-1])
+                        o = problem.newton(((1 - a) * y + a * yc)[:-1], self.name, damped_after=True)
+                        detail = f"excitation homotopy: {steps} arclength steps from s = 0 to 1"
+                        if o.success:
+                            return StartAttempt(self.name, True, detail, o)
+                        return StartAttempt(self.name, False, f"{detail}, but Newton at s = 1: {_residual_text(o)}")
+                    if yc[-1] < -0.5:
+                        return StartAttempt(self.name, False, "excitation homotopy: the curve turned back "
+                                                              "past s = 0")
+                    y, t = yc, t_new
+                    if it <= 3:
+                        h = min(1.5 * h, self.max_step)
+                    continue
+            h *= 0.5
+            if h < self.min_step:
+                break
+        return StartAttempt(self.name, False, f"excitation homotopy stopped at amplitude s = {y[-1]:.3g} "
+                                              f"after {steps} arclength steps")
 
 
-#: The ladder of ``start_on="auto"``, in the order tried (cost and robustness measured on the shipped
-#: models: Newton ms, damped Newton up to ~1 s, continuation ~0.01-0.7 s, integration ~1-2 s).
-DEFAULT_LADDER = (Newton(), DampedNewton(), NearbyContinuation(), IntegrationSeed(), AmplitudeHomotopy())
+#: The ladder of ``start_on="auto"``, in the order tried (cost measured on the shipped models at R = 12:
+#: Newton ms, damped Newton 0.01-0.1 s, continuation 0.01-0.5 s, homotopy 0.1-1.3 s, integration 1-2 s).
+DEFAULT_LADDER = (Newton(), DampedNewton(), NearbyContinuation(), AmplitudeHomotopy(), IntegrationSeed())
 
 
 def _check_start_on(start_on, system: MechanicalSystem):
