@@ -42,7 +42,9 @@ def _shooting_distance(system, orbit) -> float:
     """max_t |x_HB(t) - x_exact(t)| relative to the orbit's size, the exact orbit shot from the HB state."""
     x0 = orbit.state(0.0)
     sh = shoot(system, x0, orbit.mesh_frequency, period_multiple=orbit.period_multiple, multipliers=False)
-    assert sh.success, sh.message
+    # a periodicity residual of 1e-6 fixes x0 far below the 1e-3 compared (shooting may stall just above its
+    # own 1e-9 on the kinks of an impacting orbit)
+    assert sh.residual < 1e-6, sh.message
     return float(np.max(np.abs(sh.x0 - x0)) / (1.0 + np.max(np.abs(x0))))
 
 
@@ -220,3 +222,21 @@ def test_homotopy_passes_folds_in_the_amplitude():
     fr = hb_functions(rattle, harmonics=12)
     miss = starts.AmplitudeHomotopy()(starts._Problem(rattle, fr, 0.5, rattle.theta, 1e-10, 30))
     assert not miss.success and "s = 0" in miss.detail
+
+
+def test_coexisting_orbits_lowest_highest_and_ni():
+    """Baseline at 1.4: the contact-keeping orbit and the impacting one of the softening resonance coexist."""
+    system = _system("al_shyyab_2005")
+    fns = hb_functions(system, harmonics=12)
+    low = solve_orbit(system, 1.4, functions=fns, start_on="lowest")
+    high = solve_orbit(system, 1.4, functions=fns, start_on="highest")
+    ni = solve_orbit(system, 1.4, functions=fns, start_on="ni")
+    assert "2 distinct" in high.message and high.start_method == "continuation"
+    assert np.linalg.norm(high.rms) > 2 * np.linalg.norm(low.rms)
+    # integration from rest settles on no 1T motion here (an aperiodic one): said so, and the orbit plain
+    # Newton finds serves, bit for bit
+    assert ni.start_method == "newton" and "integration from rest settled on" in ni.message
+    np.testing.assert_array_equal(ni.coefficients, solve_orbit(system, 1.4, functions=fns).coefficients)
+    np.testing.assert_allclose(low.coefficients, ni.coefficients, atol=1e-9)
+    for orbit in (low, high):
+        assert _shooting_distance(system, orbit) < 1e-3
