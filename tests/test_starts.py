@@ -71,7 +71,7 @@ def test_damped_newton_converges_where_newton_does():
     u, nrm, _, ok, _ = starts.damped_newton_solve(_fun(system, fns, 0.5), plain.coefficients.ravel() * 0.9,
                                                   tol=1e-10)
     assert ok and np.max(np.abs(u - plain.coefficients.ravel())) < 1e-8
-    auto = solve_orbit(system, 0.5, functions=fns, start_on="auto")
+    auto = solve_orbit(system, 0.5, functions=fns, start_strategy=starts.StartLadder("auto"))
     assert auto.start_method == "newton"
     np.testing.assert_array_equal(auto.coefficients, plain.coefficients)
 
@@ -81,7 +81,7 @@ def test_formerly_failing_start_is_found_and_exact(name, lam):
     system = _system(name)
     fns = hb_functions(system, harmonics=12)
     assert not solve_orbit(system, lam, functions=fns).success  # plain Newton from the static configuration
-    orbit = solve_orbit(system, lam, functions=fns, start_on="auto")
+    orbit = solve_orbit(system, lam, functions=fns, start_strategy=starts.StartLadder("auto"))
     assert orbit.success and orbit.residual_norm <= 1e-10
     assert orbit.start_method in starts.START_METHODS and orbit.start_method != "newton"
     # R = 12 harmonics: the HB orbit lies within 1e-3 of the exact one (contact loss: R^-2 convergence)
@@ -107,21 +107,21 @@ def test_frequency_response_records_the_start_and_the_file_keeps_it(tmp_path):
 def test_start_on_choices_pick_and_validate():
     system = _system("three_mesh_chain")
     fns = hb_functions(system, harmonics=12)
-    ni = solve_orbit(system, 0.575, functions=fns, start_on="ni")
+    ni = solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("ni"))
     # integration from rest settles on a 1T motion here: its fitted samples start Newton
     assert ni.success and ni.start_method == "integration"
     sim = simulate(system, 0.575, transient=400, periods=16)
     assert np.max(np.abs(ni.rms - sim.rms)) < 1e-3 * np.max(sim.rms)
     state = ni.state(0.0)
-    from_state = solve_orbit(system, 0.575, functions=fns, start_on=state)
+    from_state = solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder(state))
     assert from_state.start_method == "integration"
     assert np.max(np.abs(from_state.coefficients - ni.coefficients)) < 1e-7
     with pytest.raises(ParameterError, match="start_on"):
-        solve_orbit(system, 0.575, functions=fns, start_on="middle")
+        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("middle"))
     with pytest.raises(ParameterError, match="start_on"):
-        solve_orbit(system, 0.575, functions=fns, start_on=[0.0, 1.0])
-    with pytest.raises(ParameterError, match="initial or start_on"):
-        solve_orbit(system, 0.575, functions=fns, start_on="ni", initial=ni)
+        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder([0.0, 1.0]))
+    with pytest.raises(ParameterError, match="initial or start_strategy"):
+        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("ni"), initial=ni)
 
 
 def test_hbm_start_on_cli(capsys):
@@ -147,7 +147,7 @@ def test_no_orbit_of_that_period_is_a_clear_failure(capsys):
     system = _system("gear_rattle")
     fns = hb_functions(system, harmonics=12)
     with pytest.raises(ConvergenceError) as err:
-        solve_orbit(system, 0.4, functions=fns, start_on="ni")
+        solve_orbit(system, 0.4, functions=fns, start_strategy=starts.StartLadder("ni"))
     text = str(err.value)
     assert "no 1T orbit" in text and "3T" in text
     for what in ("Newton", "damped Newton", "continuation", "integration", "homotopy"):
@@ -162,7 +162,8 @@ def test_no_orbit_of_that_period_is_a_clear_failure(capsys):
 @pytest.mark.parametrize("name, lam", [
     ("al_shyyab_2005", 1.55), ("al_shyyab_2005", 1.6), ("al_shyyab_2005", 1.65),
     ("al_shyyab_2005_topology", 1.6), ("al_shyyab_2005_disk_inertia", 1.6),
-    ("al_shyyab_2005_dimensionless", 1.6), ("al_shyyab_2005_balanced", 1.55),
+    ("al_shyyab_2005_dimensionless", 1.6), ("al_shyyab_2005_balanced", 1.7),
+    ("al_shyyab_2005_flexible_shaft", 1.6),
     ("gear_pair", 0.85), ("idler_train", 0.5), ("three_mesh_chain", 0.575),
 ])
 def test_every_formerly_failing_start(name, lam, capsys):
@@ -174,7 +175,7 @@ def test_every_formerly_failing_start(name, lam, capsys):
     assert br["mesh_frequency"][0] == pytest.approx(lam, abs=1e-12)
     assert max(br["mesh_frequency"]) == pytest.approx(lam + 0.1, abs=1e-9)
     system = _system(name)
-    orbit = solve_orbit(system, lam, start_on="auto")
+    orbit = solve_orbit(system, lam, start_strategy=starts.StartLadder("auto"))
     assert _shooting_distance(system, orbit) < 1e-3
 
 
@@ -184,7 +185,7 @@ def test_rattle_motions_by_harmonic_balance_match_integration(eta, lam, harmonic
     """Zero mean load: the orbits impact both flanks; HB seeded by integration, r.m.s. against NI."""
     system = _system("gear_rattle")
     fns = hb_functions(system, harmonics=harmonics, period_multiple=eta)
-    orbit = solve_orbit(system, lam, functions=fns, start_on="ni")
+    orbit = solve_orbit(system, lam, functions=fns, start_strategy=starts.StartLadder("ni"))
     assert orbit.success and orbit.start_method == "integration"
     sim = simulate(system, lam, transient=1500, periods=64, period_atol=1e-4)
     assert sim.period_multiple == eta
@@ -228,9 +229,9 @@ def test_coexisting_orbits_lowest_highest_and_ni():
     """Baseline at 1.4: the contact-keeping orbit and the impacting one of the softening resonance coexist."""
     system = _system("al_shyyab_2005")
     fns = hb_functions(system, harmonics=12)
-    low = solve_orbit(system, 1.4, functions=fns, start_on="lowest")
-    high = solve_orbit(system, 1.4, functions=fns, start_on="highest")
-    ni = solve_orbit(system, 1.4, functions=fns, start_on="ni")
+    low = solve_orbit(system, 1.4, functions=fns, start_strategy=starts.StartLadder("lowest"))
+    high = solve_orbit(system, 1.4, functions=fns, start_strategy=starts.StartLadder("highest"))
+    ni = solve_orbit(system, 1.4, functions=fns, start_strategy=starts.StartLadder("ni"))
     assert "2 distinct" in high.message and high.start_method == "continuation"
     assert np.linalg.norm(high.rms) > 2 * np.linalg.norm(low.rms)
     # integration from rest settles on no 1T motion here (an aperiodic one): said so, and the orbit plain

@@ -972,8 +972,7 @@ def solve_orbit(
     max_iter: int = 30,
     functions: HarmonicBalanceFunctions | None = None,
     newton: str = "numpy",
-    start_on=None,
-    options=None,
+    start_strategy=None,
 ) -> PeriodicOrbit:
     """Solve the harmonic-balance equations (Eq. 9) at one mesh frequency by Newton.
 
@@ -993,13 +992,13 @@ def solve_orbit(
         exact Jacobian and reach the same point; the rootfinder measured about
         10x slower per solve on this system (its sparse linear algebra and call
         overhead dominate at these sizes), so continuation uses the former.
-    start_on : None, "auto", "ni", "lowest", "highest" or a state [p; p']
+    start_strategy : callable, optional
         None (default): one Newton run from ``initial`` or the static configuration.
-        Otherwise (``initial`` must be None) the start ladder of
-        :func:`gear_casadi.periodic.starts.find_orbit`: damped Newton, continuation from a
-        nearby mesh frequency, integration to the steady state, excitation homotopy; the
-        value picks among coexisting orbits.  ``options`` (ContinuationOptions) serves its
-        continuation rung.
+        Otherwise (``initial`` must be None) the first orbit comes from
+        ``start_strategy(system, mesh_frequency, functions=..., theta=..., tol=..., max_iter=...)``,
+        e.g. ``gear_casadi.periodic.starts.StartLadder(start_on="ni")``: damped Newton,
+        continuation from a nearby mesh frequency, integration to the steady state,
+        excitation homotopy, the orbit picked among coexisting ones by ``start_on``.
 
     Returns
     -------
@@ -1010,22 +1009,18 @@ def solve_orbit(
     Raises
     ------
     ConvergenceError
-        With ``start_on`` given, when no start of the ladder converged (the message names
-        every start tried).
+        From a ``start_strategy`` that found no orbit (the message names every start tried).
     """
     mesh_frequency = check_mesh_frequency(mesh_frequency)
     check_excited(system)
     fns = functions or hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
-    if start_on is not None:
+    if start_strategy is not None:
         if initial is not None:
-            raise ParameterError("give either initial or start_on, not both")
+            raise ParameterError("give either initial or start_strategy, not both")
         if newton != "numpy":
-            raise ParameterError(f"start_on needs newton='numpy', got {newton!r}")
-        from .starts import find_orbit
-
-        return find_orbit(system, mesh_frequency, functions=fns, theta=th, tol=tol, max_iter=max_iter,
-                          start_on=start_on, options=options)
+            raise ParameterError(f"start_strategy needs newton='numpy', got {newton!r}")
+        return start_strategy(system, mesh_frequency, functions=fns, theta=th, tol=tol, max_iter=max_iter)
     if initial is None:
         c0 = initial_coefficients(system, fns.harmonics)
     else:

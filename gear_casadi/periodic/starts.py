@@ -63,6 +63,7 @@ __all__ = [
     "START_CHOICES",
     "START_METHODS",
     "StartAttempt",
+    "StartLadder",
     "damped_newton_solve",
     "find_orbit",
 ]
@@ -520,3 +521,19 @@ def _failure_text(problem: _Problem, tried) -> str:
     eta = problem.functions.period_multiple
     return (f"no {eta}T orbit found at mesh_frequency = {problem.mesh_frequency:g}; tried "
             + "; ".join(a.detail for a in tried))
+
+
+@dataclass(frozen=True)
+class StartLadder:
+    """The start ladder as a strategy for ``solve_orbit(..., start_strategy=StartLadder(...))``.
+
+    ``start_on``, ``options`` and ``ladder`` as for :func:`find_orbit`.
+    """
+
+    start_on: object = "auto"
+    options: object = None
+    ladder: tuple | None = None
+
+    def __call__(self, system, mesh_frequency, *, functions, theta=None, tol=1e-10, max_iter=30) -> PeriodicOrbit:
+        return find_orbit(system, mesh_frequency, functions=functions, theta=theta, tol=tol, max_iter=max_iter,
+                          start_on=self.start_on, options=self.options, ladder=self.ladder)
