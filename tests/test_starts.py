@@ -140,6 +140,8 @@ def test_hbm_start_on_cli(capsys):
     assert "--start-on" in capsys.readouterr().err
     assert main(base + ["--start-on", "sideways"]) == 2
     assert "--start-on" in capsys.readouterr().err
+    assert main(base + ["--start-on", "ni", "--start-state", "0,0", "--at", "0.85"]) == 2
+    assert "--start-state" in capsys.readouterr().err
 
 
 def test_no_orbit_of_that_period_is_a_clear_failure(capsys):

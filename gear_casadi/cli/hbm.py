@@ -164,6 +164,9 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
     certify = bool(getattr(args, "certify", False))
     auto = {"target_distance": args.target_distance} if args.harmonics == "auto" else {}
     if args.start_state is not None:
+        if args.start_on is not None:
+            raise ParameterError("--start-on picks the orbit at --from; with --start-state the branch is reached "
+                                 "by integrating from that state at --at: give one of the two")
         if args.harmonics == "auto":
             raise ParameterError("--harmonics auto applies to branches traced from the static configuration; "
                                  "give a number with --start-state")
