@@ -208,6 +208,12 @@ def test_rattle_branches_from_the_cli(capsys):
                  "--harmonics", "48", "--stability", "none", "--json"]) == 0
     two = json.loads(capsys.readouterr().out)["branches"][0]
     assert two["period_multiple"] == 2 and two["start_method"] == "integration"
+    # traced both ways from the integrated 2T motion: an isolated loop of 2T motions around 0.31-0.35
+    assert main(["hbm", model, "--period-multiple", "2", "--start-state", "0,0", "--at", "0.35", "--from", "0.3",
+                 "--to", "0.36", "--harmonics", "48", "--stability", "none", "--json"]) == 0
+    loop = json.loads(capsys.readouterr().out)["branches"][0]
+    assert loop["start_method"] == "integration" and loop["end"] == "closed-loop"
+    assert min(loop["mesh_frequency"]) < 0.31 and max(loop["mesh_frequency"]) > 0.35
 
 
 def test_homotopy_passes_folds_in_the_amplitude():

@@ -32,7 +32,7 @@ from .harmonic_balance import (
     hb_functions,
     solve_orbit,
 )
-from .starts import _check_start_on, find_orbit
+from .starts import SEED_PERIOD_ATOL, _check_start_on, find_orbit
 from .._equality import ValueEquality
 from ..progress import as_meter
 from ..results import Branch, BranchEnd, SpecialPoint
@@ -824,7 +824,7 @@ def branch_from_state(
         If the integration does not settle on a ``period_multiple``-T motion.
     """
     sim = simulate(system, mesh_frequency, initial=state, transient=transient,
-                   periods=max(16, 2 * period_multiple * system.excitation_period))
+                   periods=max(16, 2 * period_multiple * system.excitation_period), period_atol=SEED_PERIOD_ATOL)
     if sim.period_multiple != period_multiple:
         found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"
         raise ConvergenceError(

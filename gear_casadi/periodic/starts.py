@@ -73,6 +73,10 @@ START_METHODS = ("initial", "newton", "damped-newton", "continuation", "integrat
 #: The named choices of ``start_on`` (besides a state vector).
 START_CHOICES = ("auto", "ni", "lowest", "highest")
 
+#: Period-detection floor of an integration that seeds Newton: above the ~1e-5 jitter that impacts leave in
+#: the Poincaré samples at CVODES's default tolerances (a seed only has to be close; Newton decides).
+SEED_PERIOD_ATOL = 1e-4
+
 #: The excitation entries of theta the homotopy scales.
 _EXCITATION = ("stiffness_harmonics", "force_harmonics", "transmission_error_harmonics")
 
@@ -275,7 +279,7 @@ class IntegrationSeed:
     name: str = "integration"
     state: tuple | None = None
     transient: int = 400
-    period_atol: float = 1e-4
+    period_atol: float = SEED_PERIOD_ATOL
 
     def simulate(self, problem: _Problem):
         from ..ni.integration import simulate
@@ -284,8 +288,6 @@ class IntegrationSeed:
         eta, E = problem.functions.period_multiple, s.excitation_period
         transient = max(E, (self.transient // E) * E)
         periods = E * max(16 // E + (16 % E > 0), 2 * eta)
-        # the detection tolerance sits above the jitter that impacts leave in the Poincaré samples
-        # (~1e-5 at CVODES's default tolerances): a seed only has to be close, Newton decides
         return simulate(s, problem.mesh_frequency, initial=None if self.state is None else list(self.state),
                         transient=transient, periods=periods, max_period=max(64, 2 * eta),
                         period_atol=self.period_atol)
