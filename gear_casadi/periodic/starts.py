@@ -295,7 +295,11 @@ class IntegrationSeed:
     def __call__(self, problem: _Problem, sim=None) -> StartAttempt:
         eta = problem.functions.period_multiple
         where = f"integration from {_state_text(self.state)}"
-        sim = sim if sim is not None else self.simulate(problem)
+        if sim is None:
+            try:
+                sim = self.simulate(problem)
+            except ParameterError as exc:  # e.g. a record too large for a long excitation period
+                return StartAttempt(self.name, False, f"{where}: not run ({exc})")
         if not sim.success:
             return StartAttempt(self.name, False, f"{where}: {sim.message}")
         if sim.period_multiple != eta:
