@@ -368,7 +368,9 @@ def frequency_response(
         tol = (options or ContinuationOptions()).tol
         if initial is not None:
             return solve_orbit(system, start, initial=initial, functions=fns, tol=tol)
-        if "orbit" in found:
+        if "orbit" in found and found["orbit"].start_method != "newton":
+            # another R: from the orbit the ladder found (plain Newton from the static configuration is
+            # simply repeated, as it always was)
             o = solve_orbit(system, start, initial=found["orbit"], functions=fns, tol=tol)
             if o.success:
                 return replace(o, start_method=found["orbit"].start_method)
