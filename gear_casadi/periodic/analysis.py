@@ -368,10 +368,13 @@ def frequency_response(
         tol = (options or ContinuationOptions()).tol
         if initial is not None:
             return solve_orbit(system, start, initial=initial, functions=fns, tol=tol)
-        if "orbit" in found and found["orbit"].start_method != "newton":
-            # another R: from the orbit the ladder found (plain Newton from the static configuration is
-            # simply repeated, as it always was)
-            o = solve_orbit(system, start, initial=found["orbit"], functions=fns, tol=tol)
+        if "orbit" in found:
+            # another R: plain Newton from the static configuration again when that served (as it always
+            # did), otherwise from the orbit the ladder found
+            if found["orbit"].start_method == "newton":
+                o = solve_orbit(system, start, functions=fns, tol=tol)
+            else:
+                o = solve_orbit(system, start, initial=found["orbit"], functions=fns, tol=tol)
             if o.success:
                 return replace(o, start_method=found["orbit"].start_method)
         o = find_orbit(system, start, functions=fns, tol=tol, start_on=start_on, options=options)
