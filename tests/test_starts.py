@@ -249,3 +249,21 @@ def test_coexisting_orbits_lowest_highest_and_ni():
     np.testing.assert_allclose(low.coefficients, ni.coefficients, atol=1e-9)
     for orbit in (low, high):
         assert _shooting_distance(system, orbit) < 1e-3
+
+
+def test_ni_picks_the_motion_integration_reaches():
+    """gear_pair at 0.8: Newton from the static configuration finds the contact-keeping orbit, integration
+    from rest settles on the impacting one; 'ni' (the hbm default) takes that one, 'auto' the first."""
+    system = _system("gear_pair")
+    fns = hb_functions(system, harmonics=12)
+    auto = solve_orbit(system, 0.8, functions=fns, start_strategy=starts.StartLadder("auto"))
+    ni = solve_orbit(system, 0.8, functions=fns, start_strategy=starts.StartLadder("ni"))
+    high = solve_orbit(system, 0.8, functions=fns, start_strategy=starts.StartLadder("highest"))
+    assert auto.start_method == "newton" and ni.start_method == "integration"
+    assert ni.rms[0] > 2 * auto.rms[0]
+    np.testing.assert_allclose(high.coefficients, ni.coefficients, atol=1e-9)
+    sim = simulate(system, 0.8, transient=400, periods=16)
+    assert sim.period_multiple == 1 and abs(ni.rms[0] - sim.rms[0]) < 1e-3 * sim.rms[0]
+    fr = frequency_response(system, start=0.8, stop=0.85, stability=None, start_on="ni")
+    assert fr.branches[0].start_method == "integration"
+    np.testing.assert_allclose(fr.branches[0].coefficients[0], ni.coefficients, atol=1e-9)
