@@ -19,6 +19,18 @@ def harmonics_count(text: str):
     return positive_int(text)
 
 
+def start_choice(text: str):
+    """``--start-on``: lowest, highest, ni, auto, or a state (comma-separated numbers)."""
+    word = text.strip().lower()
+    if word in ("lowest", "highest", "ni", "auto"):
+        return word
+    try:
+        return float_list()(text)
+    except argparse.ArgumentTypeError:
+        raise argparse.ArgumentTypeError(
+            f"expected lowest, highest, ni, auto or a state ({STATE_HELP}), got {text!r}") from None
+
+
 def register(sub) -> None:
     p = sub.add_parser("hbm", help="harmonic-balance branches of nT motions with Floquet stability")
     add_model_argument(p)
@@ -44,6 +56,13 @@ def register(sub) -> None:
                         "it both ways within [--from, --to] (isolated branches such as 3T islands)")
     p.add_argument("--at", type=positive_float, default=None, metavar="LAMBDA",
                    help="mesh frequency of the --start-state integration")
+    p.add_argument("--start-on", type=start_choice, default=None, metavar="lowest|highest|ni|auto|STATE",
+                   help="which orbit at --from starts the branch where several coexist: 'ni' (default) the one "
+                        "integration from rest reaches, 'lowest' / 'highest' the smallest / largest r.m.s. of "
+                        "those the starts find, 'auto' the first start that converges (Newton from the static "
+                        f"configuration first), or STATE the one integration from that state reaches ({STATE_HELP}); "
+                        "given with --period-multiple ETA > 1, the ETA-T orbit is sought at --from directly "
+                        "(e.g. a rattle 2T seeded by integration) instead of through the 1T period-doublings")
     p.add_argument("--switch", action="store_true",
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
@@ -98,6 +117,7 @@ def run(args) -> int:
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
+                        "start_on": "ni" if args.start_on is None else args.start_on,
                         **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})},
             **({"notes": notes} if notes else {})}
     # largest mesh force over each orbit / static mesh force (None for a dimensionless model),
@@ -156,6 +176,9 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
     certify = bool(getattr(args, "certify", False))
     auto = {"target_distance": args.target_distance} if args.harmonics == "auto" else {}
     if args.start_state is not None:
+        if args.start_on is not None:
+            raise ParameterError("--start-on picks the orbit at --from; with --start-state the branch is reached "
+                                 "by integrating from that state at --at: give one of the two")
         if args.harmonics == "auto":
             raise ParameterError("--harmonics auto applies to branches traced from the static configuration; "
                                  "give a number with --start-state")
@@ -173,7 +196,10 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         return FrequencyResponse((br,), br.success, br.message)
     if args.at is not None:
         raise ParameterError("--at only applies with --start-state")
-    if eta > 1 and eta & (eta - 1) == 0:
+    start_on = "ni" if args.start_on is None else args.start_on
+    if not isinstance(start_on, str):
+        check_state("--start-on", start_on, system)
+    if eta > 1 and args.start_on is None and eta & (eta - 1) == 0:
         # 2^k T branches are born at period-doublings of the 1T branch: follow them there
         def kept(branch):  # only the branches the result keeps are reported
             if on_branch is not None and (args.switch or branch.period_multiple == eta):
@@ -182,20 +208,22 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         fr = frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
                                 samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
                                 stability=stability, progress=progress, compiled=args.compiled,
-                                on_branch=kept, certify=certify, **auto)
+                                on_branch=kept, certify=certify, start_on=start_on, **auto)
         if not args.switch:
             keep = tuple(b for b in fr.branches if b.period_multiple == eta)
             fr = FrequencyResponse(keep, fr.success, fr.message)
         return fr
-    if eta > 1:
+    if eta > 1 and args.start_on is None:
         raise ParameterError(f"--period-multiple {eta}: {eta}T motions are not reached from the static "
-                             "configuration or by period-doubling; give --start-state and --at (an initial "
+                             "configuration or by period-doubling; give --start-on (e.g. ni: the {eta}T motion "
+                             "integration from rest reaches at --from) or --start-state and --at (an initial "
                              "state that integrates to a {eta}T motion)".replace("{eta}", str(eta)))
     return frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
+                              period_multiple=eta,
                               samples=args.samples, switch=args.switch,
                               max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
                               progress=progress, compiled=args.compiled, on_branch=on_branch, certify=certify,
-                              **auto)
+                              start_on=start_on, **auto)
 
 
 def _print_text(fr, model, factors, notes=()) -> None:
@@ -208,6 +236,8 @@ def _print_text(fr, model, factors, notes=()) -> None:
               f"{b.elapsed:.2f} s, {b.message}")
         if b.origin:
             print(f"  origin: {b.origin}")
+        if b.start_method:
+            print(f"  first orbit found by: {b.start_method}")
         known = bool(np.all(np.isfinite(b.max_multiplier)))
         unstable = b.stability_intervals(stable=False, exact=True) if known else []
         if not known:

@@ -864,7 +864,9 @@ class PeriodicOrbit(ValueEquality):
 
     ``coefficients`` is ``(N, 2R+1)``; ``rms`` is Eq. (14a) (mean excluded,
     sqrt(2) times the statistical r.m.s.); ``amplitudes[i, r-1]`` is
-    ``A_{r/eta}`` of coordinate i (Eq. 14b) for n = 1.
+    ``A_{r/eta}`` of coordinate i (Eq. 14b) for n = 1.  ``start_method`` is the start that
+    converged (:data:`gear_casadi.periodic.starts.START_METHODS`; "" when not recorded or not
+    converged).
     """
 
     mesh_frequency: float
@@ -876,6 +878,7 @@ class PeriodicOrbit(ValueEquality):
     success: bool
     message: str
     samples: int = 0
+    start_method: str = ""
 
     @property
     def harmonics(self) -> int:
@@ -989,6 +992,7 @@ def solve_orbit(
     max_iter: int = 30,
     functions: HarmonicBalanceFunctions | None = None,
     newton: str = "numpy",
+    start_strategy=None,
 ) -> PeriodicOrbit:
     """Solve the harmonic-balance equations (Eq. 9) at one mesh frequency by Newton.
 
@@ -1011,17 +1015,35 @@ def solve_orbit(
         exact Jacobian and reach the same point; the rootfinder measured about
         10x slower per solve on this system (its sparse linear algebra and call
         overhead dominate at these sizes), so continuation uses the former.
+    start_strategy : callable, optional
+        None (default): one Newton run from ``initial`` or the static configuration.
+        Otherwise (``initial`` must be None) the first orbit comes from
+        ``start_strategy(system, mesh_frequency, functions=..., theta=..., tol=..., max_iter=...)``,
+        e.g. ``gear_casadi.periodic.starts.StartLadder(start_on="ni")``: damped Newton,
+        continuation from a nearby mesh frequency, integration to the steady state,
+        excitation homotopy, the orbit picked among coexisting ones by ``start_on``.
 
     Returns
     -------
     PeriodicOrbit
         ``success`` is False (and the coefficients are the last iterate) when
-        the norm did not reach ``tol``.
+        the norm did not reach ``tol``; ``start_method`` says which start converged.
+
+    Raises
+    ------
+    ConvergenceError
+        From a ``start_strategy`` that found no orbit (the message names every start tried).
     """
     mesh_frequency = check_mesh_frequency(mesh_frequency)
     check_excited(system)
     fns = functions or hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
+    if start_strategy is not None:
+        if initial is not None:
+            raise ParameterError("give either initial or start_strategy, not both")
+        if newton != "numpy":
+            raise ParameterError(f"start_strategy needs newton='numpy', got {newton!r}")
+        return start_strategy(system, mesh_frequency, functions=fns, theta=th, tol=tol, max_iter=max_iter)
     if initial is None:
         c0 = initial_coefficients(system, fns.harmonics)
     else:
@@ -1053,4 +1075,5 @@ def solve_orbit(
         mesh_frequency=float(mesh_frequency), period_multiple=fns.period_multiple,
         excitation_period=fns.excitation_period, coefficients=u.reshape(system.n_dof, -1),
         residual_norm=nrm, iterations=it, success=ok, message=msg, samples=fns.samples,
+        start_method=("newton" if initial is None else "initial") if ok else "",
     )
