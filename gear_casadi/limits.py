@@ -116,7 +116,7 @@ def excitation_harmonics(system, period_multiple: int = 1) -> tuple[tuple[str, i
     """Where the excitation of a system sits in a harmonic balance of its eta-T motions.
 
     Returns ``((source, r), ...)``, one per excitation present: every element with a non-zero
-    stiffness or transmission-error harmonic (its highest order h at its frequency ratio n_e:
+    stiffness or transmission-error harmonic (its lowest live order h at its frequency ratio n_e:
     ``r = h n_e eta b``) and every coordinate with a non-zero force harmonic (``r = l eta b``),
     r in units of the harmonic-balance fundamental ``Lambda / (eta b)``, b the excitation period.
     A series of R harmonics sees none of the excitation of a source with r > R.
@@ -135,10 +135,12 @@ def excitation_harmonics(system, period_multiple: int = 1) -> tuple[tuple[str, i
                                  "frequency ratios of integers")
         return k
 
-    def highest(coefficients) -> int:
+    def first(coefficients) -> int:
+        # the lowest live order is the source's frequency: a series that reaches it sees the source
+        # (its higher orders act through the sampled product, their response is truncated as any)
         c = np.asarray(coefficients, dtype=float).reshape(-1, 2)
         live = np.flatnonzero(np.any(c != 0.0, axis=1))
-        return int(live[-1]) + 1 if live.size else 0
+        return int(live[0]) + 1 if live.size else 0
 
     elements = tuple(getattr(system, "element_names", ()) or ())
     ratio = np.atleast_1d(th["frequency_ratio"]) if "frequency_ratio" in names else ()
@@ -146,14 +148,15 @@ def excitation_harmonics(system, period_multiple: int = 1) -> tuple[tuple[str, i
         h = 0
         for key in ("stiffness_harmonics", "transmission_error_harmonics"):
             if key in names and np.size(th[key]):
-                h = max(h, highest(th[key][e]))
+                o = first(th[key][e])
+                h = o if not h else (min(h, o) if o else h)
         if h and n_e != 0.0:
             name = elements[e] if e < len(elements) else f"element {e + 1}"
             out.append((f"mesh {name}", index(h * float(n_e), f"the excitation of {name}")))
     if "force_harmonics" in names and np.size(th["force_harmonics"]):
         coords = tuple(system.coordinate_names)
         for i, f in enumerate(th["force_harmonics"]):
-            lh = highest(f)
+            lh = first(f)
             if lh:
                 out.append((f"force on {coords[i]}", index(float(lh), f"the force on {coords[i]}")))
     return tuple(out)
@@ -164,7 +167,7 @@ def default_harmonics(system, period_multiple: int = 1) -> int:
 
     DEFAULT_HARMONICS on a train whose excitation repeats every mesh period; on one whose excitation
     sits higher in the series (excitation period b > 1, high orders of stiffness, error or force),
-    EXCITATION_MARGIN times its highest harmonic, so that the series reaches past every excitation
+    EXCITATION_MARGIN times its highest source frequency (in harmonics of the fundamental), so that the series reaches past every excitation
     frequency to its harmonics and combination tones.
     """
     top = max((r for _, r in excitation_harmonics(system, period_multiple)), default=0)

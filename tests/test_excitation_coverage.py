@@ -181,3 +181,24 @@ def test_memory_estimate_holds_against_the_measured_peak(model, harmonics, lam):
     assert m["ok"]
     estimate = hb_memory_bytes(m["n_dof"], harmonics, m["samples"], model_instructions=m["instructions"])
     assert m["peak"] <= estimate <= 4.0 * m["peak"], (m, estimate)
+
+
+def test_high_orders_of_a_waveform_are_not_excitation_frequencies(tmp_path):
+    # A rectangular stiffness wave (contact ratio 1.6) carries 20 orders of the mesh frequency; a
+    # series of 12 harmonics reaches the mesh frequency itself and sees the wave whole through the
+    # sampled product kappa g, so it is neither refused nor raised.
+    n = np.arange(1, 21)
+    wave = ", ".join(f"[{0.4 * np.sin(k * np.pi * 0.6) / (k * np.pi):.12g}, 0.0]" for k in n)
+    text = (ROOT / "models" / "gear_pair.toml").read_text()
+    lines = [f"stiffness_harmonics = [{wave}]" if ln.strip().startswith("stiffness_harmonics") else ln
+             for ln in text.splitlines()]
+    path = tmp_path / "square.toml"
+    path.write_text("\n".join(lines) + "\n")
+    square = load_model(str(path)).system()
+    assert square.layout.shape("stiffness_harmonics")[1] == 20
+    assert [r for _, r in excitation_harmonics(square)] == [1]
+    assert check_harmonics(square, 12) == 12 and default_harmonics(square) == 12
+    # a source whose first live order is the third sits at harmonic 3 of the fundamental
+    third = np.zeros(square.layout.shape("stiffness_harmonics"))
+    third[0, 2, 0] = 0.1
+    assert excitation_harmonics(square.with_parameters(stiffness_harmonics=third)) == (("mesh " + square.element_names[0], 3),)
