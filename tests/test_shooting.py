@@ -47,7 +47,8 @@ def test_shooting_converges_to_the_long_integration_orbit(baseline):
     sim = simulate(baseline, 3.8, transient=1200, periods=8, rtol=1e-10, atol=1e-12)
     assert sim.period_multiple == 2
     sh = shoot(baseline, sim.poincare[-3], 3.8, period_multiple=2)
-    assert sh.success and sh.residual <= 1e-9 and 1 <= sh.iterations <= 6
+    # (the settled guess may close to tol already: zero Newton steps)
+    assert sh.success and sh.residual <= 1e-9 and 0 <= sh.iterations <= 6
     # the converged x0 is where the simulation's 2T motion passes the section
     # (either of its two Poincare points; the guess picks the one it started at)
     assert_allclose(sh.x0, sim.poincare[-1], atol=1e-7)

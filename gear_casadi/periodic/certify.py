@@ -53,8 +53,6 @@ Each :class:`~gear_casadi.results.SpecialPoint` keeps its HB location and gets
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import time
 from dataclasses import dataclass, is_dataclass, replace
@@ -256,11 +254,10 @@ class _Curve:
         if not (np.all(np.isfinite(y)) and lam > 0):
             return None
         self.orbits += 1
-        # a failing CVODES run makes CasADi print the integrator's inputs; the failure is reported
-        with contextlib.redirect_stderr(io.StringIO()):
-            fj = flow_jacobian(self.system, x, lam, period_multiple=self.eta, theta=th,
-                               parameter_index=self.index, flow_tol=self.opts.flow_tol,
-                               integrator=self.opts.integrator)
+        # a failing CVODES run is retried with other settings and, failing those, reported quietly
+        fj = flow_jacobian(self.system, x, lam, period_multiple=self.eta, theta=th,
+                           parameter_index=self.index, flow_tol=self.opts.flow_tol,
+                           integrator=self.opts.integrator)
         if not fj.success or not (np.all(np.isfinite(fj.monodromy)) and np.all(np.isfinite(fj.xf))):
             return None
         G = fj.xf - x
@@ -661,7 +658,8 @@ def branch_distance(system, branch: Branch, *, points: int = 8, theta=None, samp
     (a fold, or the start of a branch born at a period-doubling, where the period map has
     +1 and the exact orbit is not isolated: shooting there drifts or fails) is replaced by
     the nearest point in arclength that has none, when the branch has one.  Returns ``{"distance": the largest (NaN when no orbit
-    could be shot), "samples": [[point index, parameter, distance or None], ...], "measure": ...}``.
+    could be shot), "samples": [[point index, parameter, distance or None], ...], "unmeasured": [why each
+    None, ...], "measure": ...}``: a distance over the measured points only when "unmeasured" is not empty.
     """
     from ..stability.shooting import orbit_distance
 
@@ -681,18 +679,19 @@ def branch_distance(system, branch: Branch, *, points: int = 8, theta=None, samp
             order = np.flatnonzero(shootable)
             picked = [i if shootable[i] else int(order[np.argmin(np.abs(arc[order] - arc[i]))]) for i in picked]
     picked = sorted(set(picked))
-    out, worst = [], -math.inf
+    out, worst, unmeasured = [], -math.inf, []
     for i in picked:
         thi = th.copy()
         if index is not None:
             thi[index] = branch.parameter_values[i]
-        with contextlib.redirect_stderr(io.StringIO()):
-            d = orbit_distance(system, branch.coefficients[i], float(branch.mesh_frequency[i]),
-                               branch.period_multiple, theta=thi, samples=samples)
+        d = orbit_distance(system, branch.coefficients[i], float(branch.mesh_frequency[i]),
+                           branch.period_multiple, theta=thi, samples=samples)
         value = d.absolute if d.success else None
         out.append([i, float(branch.parameter_values[i]), value])
         if value is not None:
             worst = max(worst, value)
-    return {"distance": worst if math.isfinite(worst) else math.nan, "samples": out,
+        else:
+            unmeasured.append(f"point {i}: {d.message}")
+    return {"distance": worst if math.isfinite(worst) else math.nan, "samples": out, "unmeasured": unmeasured,
             "measure": f"max over t and all {system.n_state} states of |x_HB(t) - x_shoot(t)| (one period, "
                        f"{samples} times) at {len(picked)} branch points spread in arclength"}

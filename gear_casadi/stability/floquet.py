@@ -78,10 +78,12 @@ crashing.  Parallelise over processes.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -541,17 +543,63 @@ def _first_line(exc: Exception) -> str:
     return lines[-1] if lines else type(exc).__name__
 
 
+class CvodesFailure(Exception):
+    """A CVODES run that stopped (raised by :func:`cvodes_call`; callers turn it into a result)."""
+
+
+def cvodes_call(fn: ca.Function, *args, **kwargs):
+    """``fn(*args, **kwargs)`` for a Function that runs CVODES: locked, interruptible, quiet.
+
+    On a failed run CasADi prints the inputs of every Function on the call stack (hundreds of
+    lines) to ``sys.stderr`` before raising; that text is captured here, and only CVODES's own
+    reason ("At t = ... the error test failed repeatedly ...") is kept, in the message of the
+    :class:`CvodesFailure` raised instead of the RuntimeError.  A SIGINT still ends the call
+    with KeyboardInterrupt (:class:`~gear_casadi.interrupt.guard`).
+    """
+    captured = io.StringIO()
+    try:
+        with _CVODES_LOCK, guard(), contextlib.redirect_stderr(captured):
+            return fn(*args, **kwargs)
+    except RuntimeError as exc:
+        why = [ln.strip() for ln in captured.getvalue().splitlines() if ln.strip().startswith("At t =")]
+        raise CvodesFailure(f"{_first_line(exc)}{f' ({why[0]})' if why else ''}") from None
+
+
+def fallback_settings(method: str, tol: float) -> tuple[tuple[str, float], ...]:
+    """The CVODES settings tried in turn when a run at ``(method, tol)`` fails.
+
+    The right-hand side is continuous but its derivative jumps where a mesh loses or regains
+    contact; a step across such a kink can fail CVODES's error test "repeatedly or with |h| =
+    hmin" (measured on the baseline's 1T orbit at Lambda = 0.788, Adams at 1e-11, at one Newton
+    iterate of shooting: a state-dependent event, so whether it happens depends on the last
+    digits of the iterate).  Another step sequence passes the same kink: first the same method
+    ten times tighter (as accurate or more), then the other method at the asked tolerance.
+    """
+    other = "adams" if method == "bdf" else "bdf"
+    return ((method, tol), (method, tol / 10.0), (other, tol))
+
+
+def settings_name(method: str, tol: float) -> str:
+    return f"{method} at {tol:g}"
+
+
 def _cvodes_monodromy(system: MechanicalSystem, x0: np.ndarray, lam: float, eta: int, theta: np.ndarray,
                       tol: float, method: str) -> FloquetResult:
     P = period_of(system, lam, eta)
     info = dict(period=P, mesh_frequency=lam, period_multiple=eta)
-    fn = _monodromy_function(system.rhs, system.n_state, system.layout.size, tol, method)
-    try:
-        with _CVODES_LOCK, guard():
-            _, M = fn(x0, _parameters(lam, theta, P))
-    except RuntimeError as exc:
-        return _failed(system.n_state, "cvodes", f"CVODES failed: {_first_line(exc)}", **info)
-    return _from_monodromy(np.array(M, dtype=float), "cvodes", **info)
+    failures = []
+    for m, t in fallback_settings(method, tol):
+        fn = _monodromy_function(system.rhs, system.n_state, system.layout.size, t, m)
+        try:
+            _, M = cvodes_call(fn, x0, _parameters(lam, theta, P))
+        except CvodesFailure as exc:
+            failures.append(f"{settings_name(m, t)}: {exc}")
+            continue
+        res = _from_monodromy(np.array(M, dtype=float), "cvodes", **info)
+        if res.success and failures:
+            res = replace(res, message=f"ok with {settings_name(m, t)} (CVODES failed with {'; '.join(failures)})")
+        return res
+    return _failed(system.n_state, "cvodes", f"CVODES failed: {'; '.join(failures)}", **info)
 
 
 def monodromy_from_state(system: MechanicalSystem, x0, mesh_frequency: float, period_multiple: int = 1, *,

@@ -2,7 +2,7 @@
 
 An eta-T orbit through x0 satisfies ``phi_P(x0) = x0`` with P the orbit's
 period (``P = 2 pi eta b / Lambda``, b the excitation period).  :func:`shoot`
-solves this with ``casadi.rootfinder('newton')``: the Jacobian
+solves this by damped Newton: the Jacobian
 ``d phi_P / d x0 - I`` comes from CVODES forward sensitivities, so Newton
 converges in a few iterations and does not care whether the orbit is stable.
 Its multipliers are then computed by
@@ -10,7 +10,15 @@ Its multipliers are then computed by
 
 The residual tolerance must sit above the integration noise: with the default
 CVODES tolerance 1e-11 the flow map is reproducible to ~1e-10, so ``tol`` of
-1e-12 would never be met (measured with tolerance 1e-10: 1e-12 failed).
+1e-12 would never be met (measured with tolerance 1e-10: 1e-12 failed).  On
+orbits that lose contact the noise is larger (Adams at 1e-11: Newton stagnates
+at 1-4e-9 on the baseline's 1T orbit at Lambda = 0.788), and a step across a
+kink of the right-hand side can fail CVODES's error test.  Newton is therefore
+run on a ladder of flow maps (:func:`~gear_casadi.stability.floquet.fallback_settings`):
+when it stagnates above ``tol`` or CVODES fails, it carries on from its best
+iterate with the same method ten times tighter, then with the other method.
+Every failure is a result (``success=False`` and the reason of every attempt
+in ``message``), never an exception, and nothing is printed.
 
 :func:`orbit_distance` measures how far a harmonic-balance orbit is from the
 true periodic orbit: it shoots from the series' x(0) and compares both over
@@ -36,13 +44,12 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
-from ..interrupt import guard
 from .floquet import (
     CVODES_METHOD,
     CVODES_TOL,
+    CvodesFailure,
     FloquetResult,
     STABILITY_TOLERANCE,
-    _CVODES_LOCK,
     _check_cvodes_method,
     _check_frequency,
     _check_int,
@@ -50,11 +57,13 @@ from .floquet import (
     _check_system,
     _check_theta,
     _check_tol,
-    _first_line,
     _parameters,
     _period_integrator,
+    cvodes_call,
+    fallback_settings,
     monodromy_from_state,
     period_of,
+    settings_name,
 )
 
 __all__ = ["FlowJacobian", "OrbitDistance", "ShootingResult", "flow_jacobian", "orbit_distance", "shoot"]
@@ -86,8 +95,11 @@ class ShootingResult(ValueEquality):
     residual : float
         ``max |phi_P(x0) - x0|``.
     iterations : int
-        Newton iterations.
+        Newton iterations (over every flow map tried).
     message : str
+    integrator, flow_tol : str, float
+        The CVODES method and tolerance of the flow map on which the residual
+        was measured last (the one Newton converged on after a success).
     """
 
     x0: np.ndarray
@@ -100,6 +112,8 @@ class ShootingResult(ValueEquality):
     residual: float
     iterations: int
     message: str
+    integrator: str = ""
+    flow_tol: float = math.nan
 
     @property
     def max_multiplier(self) -> float:
@@ -114,22 +128,73 @@ class ShootingResult(ValueEquality):
 
 
 @functools.lru_cache(maxsize=32)
-def _shooting_functions(rhs: ca.Function, n_state: int, n_theta: int, flow_tol: float, integrator: str,
-                        tol: float, max_iter: int):
-    """The residual x0 -> phi_P(x0) - x0 and its Newton rootfinder, built once per setting."""
+def _periodicity_function(rhs: ca.Function, n_state: int, n_theta: int, flow_tol: float,
+                          integrator: str) -> ca.Function:
+    """``(x0, p) -> (phi_P(x0) - x0, its Jacobian M - I)``, the Jacobian by CVODES forward sensitivities."""
     F = _period_integrator(rhs, n_state, n_theta, flow_tol, integrator, 0)
     x0 = ca.MX.sym("x0", n_state)
     par = ca.MX.sym("p", n_theta + 2)  # [Lambda; theta; P]
-    G = ca.Function("periodicity", [x0, par], [F(x0=x0, p=par)["xf"] - x0], ["x0", "p"], ["residual"])
-    opts = {
-        "abstol": tol,
-        "abstolStep": 1e-14,
-        "max_iter": max_iter,
-        "error_on_fail": False,
-        "print_iteration": False,
-    }
-    rf = ca.rootfinder("shooting", "newton", G, opts)
-    return G, rf
+    g = F(x0=x0, p=par)["xf"] - x0
+    return ca.Function("periodicity", [x0, par], [g, ca.jacobian(g, x0)], ["x0", "p"], ["residual", "jacobian"])
+
+
+#: Newton has stagnated at the noise of the flow map when its residual, within this factor of
+#: ``tol``, fell by less than half in one iteration.
+_NOISE_FACTOR = 100.0
+
+
+def _newton(fn: ca.Function, x: np.ndarray, par: np.ndarray, tol: float, max_iter: int):
+    """Damped Newton on ``fn = (g, dg/dx0)`` from x.
+
+    Returns ``(x_best, r_best, steps, converged, why)``: the iterate with the smallest
+    residual max|g| seen, that residual (NaN when not even x could be evaluated), the
+    Newton steps taken, and why it stopped short of ``tol`` (empty after a success).
+    A step whose residual is not smaller is halved (at most 4 times; a CVODES failure at
+    the trial point counts as not smaller); after that the last trial is taken as it is.
+    """
+    def evaluate(z):
+        g, J = cvodes_call(fn, z, par)
+        g = np.array(g, dtype=float).ravel()
+        return g, np.array(J, dtype=float), float(np.max(np.abs(g)))
+
+    try:
+        g, J, r = evaluate(x)
+    except CvodesFailure as exc:
+        return x, math.nan, 0, False, f"CVODES failed: {exc}"
+    best_x, best_r = x, r
+    r_prev, steps = math.inf, 0
+    while True:
+        if not math.isfinite(r):
+            return best_x, best_r, steps, False, "the flow map is not finite"
+        if r <= tol:
+            return x, r, steps, True, ""
+        if steps >= max_iter:
+            return best_x, best_r, steps, False, f"residual {best_r:.3g} after {steps} iterations"
+        if r <= _NOISE_FACTOR * tol and r > 0.5 * r_prev:
+            return best_x, best_r, steps, False, (f"residual stagnated at {best_r:.3g} after {steps} iterations "
+                                                  "(the noise of the flow map)")
+        try:
+            dx = np.linalg.solve(J, -g)
+        except np.linalg.LinAlgError:
+            dx = np.linalg.lstsq(J, -g, rcond=None)[0]
+        if not np.all(np.isfinite(dx)):
+            return best_x, best_r, steps, False, "singular Jacobian"
+        alpha, trial, failure = 1.0, None, ""
+        for _ in range(5):
+            try:
+                trial = (x + alpha * dx, *evaluate(x + alpha * dx))
+            except CvodesFailure as exc:
+                trial, failure = None, str(exc)
+            if trial is not None and trial[3] < r:
+                break
+            alpha *= 0.5
+        if trial is None:
+            return best_x, best_r, steps, False, f"CVODES failed: {failure}"
+        steps += 1
+        r_prev = r
+        x, g, J, r = trial
+        if r < best_r:
+            best_x, best_r = x, r
 
 
 def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_multiple: int = 1, theta=None,
@@ -142,9 +207,10 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
         the orbit (e.g. from a long simulation or a harmonic-balance orbit);
         mesh_frequency: Lambda > 0; period_multiple: eta; theta: parameter
         vector (default ``system.theta``); tol: residual tolerance on
-        ``max |phi_P(x0) - x0|``; max_iter: Newton iterations; flow_tol:
-        CVODES tolerance of the flow map; integrator: ``"adams"`` or ``"bdf"``
-        for the flow map; multipliers: also compute the Floquet multipliers
+        ``max |phi_P(x0) - x0|``; max_iter: Newton iterations per flow map;
+        flow_tol: CVODES tolerance of the (first) flow map; integrator:
+        ``"adams"`` or ``"bdf"`` for it (the fallbacks: the module docstring);
+        multipliers: also compute the Floquet multipliers
         (CVODES sensitivities, :data:`~gear_casadi.floquet.CVODES_METHOD` at
         :data:`~gear_casadi.floquet.CVODES_TOL`).
     Returns
@@ -165,36 +231,38 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
     n = system.n_state
     P = period_of(system, lam, eta)
     par = _parameters(lam, th, P)
-    G, rf = _shooting_functions(system.rhs, n, system.layout.size, flow_tol, integrator, tol, max_iter)
     nan_mu = np.full(n, np.nan + 0j)
     nan_M = np.full((n, n), np.nan)
 
-    def result(x, success, residual, iterations, message, mu=nan_mu, M=nan_M):
+    def result(x, success, residual, iterations, message, settings, mu=nan_mu, M=nan_M):
         return ShootingResult(x0=x, period=P, mesh_frequency=lam, period_multiple=eta, multipliers=mu,
                               monodromy=M, success=success, residual=residual, iterations=iterations,
-                              message=message)
+                              message=message, integrator=settings[0], flow_tol=settings[1])
 
-    try:
-        with _CVODES_LOCK, guard():
-            x = np.array(rf(x_guess, par), dtype=float).ravel()
-            stats = rf.stats()
-            r = np.array(G(x, par), dtype=float).ravel() if np.all(np.isfinite(x)) else np.full(n, np.nan)
-    except RuntimeError as exc:
-        return result(x_guess, False, math.nan, 0, f"CVODES failed during shooting: {_first_line(exc)}")
-    iterations = int(stats.get("iter_count", 0))
-    residual = float(np.max(np.abs(r)))
-    if not np.isfinite(residual) or residual > tol:
-        status = stats.get("return_status", "")
-        return result(x, False, residual, iterations,
-                      f"Newton did not reach tol = {tol:g}: residual {residual:.3g} after {iterations} "
-                      f"iterations ({status})")
+    x, best_r, iterations, attempts = x_guess, math.inf, 0, []
+    for settings in fallback_settings(integrator, flow_tol):
+        fn = _periodicity_function(system.rhs, n, system.layout.size, settings[1], settings[0])
+        # each flow map starts from the best iterate so far (residuals of different maps agree
+        # to their noise, far below the distances Newton moves)
+        xs, r, steps, converged, why = _newton(fn, x, par, tol, max_iter)
+        iterations += steps
+        if converged:
+            break
+        attempts.append(f"{settings_name(*settings)}: {why}")
+        if math.isfinite(r) and r < best_r:
+            x, best_r = xs, r
+    else:
+        return result(x, False, best_r if math.isfinite(best_r) else math.nan, iterations,
+                      f"Newton did not reach tol = {tol:g} on any flow map ({'; '.join(attempts)})", settings)
+    x = xs
+    note = f" with {settings_name(*settings)} ({'; '.join(attempts)})" if attempts else ""
     if not multipliers:
-        return result(x, True, residual, iterations, "converged")
+        return result(x, True, r, iterations, f"converged{note}", settings)
     fl: FloquetResult = monodromy_from_state(system, x, lam, eta, theta=th, tol=CVODES_TOL,
                                              integrator=CVODES_METHOD)
     if not fl.success:
-        return result(x, False, residual, iterations, f"converged, but the monodromy failed: {fl.message}")
-    return result(x, True, residual, iterations, "converged", fl.multipliers, fl.monodromy)
+        return result(x, False, r, iterations, f"converged{note}, but the monodromy failed: {fl.message}", settings)
+    return result(x, True, r, iterations, f"converged{note}", settings, fl.multipliers, fl.monodromy)
 
 
 @dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
@@ -264,12 +332,18 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
     sh = shoot(system, x0, lam, period_multiple=eta, theta=th, tol=tol, flow_tol=flow_tol, multipliers=False)
     if not sh.success:
         return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"shooting failed: {sh.message}", samples)
-    F = _period_integrator(system.rhs, system.n_state, system.layout.size, flow_tol, "adams", samples)
-    try:
-        with _CVODES_LOCK, guard():
-            X = np.array(F(x0=sh.x0, p=_parameters(lam, th, P))["xf"], dtype=float)
-    except RuntimeError as exc:
-        return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"CVODES failed: {_first_line(exc)}", samples)
+    # sampled on the flow map Newton converged on (or the next ones where that run fails)
+    X, failures = None, []
+    for m, t in fallback_settings(sh.integrator, sh.flow_tol):
+        F = _period_integrator(system.rhs, system.n_state, system.layout.size, t, m, samples)
+        try:
+            X = np.array(cvodes_call(F, x0=sh.x0, p=_parameters(lam, th, P))["xf"], dtype=float)
+            break
+        except CvodesFailure as exc:
+            failures.append(f"{settings_name(m, t)}: {exc}")
+    if X is None:
+        return OrbitDistance(math.nan, math.nan, math.nan, sh, False,
+                             f"CVODES failed sampling the shot orbit: {'; '.join(failures)}", samples)
     X = np.concatenate([sh.x0[:, None], X[:, :-1]], axis=1)  # t_q = q P / samples, q = 0..samples-1
     t = np.arange(samples) * (P / samples)
     ph = np.multiply.outer(t, r * omega)
@@ -379,12 +453,16 @@ def flow_jacobian(system: MechanicalSystem, x0, mesh_frequency: float, *, period
         index = _check_int("parameter_index", parameter_index, 0)
         if index >= n_theta:
             raise ParameterError(f"parameter_index must be below {n_theta} (the size of theta), got {index}")
-    fn = _flow_jacobian_function(system.rhs, n, n_theta, flow_tol, integrator, index)
-    try:
-        with _CVODES_LOCK, guard():
-            xf, J = fn(x, lam, th, float(eta * system.excitation_period))
-    except RuntimeError as exc:
-        nan = np.full(n, np.nan)
-        return FlowJacobian(nan, np.full((n, n), np.nan), nan.copy(), False, f"CVODES failed: {_first_line(exc)}")
-    J = np.array(J, dtype=float)
-    return FlowJacobian(np.array(xf, dtype=float).ravel(), J[:, :n], J[:, n].copy(), True, "ok")
+    failures = []
+    for m, t in fallback_settings(integrator, flow_tol):
+        fn = _flow_jacobian_function(system.rhs, n, n_theta, t, m, index)
+        try:
+            xf, J = cvodes_call(fn, x, lam, th, float(eta * system.excitation_period))
+        except CvodesFailure as exc:
+            failures.append(f"{settings_name(m, t)}: {exc}")
+            continue
+        J = np.array(J, dtype=float)
+        message = f"ok with {settings_name(m, t)} (CVODES failed with {'; '.join(failures)})" if failures else "ok"
+        return FlowJacobian(np.array(xf, dtype=float).ravel(), J[:, :n], J[:, n].copy(), True, message)
+    nan = np.full(n, np.nan)
+    return FlowJacobian(nan, np.full((n, n), np.nan), nan.copy(), False, f"CVODES failed: {'; '.join(failures)}")
