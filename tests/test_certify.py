@@ -347,6 +347,9 @@ def test_adaptive_harmonics_reach_the_requested_distance(system):
     assert acc["reached"] and acc["distance"] <= target and acc["target"] == target
     assert br.harmonics == acc["harmonics"] > 12  # R = 12 is not enough here
     assert acc["tried"][0][0] == 12 and acc["tried"][0][1] > target
+    # every sample was measured (a point whose shooting failed would leave a None there: on a
+    # grazing orbit CVODES's error test can fail at a kink, and Newton stagnate at the flow noise)
+    assert acc["samples"] and all(d is not None for _, _, d in acc["samples"]), acc["samples"]
     # measured again here, at the recorded sample points
     for i, lam, d in acc["samples"]:
         assert br.parameter_values[i] == lam

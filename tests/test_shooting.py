@@ -142,3 +142,30 @@ def test_bad_input(baseline):
         shoot(baseline, x0, 3.0, tol=-1)
     with pytest.raises(ParameterError, match="coefficients"):
         orbit_distance(baseline, np.zeros((3, 5)), 3.0, 1)
+
+
+def test_cvodes_failures_are_results_and_print_nothing(baseline, capfd):
+    # a tolerance CVODES refuses at t = 0 on every flow map of the fallback ladder: each entry
+    # point returns a failed result naming every setting tried, and nothing reaches stdout/stderr
+    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.stability.floquet import monodromy_from_state
+    from gear_casadi.stability.shooting import flow_jacobian
+    orb = solve_orbit(baseline, 3.0, harmonics=6)
+    assert orb.success
+    x0 = orb.state(0.0)
+    capfd.readouterr()
+    sh = shoot(baseline, x0, 3.0, flow_tol=1e-20)
+    assert not sh.success and "did not reach" in sh.message
+    assert all(s in sh.message for s in ("adams at 1e-20", "adams at 1e-21", "bdf at 1e-20", "CV_TOO_MUCH_ACC"))
+    assert np.all(np.isnan(sh.multipliers))
+    fl = monodromy_from_state(baseline, x0, 3.0, tol=1e-20)
+    assert not fl.success and "CV_TOO_MUCH_ACC" in fl.message and np.all(np.isnan(fl.monodromy))
+    fj = flow_jacobian(baseline, x0, 3.0, flow_tol=1e-20)
+    assert not fj.success and "CV_TOO_MUCH_ACC" in fj.message and np.all(np.isnan(fj.xf))
+    d = orbit_distance(baseline, orb.coefficients, 3.0, 1, flow_tol=1e-20)
+    assert not d.success and np.isnan(d.absolute) and d.message.startswith("shooting failed")
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+    # the same calls at sane settings succeed on the first flow map
+    sh = shoot(baseline, x0, 3.0)
+    assert sh.success and (sh.integrator, sh.flow_tol) == ("adams", 1e-11) and sh.message == "converged"

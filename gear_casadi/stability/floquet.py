@@ -82,6 +82,7 @@ import contextlib
 import functools
 import io
 import math
+import re
 import threading
 from dataclasses import dataclass, field, replace
 
@@ -562,7 +563,9 @@ def cvodes_call(fn: ca.Function, *args, **kwargs):
             return fn(*args, **kwargs)
     except RuntimeError as exc:
         why = [ln.strip() for ln in captured.getvalue().splitlines() if ln.strip().startswith("At t =")]
-        raise CvodesFailure(f"{_first_line(exc)}{f' ({why[0]})' if why else ''}") from None
+        code = re.search(r'CVode returned "(\w+)"', str(exc))
+        head = code.group(1) if code else _first_line(exc)
+        raise CvodesFailure(f"{head}{f' ({why[0]})' if why else ''}") from None
 
 
 def fallback_settings(method: str, tol: float) -> tuple[tuple[str, float], ...]:
