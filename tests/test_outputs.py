@@ -63,25 +63,24 @@ def random_bytes(path: Path, seed: int = 0) -> None:
 # ---------------------------------------------------------------------------
 # killing a real process
 
-def start(argv) -> subprocess.Popen:
+def start(children, argv) -> subprocess.Popen:
     env = {**os.environ, "MPLBACKEND": "Agg", "OPENBLAS_NUM_THREADS": "1"}
-    return subprocess.Popen([sys.executable, "-m", "gear_casadi", *map(str, argv)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return children.start([sys.executable, "-m", "gear_casadi", *map(str, argv)], cwd=ROOT, env=env,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
 
 
-def kill_when(proc: subprocess.Popen, ready, timeout: float = 60.0) -> None:
+def kill_when(children, proc: subprocess.Popen, ready, timeout: float = 60.0) -> None:
     """SIGKILL ``proc`` as soon as ``ready()`` holds; fail if it ended first (the job is too small)."""
     t0 = time.monotonic()
     while not ready():
         if proc.poll() is not None:
             pytest.fail(f"the job ended (status {proc.returncode}) before the kill: {proc.stderr.read().decode()}")
         if time.monotonic() - t0 > timeout:
-            proc.kill()
+            children.kill(proc)
             pytest.fail("the first record never appeared")
         time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
-    proc.wait(timeout=30)
-    proc.stderr.close()
+    children.communicate(proc, timeout=30)
     assert proc.returncode == -signal.SIGKILL, f"not killed in the middle of the run (status {proc.returncode})"
 
 
@@ -280,12 +279,12 @@ def test_sweep_resume_after_a_half_written_sweep_json_starts_afresh(sweep_refere
     assert len(lines) == 1 and "sweep.json" in lines[0] and "afresh" in lines[0], err
 
 
-def test_sweep_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path, capsys):
+def test_sweep_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path, capsys, child_processes):
     job = [*SWEEP[:2], "--from", "3.85", "--to", "3.6", "--step", "-0.05", "--transient", "4000",
            "--record", "16", "--start", "1,1,0,0", "--json"]
     out = tmp_path / "killed"
-    proc = start([*job, "--out", out])
-    kill_when(proc, lambda: (out / "records" / "000000.npz").exists())
+    proc = start(child_processes, [*job, "--out", out])
+    kill_when(child_processes, proc, lambda: (out / "records" / "000000.npz").exists())
     records = sorted((out / "records").glob("[0-9]*.npz"))
     assert 1 <= len(records) < 6
     from gear_casadi.ni.sweep import load_sweep
@@ -382,7 +381,7 @@ def test_study_resume_after_a_half_written_study_json_starts_afresh(study_refere
     assert "study.json" in lines[0] and "afresh" in lines[0]
 
 
-def test_study_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path, capsys):
+def test_study_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path, capsys, child_processes):
     job = [*STUDY[:5], "50,100,150,200", *STUDY[6:]]
     out = tmp_path / "killed"
 
@@ -392,8 +391,8 @@ def test_study_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path, caps
         except (OSError, ValueError):  # not written yet (never half-written: it is renamed into place)
             return False
 
-    proc = start([*job, "--out", out])
-    kill_when(proc, first_value_done)
+    proc = start(child_processes, [*job, "--out", out])
+    kill_when(child_processes, proc, first_value_done)
     partial = load_study(out)  # what is on disk reads back, every listed value verified
     assert 1 <= sum(r is not None for r in partial.responses) < 4
     assert warnings_in(capsys.readouterr().err) == []
@@ -425,11 +424,11 @@ def test_hbm_rerun_with_fewer_branches_leaves_no_stale_file(tmp_path, capsys):
     assert json.loads((out / "branch.json").read_text())["complete"] is True
 
 
-def test_hbm_killed_mid_run_keeps_every_finished_branch(tmp_path, capsys):
+def test_hbm_killed_mid_run_keeps_every_finished_branch(tmp_path, capsys, child_processes):
     job = ["hbm", MODEL, "--from", "4.5", "--to", "2.0", "--harmonics", "6", "--switch", "--max-period-multiple", "4"]
     out = tmp_path / "killed"
-    proc = start([*job, "--out", out])
-    kill_when(proc, lambda: (out / "branch.json").exists())
+    proc = start(child_processes, [*job, "--out", out])
+    kill_when(child_processes, proc, lambda: (out / "branch.json").exists())
     meta = json.loads((out / "branch.json").read_text())
     assert meta["complete"] is False and len(meta["branches"]) >= 1
     for rec in meta["branches"]:
