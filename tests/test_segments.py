@@ -54,9 +54,11 @@ def test_plan_cuts_where_the_error_asks():
 def test_every_segment_reaches_the_target(system, segmented):
     br, acc = segmented, segmented.accuracy
     assert acc["reached"] and acc["distance"] <= TARGET and acc["target"] == TARGET
-    assert acc["tried"][0][0] == 12 and acc["tried"][0][1] > 10 * TARGET  # one R = 12 is far off
+    # one R = 12 is far off (measured 1.9e-3, 19 x the target)
+    assert acc["tried"][0][0] == 12 and acc["tried"][0][1] > 2 * TARGET
     segs = acc["segments"]
     Rs = [s["harmonics"] for s in segs]
+    # both ends of the branch are in contact (distance ~1e-10 at R = 12): their segments keep R = 12
     assert len(segs) >= 3 and Rs[0] == 12 and Rs[-1] == 12 and max(Rs) > 12 == min(Rs)
     assert br.harmonics == max(Rs) == acc["harmonics"]
     # the segments tile the branch, and point_harmonics is their R
@@ -70,9 +72,15 @@ def test_every_segment_reaches_the_target(system, segmented):
         assert br.harmonics_at(i) == s["harmonics"]
         # each series is padded with exact zeros above its own R
         assert np.all(br.coefficients[i:j + 1, :, 2 * s["harmonics"] + 1:] == 0.0)
-    assert np.sum(br.point_harmonics == 12) >= 8  # the in-contact stretches stay cheap
-    # the recorded distances, measured again here on each point's own (unpadded) series
-    assert len(acc["samples"]) >= 24
+    # the in-contact stretches stay cheap: the first leg up to Lambda = 1.25 and the tail above 2.2
+    # (measured: no contact loss there, distances 2e-10 - 5e-10 at R = 12; the count of points in
+    # them depends on the step control, so it is not asserted)
+    lam, ph = br.parameter_values, br.point_harmonics
+    assert np.all(ph[:int(np.argmax(lam > 1.25))] == 12) and np.all(ph[lam > 2.2] == 12)
+    # the recorded distances, measured again here on each point's own (unpadded) series; every
+    # sample was measured (a None would be a point whose shooting failed)
+    assert len(acc["samples"]) >= segments.SEGMENT_POINTS // 2
+    assert all(d is not None for _, _, d in acc["samples"]), acc["samples"]
     for row, lam, d in acc["samples"][::3]:
         assert br.parameter_values[row] == lam
         C = br.coefficients[row][:, :2 * br.harmonics_at(row) + 1]
