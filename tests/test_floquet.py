@@ -515,3 +515,23 @@ def test_compiled_product_matches_the_numpy_kernels(baseline, lam, eta):
     m2, none = vm.multipliers(np.ascontiguousarray(orbit.coefficients), lam, baseline.theta, vectors=False)
     assert none is None
     assert_allclose(m2, rv.multipliers, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_period_too_long_for_the_product_fails_with_a_message(baseline, compiled):
+    # Lambda = 1e-30: the step rule asks for ~1e31 Magnus steps; the product refuses (a result,
+    # not a MemoryError or an overflowing step count) and names the way out
+    import shutil
+
+    if compiled and shutil.which("gcc") is None:
+        pytest.skip("gcc not available")
+    C = np.zeros((baseline.n_dof, 9))
+    C[:, 0] = baseline.static_guess
+    solver = FloquetSolver(baseline, period_multiple=1, harmonics=4, compiled=compiled)
+    res = solver.compute(C, 1e-30)
+    assert not res.success and "Magnus steps" in res.message and "'cvodes'" in res.message, res.message
+    assert np.all(np.isnan(res.multipliers))
+    mu, _ = solver.multipliers(C, 1e-30, np.asarray(baseline.theta, float), vectors=False)
+    assert np.all(np.isnan(mu))
+    # the same solver is fine again at an ordinary frequency
+    assert solver.compute(C, 3.0).success

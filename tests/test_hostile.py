@@ -59,7 +59,15 @@ def check_outcome(code: int, out: str, err: str, path: str | None = None, json_o
         assert len(lines) == 1 and lines[0].startswith("error: "), err
         if path is not None:
             assert path in lines[0], lines[0]
-        assert "expected" in lines[0] or "must be" in lines[0] or "usage" in lines[0] or "invalid" in lines[0], lines[0]
+        # what was expected, in one of the forms the messages use (an example set drawn by another
+        # Hypothesis version reaches other messages: "--period-multiple 3: ... give --start-state")
+        said = ("expected", "must be", "usage", "invalid", "give ")
+        assert any(w in lines[0] for w in said), lines[0]
+    elif code == 1 and json_out and out.strip():
+        # --json: the failure is said in the document (success false, with its message)
+        doc = json.loads(out)
+        assert doc["success"] is False and doc["message"], out
+        assert finite(doc), out
     elif code == 1:
         assert "numerical failure" in err or "did not" in err or "failed" in err, err
     elif json_out:

@@ -144,6 +144,9 @@ _MAX_NUM_STEPS = 500_000
 # 1e-13): relative error of M below 4e-8, of the multipliers below 3e-8.
 _STEP_RATE = 0.3
 _MIN_STEPS = 16
+# At most this many Magnus steps over one period (~2 GB of work arrays for 2N = 4): an orbit whose
+# period asks for more (a mesh frequency near 0) fails with a message instead of exhausting memory.
+_MAX_PRODUCT_STEPS = 1 << 20
 _GAUSS = np.array([0.5 - math.sqrt(15.0) / 10.0, 0.5, 0.5 + math.sqrt(15.0) / 10.0])
 
 # CVODES is not thread safe (measured: concurrent calls crash).
@@ -1033,7 +1036,9 @@ CASADI_SYMBOL_EXPORT int gear_casadi_floquet_product(
     }
     if (adapt && k_changes < 2) {  /* the step rule h max(rho, Lambda) <= STEP_RATE */
       const casadi_real rho = sqrt(acc[n * n]);
-      casadi_int need = (casadi_int) ceil(P * (rho >= lam ? rho : lam) / GC_STEP_RATE);
+      const casadi_real need_d = ceil(P * (rho >= lam ? rho : lam) / GC_STEP_RATE);
+      /* clamped before the cast (a period near infinity; NaN too): Python refuses above its limit */
+      casadi_int need = need_d < 1e12 ? (casadi_int) need_d : (casadi_int) 1e12;
       if (need < 2 * m) need = 2 * m;
       need = gc_bucket(need);
       if (need > K || 2 * need <= K) { K = need; ++k_changes; continue; }
@@ -1122,7 +1127,9 @@ class _ProductDriver:
                 raise RuntimeError("evaluation of the compiled Floquet product failed")
             if out[2] != 2:
                 return self.M.copy(), int(out[0]), int(out[1]), int(out[2])
-            self._grow(max(2 * self.cap, int(out[0])))
+            if int(out[0]) > _MAX_PRODUCT_STEPS:
+                raise RuntimeError(_too_many_steps(int(out[0]), P))
+            self._grow(min(max(2 * self.cap, int(out[0])), _MAX_PRODUCT_STEPS))
 
 
 _FOLD_DRIVERS: dict = {}
@@ -2086,7 +2093,7 @@ class FloquetSolver:
                 raise _ProductFailure(str(exc), K) from None
             if self.steps is None and k_changes < 2:  # at most two changes, as in the numpy kernels
                 rho = math.sqrt(float(acc[n * n]))
-                need = _bucket(max(2 * m, math.ceil(P * max(rho, lam) / _STEP_RATE)))
+                need = _steps_needed(P, rho, lam, m)
                 if need > K or 2 * need <= K:
                     K = need
                     k_changes += 1
@@ -2135,7 +2142,7 @@ class FloquetSolver:
                 break
             Am = A[1]  # the middle node of every step is enough for a rate estimate (A^T here)
             rho = math.sqrt(_max_inf_norm_t(np.matmul(Am, Am, out=batch.square)))
-            need = _bucket(max(2 * m, math.ceil(P * max(rho, lam) / _STEP_RATE)))
+            need = _steps_needed(P, rho, lam, m)
             if need > K or 2 * need <= K:
                 K = need
                 continue
@@ -2151,6 +2158,22 @@ class _ProductFailure(Exception):
     def __init__(self, message: str, steps: int):
         super().__init__(message)
         self.message, self.steps = message, steps
+
+
+def _too_many_steps(K: float, P: float) -> str:
+    return (f"the product method needs {K:.3g} Magnus steps over the period P = {P:.6g}, more than "
+            f"{_MAX_PRODUCT_STEPS}; use the 'cvodes' method for so long a period")
+
+
+def _steps_needed(P: float, rho: float, lam: float, m: int) -> int:
+    """The step rule ``h max(rho, Lambda) <= _STEP_RATE`` as a bucketed count; raises _ProductFailure."""
+    rate = max(rho, lam) if math.isfinite(rho) else math.nan
+    if not math.isfinite(rate):
+        raise _ProductFailure("the variational equation is not finite along the orbit", 0)
+    need = P * rate / _STEP_RATE
+    if need > _MAX_PRODUCT_STEPS:
+        raise _ProductFailure(_too_many_steps(need, P), 0)
+    return _bucket(max(2 * m, math.ceil(need)))
 
 
 _WHOLE_PERIOD = (np.array([0.0, 2.0 * math.pi]), np.array([2.0 * math.pi]))
