@@ -15,8 +15,9 @@ orbits that lose contact the noise is larger (Adams at 1e-11: Newton stagnates
 at 1-4e-9 on the baseline's 1T orbit at Lambda = 0.788), and a step across a
 kink of the right-hand side can fail CVODES's error test.  Newton is therefore
 run on a ladder of flow maps (:func:`~gear_casadi.stability.floquet.fallback_settings`):
-when it stagnates above ``tol`` or CVODES fails, it carries on from its best
-iterate with the same method ten times tighter, then with the other method.
+when it stagnates at the noise above ``tol`` or CVODES fails, it carries on from its
+best iterate with the same method ten times tighter, then with the other method
+(not when it got nowhere near the orbit: another flow map would not help).
 Every failure is a result (``success=False`` and the reason of every attempt
 in ``message``), never an exception, and nothing is printed.
 
@@ -240,6 +241,7 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
                               message=message, integrator=settings[0], flow_tol=settings[1])
 
     x, best_r, iterations, attempts = x_guess, math.inf, 0, []
+    converged = False
     for settings in fallback_settings(integrator, flow_tol):
         fn = _periodicity_function(system.rhs, n, system.layout.size, settings[1], settings[0])
         # each flow map starts from the best iterate so far (residuals of different maps agree
@@ -251,9 +253,11 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
         attempts.append(f"{settings_name(*settings)}: {why}")
         if math.isfinite(r) and r < best_r:
             x, best_r = xs, r
-    else:
+        if not why.startswith("CVODES failed") and not r <= _NOISE_FACTOR * tol:
+            break  # Newton got nowhere near the orbit: another flow map would not help
+    if not converged:
         return result(x, False, best_r if math.isfinite(best_r) else math.nan, iterations,
-                      f"Newton did not reach tol = {tol:g} on any flow map ({'; '.join(attempts)})", settings)
+                      f"Newton did not reach tol = {tol:g} ({'; '.join(attempts)})", settings)
     x = xs
     note = f" with {settings_name(*settings)} ({'; '.join(attempts)})" if attempts else ""
     if not multipliers:
