@@ -44,6 +44,12 @@ Growing R (where shooting fails, e.g. orbits so unstable that Newton on the flow
     successive locations differ by less than ``settle`` (1e-5) or R would
     exceed ``max_harmonics``.
 
+Failures are results, never exceptions or printed text: a CVODES run of the flow Jacobian that
+fails (its error test at a kink of the right-hand side, on a grazing orbit) is retried on other
+settings (:func:`~gear_casadi.stability.floquet.fallback_settings`); an orbit that still cannot
+be evaluated ends that Newton iteration, and a point shooting cannot certify falls back on
+growing R or is certified ``"failed"`` with the reason.
+
 Each :class:`~gear_casadi.results.SpecialPoint` keeps its HB location and gets
 ``certified_parameter``, ``certified_mesh_frequency``, ``exact_multiplier``,
 ``exact_state``, ``distance = |parameter - certified_parameter|``,
