@@ -78,10 +78,13 @@ crashing.  Parallelise over processes.
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import math
+import re
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -141,6 +144,9 @@ _MAX_NUM_STEPS = 500_000
 # 1e-13): relative error of M below 4e-8, of the multipliers below 3e-8.
 _STEP_RATE = 0.3
 _MIN_STEPS = 16
+# At most this many Magnus steps over one period (~2 GB of work arrays for 2N = 4): an orbit whose
+# period asks for more (a mesh frequency near 0) fails with a message instead of exhausting memory.
+_MAX_PRODUCT_STEPS = 1 << 20
 _GAUSS = np.array([0.5 - math.sqrt(15.0) / 10.0, 0.5, 0.5 + math.sqrt(15.0) / 10.0])
 
 # CVODES is not thread safe (measured: concurrent calls crash).
@@ -541,17 +547,65 @@ def _first_line(exc: Exception) -> str:
     return lines[-1] if lines else type(exc).__name__
 
 
+class CvodesFailure(Exception):
+    """A CVODES run that stopped (raised by :func:`cvodes_call`; callers turn it into a result)."""
+
+
+def cvodes_call(fn: ca.Function, *args, **kwargs):
+    """``fn(*args, **kwargs)`` for a Function that runs CVODES: locked, interruptible, quiet.
+
+    On a failed run CasADi prints the inputs of every Function on the call stack (hundreds of
+    lines) to ``sys.stderr`` before raising; that text is captured here, and only CVODES's own
+    reason ("At t = ... the error test failed repeatedly ...") is kept, in the message of the
+    :class:`CvodesFailure` raised instead of the RuntimeError.  A SIGINT still ends the call
+    with KeyboardInterrupt (:class:`~gear_casadi.interrupt.guard`).
+    """
+    captured = io.StringIO()
+    try:
+        with _CVODES_LOCK, guard(), contextlib.redirect_stderr(captured):
+            return fn(*args, **kwargs)
+    except RuntimeError as exc:
+        why = [ln.strip() for ln in captured.getvalue().splitlines() if ln.strip().startswith("At t =")]
+        code = re.search(r'CVode returned "(\w+)"', str(exc))
+        head = code.group(1) if code else _first_line(exc)
+        raise CvodesFailure(f"{head}{f' ({why[0]})' if why else ''}") from None
+
+
+def fallback_settings(method: str, tol: float) -> tuple[tuple[str, float], ...]:
+    """The CVODES settings tried in turn when a run at ``(method, tol)`` fails.
+
+    The right-hand side is continuous but its derivative jumps where a mesh loses or regains
+    contact; a step across such a kink can fail CVODES's error test "repeatedly or with |h| =
+    hmin" (measured on the baseline's 1T orbit at Lambda = 0.788, Adams at 1e-11, at one Newton
+    iterate of shooting: a state-dependent event, so whether it happens depends on the last
+    digits of the iterate).  Another step sequence passes the same kink: first the same method
+    ten times tighter (as accurate or more), then the other method at the asked tolerance.
+    """
+    other = "adams" if method == "bdf" else "bdf"
+    return ((method, tol), (method, tol / 10.0), (other, tol))
+
+
+def settings_name(method: str, tol: float) -> str:
+    return f"{method} at {tol:g}"
+
+
 def _cvodes_monodromy(system: MechanicalSystem, x0: np.ndarray, lam: float, eta: int, theta: np.ndarray,
                       tol: float, method: str) -> FloquetResult:
     P = period_of(system, lam, eta)
     info = dict(period=P, mesh_frequency=lam, period_multiple=eta)
-    fn = _monodromy_function(system.rhs, system.n_state, system.layout.size, tol, method)
-    try:
-        with _CVODES_LOCK, guard():
-            _, M = fn(x0, _parameters(lam, theta, P))
-    except RuntimeError as exc:
-        return _failed(system.n_state, "cvodes", f"CVODES failed: {_first_line(exc)}", **info)
-    return _from_monodromy(np.array(M, dtype=float), "cvodes", **info)
+    failures = []
+    for m, t in fallback_settings(method, tol):
+        fn = _monodromy_function(system.rhs, system.n_state, system.layout.size, t, m)
+        try:
+            _, M = cvodes_call(fn, x0, _parameters(lam, theta, P))
+        except CvodesFailure as exc:
+            failures.append(f"{settings_name(m, t)}: {exc}")
+            continue
+        res = _from_monodromy(np.array(M, dtype=float), "cvodes", **info)
+        if res.success and failures:
+            res = replace(res, message=f"ok with {settings_name(m, t)} (CVODES failed with {'; '.join(failures)})")
+        return res
+    return _failed(system.n_state, "cvodes", f"CVODES failed: {'; '.join(failures)}", **info)
 
 
 def monodromy_from_state(system: MechanicalSystem, x0, mesh_frequency: float, period_multiple: int = 1, *,
@@ -982,7 +1036,9 @@ CASADI_SYMBOL_EXPORT int gear_casadi_floquet_product(
     }
     if (adapt && k_changes < 2) {  /* the step rule h max(rho, Lambda) <= STEP_RATE */
       const casadi_real rho = sqrt(acc[n * n]);
-      casadi_int need = (casadi_int) ceil(P * (rho >= lam ? rho : lam) / GC_STEP_RATE);
+      const casadi_real need_d = ceil(P * (rho >= lam ? rho : lam) / GC_STEP_RATE);
+      /* clamped before the cast (a period near infinity; NaN too): Python refuses above its limit */
+      casadi_int need = need_d < 1e12 ? (casadi_int) need_d : (casadi_int) 1e12;
       if (need < 2 * m) need = 2 * m;
       need = gc_bucket(need);
       if (need > K || 2 * need <= K) { K = need; ++k_changes; continue; }
@@ -1071,7 +1127,9 @@ class _ProductDriver:
                 raise RuntimeError("evaluation of the compiled Floquet product failed")
             if out[2] != 2:
                 return self.M.copy(), int(out[0]), int(out[1]), int(out[2])
-            self._grow(max(2 * self.cap, int(out[0])))
+            if int(out[0]) > _MAX_PRODUCT_STEPS:
+                raise RuntimeError(_too_many_steps(int(out[0]), P))
+            self._grow(min(max(2 * self.cap, int(out[0])), _MAX_PRODUCT_STEPS))
 
 
 _FOLD_DRIVERS: dict = {}
@@ -2035,7 +2093,7 @@ class FloquetSolver:
                 raise _ProductFailure(str(exc), K) from None
             if self.steps is None and k_changes < 2:  # at most two changes, as in the numpy kernels
                 rho = math.sqrt(float(acc[n * n]))
-                need = _bucket(max(2 * m, math.ceil(P * max(rho, lam) / _STEP_RATE)))
+                need = _steps_needed(P, rho, lam, m)
                 if need > K or 2 * need <= K:
                     K = need
                     k_changes += 1
@@ -2084,7 +2142,7 @@ class FloquetSolver:
                 break
             Am = A[1]  # the middle node of every step is enough for a rate estimate (A^T here)
             rho = math.sqrt(_max_inf_norm_t(np.matmul(Am, Am, out=batch.square)))
-            need = _bucket(max(2 * m, math.ceil(P * max(rho, lam) / _STEP_RATE)))
+            need = _steps_needed(P, rho, lam, m)
             if need > K or 2 * need <= K:
                 K = need
                 continue
@@ -2100,6 +2158,22 @@ class _ProductFailure(Exception):
     def __init__(self, message: str, steps: int):
         super().__init__(message)
         self.message, self.steps = message, steps
+
+
+def _too_many_steps(K: float, P: float) -> str:
+    return (f"the product method needs {K:.3g} Magnus steps over the period P = {P:.6g}, more than "
+            f"{_MAX_PRODUCT_STEPS}; use the 'cvodes' method for so long a period")
+
+
+def _steps_needed(P: float, rho: float, lam: float, m: int) -> int:
+    """The step rule ``h max(rho, Lambda) <= _STEP_RATE`` as a bucketed count; raises _ProductFailure."""
+    rate = max(rho, lam) if math.isfinite(rho) else math.nan
+    if not math.isfinite(rate):
+        raise _ProductFailure("the variational equation is not finite along the orbit", 0)
+    need = P * rate / _STEP_RATE
+    if need > _MAX_PRODUCT_STEPS:
+        raise _ProductFailure(_too_many_steps(need, P), 0)
+    return _bucket(max(2 * m, math.ceil(need)))
 
 
 _WHOLE_PERIOD = (np.array([0.0, 2.0 * math.pi]), np.array([2.0 * math.pi]))
