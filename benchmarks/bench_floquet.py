@@ -96,7 +96,7 @@ def main(argv=None) -> int:
         if not (orb.success and sh.success):
             print(f"{label:20s} {lam:6.2f}  (orbit not found: {orb.message}; {sh.message})")
             continue
-        prod = FloquetSolver(system, period_multiple=eta, harmonics=R)
+        prod = FloquetSolver(system, period_multiple=eta, harmonics=R, compiled=False)
         comp = FloquetSolver(system, period_multiple=eta, harmonics=R, compiled=True)
         cvod = FloquetSolver(system, period_multiple=eta, harmonics=R, method="cvodes")
         rp = prod.compute(orb.coefficients, lam)

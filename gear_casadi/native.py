@@ -13,6 +13,7 @@ import hashlib
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -22,7 +23,8 @@ import casadi as ca
 from .errors import GearCasadiError, ParameterError
 from .storage import atomic_path
 
-__all__ = ["CompilerError", "c_function", "cache_directory", "compile_functions", "find_compiler"]
+__all__ = ["COMPILED_CHOICES", "CompilerError", "c_function", "cache_directory", "compile_functions", "compiled_or_vm",
+           "find_compiler", "resolve_compiled"]
 
 DEFAULT_CFLAGS = ("-O2",)
 _SHARED_FLAGS = ("-shared", "-fPIC")
@@ -45,6 +47,40 @@ def cache_directory() -> Path:
 def find_compiler(compiler: str | None = None) -> str | None:
     """The path of ``compiler`` (default $CC or gcc) on PATH, or None."""
     return shutil.which(compiler or os.environ.get("CC", "gcc"))
+
+
+#: The values of every ``compiled=`` option: generated C where a compiler exists ("auto", the
+#: default), always (True: a missing or failing compiler is an error) or never (False: CasADi's VM).
+COMPILED_CHOICES = ("auto", True, False)
+
+
+def resolve_compiled(value) -> bool:
+    """Whether ``compiled=value`` runs generated C: True, False, or "auto" (a C compiler is on PATH).
+
+    Raises ParameterError for any other value (a string other than "auto", a number, None).
+    """
+    if value is True or value is False:
+        return value
+    if isinstance(value, str) and value == "auto":
+        return find_compiler() is not None
+    raise ParameterError(f"compiled: expected True, False or 'auto', got {value!r}")
+
+
+def compiled_or_vm(compiled, build_c, build_vm, *, what: str):
+    """``build_c()`` when ``compiled`` resolves to C (:func:`resolve_compiled`), else ``build_vm()``.
+
+    With ``compiled="auto"`` a :class:`CompilerError` of ``build_c`` falls back to ``build_vm`` with one
+    line on stderr naming ``what`` was built; with ``compiled=True`` it propagates.
+    """
+    if not resolve_compiled(compiled):
+        return build_vm()
+    try:
+        return build_c()
+    except CompilerError as exc:
+        if compiled is True:
+            raise
+        print(f"gear_casadi: compiling {what} failed ({exc}); using the CasADi VM", file=sys.stderr)
+    return build_vm()
 
 
 def _writable(cache: Path) -> Path:

@@ -50,8 +50,12 @@ def register(sub) -> None:
     p.add_argument("--max-points", type=positive_int, default=20000, help="points per branch at most")
     p.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
                    help="Floquet method at every point (default: product over smooth segments)")
-    p.add_argument("--compiled", action="store_true",
-                   help="evaluate the harmonic-balance equations as generated C (gcc, cached)")
+    p.add_argument("--vm", dest="compiled", action="store_const", const=False, default="auto",
+                   help="evaluate the equations in CasADi's virtual machine (default: as generated C, gcc, cached, "
+                        "where a compiler exists)")
+    p.add_argument("--compiled", dest="compiled", action="store_const", const=True,
+                   help="require generated C (an error without a working compiler); C is the default already, "
+                        "so this flag only forces it (kept for one release)")
     p.add_argument("--json", action="store_true",
                    help="print the branches as JSON on stdout (per coordinate rms and mean, per mesh the "
                         "dynamic factor at every point)")
