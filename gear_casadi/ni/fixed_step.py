@@ -35,6 +35,7 @@ than 1e-6 on impacting and to ~1e-9 on non-impacting periodic orbits.
 
 from __future__ import annotations
 
+import ctypes
 import sys
 import threading
 from dataclasses import dataclass, field
@@ -46,7 +47,7 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
-from ..native import CompilerError, compile_functions, find_compiler
+from ..native import DEFAULT_CFLAGS, CompilerError, c_function, compile_functions, find_compiler
 
 __all__ = [
     "DEFAULT_STEPS_PER_PERIOD",
@@ -90,6 +91,8 @@ class FixedStepIntegrator:
     backend: str
     library: Path | None
     functions: dict = field(repr=False)
+    #: the excitation tables of the last run (:meth:`_excitation`), reused by the next one at the same inputs
+    _tables: dict = field(default_factory=dict, repr=False)
 
     @property
     def steps_per_map(self) -> int:
@@ -111,10 +114,14 @@ class FixedStepIntegrator:
         x = self._state(initial_state, "initial_state")
         lam, th = self._lam(mesh_frequency), self._theta(theta)
         periods = self._periods(periods)
+        table, const = self._excitation(lam, th)
         out = np.empty((periods, self.n_state))
+        if self.backend == "c":
+            self._call("gc_fs_advance", x, ctypes.c_double(lam), th, table, const, periods, out)
+            return out
         done = 0
         for block in self._blocks(periods):
-            res = self.functions[f"map{block}"](x, lam, th)
+            res = self.functions[f"map{block}"](x, lam, th, table.T, const)
             X = np.asarray(res).reshape(self.n_state, block, order="F").T
             out[done : done + block] = X
             done += block
@@ -135,11 +142,17 @@ class FixedStepIntegrator:
         w = w / nw
         lam, th = self._lam(mesh_frequency), self._theta(theta)
         periods = self._periods(periods)
+        table, const = self._excitation(lam, th)
         states = np.empty((periods, self.n_state))
         growth = np.empty(periods)
+        if self.backend == "c":
+            w_end = np.empty(self.n_state)
+            self._call("gc_fs_advance_tangent", x, w, ctypes.c_double(lam), th, table, const, periods, states,
+                       growth, w_end)
+            return TangentRun(states=states, tangent=w_end, log_growth=growth)
         done = 0
         for block in self._blocks(periods):
-            X, W, G = self.functions[f"tan{block}"](x, w, lam, th)
+            X, W, G = self.functions[f"tan{block}"](x, w, lam, th, table.T, const)
             X = np.asarray(X).reshape(self.n_state, block, order="F").T
             W = np.asarray(W).reshape(self.n_state, block, order="F").T
             states[done : done + block] = X
@@ -157,15 +170,49 @@ class FixedStepIntegrator:
         x = self._state(initial_state, "initial_state")
         lam, th = self._lam(mesh_frequency), self._theta(theta)
         periods = self._periods(periods)
+        table, const = self._excitation(lam, th)
         n = self.steps_per_map
         out = np.empty((periods * n + 1, self.n_state))
         out[0] = x
         for k in range(periods):
-            X = np.asarray(self.functions["dense"](x, lam, th)).reshape(self.n_state, n, order="F").T
+            X = np.asarray(self.functions["dense"](x, lam, th, table.T, const)).reshape(self.n_state, n, order="F").T
             out[1 + k * n : 1 + (k + 1) * n] = X
             x = X[-1]
         t = np.arange(periods * n + 1) * (self.poincare_period(lam) / n)
         return t, out
+
+    # -- the excitation tables ----------------------------------------------------
+    def _excitation(self, lam: float, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(table, constants) of one run at ``lam``, ``theta`` (the last pair is kept).
+
+        ``table`` is ``(m, 3 n_p)``, row k the tabulated values at the stage times tau_k, tau_k + h/2,
+        tau_k + h of step k (m steps per Poincare period, h = 1 / steps_per_period): the layout of the
+        generated functions' ``(3 n_p, m)`` input in column-major order.
+        """
+        key = (lam, theta.tobytes())
+        hit = self._tables.get("last")
+        if hit is not None and hit[0] == key:
+            return hit[1], hit[2]
+        m, h = self.steps_per_map, 1.0 / self.steps_per_period
+        tau = np.arange(m, dtype=float) / self.steps_per_period  # as the untabulated loop's step times
+        stages = np.concatenate([tau, tau + h / 2, tau + h]).reshape(1, 3 * m)
+        values = np.asarray(self.functions["stage_values"](stages, lam, theta))  # (n_p, 3 m)
+        n_p = values.shape[0]
+        table = np.ascontiguousarray(values.reshape(n_p, 3, m).transpose(2, 1, 0).reshape(m, 3 * n_p))
+        const = np.ascontiguousarray(np.asarray(self.functions["constants"](lam, theta), dtype=float).ravel())
+        self._tables["last"] = (key, table, const)
+        return table, const
+
+    def _call(self, symbol: str, *args) -> None:
+        """One C loop of the library (:data:`_DRIVER_SOURCE`); arrays by pointer, ints as casadi_int."""
+        fn = c_function(self.library, symbol, ctypes.c_int,
+                        [ctypes.c_double if isinstance(a, ctypes.c_double) else
+                         ctypes.c_longlong if isinstance(a, int) else ctypes.c_void_p for a in args])
+        ptrs = [a if isinstance(a, (ctypes.c_double, int)) else a.ctypes.data_as(ctypes.c_void_p) for a in args]
+        flag = fn(*ptrs)
+        if flag:
+            raise RuntimeError(f"the compiled fixed-step loop {symbol} failed ("
+                               f"{'out of memory' if flag == 2 else 'a generated function returned an error'})")
 
     # -- argument checks --------------------------------------------------------
     def _state(self, x, name):
@@ -248,7 +295,14 @@ def fixed_step_integrator(
                 raise ParameterError("backend='c' needs a C compiler (gcc) on PATH; use backend='vm'")
         else:
             try:
-                functions, library = compile_functions(functions, stem="fixed_step")
+                m = steps_per_period * system.excitation_period
+                rows = functions["step"].size1_in(1)
+                sizes = f"#define GC_FS_N {system.n_state}\n#define GC_FS_M {m}\n#define GC_FS_P {rows}\n"
+                # gnu89: CasADi's fmin/fmax are then the comparisons (one instruction each), not calls of
+                # libm's fmin/fmax (the same values for numbers; a NaN state stays NaN through the dead zone)
+                functions, library = compile_functions(
+                    {k: functions[k] for k in _LIBRARY_FUNCTIONS}, stem="fixed_step",
+                    cflags=(*DEFAULT_CFLAGS, "-std=gnu89"), extra_source=sizes + _DRIVER_SOURCE)
                 used = "c"
             except (CompilerError, RuntimeError) as exc:
                 if backend == "c":
@@ -256,6 +310,8 @@ def fixed_step_integrator(
                 library = None
                 print(f"gear_casadi: compiling the fixed-step integrator failed ({exc}); using the CasADi VM",
                       file=sys.stderr)
+    if used == "vm":
+        functions = _with_blocks(functions)
     integ = FixedStepIntegrator(
         system_name=system.name, n_state=system.n_state, excitation_period=system.excitation_period,
         steps_per_period=steps_per_period, theta=np.asarray(system.theta, dtype=float).copy(),
@@ -269,7 +325,7 @@ def fixed_step_integrator(
 def load_fixed_step_library(library: str | Path, *, system_name: str, n_state: int, excitation_period: int,
                             steps_per_period: int, theta) -> FixedStepIntegrator:
     """Re-open a compiled library (e.g. in a worker process) without rebuilding the graphs."""
-    names = [f"map{b}" for b in _BLOCKS] + [f"tan{b}" for b in _BLOCKS] + ["dense"]
+    names = _LIBRARY_FUNCTIONS
     functions = {n: ca.external(f"fs_{n}", str(library)) for n in names}
     return FixedStepIntegrator(
         system_name=system_name, n_state=n_state, excitation_period=excitation_period,
@@ -289,53 +345,206 @@ def _with_theta(integ: FixedStepIntegrator, system: MechanicalSystem) -> FixedSt
     )
 
 
+def _split_excitation(fs, xs, ts, lam, th):
+    """The right-hand side with its x-independent parts taken out, for tables.
+
+    CasADi's ``extract_parametric`` takes out every largest subexpression of ``fs`` that depends on
+    (tau, Lambda, theta) only: those that depend on tau (the mesh stiffness, the forcing, the
+    transmission error at time tau) are tabulated at the RK4 stage times, the others (T = 2 pi / Lambda,
+    -b, ...) evaluated once per run.  Returns ``(expr, p, timed, c, constant)``: ``expr`` in the state,
+    the symbols ``p`` of the tabulated values ``timed`` (expressions in tau, Lambda, theta), the symbols
+    ``c`` of the per-run constants ``constant`` (in Lambda, theta); ``expr`` may also hold Lambda and theta.
+    """
+    expr, syms, pars = ca.extract_parametric(fs, ca.vertcat(ts, lam, th))
+    p_syms, timed, c_syms, constant = [], [], [], []
+    for sy, pa in zip(syms, pars):
+        if ca.depends_on(pa, ts):
+            p_syms.append(sy)
+            timed.append(pa)
+        else:
+            c_syms.append(sy)
+            constant.append(pa)
+    if ca.depends_on(expr, ts):  # tau multiplying the state: tau itself becomes a table entry
+        q = type(ts).sym("tau_value")
+        expr = ca.substitute(expr, ts, q)
+        p_syms.append(q)
+        timed.append(ts)
+    kind = type(ts)
+    return (expr, kind(ca.vertcat(*p_syms)) if p_syms else kind(0, 1),
+            kind(ca.vertcat(*timed)) if timed else kind(0, 1),
+            kind(ca.vertcat(*c_syms)) if c_syms else kind(0, 1),
+            kind(ca.vertcat(*constant)) if constant else kind(0, 1))
+
+
 def _build_functions(system: MechanicalSystem, S: int) -> dict[str, ca.Function]:
+    """The period maps over RK4 steps whose excitation comes from tables (see :func:`_split_excitation`).
+
+    Every step takes one column of a ``(3 n_p, m)`` table, the tabulated values at its stage times
+    tau_k, tau_k + h/2 and tau_k + h (tau_k = k / S, m = S * excitation_period steps; the stage times
+    repeat every Poincare period, so one table serves a whole run at one Lambda), and the per-run
+    constants: no cos/sin and no Lambda-only arithmetic inside the loop.  The stage times and the
+    tabulated expressions are those of the untabulated step, so the results are the same to the last
+    bit (up to the compiler's reordering, which -O2 without -ffast-math does not do).
+    """
     n = system.n_state
     n_theta = int(np.size(system.theta))
     sym = ca.SX if system.rhs.is_a("SXFunction") else ca.MX
-    x, w = sym.sym("x", n), sym.sym("w", n)
     tau, lam, th = sym.sym("tau"), sym.sym("mesh_frequency"), sym.sym("theta", n_theta)
     T = 2 * np.pi / lam  # mesh period; the right-hand side is scaled by it
     h = 1.0 / S
 
-    def f(xx, tt):
-        return T * system.rhs(xx, tt * T, lam, th)
-
     xs, ws, ts = sym.sym("xs", n), sym.sym("ws", n), sym.sym("ts")
-    fs = f(xs, ts)
-    aug = ca.Function("aug", [xs, ws, ts, lam, th], [fs, ca.jtimes(fs, xs, ws)])
-    plain = ca.Function("plain", [xs, ts, lam, th], [fs])
+    fs = T * system.rhs(xs, ts * T, lam, th)
+    expr, p, timed, c, constant = _split_excitation(fs, xs, ts, lam, th)
+    n_p, n_c = p.numel(), c.numel()
+    aug = ca.Function("aug", [xs, ws, p, c, lam, th], [expr, ca.jtimes(expr, xs, ws)])
+    plain = ca.Function("plain", [xs, p, c, lam, th], [expr])
 
     # Classical RK4 (one step of length h in tau); on the augmented system the
     # tangent update is the exact linearisation of the state update.
-    k1 = plain(x, tau, lam, th)
-    k2 = plain(x + h / 2 * k1, tau + h / 2, lam, th)
-    k3 = plain(x + h / 2 * k2, tau + h / 2, lam, th)
-    k4 = plain(x + h * k3, tau + h, lam, th)
-    step = ca.Function("step", [x, tau, lam, th], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
-    a1, b1 = aug(x, w, tau, lam, th)
-    a2, b2 = aug(x + h / 2 * a1, w + h / 2 * b1, tau + h / 2, lam, th)
-    a3, b3 = aug(x + h / 2 * a2, w + h / 2 * b2, tau + h / 2, lam, th)
-    a4, b4 = aug(x + h * a3, w + h * b3, tau + h, lam, th)
+    x, w, col, cc = sym.sym("x", n), sym.sym("w", n), sym.sym("table", 3 * n_p), sym.sym("constants", n_c)
+    p1, p2, p3 = col[:n_p], col[n_p : 2 * n_p], col[2 * n_p :]
+    k1 = plain(x, p1, cc, lam, th)
+    k2 = plain(x + h / 2 * k1, p2, cc, lam, th)
+    k3 = plain(x + h / 2 * k2, p2, cc, lam, th)
+    k4 = plain(x + h * k3, p3, cc, lam, th)
+    step = ca.Function("fs_step", [x, col, cc, lam, th], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+    a1, b1 = aug(x, w, p1, cc, lam, th)
+    a2, b2 = aug(x + h / 2 * a1, w + h / 2 * b1, p2, cc, lam, th)
+    a3, b3 = aug(x + h / 2 * a2, w + h / 2 * b2, p2, cc, lam, th)
+    a4, b4 = aug(x + h * a3, w + h * b3, p3, cc, lam, th)
     z = ca.vertcat(x, w)
-    stepw = ca.Function("stepw", [z, tau, lam, th],
+    stepw = ca.Function("fs_stepw", [z, col, cc, lam, th],
                         [ca.vertcat(x + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4), w + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4))])
 
     m = S * system.excitation_period
-    taus = ca.DM(np.arange(m, dtype=float).reshape(1, m) / S)
     X, L, TH, W = ca.MX.sym("x", n), ca.MX.sym("mesh_frequency"), ca.MX.sym("theta", n_theta), ca.MX.sym("w", n)
-    map1 = ca.Function("fs_map1", [X, L, TH], [step.fold(m)(X, taus, L, TH)],
-                       ["x", "mesh_frequency", "theta"], ["xf"])
-    zf = stepw.fold(m)(ca.vertcat(X, W), taus, L, TH)
+    TAB, C = ca.MX.sym("table", 3 * n_p, m), ca.MX.sym("constants", n_c)
+    names = ["x", "mesh_frequency", "theta", "table", "constants"]
+    map1 = ca.Function("fs_map1", [X, L, TH, TAB, C], [step.fold(m)(X, TAB, C, L, TH)], names, ["xf"])
+    zf = stepw.fold(m)(ca.vertcat(X, W), TAB, C, L, TH)
     growth = ca.norm_2(zf[n:])
-    tan1 = ca.Function("fs_tan1", [X, W, L, TH], [zf[:n], zf[n:] / growth, ca.log(growth)],
-                       ["x", "w", "mesh_frequency", "theta"], ["xf", "wf", "log_growth"])
-    dense = ca.Function("fs_dense", [X, L, TH], [step.mapaccum(m)(X, taus, L, TH)],
-                        ["x", "mesh_frequency", "theta"], ["xs"])
-    out = {"map1": map1, "tan1": tan1, "dense": dense}
+    tan1 = ca.Function("fs_tan1", [X, W, L, TH, TAB, C], [zf[:n], zf[n:] / growth, ca.log(growth)],
+                       ["x", "w", "mesh_frequency", "theta", "table", "constants"], ["xf", "wf", "log_growth"])
+    dense = ca.Function("fs_dense", [X, L, TH, TAB, C], [step.mapaccum(m)(X, TAB, C, L, TH)], names, ["xs"])
+    # the tabulated values at 3 m stage times (a row), and the per-run constants
+    values = ca.Function("values", [ts, lam, th], [timed])
+    TS = ca.MX.sym("stage_times", 1, 3 * m)
+    stage_values = ca.Function("fs_stage_values", [TS, L, TH], [values.map(3 * m)(TS, L, TH)],
+                               ["stage_times", "mesh_frequency", "theta"], ["values"])
+    constants = ca.Function("fs_constants", [lam, th], [constant], ["mesh_frequency", "theta"], ["constants"])
+    return {"step": step, "stepw": stepw, "map1": map1, "tan1": tan1, "dense": dense, "stage_values": stage_values,
+            "constants": constants}
+
+
+def _with_blocks(functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
+    """``functions`` plus the period maps over blocks of 8 and 64 periods, for the virtual machine.
+
+    (The compiled library loops over the periods in C instead, :data:`_DRIVER_SOURCE`.)  The
+    inputs other than the state and tangent are the same for every period of a block.
+    """
+    out = dict(functions)
     for b in _BLOCKS:
-        if b == 1:
-            continue
-        out[f"map{b}"] = map1.mapaccum(f"fs_map{b}", b)
-        out[f"tan{b}"] = tan1.mapaccum(f"fs_tan{b}", b, 2)
+        if b > 1:
+            out[f"map{b}"] = functions["map1"].mapaccum(f"fs_map{b}", b, [0], [0])
+            out[f"tan{b}"] = functions["tan1"].mapaccum(f"fs_tan{b}", b, [0, 1], [0, 1])
     return out
+
+
+#: The names of the functions the compiled library holds (the VM runs map1 and tan1 instead of the
+#: C loops of :data:`_DRIVER_SOURCE` around step and stepw).
+_LIBRARY_FUNCTIONS = ("step", "stepw", "dense", "stage_values", "constants")
+
+#: The RK4 loops in C around the generated steps (appended to their library): one call runs all the
+#: periods of a sweep step, the inputs set once, a table column per step.  GC_FS_N (state size),
+#: GC_FS_M (steps per Poincare period) and GC_FS_P (rows of a table column) are defined before it,
+#: so the loops are specialised to the model.  The tangent is renormalised after every period as
+#: fs_tan1 does (CasADi's norm_2: the square root of the dot product summed in order), so the
+#: results are those of the virtual machine's map1 / tan1 to the last bit.  Returns 0, or 1 when a
+#: generated function fails, 2 when out of memory.
+_DRIVER_SOURCE = r"""
+#include <math.h>
+#include <stdlib.h>
+
+/* the work arrays of a generated function: one allocation per call of a loop */
+typedef struct { const casadi_real** arg; casadi_real** res; casadi_int* iw; casadi_real* w; } gc_fs_mem;
+
+static int gc_fs_alloc(gc_fs_mem* m, casadi_int sz_arg, casadi_int sz_res, casadi_int sz_iw, casadi_int sz_w) {
+  m->arg = (const casadi_real**)malloc((sz_arg + 1) * sizeof(*m->arg));
+  m->res = (casadi_real**)malloc((sz_res + 1) * sizeof(*m->res));
+  m->iw = (casadi_int*)malloc((sz_iw + 1) * sizeof(*m->iw));
+  m->w = (casadi_real*)malloc((sz_w + 1) * sizeof(*m->w));
+  return m->arg && m->res && m->iw && m->w;
+}
+
+static void gc_fs_free(gc_fs_mem* m) {
+  free((void*)m->arg); free(m->res); free(m->iw); free(m->w);
+}
+
+/* states[k * N ...] = the state after Poincare period k + 1 (k < periods) from x0 */
+CASADI_SYMBOL_EXPORT int gc_fs_advance(const casadi_real* x0, casadi_real lam, const casadi_real* theta,
+                                       const casadi_real* table, const casadi_real* constants,
+                                       casadi_int periods, casadi_real* states) {
+  gc_fs_mem m;
+  casadi_real x[2][GC_FS_N];
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, k, j, i, cur = 0;
+  int flag = 0;
+  fs_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  if (!gc_fs_alloc(&m, sz_arg, sz_res, sz_iw, sz_w)) {
+    gc_fs_free(&m);
+    return 2;
+  }
+  for (i = 0; i < GC_FS_N; ++i) x[0][i] = x0[i];
+  m.arg[2] = constants; m.arg[3] = &lam; m.arg[4] = theta;
+  for (k = 0; k < periods && !flag; ++k) {
+    for (j = 0; j < GC_FS_M && !flag; ++j) {
+      m.arg[0] = x[cur]; m.arg[1] = table + j * GC_FS_P; m.res[0] = x[1 - cur];
+      flag = fs_step(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
+      cur = 1 - cur;
+    }
+    for (i = 0; i < GC_FS_N; ++i) states[k * GC_FS_N + i] = x[cur][i];
+  }
+  gc_fs_free(&m);
+  return flag;
+}
+
+/* the same with the tangent: growth[k] the log of its growth over period k + 1 (then renormalised),
+   w_end the unit tangent at the end */
+CASADI_SYMBOL_EXPORT int gc_fs_advance_tangent(const casadi_real* x0, const casadi_real* w0, casadi_real lam,
+                                               const casadi_real* theta, const casadi_real* table,
+                                               const casadi_real* constants, casadi_int periods,
+                                               casadi_real* states, casadi_real* growth, casadi_real* w_end) {
+  gc_fs_mem m;
+  casadi_real z[2][2 * GC_FS_N], r, g;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, k, j, i, cur = 0;
+  int flag = 0;
+  fs_stepw_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  if (!gc_fs_alloc(&m, sz_arg, sz_res, sz_iw, sz_w)) {
+    gc_fs_free(&m);
+    return 2;
+  }
+  for (i = 0; i < GC_FS_N; ++i) {
+    z[0][i] = x0[i];
+    z[0][GC_FS_N + i] = w0[i];
+  }
+  m.arg[2] = constants; m.arg[3] = &lam; m.arg[4] = theta;
+  for (k = 0; k < periods && !flag; ++k) {
+    for (j = 0; j < GC_FS_M && !flag; ++j) {
+      m.arg[0] = z[cur]; m.arg[1] = table + j * GC_FS_P; m.res[0] = z[1 - cur];
+      flag = fs_stepw(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
+      cur = 1 - cur;
+    }
+    r = 0;
+    for (i = 0; i < GC_FS_N; ++i) r += z[cur][GC_FS_N + i] * z[cur][GC_FS_N + i];
+    g = sqrt(r);
+    for (i = 0; i < GC_FS_N; ++i) {
+      states[k * GC_FS_N + i] = z[cur][i];
+      z[cur][GC_FS_N + i] = z[cur][GC_FS_N + i] / g;
+    }
+    growth[k] = log(g);
+  }
+  for (i = 0; i < GC_FS_N; ++i) w_end[i] = z[cur][GC_FS_N + i];
+  gc_fs_free(&m);
+  return flag;
+}
+"""
