@@ -1,4 +1,4 @@
-"""Benchmark: gear_casadi side by side with AUTO-07p (bifpy), pyHarm and a plain numba RK4 loop.
+"""Benchmark: gear_casadi side by side with AUTO-07p (bifpy), pyHarm and plain numba RK4 loops.
 
     python benchmarks/bench_peers.py [--quick] [--only auto,pyharm,numba] [--repeat N]
 
@@ -40,9 +40,13 @@ runs the same branch upwards), stability at every point:
 
 Fig. 8 sweep (401 Lambda from 4.0 down to 2.0, 300 transient + 64 recorded periods,
 128 RK4 steps per mesh period, each Lambda from the previous final state, 300 extra
-periods at the first): a plain numba RK4 loop with the same arithmetic against
-``gear_casadi.ni.sweep.sweep`` without exponents (1 and 2 workers) and with them.
-The numba loop's Poincare samples are checked against gear_casadi's.
+periods at the first): two numba RK4 loops with the same arithmetic against
+``gear_casadi.ni.sweep.sweep`` without exponents (1 and 2 workers) and with them.  The
+first numba loop evaluates kappa_j(t) (its cos and sin) at every RK4 stage; the second
+tabulates kappa_j at the 3 S stage times tau_k, tau_k + h/2, tau_k + h of a mesh period
+once per Lambda (they repeat every period), as gear_casadi's loop does (the forcing is
+constant here).  The two loops give the same numbers; their Poincare samples are checked
+against gear_casadi's.
 
 The peers are optional (``pip install 'gear_casadi[bench]'``; AUTO-07p also needs
 gfortran); one that is missing is reported and skipped.
@@ -470,7 +474,71 @@ def numba_kernels():
                     out[il, per - (total - record)] = x
         return out
 
-    return sweep_rk4
+    @numba.njit(cache=False, inline="always")
+    def rhs_tab(x, kap, k, st, T, W, D, f, b, out, g):
+        N, E = W.shape
+        for e in range(E):
+            p = x[e]
+            g[e] = kap[k, st, e] * (p - min(max(p, -b[e]), b[e]))
+        for i in range(N):
+            a = f[i]
+            for e in range(E):
+                a -= D[i, e] * x[N + e] + W[i, e] * g[e]
+            out[i] = T * x[N + i]
+            out[N + i] = T * a
+
+    @numba.njit(cache=False)
+    def sweep_rk4_tab(grid, x0, transient, record, S, prerun, W, D, f, b, kh):
+        """The same RK4 loop with kappa(t) tabulated once per Lambda at the 3 S stage times of a mesh period.
+
+        The stage times tau_k, tau_k + h/2 and tau_k + h (tau_k = k/S) repeat every mesh period, so
+        an (S, 3, E) table replaces the cos/sin of every stage (3 S evaluations per Lambda instead of 4 S
+        per period).
+        """
+        n = x0.shape[0]
+        E = W.shape[1]
+        out = np.empty((grid.shape[0], record, n))
+        x = x0.copy()
+        k1, k2, k3, k4, y = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+        g = np.empty(E)
+        kap = np.empty((S, 3, E))
+        h = 1.0 / S
+        for il in range(grid.shape[0]):
+            lam = grid[il]
+            T = 2 * np.pi / lam
+            for k in range(S):
+                tau = k / S
+                for st in range(3):
+                    t = (tau + st * (h / 2)) * T if st < 2 else (tau + h) * T
+                    for e in range(E):
+                        c = 1.0
+                        for hh in range(kh.shape[1]):
+                            wt = (hh + 1) * lam * t
+                            c += kh[e, hh, 0] * math.cos(wt) + kh[e, hh, 1] * math.sin(wt)
+                        kap[k, st, e] = c
+            total = transient + record + (prerun if il == 0 else 0)
+            for per in range(total):
+                for k in range(S):
+                    rhs_tab(x, kap, k, 0, T, W, D, f, b, k1, g)
+                    for j in range(n):
+                        y[j] = x[j] + h / 2 * k1[j]
+                    rhs_tab(y, kap, k, 1, T, W, D, f, b, k2, g)
+                    for j in range(n):
+                        y[j] = x[j] + h / 2 * k2[j]
+                    rhs_tab(y, kap, k, 1, T, W, D, f, b, k3, g)
+                    for j in range(n):
+                        y[j] = x[j] + h * k3[j]
+                    rhs_tab(y, kap, k, 2, T, W, D, f, b, k4, g)
+                    for j in range(n):
+                        x[j] = x[j] + h / 6 * (k1[j] + 2 * k2[j] + 2 * k3[j] + k4[j])
+                if per >= total - record:
+                    out[il, per - (total - record)] = x
+        return out
+
+    return sweep_rk4, sweep_rk4_tab
+
+
+NUMBA_LOOPS = ("cos per stage", "tabulated kappa")  # the two numba loops, in numba_kernels' order
 
 
 def run_numba_sweep(system, repeat, quick):
@@ -481,13 +549,17 @@ def run_numba_sweep(system, repeat, quick):
     W, D, kh = (np.ascontiguousarray(a) for a in (W, D, kh))
     kw = dict(start=4.0, stop=stop, step=-0.005, initial_state=x0, transient=300, record=64, steps_per_period=128)
 
-    t0 = time.perf_counter()
-    kernel = numba_kernels()
-    kernel(grid[:2], x0, 1, 2, 128, 0, W, D, f, b, kh)
-    t_jit = time.perf_counter() - t0
-    t_nb, nb = best_of(lambda: kernel(grid, x0, 300, 64, 128, 300, W, D, f, b, kh), repeat)
-    print(f"  numba: {len(grid)} Lambda x 364 periods (+300 at the first), states only: {t_nb:.2f} s "
-          f"(best of {repeat}; JIT compilation {t_jit:.1f} s not counted)")
+    t_nb, nbs = {}, {}
+    for label, kernel in zip(NUMBA_LOOPS, numba_kernels()):
+        t0 = time.perf_counter()
+        kernel(grid[:2], x0, 1, 2, 128, 0, W, D, f, b, kh)
+        t_jit = time.perf_counter() - t0
+        t_nb[label], nbs[label] = best_of(lambda: kernel(grid, x0, 300, 64, 128, 300, W, D, f, b, kh), repeat)
+        print(f"  numba ({label}): {len(grid)} Lambda x 364 periods (+300 at the first), states only: "
+              f"{t_nb[label]:.2f} s (best of {repeat}; JIT compilation {t_jit:.1f} s not counted)")
+    nb = nbs[NUMBA_LOOPS[0]]
+    d = np.max(np.abs(nbs[NUMBA_LOOPS[1]] - nb), axis=(1, 2))
+    print(f"    the two numba loops: {int(np.sum(d <= 1e-8))} of {len(d)} Lambda agree to 1e-8 (max {d.max():.0e})")
 
     sweep(system, **{**kw, "stop": 4.0 - 0.005}, lyapunov=True)  # load the compiled integrator, warm
     gc = {}
@@ -495,7 +567,8 @@ def run_numba_sweep(system, repeat, quick):
                                ("1 worker, with Lyapunov exponents", True, 1)):
         t, res = best_of(lambda: sweep(system, **kw, lyapunov=ly, workers=workers), repeat)
         gc[label] = (t, res)
-        print(f"  gear_casadi sweep ({label}): {t:.2f} s (best of {repeat})")
+        print(f"  gear_casadi sweep ({label}): {t:.2f} s (best of {repeat}); numba / gear_casadi: "
+              + ", ".join(f"{t_nb[k] / t:.2f} ({k})" for k in NUMBA_LOOPS))
 
     res = gc["1 worker, no exponents"][1]
     for lam in SWEEP_PROBES:
@@ -586,10 +659,12 @@ def main(argv=None):
                 gc_rows("1T branch + Floquet", t, n, "pyHarm (no stability)", True)
                 gc_rows("1T branch, no stability", t, n, "pyHarm", False)
             elif peer == "numba":
-                print("\nFig. 8 sweep: numba RK4 loop vs gear_casadi.ni.sweep.sweep")
+                print("\nFig. 8 sweep: numba RK4 loops vs gear_casadi.ni.sweep.sweep")
                 t_nb, gc, n = run_numba_sweep(system, sweep_repeat, args.quick)
-                for label, (t, _) in gc.items():
-                    rows.append((f"Fig. 8 sweep ({n} Lambda): gc {label}", t, n, "numba RK4, states only", t_nb, n))
+                for loop in NUMBA_LOOPS:
+                    for label, (t, _) in gc.items():
+                        rows.append((f"Fig. 8 sweep ({n} Lambda): gc {label}", t, n, f"numba RK4, {loop}",
+                                     t_nb[loop], n))
         except Exception as exc:  # a broken peer must not stop the others
             traceback.print_exc()
             msg = f"{NAMES[peer]}: failed ({type(exc).__name__}: {exc})"

@@ -193,13 +193,22 @@ class FixedStepIntegrator:
         hit = self._tables.get("last")
         if hit is not None and hit[0] == key:
             return hit[1], hit[2]
-        m, h = self.steps_per_map, 1.0 / self.steps_per_period
-        tau = np.arange(m, dtype=float) / self.steps_per_period  # as the untabulated loop's step times
-        stages = np.concatenate([tau, tau + h / 2, tau + h]).reshape(1, 3 * m)
-        values = np.asarray(self.functions["stage_values"](stages, lam, theta))  # (n_p, 3 m)
-        n_p = values.shape[0]
-        table = np.ascontiguousarray(values.reshape(n_p, 3, m).transpose(2, 1, 0).reshape(m, 3 * n_p))
-        const = np.ascontiguousarray(np.asarray(self.functions["constants"](lam, theta), dtype=float).ravel())
+        stages = self._tables.get("stages")
+        if stages is None:
+            m, h = self.steps_per_map, 1.0 / self.steps_per_period
+            tau = np.arange(m, dtype=float) / self.steps_per_period  # as the untabulated loop's step times
+            stages = self._tables["stages"] = np.concatenate([tau, tau + h / 2, tau + h]).reshape(1, 3 * m)
+        m = self.steps_per_map
+        if self.backend == "c":  # one C call (a CasADi call from Python costs more than the evaluation)
+            fs = self.functions["stage_values"]
+            table = np.empty((m, 3 * fs.size1_out(0)))
+            const = np.empty(self.functions["constants"].size1_out(0))
+            self._call("gc_fs_tables", ctypes.c_double(lam), theta, stages, table, const)
+        else:
+            values = np.asarray(self.functions["stage_values"](stages, lam, theta))  # (n_p, 3 m)
+            n_p = values.shape[0]
+            table = np.ascontiguousarray(values.reshape(n_p, 3, m).transpose(2, 1, 0).reshape(m, 3 * n_p))
+            const = np.ascontiguousarray(np.asarray(self.functions["constants"](lam, theta), dtype=float).ravel())
         self._tables["last"] = (key, table, const)
         return table, const
 
@@ -479,6 +488,40 @@ static int gc_fs_alloc(gc_fs_mem* m, casadi_int sz_arg, casadi_int sz_res, casad
 
 static void gc_fs_free(gc_fs_mem* m) {
   free((void*)m->arg); free(m->res); free(m->iw); free(m->w);
+}
+
+/* the table (GC_FS_M rows of GC_FS_P: the tabulated values at the stage times tau_k, tau_k + h/2,
+   tau_k + h of step k) and the constants of one run, from fs_stage_values at stage_times (all
+   first stages, then all second, then all third) and fs_constants */
+CASADI_SYMBOL_EXPORT int gc_fs_tables(casadi_real lam, const casadi_real* theta, const casadi_real* stage_times,
+                                      casadi_real* table, casadi_real* constants) {
+  gc_fs_mem m;
+  casadi_int sz_arg, sz_res, sz_iw, sz_w, a1, r1, i1, w1, k, st, i;
+  const casadi_int n_p = GC_FS_P / 3;
+  casadi_real* values;
+  int flag;
+  fs_stage_values_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  fs_constants_work(&a1, &r1, &i1, &w1);
+  if (a1 > sz_arg) sz_arg = a1;
+  if (r1 > sz_res) sz_res = r1;
+  if (i1 > sz_iw) sz_iw = i1;
+  if (w1 > sz_w) sz_w = w1;
+  values = (casadi_real*)malloc((3 * GC_FS_M * n_p + 1) * sizeof(*values));
+  if (!values || !gc_fs_alloc(&m, sz_arg, sz_res, sz_iw, sz_w)) {
+    free(values);
+    gc_fs_free(&m);
+    return 2;
+  }
+  m.arg[0] = stage_times; m.arg[1] = &lam; m.arg[2] = theta; m.res[0] = values;
+  flag = fs_stage_values(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
+  m.arg[0] = &lam; m.arg[1] = theta; m.res[0] = constants;
+  if (!flag) flag = fs_constants(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
+  for (k = 0; k < GC_FS_M; ++k)
+    for (st = 0; st < 3; ++st)
+      for (i = 0; i < n_p; ++i) table[k * GC_FS_P + st * n_p + i] = values[(st * GC_FS_M + k) * n_p + i];
+  free(values);
+  gc_fs_free(&m);
+  return flag;
 }
 
 /* states[k * N ...] = the state after Poincare period k + 1 (k < periods) from x0 */
