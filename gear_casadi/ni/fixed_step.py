@@ -305,13 +305,10 @@ def fixed_step_integrator(
         else:
             try:
                 m = steps_per_period * system.excitation_period
-                rows = functions["step"].size1_in(1)
-                sizes = f"#define GC_FS_N {system.n_state}\n#define GC_FS_M {m}\n#define GC_FS_P {rows}\n"
-                # gnu89: CasADi's fmin/fmax are then the comparisons (one instruction each), not calls of
-                # libm's fmin/fmax (the same values for numbers; a NaN state stays NaN through the dead zone)
-                functions, library = compile_functions(
-                    {k: functions[k] for k in _LIBRARY_FUNCTIONS}, stem="fixed_step",
-                    cflags=(*DEFAULT_CFLAGS, "-std=gnu89"), extra_source=sizes + _DRIVER_SOURCE)
+                rows = functions["steps"].size1_in(1)
+                sizes = (f"#define GC_FS_N {system.n_state}\n#define GC_FS_M {m}\n#define GC_FS_P {rows}\n"
+                         f"#define GC_FS_U {_unroll(m)}\n")
+                functions, library = _compile(functions, sizes + _DRIVER_SOURCE)
                 used = "c"
             except (CompilerError, RuntimeError) as exc:
                 if backend == "c":
@@ -329,6 +326,23 @@ def fixed_step_integrator(
     with _CACHE_LOCK:
         _CACHE[key] = (system.rhs, integ)
     return integ
+
+
+#: The flags of the fixed-step library on top of DEFAULT_CFLAGS.  -fno-semantic-interposition lets gcc
+#: inline the generated helpers (CasADi's fmin/fmax: with -fPIC every exported function is otherwise
+#: called through the PLT); gnu89 makes those helpers the comparisons (one instruction each) rather than
+#: calls of libm's fmin/fmax (the same values for numbers; a NaN state stays NaN through the dead zone).
+#: Neither changes the arithmetic.  A compiler that rejects them gets DEFAULT_CFLAGS alone.
+_FAST_CFLAGS = ("-std=gnu89", "-fno-semantic-interposition")
+
+
+def _compile(functions: dict[str, ca.Function], extra_source: str):
+    library_functions = {k: functions[k] for k in _LIBRARY_FUNCTIONS}
+    try:
+        return compile_functions(library_functions, stem="fixed_step", cflags=(*DEFAULT_CFLAGS, *_FAST_CFLAGS),
+                                 extra_source=extra_source)
+    except CompilerError:
+        return compile_functions(library_functions, stem="fixed_step", extra_source=extra_source)
 
 
 def load_fixed_step_library(library: str | Path, *, system_name: str, n_state: int, excitation_period: int,
@@ -427,6 +441,16 @@ def _build_functions(system: MechanicalSystem, S: int) -> dict[str, ca.Function]
                         [ca.vertcat(x + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4), w + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4))])
 
     m = S * system.excitation_period
+    # the C loops call `unroll` steps at a time: theta, Lambda and the constants read once per call
+    unroll = _unroll(m)
+    cols = sym.sym("tables", 3 * n_p, unroll)
+    xu, zu = x, z
+    for j in range(unroll):
+        xu = step(xu, cols[:, j], cc, lam, th)
+        zu = stepw(zu, cols[:, j], cc, lam, th)
+    steps = ca.Function("fs_steps", [x, cols, cc, lam, th], [xu])
+    stepsw = ca.Function("fs_stepsw", [z, cols, cc, lam, th], [zu])
+
     X, L, TH, W = ca.MX.sym("x", n), ca.MX.sym("mesh_frequency"), ca.MX.sym("theta", n_theta), ca.MX.sym("w", n)
     TAB, C = ca.MX.sym("table", 3 * n_p, m), ca.MX.sym("constants", n_c)
     names = ["x", "mesh_frequency", "theta", "table", "constants"]
@@ -442,8 +466,13 @@ def _build_functions(system: MechanicalSystem, S: int) -> dict[str, ca.Function]
     stage_values = ca.Function("fs_stage_values", [TS, L, TH], [values.map(3 * m)(TS, L, TH)],
                                ["stage_times", "mesh_frequency", "theta"], ["values"])
     constants = ca.Function("fs_constants", [lam, th], [constant], ["mesh_frequency", "theta"], ["constants"])
-    return {"step": step, "stepw": stepw, "map1": map1, "tan1": tan1, "dense": dense, "stage_values": stage_values,
+    return {"steps": steps, "stepsw": stepsw, "map1": map1, "tan1": tan1, "dense": dense, "stage_values": stage_values,
             "constants": constants}
+
+
+def _unroll(steps: int) -> int:
+    """RK4 steps per call of the generated step in the C loops: 8, 4, 2 or 1, dividing ``steps``."""
+    return next(u for u in (8, 4, 2, 1) if steps % u == 0)
 
 
 def _with_blocks(functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
@@ -461,12 +490,13 @@ def _with_blocks(functions: dict[str, ca.Function]) -> dict[str, ca.Function]:
 
 
 #: The names of the functions the compiled library holds (the VM runs map1 and tan1 instead of the
-#: C loops of :data:`_DRIVER_SOURCE` around step and stepw).
-_LIBRARY_FUNCTIONS = ("step", "stepw", "dense", "stage_values", "constants")
+#: C loops of :data:`_DRIVER_SOURCE` around steps and stepsw: GC_FS_U RK4 steps each).
+_LIBRARY_FUNCTIONS = ("steps", "stepsw", "dense", "stage_values", "constants")
 
 #: The RK4 loops in C around the generated steps (appended to their library): one call runs all the
 #: periods of a sweep step, the inputs set once, a table column per step.  GC_FS_N (state size),
-#: GC_FS_M (steps per Poincare period) and GC_FS_P (rows of a table column) are defined before it,
+#: GC_FS_M (steps per Poincare period), GC_FS_P (rows of a table column) and GC_FS_U (steps per call
+#: of the generated function) are defined before it,
 #: so the loops are specialised to the model.  The tangent is renormalised after every period as
 #: fs_tan1 does (CasADi's norm_2: the square root of the dot product summed in order), so the
 #: results are those of the virtual machine's map1 / tan1 to the last bit.  Returns 0, or 1 when a
@@ -532,7 +562,7 @@ CASADI_SYMBOL_EXPORT int gc_fs_advance(const casadi_real* x0, casadi_real lam, c
   casadi_real x[2][GC_FS_N];
   casadi_int sz_arg, sz_res, sz_iw, sz_w, k, j, i, cur = 0;
   int flag = 0;
-  fs_step_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  fs_steps_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   if (!gc_fs_alloc(&m, sz_arg, sz_res, sz_iw, sz_w)) {
     gc_fs_free(&m);
     return 2;
@@ -540,9 +570,9 @@ CASADI_SYMBOL_EXPORT int gc_fs_advance(const casadi_real* x0, casadi_real lam, c
   for (i = 0; i < GC_FS_N; ++i) x[0][i] = x0[i];
   m.arg[2] = constants; m.arg[3] = &lam; m.arg[4] = theta;
   for (k = 0; k < periods && !flag; ++k) {
-    for (j = 0; j < GC_FS_M && !flag; ++j) {
+    for (j = 0; j < GC_FS_M && !flag; j += GC_FS_U) {
       m.arg[0] = x[cur]; m.arg[1] = table + j * GC_FS_P; m.res[0] = x[1 - cur];
-      flag = fs_step(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
+      flag = fs_steps(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
       cur = 1 - cur;
     }
     for (i = 0; i < GC_FS_N; ++i) states[k * GC_FS_N + i] = x[cur][i];
@@ -561,7 +591,7 @@ CASADI_SYMBOL_EXPORT int gc_fs_advance_tangent(const casadi_real* x0, const casa
   casadi_real z[2][2 * GC_FS_N], r, g;
   casadi_int sz_arg, sz_res, sz_iw, sz_w, k, j, i, cur = 0;
   int flag = 0;
-  fs_stepw_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+  fs_stepsw_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
   if (!gc_fs_alloc(&m, sz_arg, sz_res, sz_iw, sz_w)) {
     gc_fs_free(&m);
     return 2;
@@ -572,9 +602,9 @@ CASADI_SYMBOL_EXPORT int gc_fs_advance_tangent(const casadi_real* x0, const casa
   }
   m.arg[2] = constants; m.arg[3] = &lam; m.arg[4] = theta;
   for (k = 0; k < periods && !flag; ++k) {
-    for (j = 0; j < GC_FS_M && !flag; ++j) {
+    for (j = 0; j < GC_FS_M && !flag; j += GC_FS_U) {
       m.arg[0] = z[cur]; m.arg[1] = table + j * GC_FS_P; m.res[0] = z[1 - cur];
-      flag = fs_stepw(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
+      flag = fs_stepsw(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
       cur = 1 - cur;
     }
     r = 0;
