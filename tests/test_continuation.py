@@ -178,7 +178,7 @@ def test_compiled_equations_trace_the_same_branch(system, tmp_path, monkeypatch)
     if shutil.which("gcc") is None:
         pytest.skip("gcc not available")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    vm = frequency_response(system, start=4.2, stop=3.6, harmonics=6).branches[0]
+    vm = frequency_response(system, start=4.2, stop=3.6, harmonics=6, compiled=False).branches[0]
     c = frequency_response(system, start=4.2, stop=3.6, harmonics=6, compiled=True).branches[0]
     assert len(c) == len(vm)
     np.testing.assert_allclose(c.coefficients, vm.coefficients, atol=1e-10)

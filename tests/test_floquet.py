@@ -501,7 +501,7 @@ def test_compiled_product_matches_the_numpy_kernels(baseline, lam, eta):
     orbit = solve_orbit(baseline, lam, harmonics=R, period_multiple=eta)
     assert orbit.success
     c = FloquetSolver(baseline, period_multiple=eta, harmonics=R, compiled=True)
-    vm = FloquetSolver(baseline, period_multiple=eta, harmonics=R)
+    vm = FloquetSolver(baseline, period_multiple=eta, harmonics=R, compiled=False)
     assert c.compiled and c._folds is not None and not vm.compiled
     rc, rv = c.compute(orbit.coefficients, lam), vm.compute(orbit.coefficients, lam)
     assert rc.steps == rv.steps

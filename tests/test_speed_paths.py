@@ -111,7 +111,7 @@ BEFORE = [("period-doubling", 3.924341528), ("period-doubling", 3.508661213), ("
 def test_the_1T_branch_is_the_same_on_every_path(system):
     opts = ContinuationOptions(cross_check=False)
     fast = frequency_response(system, start=4.5, stop=0.5, harmonics=12, compiled=True, options=opts).branches[0]
-    vm = frequency_response(system, start=4.5, stop=0.5, harmonics=12, options=opts).branches[0]
+    vm = frequency_response(system, start=4.5, stop=0.5, harmonics=12, compiled=False, options=opts).branches[0]
     assert len(fast) == len(vm) == 165
     np.testing.assert_allclose(fast.coefficients, vm.coefficients, rtol=0, atol=1e-9)
     # the compiled product and the numpy kernels may settle on different step counts
@@ -185,7 +185,7 @@ def test_switching_offsets_enter_the_roots_on_both_paths(system):
     offset = ca.Function("switching_offset", [t, lam, th], [ca.vertcat(*[wave] * n_switch)])
     shifted = dataclasses.replace(system, switching_offset=offset)
     compiled = FloquetSolver(shifted, period_multiple=1, harmonics=12, compiled=True)
-    plain = FloquetSolver(shifted, period_multiple=1, harmonics=12)
+    plain = FloquetSolver(shifted, period_multiple=1, harmonics=12, compiled=False)
     mesh = 0.7
     C = solve_orbit(system, mesh, harmonics=12).coefficients
     omega = mesh / system.excitation_period
