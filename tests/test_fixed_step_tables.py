@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import gear_casadi as gc
+from gear_casadi.errors import ParameterError
 from gear_casadi.ni.fixed_step import fixed_step_integrator
 
 
@@ -49,3 +50,41 @@ def test_tangent_run_follows_the_same_states():
     np.testing.assert_array_equal(run.states, integ.advance(x0, 1.3, 4))
     assert np.linalg.norm(run.tangent) == pytest.approx(1.0, rel=1e-14)
     assert np.all(np.isfinite(run.log_growth))
+
+
+def test_a_compiler_rejecting_the_fast_flags_gets_the_default_ones(monkeypatch, tmp_path):
+    from gear_casadi import native
+    from gear_casadi.ni import fixed_step
+
+    if native.find_compiler() is None:
+        pytest.skip("no C compiler")
+    real, seen = native.compile_functions, []
+
+    def picky(functions, **kw):
+        seen.append(tuple(kw.get("cflags", native.DEFAULT_CFLAGS)))
+        if "-std=gnu89" in seen[-1]:
+            raise native.CompilerError("cc: unknown option -std=gnu89")
+        return real(functions, **kw)
+
+    monkeypatch.setenv("GEAR_CASADI_CACHE", str(tmp_path))
+    monkeypatch.setattr(fixed_step, "compile_functions", picky)
+    monkeypatch.setattr(fixed_step, "_CACHE", {})
+    system = gc.load_model(gc.shipped_model_path("gear_pair")).system()
+    integ = fixed_step_integrator(system, steps_per_period=16)
+    assert integ.backend == "c" and seen == [(*native.DEFAULT_CFLAGS, *fixed_step._FAST_CFLAGS),
+                                             native.DEFAULT_CFLAGS]
+    x0 = [0.5, 0.1]
+    np.testing.assert_allclose(integ.advance(x0, 1.1, 2), plain_rk4(system, x0, 1.1, 16, 2), rtol=1e-12, atol=1e-12)
+
+
+def test_auto_backend_without_a_compiler_is_the_vm(monkeypatch):
+    from gear_casadi import native
+    from gear_casadi.ni import fixed_step
+
+    monkeypatch.setattr(native, "find_compiler", lambda compiler=None: None)
+    monkeypatch.setattr(fixed_step, "find_compiler", lambda compiler=None: None)
+    monkeypatch.setattr(fixed_step, "_CACHE", {})
+    system = gc.load_model(gc.shipped_model_path("gear_pair")).system()
+    assert fixed_step_integrator(system, steps_per_period=16).backend == "vm"
+    with pytest.raises(ParameterError, match="backend=.c. needs a C compiler"):
+        fixed_step_integrator(system, steps_per_period=16, backend="c")

@@ -47,7 +47,7 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
-from ..native import DEFAULT_CFLAGS, CompilerError, c_function, compile_functions, find_compiler
+from ..native import DEFAULT_CFLAGS, CompilerError, c_function, compile_functions, find_compiler, resolve_compiled
 
 __all__ = [
     "DEFAULT_STEPS_PER_PERIOD",
@@ -298,10 +298,10 @@ def fixed_step_integrator(
     functions = _build_functions(system, steps_per_period)
     library = None
     used = "vm"
-    if backend in ("auto", "c"):
+    # the backend as the solvers' compiled= ("auto": C where a compiler exists)
+    if resolve_compiled({"auto": "auto", "c": True, "vm": False}[backend]):
         if find_compiler() is None:
-            if backend == "c":
-                raise ParameterError("backend='c' needs a C compiler (gcc) on PATH; use backend='vm'")
+            raise ParameterError("backend='c' needs a C compiler (gcc) on PATH; use backend='vm'")
         else:
             try:
                 m = steps_per_period * system.excitation_period
