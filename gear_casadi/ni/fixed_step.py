@@ -12,18 +12,25 @@ so one compiled function serves every Lambda and every parameter vector theta
 call of the period map advances ``excitation_period`` mesh periods, i.e. from
 one Poincare section t = k P (P = 2 pi excitation_period / Lambda) to the next.
 
-The period map is ``fold``-ed over the steps and ``mapaccum``-ed over blocks
-of 1, 8 and 64 periods; the variational equation dw/dtau = T (df/dx) w is
+The excitation (mesh stiffness, forcing, transmission error) does not depend on
+the state, so it is tabulated: the parts of the right-hand side that depend on
+(tau, Lambda, theta) only are evaluated once per run at the RK4 stage times of
+one Poincare period (they repeat every period) and the steps read them from the
+table (:func:`_split_excitation`); the numbers are those of evaluating them at
+every stage, to the last bit.  The variational equation dw/dtau = T (df/dx) w is
 integrated by the same RK4 stages (which makes w the exact derivative of the
 discrete map), renormalised at the end of every period, and its log growth
 returned, so the largest Lyapunov exponent comes out of the same loop.
 
-The functions are generated to C with CasADi's code generator and compiled
-with ``gcc -O2 -shared -fPIC`` when gcc exists; the library is cached in
-``$GEAR_CASADI_CACHE`` (else ``$XDG_CACHE_HOME/gear_casadi``, else
-``~/.cache/gear_casadi``) under a hash of the generated source, and loaded with
-``casadi.external``.  Without a compiler the same Functions run on CasADi's
-virtual machine (same results, ~10x slower).
+The step functions are generated to C with CasADi's code generator (straight-line
+code specialised to the model's sizes) and compiled with gcc when it exists
+(``_FAST_CFLAGS``), together with a C loop over the steps and periods
+(``_DRIVER_SOURCE``), so one call of :meth:`FixedStepIntegrator.advance` runs
+a whole sweep step.  The library is cached in ``$GEAR_CASADI_CACHE`` (else
+``$XDG_CACHE_HOME/gear_casadi``, else ``~/.cache/gear_casadi``) under a hash of
+the generated source, and loaded with ``casadi.external`` and ctypes.  Without a
+compiler the CasADi virtual machine runs the same steps (``fold`` over the steps,
+``mapaccum`` over blocks of periods; same results, ~70x slower).
 
 Accuracy (docs/ni_studies.md): the right-hand side of a dead-zone model is
 continuous but its derivative jumps at the switching surfaces, so each crossing
@@ -368,7 +375,7 @@ def _with_theta(integ: FixedStepIntegrator, system: MechanicalSystem) -> FixedSt
     )
 
 
-def _split_excitation(fs, xs, ts, lam, th):
+def _split_excitation(fs, ts, lam, th):
     """The right-hand side with its x-independent parts taken out, for tables.
 
     CasADi's ``extract_parametric`` takes out every largest subexpression of ``fs`` that depends on
@@ -412,13 +419,13 @@ def _build_functions(system: MechanicalSystem, S: int) -> dict[str, ca.Function]
     n = system.n_state
     n_theta = int(np.size(system.theta))
     sym = ca.SX if system.rhs.is_a("SXFunction") else ca.MX
-    tau, lam, th = sym.sym("tau"), sym.sym("mesh_frequency"), sym.sym("theta", n_theta)
+    lam, th = sym.sym("mesh_frequency"), sym.sym("theta", n_theta)
     T = 2 * np.pi / lam  # mesh period; the right-hand side is scaled by it
     h = 1.0 / S
 
     xs, ws, ts = sym.sym("xs", n), sym.sym("ws", n), sym.sym("ts")
     fs = T * system.rhs(xs, ts * T, lam, th)
-    expr, p, timed, c, constant = _split_excitation(fs, xs, ts, lam, th)
+    expr, p, timed, c, constant = _split_excitation(fs, ts, lam, th)
     n_p, n_c = p.numel(), c.numel()
     aug = ca.Function("aug", [xs, ws, p, c, lam, th], [expr, ca.jtimes(expr, xs, ws)])
     plain = ca.Function("plain", [xs, p, c, lam, th], [expr])
