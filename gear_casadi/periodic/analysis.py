@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .compiled import compiled_hb_functions
+from .compiled import AUTO_COMPILE_MAX_SIZE, compiled_hb_functions
 from .continuation import ContinuationOptions, _Problem, _stability_method, continue_branch
 from ..model.system import MechanicalSystem
 from ..errors import ConvergenceError, ParameterError
@@ -80,7 +80,10 @@ def _as_system(model_or_system) -> MechanicalSystem:
 def _hb(system, *, harmonics, period_multiple, samples=None, compiled="auto"):
     """The harmonic-balance functions, compiled to C (cached) or in CasADi's VM (:func:`~gear_casadi.native.resolve_compiled`)."""
     kw = dict(harmonics=harmonics, period_multiple=period_multiple, samples=samples)
-    return compiled_or_vm(compiled, lambda: compiled_hb_functions(system, **kw), lambda: hb_functions(system, **kw),
+    vm = hb_functions(system, **kw)
+    if compiled == "auto" and vm.samples * (2 * vm.harmonics + 1) > AUTO_COMPILE_MAX_SIZE:
+        return vm  # gcc would take minutes on the DFT tables of so large a series (the VM costs none)
+    return compiled_or_vm(compiled, lambda: compiled_hb_functions(system, **kw, hb=vm), lambda: vm,
                           what="the harmonic-balance functions")
 
 

@@ -292,6 +292,13 @@ def _positive_int(value, name: str) -> int:
     return value
 
 
+#: ``compiled="auto"`` compiles a harmonic-balance series only up to this many samples x
+#: coefficients (Q (2R+1)): the DFT tables are written into the C source, and gcc took 2 s at
+#: R = 24 (Q = 256), 17 s at R = 96 (Q = 1024) and minutes on the 310 MB source of R = 248
+#: (Q = 3968, a train whose excitation repeats every 62 mesh periods).  Past it "auto" keeps the VM.
+AUTO_COMPILE_MAX_SIZE = 1 << 18
+
+
 def compiled_hb_functions(
     system: MechanicalSystem,
     *,
