@@ -204,13 +204,13 @@ def test_lambda_1_from_rest_settles_on_1t_motion(baseline):
 
 
 def test_strict_detection_tolerance_sees_integration_noise(baseline):
-    # The Poincaré samples of a settled 1T motion scatter by ~1e-7 at rtol 1e-8:
-    # the automatic tolerance sits above that, a tolerance below it finds no period.
+    # The Poincaré samples of a settled 1T motion scatter by ~1e-7 at rtol 1e-8: a
+    # tolerance below that scatter is raised above the measured noise (never to a
+    # wrong period by a chance match of a long shift).
     auto = simulate(baseline, 1.0, transient=200, periods=32)
     strict = simulate(baseline, 1.0, transient=200, periods=32, period_atol=1e-12, period_rtol=0.0)
-    assert auto.period_multiple == 1
-    assert strict.period_multiple != 1
-    assert 1e-12 < strict.period_mismatch < auto.period_tolerance
+    assert auto.period_multiple == 1 and strict.period_multiple == 1
+    assert 1e-12 < strict.period_mismatch <= strict.period_tolerance < auto.period_tolerance
 
 
 def test_aperiodic_path_analyses_the_whole_record(orbit_2t, baseline):
@@ -285,7 +285,7 @@ def test_progress_meter_object_gets_fractions(baseline):
             self.seen.append((fraction, text))
 
     meter = Meter()
-    simulate(baseline, 3.8, transient=50, periods=50, progress=meter)
+    simulate(baseline, 3.8, transient=50, periods=50, progress=meter, max_transient=50)  # no extension
     assert meter.seen == [(0.5, "50/100 mesh periods"), (1.0, "100/100 mesh periods")]
 
 

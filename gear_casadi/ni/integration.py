@@ -40,7 +40,7 @@ from ..errors import ParameterError
 from ..interrupt import guard
 from ..progress import as_meter
 from ..limits import check_integration_size, check_mesh_frequency, check_tolerance
-from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
+from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodStatus, detect_period_multiple
 
 __all__ = [
     "DEFAULT_ATOL",
@@ -49,6 +49,7 @@ __all__ = [
     "DEFAULT_SAMPLES_PER_PERIOD",
     "DEFAULT_TRANSIENT",
     "METHODS",
+    "SETTLE_FACTOR",
     "SimulationResult",
     "flow_map",
     "simulate",
@@ -72,6 +73,8 @@ _MAX_NUM_STEPS = 200_000
 # 20-40 x rtol for the baseline model; the automatic detection tolerance sits
 # above that noise (see _auto_period_atol).
 _NOISE_FACTOR = 100.0
+# By default a transient that has not died is extended up to this many times the one asked for.
+SETTLE_FACTOR = 4
 
 
 # ---------------------------------------------------------------------------
@@ -258,6 +261,16 @@ class SimulationResult(ValueEquality):
     period_mismatch, period_tolerance : float
         Largest ``|x_{k+eta} - x_k|`` for the eta found (the smallest over all
         tried when none passed) and the threshold it was compared with.
+    period_status : str
+        ``"periodic"``, ``"aperiodic"`` (no period <= ``max_period`` and nothing
+        converging: chaotic or quasi-periodic) or ``"not settled"`` (the Poincaré
+        samples were still converging when ``max_transient`` was used up; the
+        values of :class:`~gear_casadi.ni.periodicity.PeriodStatus`); ``""`` after
+        a failed integration.
+    period_decay : float
+        Factor by which the best-matching shift's mismatch fell per excitation
+        period over the record (1 = flat; < 1 = still settling); NaN when a
+        period was found or the integration failed.
     analysis_periods : int
         Mesh periods spanned by the Fourier window: ``eta * excitation_period``
         for a periodic motion, the whole record otherwise.
@@ -280,7 +293,8 @@ class SimulationResult(ValueEquality):
     max_period : int
         Largest eta the detection tried.
     transient, periods, samples_per_period : int
-        Mesh periods discarded, mesh periods recorded, samples per mesh period.
+        Mesh periods discarded (the transient asked for, extended while the
+        motion had not settled), mesh periods recorded, samples per mesh period.
     rtol, atol, method :
         The CVODES settings used.
     n_steps : int
@@ -304,6 +318,8 @@ class SimulationResult(ValueEquality):
     period_mismatch: float
     period_tolerance: float
     max_period: int
+    period_status: str
+    period_decay: float
     analysis_periods: int
     fundamental: float
     mean: np.ndarray
@@ -380,6 +396,8 @@ class SimulationResult(ValueEquality):
             "period_mismatch": _plain(self.period_mismatch),
             "period_tolerance": _plain(self.period_tolerance),
             "max_period": self.max_period,
+            "period_status": self.period_status,
+            "period_decay": _plain(self.period_decay),
             "analysis_periods": self.analysis_periods,
             "fundamental": self.fundamental,
             "mean": _plain_list(self.mean),
@@ -432,6 +450,7 @@ def simulate(
     atol: float = DEFAULT_ATOL,
     method: str = "adams",
     progress=None,
+    max_transient: int | None = None,
 ) -> SimulationResult:
     """Integrate from ``initial``, discard a transient, record and analyse the motion.
 
@@ -456,6 +475,14 @@ def simulate(
         progress: None or a meter of :mod:`gear_casadi.progress`: its
             ``update(fraction, text)`` is called after every chunk of 50 mesh
             periods ("done/total mesh periods"); closing it is the caller's.
+        max_transient: longest transient (mesh periods, a multiple of the
+            excitation period, >= ``transient``) allowed while the motion has
+            not settled: when the period detection finds the Poincaré samples
+            still converging (status "not settled"), the record is counted as
+            transient and a new one of ``periods`` mesh periods is integrated,
+            until the motion settles or the next record would pass this limit.
+            None: ``SETTLE_FACTOR`` (4) times ``transient``; ``transient`` to
+            never extend it.
 
     Returns
         a :class:`SimulationResult`.  The mean, Fourier coefficients, amplitudes
@@ -484,6 +511,15 @@ def simulate(
         period_atol = _check_nonnegative("period_atol", period_atol)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     check_integration_size(periods, transient, samples, system.n_state)
+    if max_transient is None:
+        max_transient = SETTLE_FACTOR * transient
+    else:
+        max_transient = _check_int("max_transient", max_transient, minimum=0)
+        if max_transient % E:
+            raise ParameterError(f"max_transient must be a multiple of the excitation period ({E} mesh periods "
+                                 f"for this model), got {max_transient}")
+        if max_transient < transient:
+            raise ParameterError(f"max_transient must be >= transient ({transient}), got {max_transient}")
     method = _check_method(method)
     report = _progress_reporter(progress)
     n = system.n_state
@@ -503,7 +539,7 @@ def simulate(
     p = np.concatenate([[lam], np.asarray(system.theta, dtype=float)])
 
     chunk = max(E, (_CHUNK_PERIODS // E) * E)
-    total = transient + periods
+    total = transient + periods  # grows when the transient is extended
     done = 0
     n_steps = 0
     failure = None
@@ -538,34 +574,48 @@ def simulate(
         done += span
         report(done, total)
 
-    # Record: dense samples, the start point included.
-    blocks = [x_cur[None, :]] if failure is None else []
-    recorded = 0
-    while failure is None and recorded < periods:
-        span = min(chunk, periods - recorded)
-        xs = run(span, span * samples, x_cur)
-        if xs is None:
-            break
-        blocks.append(xs.T)
-        x_cur = xs[:, -1]
-        recorded += span
-        done += span
-        report(done, total)
+    N = system.n_dof
+    while True:
+        # Record: dense samples, the start point included.
+        blocks = [x_cur[None, :]] if failure is None else []
+        recorded = 0
+        while failure is None and recorded < periods:
+            span = min(chunk, periods - recorded)
+            xs = run(span, span * samples, x_cur)
+            if xs is None:
+                break
+            blocks.append(xs.T)
+            x_cur = xs[:, -1]
+            recorded += span
+            done += span
+            report(done, total)
 
-    x = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n))
+        x = np.concatenate(blocks, axis=0) if blocks else np.zeros((0, n))
+        poincare = x[:: samples * E].copy()
+        analysis = _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
+                            period_atol if period_atol is not None else _auto_period_atol(poincare, rtol, atol),
+                            complete=failure is None)
+        # A transient that has not died: the record becomes transient, a new one follows.
+        if analysis["period_status"] != PeriodStatus.NOT_SETTLED or transient + periods > max_transient:
+            break
+        transient += periods
+        total += periods
+
     tau = transient + np.arange(len(x)) / samples
     T = 2.0 * math.pi / lam
-    poincare = x[:: samples * E].copy()
-
-    N = system.n_dof
-    analysis = _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
-                        period_atol if period_atol is not None else _auto_period_atol(poincare, rtol, atol),
-                        complete=failure is None)
     if failure is None:
         eta = analysis["period_multiple"]
-        message = (f"{eta}T motion: Poincaré samples repeat every {eta} excitation period(s)" if eta is not None
-                   else f"no period <= {max_period} within tolerance (aperiodic or not settled); "
-                        f"analysed over the whole record of {periods} mesh periods")
+        status = analysis["period_status"]
+        if eta is not None:
+            message = f"{eta}T motion: Poincaré samples repeat every {eta} excitation period(s)"
+        elif status == PeriodStatus.NOT_SETTLED:
+            message = (f"not settled after a transient of {transient} mesh periods: the Poincaré samples "
+                       f"still converge (mismatch x {analysis['period_decay']:.4g} per excitation period, "
+                       f"smallest {analysis['period_mismatch']:.2g} > tolerance {analysis['period_tolerance']:.2g}); "
+                       f"give a longer transient (max_transient {max_transient})")
+        else:
+            message = (f"aperiodic: no period <= {max_period} within tolerance and no convergence; "
+                       f"analysed over the whole record of {periods} mesh periods")
     else:
         message = failure
     return SimulationResult(
@@ -594,6 +644,7 @@ def _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
     nan = float("nan")
     empty = {
         "period_multiple": None, "period_mismatch": nan, "period_tolerance": nan, "max_period": max_period,
+        "period_status": "", "period_decay": nan,
         "analysis_periods": max(recorded, 1), "fundamental": lam / max(recorded, 1),
         "mean": np.full(N, nan), "coefficients": np.full((N, 1), nan), "orders": np.zeros(0),
         "amplitudes": np.zeros((N, 0)), "rms": np.full(N, nan),
@@ -610,6 +661,7 @@ def _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
     return {
         "period_multiple": det.period_multiple, "period_mismatch": det.mismatch,
         "period_tolerance": det.tolerance, "max_period": max_period,
+        "period_status": det.status, "period_decay": nan if det.period_multiple is not None else det.decay,
         "analysis_periods": window, "fundamental": lam / window,
         "mean": coeffs[:, 0].copy(), "coefficients": coeffs,
         "orders": np.arange(1, R + 1) / window,
