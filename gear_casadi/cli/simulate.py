@@ -7,8 +7,10 @@ import sys
 import numpy as np
 
 from ..ni.integration import (
-    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
+    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS,
+    SETTLE_FACTOR, simulate,
 )
+from ..ni.periodicity import PeriodStatus
 from ..progress import TextProgress
 from ._common import (
     STATE_HELP, STATE_METAVAR, add_model_argument, check_outputs, check_state, contact_summary, coordinate_backlash,
@@ -40,6 +42,10 @@ def register(sub) -> None:
                    help=f"record samples per mesh period (default {DEFAULT_SAMPLES_PER_PERIOD})")
     p.add_argument("--max-period", type=positive_int, default=64, metavar="ETA",
                    help="largest period multiple tried by the period detection (default 64)")
+    p.add_argument("--max-transient", type=nonnegative_int, default=None, metavar="M",
+                   help="longest transient while the Poincaré samples still converge: the record is counted as "
+                        "transient and integrated again until the motion settles, up to M mesh periods; a "
+                        f"motion not settled by then exits 1 (default {SETTLE_FACTOR} x --transient)")
     p.add_argument("--rtol", type=positive_float, default=DEFAULT_RTOL, help=f"CVODES rtol (default {DEFAULT_RTOL:g})")
     p.add_argument("--atol", type=positive_float, default=DEFAULT_ATOL, help=f"CVODES atol (default {DEFAULT_ATOL:g})")
     p.add_argument("--method", choices=METHODS, default="adams", help="CVODES multistep method (default adams)")
@@ -60,7 +66,7 @@ def summary(model, result, system=None) -> dict:
     ``rms`` are lists in this order), ``min`` and ``max`` per coordinate, per element
     (``elements``) ``contact_loss`` and ``back_contact``, and ``dynamic_factor``
     ``{mesh: largest mesh force / static mesh force}`` over the recorded samples (None for
-    a dimensionless model or a failed integration).
+    a dimensionless model, a failed integration or a motion not settled).
     """
     out = {"model": model.name, "source": model.source}
     out.update(result.to_dict(max_order=_MAX_ORDER))
@@ -73,7 +79,7 @@ def summary(model, result, system=None) -> dict:
         system = model.system() if system is None else system
         out.update(contact_summary(model, result.x, times=result.t, mesh_frequency=result.mesh_frequency,
                                    system=system))
-        if result.success and len(result.x) >= 2:
+        if result.success and result.period_status != PeriodStatus.NOT_SETTLED and len(result.x) >= 2:
             from ..model.forces import dynamic_factors
 
             system = model.system() if system is None else system
@@ -135,8 +141,13 @@ def _text(model, result, s: dict) -> str:
     if result.period_multiple is not None:
         lines.append(f"motion: {result.period_multiple}T (Poincaré mismatch {result.period_mismatch:.2g} "
                      f"<= tolerance {result.period_tolerance:.2g})")
+    elif result.period_status == PeriodStatus.NOT_SETTLED:
+        lines.append(f"motion: NOT SETTLED after a transient of {result.transient} T: the Poincaré samples still "
+                     f"converge (mismatch x {result.period_decay:.4g} per period; smallest "
+                     f"{result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
+                     f"analysed over the whole record; give a longer --transient or --max-transient")
     else:
-        lines.append(f"motion: no period <= {result.max_period} within tolerance, aperiodic or not settled "
+        lines.append(f"motion: aperiodic, no period <= {result.max_period} within tolerance and no convergence "
                      f"(smallest mismatch {result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
                      f"analysed over the whole record")
     lines += [
@@ -149,9 +160,13 @@ def _text(model, result, s: dict) -> str:
     if coordinate_backlash(model) is not None:  # element i is coordinate i: one aligned row
         lines.append(f"{'contact loss (|p| < b somewhere)':42s}"
                      + "  ".join(f"{str(v):>12s}" for v in s["contact_loss"]))
+        lines.append(f"{'back-side impacts (p < -b somewhere)':42s}"
+                     + "  ".join(f"{str(v):>12s}" for v in s["back_contact"]))
     else:  # elements named apart from the coordinates (mesh1 of p1, ...), or mapped onto them
         lines.append(f"{'contact loss (|delta| < b somewhere)':42s}"
                      + ", ".join(f"{e} {v}" for e, v in zip(s["elements"], s["contact_loss"])))
+        lines.append(f"{'back-side impacts (delta < -b somewhere)':42s}"
+                     + ", ".join(f"{e} {v}" for e, v in zip(s["elements"], s["back_contact"])))
     if s.get("dynamic_factor"):
         lines.append(f"{'dynamic factor (max mesh force / static)':42s}"
                      + ", ".join(f"{k} {v:.4g}" for k, v in s["dynamic_factor"].items()))
@@ -184,7 +199,7 @@ def run(args) -> int:
         result = simulate(
             system, args.mesh_frequency, periods=args.periods, transient=args.transient, initial=args.initial,
             samples_per_period=args.samples_per_period, max_period=args.max_period, rtol=args.rtol,
-            atol=args.atol, method=args.method, progress=meter,
+            atol=args.atol, method=args.method, progress=meter, max_transient=args.max_transient,
         )
     finally:
         if meter is not None:
@@ -209,6 +224,10 @@ def run(args) -> int:
         save_figure(fig, args.plot)
         plt.close(fig)
     if not result.success:
+        print(f"numerical failure: {result.message}", file=sys.stderr)
+        return 1
+    if result.period_status == PeriodStatus.NOT_SETTLED:
+        # no period can be trusted: the answer is "integrate longer", not a motion
         print(f"numerical failure: {result.message}", file=sys.stderr)
         return 1
     return 0
