@@ -22,6 +22,9 @@ __all__ = [
 #: Mesh frequencies are in units of omega_c, near which the natural frequencies lie; a run at
 #: 10^4 omega_c resolves nothing of the train (and 1e308 overflows the first sine).
 MAX_MESH_FREQUENCY = 1e4
+#: ... and one at 10^-4 omega_c is quasi-static, with mesh periods CVODES cannot step through
+#: (1e-300 makes its first step vanish: t + h == t).
+MIN_MESH_FREQUENCY = 1e-4
 #: Longer periods than 64 excitation periods are not told apart from aperiodic motion by the
 #: period detection, and a harmonic-balance system that long is beyond use.
 MAX_PERIOD_MULTIPLE = 64
@@ -41,13 +44,16 @@ def _gib(n: float) -> str:
 
 
 def check_mesh_frequency(value, name: str = "mesh_frequency") -> float:
-    """A mesh frequency in (0, MAX_MESH_FREQUENCY], as float; ParameterError otherwise."""
+    """A mesh frequency in [MIN_MESH_FREQUENCY, MAX_MESH_FREQUENCY], as float; ParameterError otherwise."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ParameterError(f"{name} must be a positive number, got {value!r}")
     x = float(value)
     if not (math.isfinite(x) and 0 < x <= MAX_MESH_FREQUENCY):
         raise ParameterError(f"{name} must be in (0, {MAX_MESH_FREQUENCY:g}] (units of omega_c, near which the "
                              f"natural frequencies lie), got {value!r}")
+    if x < MIN_MESH_FREQUENCY:
+        raise ParameterError(f"{name} must be at least {MIN_MESH_FREQUENCY:g} (units of omega_c; below it a mesh "
+                             f"period is too long to integrate), got {value!r}")
     return x
 
 

@@ -160,10 +160,16 @@ def check_state(option: str, values, system) -> None:
     Takes the option's name as typed (``"--initial"``), the parsed numbers and the
     MechanicalSystem; the message names the option, the expected count and the states.
     """
+    from ..ni.integration import MAX_INITIAL_STATE
+
     if values is not None and len(values) != system.n_state:
         raise ParameterError(
             f"{option}: expected {system.n_state} comma-separated numbers, {system.n_dof} coordinates then "
             f"{system.n_dof} velocities ({','.join(system.state_names)}), got {len(values)}")
+    if values is not None and not all(math.isfinite(v) and abs(v) <= MAX_INITIAL_STATE for v in values):
+        # larger states only overflow the integrator, which then floods stderr before failing
+        raise ParameterError(f"{option}: expected finite numbers of magnitude at most {MAX_INITIAL_STATE:g} "
+                             f"(units of b_c), got {','.join(f'{v:g}' for v in values)}")
 
 
 def coordinate_index(option: str, text, names) -> int:

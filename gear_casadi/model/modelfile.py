@@ -408,7 +408,9 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
         dim = _parse_dimensional(doc, v)
         with np.errstate(all="ignore"):  # overflow is reported below, by field
             reduction = reduce_dimensional(dim)
-        check_reduced(v, reduction.parameters.system_parameters(), _DIMENSIONAL_SOURCES, reduction.static_mesh_force)
+            force_scale = np.asarray(dim.mean_stiffness, dtype=float) * dim.length_scale
+        check_reduced(v, reduction.parameters.system_parameters(), _DIMENSIONAL_SOURCES, reduction.static_mesh_force,
+                      force_scale)
         return GearTrainModel(
             name=name, form="dimensional", system_parameters=reduction.parameters.system_parameters(),
             parameters=reduction.parameters, dimensional=dim, reduction=reduction, source=source,

@@ -798,10 +798,12 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
         if w[j] == 0:
             r.fail("load.balance", f"shaft {balance!r} does not turn: its torque does no work and cannot balance "
                                    "the train; expected a shaft that turns")
-        others = sum(torque[i] * w[i] for i in range(len(names)) if i != j)
-        torque[j] = -others / w[j]
-    power = float(torque @ w)
-    balanced = abs(power) <= _BALANCE_RTOL * max(float(np.max(np.abs(torque * w))), 1e-300)
+        with np.errstate(all="ignore"):  # a torque that overflows is reported by check_reduced, by field
+            others = sum(torque[i] * w[i] for i in range(len(names)) if i != j)
+            torque[j] = -others / w[j]
+    with np.errstate(all="ignore"):
+        power = float(torque @ w)
+        balanced = abs(power) <= _BALANCE_RTOL * max(float(np.max(np.abs(torque * w))), 1e-300)
     T = np.array([torque[names.index(n)] if n in shafts else 0.0 for n in free])
     tl = max((len(shafts[n].torque_harmonics) for n in free if n in shafts), default=0)
     Th = np.zeros((len(free), tl, 2))
@@ -812,7 +814,8 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
 
     with np.errstate(all="ignore"):  # overflow is reported below, by field
         params, static, extra_info = _dimensionless(R, J, k, c, scale, wc, T, Th, elements, ratios, coords)
-    check_reduced(v, params, _TOPOLOGY_SOURCES, static)
+        force_scale = k * scale
+    check_reduced(v, params, _TOPOLOGY_SOURCES, static, force_scale)
     u = np.array([float(speed[n]) for n in free])  # the running motion in running-direction rotations
     red = TopologyReduction(
         shaft_names=tuple(names), free_shafts=tuple(free), shaft_speeds=tuple(speed[n] for n in names),

@@ -338,12 +338,15 @@ MAX_COEFFICIENT = 1e12
 MAX_FREQUENCY_SPREAD = 1e6
 
 
-def check_reduced(v: "_Validator", params, sources: Mapping[str, Sequence[str]], static_force=None) -> None:
+def check_reduced(v: "_Validator", params, sources: Mapping[str, Sequence[str]], static_force=None,
+                  force_scale=None) -> None:
     """Fail unless a reduction gave finite, bounded coefficients and a positive-definite stiffness.
 
     Takes the validator, the general dimensionless parameters, ``sources`` (coefficient name
     -> the fields it is made of, named in the message; the first is the error's field) and
-    optionally the static element forces.  Raises ModelFileError naming those fields.
+    optionally the static element forces and the element force scales k_e s_e (N per unit
+    dimensionless deflection, computed under ``np.errstate``: an overflow is an inf here, not
+    a warning).  Raises ModelFileError naming those fields.
     """
     def fail(name, what):
         fields = list(sources.get(name, ())) or [None]
@@ -371,3 +374,6 @@ def check_reduced(v: "_Validator", params, sources: Mapping[str, Sequence[str]],
         fields = list(sources.get("force", ()))
         v.fail(fields[0] if fields else None, "the static mesh forces are not finite; expected finite torques and "
                                               "stiffnesses")
+    if force_scale is not None and not np.all(np.isfinite(force_scale)):
+        v.fail("scales.length", "the mesh stiffness times b_c (the force per unit dimensionless deflection) is not "
+                                "finite; expected a characteristic length near the backlash (metres, e.g. 30e-6)")

@@ -48,6 +48,7 @@ __all__ = [
     "DEFAULT_RTOL",
     "DEFAULT_SAMPLES_PER_PERIOD",
     "DEFAULT_TRANSIENT",
+    "MAX_INITIAL_STATE",
     "METHODS",
     "SETTLE_FACTOR",
     "SimulationResult",
@@ -75,6 +76,9 @@ _MAX_NUM_STEPS = 200_000
 _NOISE_FACTOR = 100.0
 # By default a transient that has not died is extended up to this many times the one asked for.
 SETTLE_FACTOR = 4
+# Largest |initial state| accepted: coordinates in units of b_c (1e6 b_c is metres of
+# deflection), far beyond any motion of a gear train; larger ones only overflow the integrator.
+MAX_INITIAL_STATE = 1e6
 
 
 # ---------------------------------------------------------------------------
@@ -536,6 +540,9 @@ def simulate(
             )
         if not np.all(np.isfinite(x0)):
             raise ParameterError(f"initial must be finite, got {x0.tolist()}")
+        if float(np.max(np.abs(x0))) > MAX_INITIAL_STATE:
+            raise ParameterError(f"initial must be at most {MAX_INITIAL_STATE:g} in magnitude (units of b_c), "
+                                 f"got {x0.tolist()}")
     p = np.concatenate([[lam], np.asarray(system.theta, dtype=float)])
 
     chunk = max(E, (_CHUNK_PERIODS // E) * E)

@@ -167,7 +167,10 @@ def detect_period_multiple(
         raise ParameterError("samples span more than the largest float: no period can be measured")
     tol = atol + rtol * extent
     shifts = [m for m in range(1, max_period + 1) if K >= m + min(m, 8)]
-    pairs = {m: np.linalg.norm(x[m:] - x[:-m], axis=1) for m in shifts}
+    with np.errstate(over="ignore", invalid="ignore"):
+        pairs = {m: np.linalg.norm(x[m:] - x[:-m], axis=1) for m in shifts}
+    if not all(np.all(np.isfinite(e)) for e in pairs.values()):
+        raise ParameterError("samples too large to compare: their distances overflow")
     d = {m: float(np.max(e)) for m, e in pairs.items()}
     noise = min(d.values())
     thr = max(tol, min(NOISE_MARGIN * noise, NOISE_CAP * size))
