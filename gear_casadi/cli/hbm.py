@@ -104,7 +104,7 @@ def run(args) -> int:
 
     progress = TextProgress() if args.progress else None
     try:
-        fr = _analyse(model, system, args, opts, progress, on_branch)
+        fr, sigint = _traced(model, system, args, opts, progress, on_branch)
     finally:
         if progress is not None:
             progress.close()
@@ -116,7 +116,8 @@ def run(args) -> int:
         return branch_dynamic_factors(model, system, [branch])[0]
 
     factors = [factor_of(b) for b in fr.branches]
-    if writer is not None:
+    stopped = sigint or _interrupted_branch(fr)
+    if writer is not None and not stopped:  # an interrupted run's manifest stays incomplete
         writer.finish(success=fr.success, message=fr.message)
         print(f"wrote {writer.manifest}", file=sys.stderr)
     if args.plot:
@@ -126,7 +127,37 @@ def run(args) -> int:
                     "branches": [{**b.summary(), "dynamic_factor": f} for b, f in zip(fr.branches, factors)]})
     else:
         _print_text(fr, model, factors)
+    if stopped:  # what was finished is written above; Ctrl-C cut the work short
+        print("interrupted", file=sys.stderr)
+        return 130
     return 0 if fr.success else 1
+
+
+def _traced(*args):
+    """``(_analyse(*args), whether a SIGINT arrived during it)``.
+
+    The analysis keeps what it finished when interrupted and returns it; the guard around it
+    records the signal wherever it landed (the guards inside share the record), so that the
+    command can exit 130 without reading messages.
+    """
+    from ..interrupt import guard
+
+    done = []
+    try:
+        with guard():
+            done.append(_analyse(*args))
+    except KeyboardInterrupt:
+        if not done:
+            raise
+        return done[0], True
+    return done[0], False
+
+
+def _interrupted_branch(fr) -> bool:
+    """A branch ended INTERRUPTED, or the measurement of its accuracy was."""
+    from ..results.branch import BranchEnd
+
+    return any(b.end == BranchEnd.INTERRUPTED or bool((b.accuracy or {}).get("interrupted")) for b in fr.branches)
 
 
 def _analyse(model, system, args, opts, progress, on_branch=None):
