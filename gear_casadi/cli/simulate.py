@@ -7,9 +7,9 @@ import sys
 import numpy as np
 
 from ..ni.integration import (
-    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS,
-    SETTLE_FACTOR, simulate,
+    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
 )
+from ..ni.integration import SETTLE_FACTOR
 from ..ni.periodicity import PeriodStatus
 from ..progress import TextProgress
 from ._common import (

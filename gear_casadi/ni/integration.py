@@ -39,7 +39,7 @@ from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
 from ..progress import as_meter
-from ..limits import check_integration_size, check_mesh_frequency, check_tolerance
+from ..limits import MAX_PERIODS, check_integration_size, check_mesh_frequency, check_tolerance
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodStatus, detect_period_multiple
 
 __all__ = [
@@ -515,8 +515,8 @@ def simulate(
         period_atol = _check_nonnegative("period_atol", period_atol)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     check_integration_size(periods, transient, samples, system.n_state)
-    if max_transient is None:
-        max_transient = SETTLE_FACTOR * transient
+    if max_transient is None:  # within the integration limit, a multiple of the excitation period
+        max_transient = max(transient, min(SETTLE_FACTOR * transient, (MAX_PERIODS - periods) // E * E))
     else:
         max_transient = _check_int("max_transient", max_transient, minimum=0)
         if max_transient % E:
@@ -524,6 +524,7 @@ def simulate(
                                  f"for this model), got {max_transient}")
         if max_transient < transient:
             raise ParameterError(f"max_transient must be >= transient ({transient}), got {max_transient}")
+        check_integration_size(periods, max_transient, samples, system.n_state)
     method = _check_method(method)
     report = _progress_reporter(progress)
     n = system.n_state
