@@ -74,11 +74,11 @@ def test_a_spiralling_transient_is_not_settled_rather_than_twice_the_period():
     assert settled.status == PeriodStatus.PERIODIC and settled.period_multiple == 2
 
 
-@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("seed", range(6))
 def test_a_chaotic_record_is_aperiodic_not_unsettled(seed):
     # the logistic map at r = 4: chaotic, no trend in any shifted distance
     x = np.empty(129)
-    x[0] = 0.1 + 0.15 * seed
+    x[0] = 0.1234 + 0.137 * seed  # not 0.25, 0.5 or 0.75, which reach a fixed point at once
     for i in range(128):
         x[i + 1] = 4.0 * x[i] * (1.0 - x[i])
     det = detect_period_multiple(x[:, None])

@@ -53,11 +53,14 @@ NOISE_MARGIN = 10.0
 NOISE_CAP = 1e-5
 # The period found mismatches at least this many times less than every smaller shift.
 PERIOD_GAP = 10.0
-# A downward trend of log|x_{k+m} - x_k| counts when it lies beyond this many standard errors
-# and falls by at least _TREND_FALL over the record (a dying transient measured -20 to -300
-# standard errors on the baseline; a chaotic record has no trend).
-_TREND_T = 6.0
+# A downward trend of log|x_{k+m} - x_k| counts when, over a shift with 3/4 of the
+# record's pairs, its fit lies beyond _TREND_T standard errors (dying transients measured -5 to
+# -300: one that spirals in oscillates about its trend), falls by _TREND_FALL over the record,
+# and the envelope falls too (the largest mismatch over the first third against the last).
+_TREND_T = 4.0
 _TREND_FALL = 2.0
+_TREND_ENVELOPE = 1.5
+_TREND_PAIRS = 16
 
 
 class PeriodStatus(StrEnum):
@@ -146,9 +149,10 @@ def detect_period_multiple(
     -------
     PeriodDetection
         PERIODIC with the smallest m within the threshold whose every smaller shift
-        mismatches at least PERIOD_GAP times more and is not converging; otherwise
-        NOT_SETTLED when some shift's mismatch is still falling significantly along the
-        record, else APERIODIC.
+        mismatches at least PERIOD_GAP times more and is not converging; NOT_SETTLED when
+        that m has a smaller shift that does not (the motion nears a shorter period) or
+        when no m passes and some shift's mismatch is still falling significantly along
+        the record; APERIODIC otherwise.
     """
     x = np.asarray(samples, dtype=float)
     if x.ndim == 1:
@@ -178,18 +182,26 @@ def detect_period_multiple(
 
     def falling(m: int) -> bool:
         slope, t = trends[m]
-        return t <= -_TREND_T and slope * (len(pairs[m]) - 1) <= -np.log(_TREND_FALL)
+        e = pairs[m]
+        if len(e) < max(_TREND_PAIRS, 3 * K // 4):  # too few pairs for a trend to mean anything
+            return False
+        third = len(e) // 3
+        return (t <= -_TREND_T and slope * (len(e) - 1) <= -np.log(_TREND_FALL)
+                and float(np.max(e[:third])) >= _TREND_ENVELOPE * float(np.max(e[-third:])))
 
-    candidates = shifts
     for m in shifts:
         if d[m] <= thr:
             smaller = [j for j in shifts if j < m]
-            if all(d[j] >= PERIOD_GAP * d[m] for j in smaller) and not any(falling(j) for j in smaller):
+            unclear = [j for j in smaller if d[j] < PERIOD_GAP * d[m] or falling(j)]
+            if not unclear:
                 return PeriodDetection(m, d[m], thr, max_period, PeriodStatus.PERIODIC, noise, m,
                                        float(np.exp(trends[m][0])))
-            candidates = smaller or [m]  # a smaller shift almost repeats, or is still converging
-            break
+            # the samples repeat every m sections, but a smaller shift almost does too or is still
+            # converging: the motion is near a shorter period it has not reached yet
+            j = min(unclear, key=lambda j: d[j])
+            return PeriodDetection(None, noise, thr, max_period, PeriodStatus.NOT_SETTLED, noise, j,
+                                   float(np.exp(trends[j][0])))
     # No period: is some shift still converging (a transient approaching an mT motion)?
-    best = min(candidates, key=lambda m: trends[m][1])
+    best = min(shifts, key=lambda m: trends[m][1] if falling(m) else np.inf)
     status = PeriodStatus.NOT_SETTLED if falling(best) else PeriodStatus.APERIODIC
     return PeriodDetection(None, noise, thr, max_period, status, noise, best, float(np.exp(trends[best][0])))
