@@ -140,3 +140,20 @@ def test_cli_not_settled_exits_1_and_says_so(capsys):
 def test_max_transient_below_transient_is_bad_input(capsys):
     code = main(["simulate", BASELINE, "-L", "3.8", "--transient", "100", "--max-transient", "50"])
     assert code == 2 and "max_transient" in capsys.readouterr().err
+
+
+
+def test_two_slow_spirals_are_not_settled_rather_than_aperiodic():
+    # two modes dying at 0.985 and 0.975 per section and turning at different rates: the
+    # distance to the 2T orbit beats about its trend (the plain rule had no word for it
+    # but "aperiodic or not settled")
+    k = np.arange(65)
+    orbit = np.where(k % 2 == 0, 0.1, -0.1)[:, None] * np.array([1.0, 1.0]) + np.array([1.0, 0.5])
+
+    def spiral(amp, rho, turn):
+        return amp * (rho**k)[:, None] * np.stack([np.cos(turn * k), np.sin(turn * k)], axis=1)
+
+    x = orbit + spiral(1e-4, 0.985, 0.37 * np.pi) + spiral(0.8e-4, 0.975, 0.81 * np.pi)
+    det = detect_period_multiple(x)
+    assert det.status == PeriodStatus.NOT_SETTLED and det.period_multiple is None
+    assert 0.97 < det.decay < 0.99
