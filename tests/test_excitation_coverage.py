@@ -202,3 +202,17 @@ def test_high_orders_of_a_waveform_are_not_excitation_frequencies(tmp_path):
     third = np.zeros(square.layout.shape("stiffness_harmonics"))
     third[0, 2, 0] = 0.1
     assert excitation_harmonics(square.with_parameters(stiffness_harmonics=third)) == (("mesh " + square.element_names[0], 3),)
+
+
+def test_the_integration_defaults_fit_a_long_excitation_period():
+    # simulate's own defaults (64 recorded, 400 transient mesh periods) are rounded up to whole
+    # excitation periods, the record at least 8 of them, instead of refused
+    from gear_casadi.ni.integration import default_record
+
+    assert default_record(1) == (64, 400)
+    assert default_record(2) == (64, 400)
+    assert default_record(13) == (13 * 8, 13 * 31)
+    assert default_record(62) == (496, 434)
+    small = load_model(SMALL).system()
+    r = simulate(small, 0.3, periods=None, transient=None, max_transient=None)
+    assert r.periods == 104 and r.transient >= 403 and r.transient % 13 == 0

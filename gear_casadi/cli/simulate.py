@@ -7,7 +7,8 @@ import sys
 import numpy as np
 
 from ..ni.integration import (
-    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS, simulate,
+    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS,
+    MIN_RECORD_EXCITATION_PERIODS, default_record, simulate,
 )
 from ..ni.integration import SETTLE_FACTOR
 from ..ni.periodicity import PeriodStatus
@@ -20,21 +21,6 @@ from ._common import (
 
 # Harmonics listed in the output, in orders of the mesh frequency.
 _MAX_ORDER = 4.0
-# Excitation periods a default record spans at least: the period detection tells up to 4T apart
-# (it compares m + min(m, 8) Poincaré samples for an mT motion).
-_MIN_RECORD_EXCITATION_PERIODS = 8
-
-
-def default_record(excitation_period: int) -> tuple[int, int]:
-    """(periods, transient) in mesh periods when the command line gives neither: the library's
-    defaults rounded up to whole excitation periods (the integration records and samples the
-    Poincaré section once an excitation period), the record at least
-    ``_MIN_RECORD_EXCITATION_PERIODS`` of them."""
-    E = int(excitation_period)
-    periods = E * max(-(-DEFAULT_PERIODS // E), _MIN_RECORD_EXCITATION_PERIODS)
-    return periods, E * -(-DEFAULT_TRANSIENT // E)
-
-
 def register(sub) -> None:
     p = sub.add_parser(
         "simulate",
@@ -48,7 +34,7 @@ def register(sub) -> None:
     p.add_argument("--periods", type=positive_int, default=None, metavar="N",
                    help=f"mesh periods recorded after the transient, a multiple of the excitation period (default "
                         f"{DEFAULT_PERIODS}, rounded up to whole excitation periods, at least "
-                        f"{_MIN_RECORD_EXCITATION_PERIODS} of them)")
+                        f"{MIN_RECORD_EXCITATION_PERIODS} of them)")
     p.add_argument("--transient", type=nonnegative_int, default=None, metavar="M",
                    help=f"mesh periods integrated and discarded first, a multiple of the excitation period "
                         f"(default {DEFAULT_TRANSIENT}, rounded up to whole excitation periods)")

@@ -50,8 +50,10 @@ __all__ = [
     "DEFAULT_TRANSIENT",
     "MAX_INITIAL_STATE",
     "METHODS",
+    "MIN_RECORD_EXCITATION_PERIODS",
     "SETTLE_FACTOR",
     "SimulationResult",
+    "default_record",
     "flow_map",
     "simulate",
     "trajectory_map",
@@ -61,6 +63,19 @@ DEFAULT_RTOL = 1e-8
 DEFAULT_ATOL = 1e-10
 DEFAULT_TRANSIENT = 400  # mesh periods; Lambda = 3.8 from rest needs ~300-400 to settle on its 2T motion
 DEFAULT_PERIODS = 64
+# Excitation periods a default record spans at least: the period detection tells up to 4T apart
+# (it compares m + min(m, 8) Poincare samples for an mT motion).
+MIN_RECORD_EXCITATION_PERIODS = 8
+
+
+def default_record(excitation_period: int) -> tuple[int, int]:
+    """(periods, transient) in mesh periods when the caller gives neither: DEFAULT_PERIODS and
+    DEFAULT_TRANSIENT rounded up to whole excitation periods (the integration samples the Poincare
+    section once an excitation period), the record at least MIN_RECORD_EXCITATION_PERIODS of them.
+    A train whose excitation repeats every mesh period keeps 64 and 400."""
+    E = int(excitation_period)
+    periods = E * max(-(-DEFAULT_PERIODS // E), MIN_RECORD_EXCITATION_PERIODS)
+    return periods, E * -(-DEFAULT_TRANSIENT // E)
 DEFAULT_SAMPLES_PER_PERIOD = 64
 METHODS = ("adams", "bdf")
 
@@ -443,8 +458,8 @@ def simulate(
     system_or_model,
     mesh_frequency: float,
     *,
-    periods: int = DEFAULT_PERIODS,
-    transient: int = DEFAULT_TRANSIENT,
+    periods: int | None = None,
+    transient: int | None = None,
     initial: Sequence[float] | None = None,
     samples_per_period: int = DEFAULT_SAMPLES_PER_PERIOD,
     max_period: int = 64,
@@ -463,9 +478,9 @@ def simulate(
             ``system()`` is used).
         mesh_frequency: Lambda > 0.
         periods: mesh periods recorded after the transient (positive multiple of
-            the excitation period).
+            the excitation period); None: :func:`default_record`.
         transient: mesh periods integrated and discarded first (non-negative
-            multiple of the excitation period).
+            multiple of the excitation period); None: :func:`default_record`.
         initial: state [p; p'] at t = 0 (``n_state`` numbers); None = rest (zeros).
         samples_per_period: record samples per mesh period (>= 4).
         max_period: largest eta tried by the period detection.
@@ -501,7 +516,9 @@ def simulate(
     system = _as_system(system_or_model)
     lam = check_mesh_frequency(mesh_frequency)
     E = int(system.excitation_period)
-    periods = _check_int("periods", periods, minimum=1)
+    default_periods, default_transient = default_record(E)
+    periods = _check_int("periods", default_periods if periods is None else periods, minimum=1)
+    transient = default_transient if transient is None else transient
     transient = _check_int("transient", transient, minimum=0)
     for name, value in (("periods", periods), ("transient", transient)):
         if value % E:

@@ -828,7 +828,7 @@ def branch_from_state(
     *,
     period_multiple: int,
     bounds: tuple[float, float],
-    harmonics: int = 12,
+    harmonics: int | None = None,
     transient: int = 1000,
     options: ContinuationOptions | None = None,
     stability="product",
@@ -847,8 +847,11 @@ def branch_from_state(
     ConvergenceError
         If the integration does not settle on a ``period_multiple``-T motion.
     """
-    sim = simulate(system, mesh_frequency, initial=state, transient=transient,
-                   periods=max(16, 2 * period_multiple * system.excitation_period), period_atol=SEED_PERIOD_ATOL)
+    harmonics, _ = resolve_harmonics(system, harmonics, period_multiple)
+    E, span = system.excitation_period, period_multiple * system.excitation_period
+    # the transient in whole excitation periods, the record in whole motion periods (two at least)
+    sim = simulate(system, mesh_frequency, initial=state, transient=E * -(-transient // E),
+                   periods=span * max(2, -(-16 // span)), period_atol=SEED_PERIOD_ATOL)
     if sim.period_multiple != period_multiple:
         found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"
         raise ConvergenceError(
