@@ -455,7 +455,15 @@ def frequency_response(
             # a long analysis that is interrupted keeps every branch it finished
             messages.append(f"interrupted after {len(branches)} branches")
             return FrequencyResponse(tuple(branches), False, "; ".join(messages), notes)
-    ok = all(b.success for b in branches) and not cut_short
+    # harmonics="auto" asked for an accuracy: a branch that did not reach it ends the analysis short
+    short = [(k, b.accuracy) for k, b in enumerate(branches)
+             if b.accuracy and not b.accuracy.get("interrupted") and not b.accuracy.get("reached", True)]
+    for k, acc in short:
+        d = acc.get("distance")
+        messages.append(f"branch {k}: the HB-vs-shooting distance {'unmeasured' if d is None else f'{d:.3g}'} misses "
+                        f"target_distance = {acc['target']:g} at harmonics = {acc.get('harmonics')} "
+                        f"(max_harmonics = {max_harmonics})")
+    ok = all(b.success for b in branches) and not cut_short and not short
     return FrequencyResponse(tuple(branches), ok, "; ".join(messages) if messages else "all branches completed",
                              notes)
 
