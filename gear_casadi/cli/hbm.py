@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -116,6 +117,12 @@ def run(args) -> int:
         return branch_dynamic_factors(model, system, [branch])[0]
 
     factors = [factor_of(b) for b in fr.branches]
+    # a branch that ended anywhere but a bound it was asked for, its parent or its own start
+    # (e.g. at max_points) is short of the request even when the library calls it a success
+    short = [f"branch {k} ended short ({b.end}): {b.message}" for k, b in enumerate(fr.branches)
+             if b.success and b.end not in _COMPLETE]
+    if short:
+        fr = replace(fr, success=False, message="; ".join(([] if fr.success else [fr.message]) + short))
     if writer is not None:
         writer.finish(success=fr.success, message=fr.message)
         print(f"wrote {writer.manifest}", file=sys.stderr)
@@ -127,6 +134,10 @@ def run(args) -> int:
     else:
         _print_text(fr, model, factors)
     return 0 if fr.success else 1
+
+
+_COMPLETE = ("reached", "returned-to-parent", "symmetric-copy", "closed-loop")
+"""The ends of a branch that covered what was asked (``BranchEnd`` values; any other exits 1)."""
 
 
 def _analyse(model, system, args, opts, progress, on_branch=None):

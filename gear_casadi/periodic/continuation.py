@@ -259,6 +259,46 @@ class _Problem:
         ok = bool(nrm <= tol)
         return y, nrm, it, ok, (M.copy(order="F") if ok else None)
 
+    def correct_damped(self, y_pred, t, *, tol, max_iter=40):
+        """Newton on the bordered system from y_pred with a backtracking line search.
+
+        ``(y, norm, iterations, converged, M)`` as :meth:`correct`.  Where a time sample sits on a
+        backlash edge the residual is only piecewise smooth and the full Newton step can cycle
+        between two pieces without converging; halving the step until the merit
+        ``norm^2 + (t . (y - y_pred))^2`` decreases (Armijo) stops the cycling.  Always in
+        numpy, through :meth:`evaluate`: the rescue of a step that the plain corrector failed.
+        """
+        n = self.n
+
+        def fun(y):
+            r, J = self.evaluate(y)
+            nrm = residual_norm(r, self.scale)
+            g = float(t @ (y - y_pred))
+            return np.concatenate([r, [g]]), np.vstack([J, t[None, :]]), nrm, nrm * nrm + g * g
+
+        y = np.array(y_pred, dtype=float)
+        F, M, nrm, phi = fun(y)
+        it = 0
+        while nrm > tol and it < max_iter:
+            dy = _solve(M.copy(order="F"), F.copy())
+            if dy is None or not np.all(np.isfinite(dy)):
+                return y, nrm, it, False, None
+            it += 1
+            lam = 1.0
+            while True:
+                y_try = y - lam * dy
+                got = fun(y_try)
+                if math.isfinite(got[3]) and got[3] <= (1.0 - 1e-4 * lam) * phi:
+                    break
+                lam *= 0.5
+                if lam < 1.0 / 1024:
+                    return y, nrm, it, False, None
+            y, (F, M, nrm, phi) = y_try, got
+        ok = bool(nrm <= tol)
+        if ok:
+            M[n] = t
+        return y, nrm, it, ok, (np.asfortranarray(M) if ok else None)
+
 
 _DGESV = []
 
@@ -416,6 +456,13 @@ def continue_branch(
         if t[-1] * direction < 0:
             t = -t
 
+    # a run started on a bound and heading into the range is asked for the other bound: leaving
+    # through the one it started on (a fold turned it back) is no arrival
+    start_bound = None
+    if initial_tangent is None:
+        at = 1e-12 * max(1.0, abs(lo), abs(hi))
+        start_bound = lo if (direction > 0 and abs(lam0 - lo) <= at) else (
+            hi if (direction < 0 and abs(lam0 - hi) <= at) else None)
     plane = None if stop_plane is None else _check_plane(stop_plane, prob.n + 1)
     N = system.n_dof
     pts_y, pts_t, pts_res, pts_mult, pts_vec, arc = [], [], [], [], [], []
@@ -444,6 +491,8 @@ def continue_branch(
     accept(y, t, residual_norm(r0, prob.scale))
     ds = opts.step
     message, success, end = "", True, BranchEnd.REACHED
+    rescues = 0
+    samples0, raised = fns.samples, []  # the grid started on; (parameter, samples) of every raise
     t_start = time.perf_counter()
     try:
         # one guard for the whole run: the guards inside (CVODES, rootfinders) then cost nothing
@@ -468,12 +517,36 @@ def continue_branch(
                         ok = float(t_new @ t_prev) >= opts.min_cos_angle
                 if not ok:
                     ds *= opts.shrink
-                    if ds < opts.min_step:
+                    if ds >= opts.min_step:
+                        continue
+                    y_before = pts_y[-2] if len(pts_y) > 1 else None
+                    got, tried = _rescue(prob, opts, y_prev, t_prev, y_before)
+                    if got is None and fns.samples < _MAX_SAMPLE_FACTOR * samples0:
+                        # the rest of the branch on a finer grid, from the last point or one a few
+                        # points back (away from the corner) re-solved there; the points after it go
+                        first = 1 if len(pts_y) > 1 else 0
+                        for back in sorted({len(pts_y) - 1, max(len(pts_y) - 4, first),
+                                            max(len(pts_y) - 16, first)}, reverse=True):
+                            finer, why = _finer(system, prob, fns, opts, pts_y[back], pts_t[back])
+                            if finer is not None:
+                                break
+                        tried.append(why)
+                        if finer is not None:
+                            prob, fns, got = finer
+                            raised.append((float(pts_y[back][-1]), fns.samples))
+                            del pts_y[back:], pts_t[back:], pts_res[back:], pts_mult[back:], pts_vec[back:]
+                            del arc[back:]
+                            specials[:] = [p for p in specials if p.index < back]
+                            y_prev = pts_y[-1] if pts_y else got[0]
+                    if got is None:
                         success, end = False, BranchEnd.MIN_STEP
                         message = (f"step fell below min_step = {opts.min_step:g} at "
-                                   f"{prob.parameter} = {y_prev[-1]:.6g}")
+                                   f"{prob.parameter} = {y_prev[-1]:.6g} (residual "
+                                   f"{pts_res[-1]:.2g} there); tried " + "; ".join(tried))
                         break
-                    continue
+                    y_new, t_new, nrm, it, h = got
+                    rescues += 1
+                    ds = max(h, opts.corner_step)
                 # the point just past a bound is corrected onto it
                 lam_new = y_new[-1]
                 outside = lam_new < lo or lam_new > hi
@@ -490,7 +563,8 @@ def continue_branch(
                         y_new, on_plane = y_p, True
                         t_new = prob.tangent(y_new, t_prev)
                 accept(y_new, t_new, nrm)
-                _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
+                if len(pts_y) > 1:
+                    _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
                 if callback is not None:
                     m = pts_mult[-1]
                     if callback(ContinuationPoint(len(pts_y) - 1, float(y_new[-1]), prob.mesh_frequency(y_new),
@@ -501,7 +575,13 @@ def continue_branch(
                 meter.update(frac if direction > 0 else 1 - frac,
                              f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
                 if outside:
-                    message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
+                    if bound == start_bound:
+                        covered = [p[-1] for p in pts_y]
+                        success, end = False, BranchEnd.RETURNED_TO_START
+                        message = (f"returned to the start bound at {prob.parameter} = {y_new[-1]:.6g} after "
+                                   f"covering [{min(covered):.6g}, {max(covered):.6g}] of [{lo:.6g}, {hi:.6g}]")
+                    else:
+                        message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
                     break
                 if on_plane:
                     message, end = f"reached the stop plane at {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.STOPPED
@@ -517,10 +597,84 @@ def continue_branch(
         success, end = False, BranchEnd.INTERRUPTED
         message = f"interrupted after {len(pts_y)} points"
     elapsed = time.perf_counter() - t_start
+    if raised:
+        message += (f" (time samples raised from Q = {samples0} at " + ", ".join(
+            f"{prob.parameter} = {lam:.6g} to {q}" for lam, q in raised) + ")")
     specials = _merge_fold_clusters(specials, arc, opts.fold_merge)
     return _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials,
                         success, message, end, stability if isinstance(stability, str) else
                         ("custom" if stability is not None else "none"), elapsed)
+
+
+#: A rescue raises the time samples by factors of 2 up to this factor of the branch's first grid.
+_MAX_SAMPLE_FACTOR = 8
+
+
+def _finer(system, prob: _Problem, fns, opts, y_prev, t_prev):
+    """``((problem, functions, (y, t, norm, iterations, 0.0)), what)`` on twice the time samples, or
+    ``(None, what)``: the last point re-solved there on the plane normal to its tangent.
+
+    The corners of the sampled branch sit where a sample crosses a backlash edge; a finer grid
+    moves them and makes them smaller (the branch of the exact dead zone is smooth between
+    grazings), so a corner that stopped the corrector on one grid is usually no obstacle on the next.
+    """
+    Q = 2 * fns.samples
+    try:
+        fine = hb_functions(system, harmonics=fns.harmonics, period_multiple=fns.period_multiple, samples=Q)
+    except ParameterError as exc:  # e.g. the memory limit
+        return None, f"Q = {Q} time samples: {exc}"
+    p2 = _Problem(system, fine, prob.parameter, prob.theta, prob.fixed_mesh_frequency)
+    y, nrm, it, ok, M = p2.correct(y_prev, t_prev, tol=opts.tol, max_iter=opts.max_iter + 4)
+    if not ok:
+        y, nrm, it, ok, M = p2.correct_damped(y_prev, t_prev, tol=opts.tol)
+    if not ok:
+        return None, f"Q = {Q} time samples: the last point did not converge there (residual {nrm:.2g})"
+    return (p2, fine, (y, p2.tangent(y, t_prev, M), nrm, it, 0.0)), f"Q = {Q} time samples"
+
+
+#: Arclength steps of a rescue (:func:`_rescue`): short ones for a corrector that cycled on a corner,
+#: long ones that leap across a gap of the sampled branch.
+_RESCUE_STEPS = (1e-5, 1e-4, 1e-3)
+_LEAP_STEPS = (1e-3, 3e-3, 1e-2, 3e-2)
+
+
+def _rescue(prob: _Problem, opts, y_prev, t_prev, y_before):
+    """The next point after a step that failed down to ``min_step``: ``((y, t, norm, iterations,
+    step), tried)``, or ``(None, tried)`` with ``tried`` saying what was attempted.
+
+    At a grazing orbit (a contact lost or regained somewhere on the orbit) the sampled dead zone
+    makes the branch piecewise smooth: corners where a time sample crosses a backlash edge, on
+    which plain Newton cycles between two pieces, and gaps where the corrector has no solution
+    near the predictor.  The damped corrector is tried along the tangent and then along the
+    secant of the last two points (the tangent at a corner is the one of one piece only): first
+    short steps (the point must lie ahead, within 5 steps of its predictor), then leaps of
+    1e-3 to 3e-2 (within half a step of the predictor, the tangent within 60 degrees).
+    """
+    directions = [("tangent", t_prev)]
+    if y_before is not None:
+        sec = y_prev - y_before
+        length = math.sqrt(float(sec @ sec))
+        if length > 0 and float(sec @ t_prev) / length < 1.0 - 1e-9:
+            directions.append(("secant", sec / length))
+    tried = []
+    for name, d in directions:
+        best = math.inf
+        for h, leap in [(h, False) for h in _RESCUE_STEPS] + [(h, True) for h in _LEAP_STEPS]:
+            y_pred = y_prev + h * d
+            y, nrm, it, ok, M = prob.correct_damped(y_pred, d, tol=opts.tol)
+            best = min(best, nrm)
+            if not ok:
+                continue
+            drift = math.sqrt(float((y - y_pred) @ (y - y_pred)))
+            if float(d @ (y - y_prev)) <= 0.0 or drift > (0.5 if leap else 5.0) * h:
+                continue
+            t = prob.tangent(y, t_prev, M)
+            if float(t @ t_prev) <= (0.5 if leap else 0.0):
+                continue
+            return (y, t, nrm, it, h), tried
+        tried.append(f"line-search Newton along the {name} at steps {_RESCUE_STEPS[0]:g} to {_LEAP_STEPS[-1]:g} "
+                     f"(smallest residual {best:.2g})")
+    return None, tried
 
 
 def _stop_status(why) -> tuple[BranchEnd, str]:

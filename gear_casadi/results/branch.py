@@ -54,6 +54,8 @@ class BranchEnd(StrEnum):
     CALLBACK : a per-point ``callback`` returned True.
     MAX_RMS : a study's ``max_rms``: the Eq. (14a) r.m.s. of a coordinate exceeded it.
     MAX_POINTS : ``ContinuationOptions.max_points`` points were accepted.
+    RETURNED_TO_START : a run started on one bound of its range and heading into it turned back
+        at a fold and left through that same bound, short of the other one (``success`` False).
     MIN_STEP : the corrector failed even with the step at ``min_step`` (``success`` False).
     INTERRUPTED : KeyboardInterrupt (Ctrl-C); the points traced so far are kept
         (``success`` False).
@@ -67,6 +69,7 @@ class BranchEnd(StrEnum):
     CALLBACK = "callback"
     MAX_RMS = "max-rms"
     MAX_POINTS = "max-points"
+    RETURNED_TO_START = "returned-to-start"
     MIN_STEP = "min-step"
     INTERRUPTED = "interrupted"
 
@@ -90,6 +93,7 @@ class BranchEnd(StrEnum):
 # the starting orbit" is a closed loop, not a return to a parent).
 _OLD_MESSAGES = (
     ("closed loop", BranchEnd.CLOSED_LOOP),
+    ("returned to the start bound", BranchEnd.RETURNED_TO_START),
     ("reached ", BranchEnd.REACHED),
     ("returned to the ", BranchEnd.RETURNED_TO_PARENT),
     ("passed a symmetric orbit", BranchEnd.SYMMETRIC_COPY),
