@@ -35,31 +35,33 @@ def test_three_mesh_chain_continues_through_the_grazing_at_0_374():
 
 def _folded_start(system):
     """An orbit on the stretch between the two folds of gear_pair's softening resonance (the branch
-    runs towards lower Lambda there) and the Lambda of the fold at its upper end."""
+    runs towards lower Lambda there, from the upper fold to the lower one), a quarter of the way
+    down, and the Lambda of the two folds."""
     br = frequency_response(system, start=0.5, stop=1.25, stability=None).branches[0]
     assert br.success, br.message
     lam = br.mesh_frequency
     back = np.flatnonzero(np.diff(lam) < 0)
     assert back.size > 4, "no backward stretch on the resonance"
-    i = int(back[back.size // 2])
-    return br.orbit(i), float(lam[: i + 1].max())
+    up, low = float(lam[back[0]]), float(lam[back[-1] + 1])
+    i = int(back[np.argmin(np.abs(lam[back] - (up - 0.25 * (up - low))))])
+    return br.orbit(i), up, low
 
 
 def test_a_branch_that_folds_back_through_its_start_bound_is_not_reached():
+    """Started on the backward stretch heading up, the branch turns at the upper fold and leaves
+    through its start bound; it is followed beyond it for one range width, which does not reach the
+    lower fold, so it ends returned-to-start, cut back to the start bound."""
     system = load_model(MODELS / "gear_pair.toml").system()
-    orbit, fold = _folded_start(system)
-    lam0 = orbit.mesh_frequency
-    hi = fold + 0.2
-    br = continue_branch(system, orbit, bounds=(lam0, hi), direction=1, stability=None,
-                         options=ContinuationOptions(cross_check=False))
+    orbit, up, low = _folded_start(system)
+    lam0, width = orbit.mesh_frequency, up - low
+    assert up - 0.4 * width < lam0 < up - 0.1 * width
+    opts = ContinuationOptions(cross_check=False)
+    hi = up + 0.1 * width  # the lower fold lies beyond lam0 - (hi - lam0)
+    br = continue_branch(system, orbit, bounds=(lam0, hi), direction=1, stability=None, options=opts)
     assert br.end == BranchEnd.RETURNED_TO_START and not br.success
-    assert br.mesh_frequency[-1] == pytest.approx(lam0, abs=1e-9)  # left through the start bound
-    assert br.mesh_frequency.max() < hi
+    assert br.mesh_frequency[-1] == pytest.approx(lam0, abs=1e-9)  # ends on the start bound
+    assert br.mesh_frequency.min() >= lam0 - 1e-9 and br.mesh_frequency.max() < hi
     assert br.message.startswith("returned to the start bound") and f"[{lam0:.6g}," in br.message
-    # the same run with room below the start is an ordinary branch reaching a bound
-    free = continue_branch(system, orbit, bounds=(lam0 - 0.5, hi), direction=1, stability=None,
-                           options=ContinuationOptions(cross_check=False))
-    assert free.end == BranchEnd.REACHED and free.success
     assert BranchEnd.RETURNED_TO_START.worse(BranchEnd.MAX_POINTS) == BranchEnd.RETURNED_TO_START
 
 

@@ -463,6 +463,14 @@ def continue_branch(
         at = 1e-12 * max(1.0, abs(lo), abs(hi))
         start_bound = lo if (direction > 0 and abs(lam0 - lo) <= at) else (
             hi if (direction < 0 and abs(lam0 - hi) <= at) else None)
+    # how far beyond its start bound a branch turned back by a fold is followed (one range width;
+    # the mesh frequency stays above half the start bound)
+    outer = None
+    if start_bound is not None:
+        outer = start_bound - (hi - lo) if start_bound == lo else start_bound + (hi - lo)
+        if prob.index is None:
+            outer = max(outer, 0.5 * lo)
+    excursion = None  # index of the first point beyond the start bound while following it there
     plane = None if stop_plane is None else _check_plane(stop_plane, prob.n + 1)
     N = system.n_dof
     pts_y, pts_t, pts_res, pts_mult, pts_vec, arc = [], [], [], [], [], []
@@ -549,9 +557,15 @@ def continue_branch(
                     ds = max(h, opts.corner_step)
                 # the point just past a bound is corrected onto it
                 lam_new = y_new[-1]
-                outside = lam_new < lo or lam_new > hi
-                if outside:
+                if excursion is not None and lo <= lam_new <= hi:
+                    excursion = None  # back in the range after a fold beyond the start bound
+                if excursion is not None:
+                    bound = outer
+                    outside = not (min(outer, start_bound) <= lam_new <= max(outer, start_bound))
+                else:
+                    outside = lam_new < lo or lam_new > hi
                     bound = lo if lam_new < lo else hi
+                if outside:
                     y_b = _correct_at_parameter(prob, y_new, bound, opts)
                     if y_b is not None:
                         y_new = y_b
@@ -575,13 +589,15 @@ def continue_branch(
                 meter.update(frac if direction > 0 else 1 - frac,
                              f"{label}{prob.parameter} = {y_new[-1]:.4f}, {len(pts_y)} points")
                 if outside:
-                    if bound == start_bound:
-                        covered = [p[-1] for p in pts_y]
-                        success, end = False, BranchEnd.RETURNED_TO_START
-                        message = (f"returned to the start bound at {prob.parameter} = {y_new[-1]:.6g} after "
-                                   f"covering [{min(covered):.6g}, {max(covered):.6g}] of [{lo:.6g}, {hi:.6g}]")
-                    else:
-                        message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
+                    if excursion is not None:
+                        message, end = f"passed {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.RETURNED_TO_START
+                        break
+                    if bound == start_bound and outer is not None:
+                        # a fold turned the branch back through its start: follow it beyond the start
+                        # bound, down to ``outer``, where it may fold again and come back into the range
+                        excursion = len(pts_y)
+                        continue
+                    message, end = f"reached {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.REACHED
                     break
                 if on_plane:
                     message, end = f"reached the stop plane at {prob.parameter} = {y_new[-1]:.6g}", BranchEnd.STOPPED
@@ -596,6 +612,16 @@ def continue_branch(
     except KeyboardInterrupt:
         success, end = False, BranchEnd.INTERRUPTED
         message = f"interrupted after {len(pts_y)} points"
+    if excursion is not None and end != BranchEnd.INTERRUPTED:
+        # the stretch beyond the start bound did not come back: the branch ends on that bound
+        beyond = f"followed beyond it to {prob.parameter} = {pts_y[-1][-1]:.6g}: {message}"
+        del pts_y[excursion:], pts_t[excursion:], pts_res[excursion:], pts_mult[excursion:], pts_vec[excursion:]
+        del arc[excursion:]
+        specials[:] = [p for p in specials if p.index < excursion]
+        covered = [p[-1] for p in pts_y]
+        success, end = False, BranchEnd.RETURNED_TO_START
+        message = (f"returned to the start bound at {prob.parameter} = {pts_y[-1][-1]:.6g} after covering "
+                   f"[{min(covered):.6g}, {max(covered):.6g}] of [{lo:.6g}, {hi:.6g}] ({beyond})")
     elapsed = time.perf_counter() - t_start
     if raised:
         message += (f" (time samples raised from Q = {samples0} at " + ", ".join(
