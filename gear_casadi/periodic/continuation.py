@@ -25,7 +25,8 @@ Jacobian straight into one column-major bordered matrix and solves it in place w
 the drift test rejects gets no tangent; Floquet multipliers are computed without eigenvectors at
 ordinary points (those of a special point come from the solver's last monodromy); the regula
 falsi of a stability change skips the tangent it does not use; and one interrupt guard covers
-the run.
+the run.  Only a step that failed down to ``min_step`` leaves that path: its rescue (a line-search
+corrector, then a finer time grid) runs in numpy.
 """
 
 from __future__ import annotations
@@ -268,8 +269,6 @@ class _Problem:
         ``norm^2 + (t . (y - y_pred))^2`` decreases (Armijo) stops the cycling.  Always in
         numpy, through :meth:`evaluate`: the rescue of a step that the plain corrector failed.
         """
-        n = self.n
-
         def fun(y):
             r, J = self.evaluate(y)
             nrm = residual_norm(r, self.scale)
@@ -295,8 +294,6 @@ class _Problem:
                     return y, nrm, it, False, None
             y, (F, M, nrm, phi) = y_try, got
         ok = bool(nrm <= tol)
-        if ok:
-            M[n] = t
         return y, nrm, it, ok, (np.asfortranarray(M) if ok else None)
 
 
@@ -421,12 +418,22 @@ def continue_branch(
         corrected onto the plane, as a point past a bound is corrected onto the bound.
         The joins of a branch traced with one R per segment (``harmonics="auto"``).
 
+    A step that fails down to ``min_step`` (a grazing orbit: corners and gaps of the sampled
+    branch) is rescued before the run gives up: the line-search corrector along the tangent and
+    the secant, short steps and leaps (:func:`_rescue`), then the rest of the branch on twice the
+    time samples, up to 8 times the first grid (:func:`_finer`; ``Branch.samples`` is the last grid,
+    the message lists the raises).  A run started on a bound heading into the range that leaves
+    through that bound is followed beyond it for one range width; unless it comes back into the
+    range it ends there, cut back to the bound, "returned-to-start" (``success`` False).
+
     Returns
     -------
     Branch
         Its ``end`` (a :class:`BranchEnd`) says how the run ended; ``success`` is False
         and the points found so far are kept when the step fell below ``min_step``
-        ("min-step") or the run was interrupted by KeyboardInterrupt ("interrupted").
+        ("min-step", the message says where, the residual there and what was tried), the
+        branch returned through its start bound ("returned-to-start") or the run was
+        interrupted by KeyboardInterrupt ("interrupted").
     """
     opts = options or ContinuationOptions()
     meter = as_meter(progress)
@@ -553,7 +560,7 @@ def continue_branch(
                                    f"{pts_res[-1]:.2g} there); tried " + "; ".join(tried))
                         break
                     y_new, t_new, nrm, it, h = got
-                    rescues += 1
+                    rescues += h > 0  # h = 0: the point re-solved on a finer grid
                     ds = max(h, opts.corner_step)
                 # the point just past a bound is corrected onto it
                 lam_new = y_new[-1]
@@ -623,6 +630,8 @@ def continue_branch(
         message = (f"returned to the start bound at {prob.parameter} = {pts_y[-1][-1]:.6g} after covering "
                    f"[{min(covered):.6g}, {max(covered):.6g}] of [{lo:.6g}, {hi:.6g}] ({beyond})")
     elapsed = time.perf_counter() - t_start
+    if rescues:
+        message += f" ({rescues} step{'s' if rescues > 1 else ''} past a corner by the line-search corrector)"
     if raised:
         message += (f" (time samples raised from Q = {samples0} at " + ", ".join(
             f"{prob.parameter} = {lam:.6g} to {q}" for lam, q in raised) + ")")
