@@ -478,6 +478,7 @@ def continue_branch(
         if prob.index is None:
             outer = max(outer, 0.5 * lo)
     excursion = None  # index of the first point beyond the start bound while following it there
+    runaway = _RUNAWAY * max(1.0, float(np.max(np.abs(y[:-1]))))
     plane = None if stop_plane is None else _check_plane(stop_plane, prob.n + 1)
     N = system.n_dof
     pts_y, pts_t, pts_res, pts_mult, pts_vec, arc = [], [], [], [], [], []
@@ -583,6 +584,12 @@ def continue_branch(
                     if y_p is not None:
                         y_new, on_plane = y_p, True
                         t_new = prob.tangent(y_new, t_prev)
+                if float(np.max(np.abs(y_new[:-1]))) > runaway:
+                    success, end = False, BranchEnd.DIVERGED
+                    message = (f"the orbit grew without bound near {prob.parameter} = {y_prev[-1]:.6g}: a "
+                               f"coefficient exceeded {runaway:.3g}, {_RUNAWAY:g} times the largest of the start "
+                               f"(a family of orbits out of contact, whose mean no spring holds)")
+                    break
                 accept(y_new, t_new, nrm)
                 if len(pts_y) > 1:
                     _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
@@ -640,6 +647,10 @@ def continue_branch(
                         success, message, end, stability if isinstance(stability, str) else
                         ("custom" if stability is not None else "none"), elapsed)
 
+
+#: A branch whose coefficients grow past this factor of the start's largest has run away (no contact
+#: on the orbit: the mean deflection is free and the branch follows it at a nearly fixed parameter).
+_RUNAWAY = 100.0
 
 #: A rescue raises the time samples by factors of 2 up to this factor of the branch's first grid.
 _MAX_SAMPLE_FACTOR = 8

@@ -56,6 +56,8 @@ class BranchEnd(StrEnum):
     MAX_POINTS : ``ContinuationOptions.max_points`` points were accepted.
     RETURNED_TO_START : a run started on one bound of its range and heading into it turned back
         at a fold and left through that same bound, short of the other one (``success`` False).
+    DIVERGED : the orbit grew without bound (a coefficient 100 times the start's largest:
+        the meshes separated and the branch follows the free mean deflection; ``success`` False).
     MIN_STEP : the corrector failed even with the step at ``min_step`` (``success`` False).
     INTERRUPTED : KeyboardInterrupt (Ctrl-C); the points traced so far are kept
         (``success`` False).
@@ -70,6 +72,7 @@ class BranchEnd(StrEnum):
     MAX_RMS = "max-rms"
     MAX_POINTS = "max-points"
     RETURNED_TO_START = "returned-to-start"
+    DIVERGED = "diverged"
     MIN_STEP = "min-step"
     INTERRUPTED = "interrupted"
 
