@@ -133,6 +133,10 @@ def run(args) -> int:
                     "branches": [{**b.summary(), "dynamic_factor": f} for b, f in zip(fr.branches, factors)]})
     else:
         _print_text(fr, model, factors)
+    if not fr.success:
+        # where and why the analysis ended short, in the JSON case too (the branches found are kept)
+        stopped = any(b.end == "interrupted" for b in fr.branches)
+        print(f"{'interrupted' if stopped else 'numerical failure'}: {fr.message}", file=sys.stderr)
     return 0 if fr.success else 1
 
 
@@ -237,8 +241,6 @@ def _print_text(fr, model, factors) -> None:
                       f"({verdict}; tried " + ", ".join(f"R = {r}: {d:.2g}" for r, d in acc["tried"]) + ")")
         for p in b.special_points:
             print("  " + _special_line(p, b.parameter))
-    if not fr.success:
-        print(f"warning: {fr.message}", file=sys.stderr)
 
 
 def _multiplier_text(mu: complex) -> str:
