@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 
 import numpy as np
 
@@ -153,6 +154,12 @@ def run(args) -> int:
 
     factors = [factor_of(b) for b in fr.branches]
     stopped = sigint or _interrupted_branch(fr)
+    # a branch that ended anywhere but a bound it was asked for, its parent or its own start
+    # (e.g. at max_points) is short of the request even when the library calls it a success
+    short = [f"branch {k} ended short ({b.end}): {b.message}" for k, b in enumerate(fr.branches)
+             if b.success and b.end not in _COMPLETE]
+    if short:
+        fr = replace(fr, success=False, message="; ".join(([] if fr.success else [fr.message]) + short))
     if writer is not None and not stopped:  # an interrupted run's manifest stays incomplete
         writer.finish(success=fr.success, message=fr.message)
         print(f"wrote {writer.manifest}", file=sys.stderr)
@@ -164,8 +171,11 @@ def run(args) -> int:
     else:
         _print_text(fr, model, factors, notes)
     if stopped:  # what was finished is written above; Ctrl-C cut the work short
-        print("interrupted", file=sys.stderr)
+        print(f"interrupted: {fr.message}", file=sys.stderr)
         return 130
+    if not fr.success:
+        # where and why the analysis ended short, in the JSON case too (the branches found are kept)
+        print(f"numerical failure: {fr.message}", file=sys.stderr)
     return 0 if fr.success else 1
 
 
@@ -194,6 +204,10 @@ def _interrupted_branch(fr) -> bool:
     from ..results.branch import BranchEnd
 
     return any(b.end == BranchEnd.INTERRUPTED or bool((b.accuracy or {}).get("interrupted")) for b in fr.branches)
+
+
+_COMPLETE = ("reached", "returned-to-parent", "symmetric-copy", "closed-loop")
+"""The ends of a branch that covered what was asked (``BranchEnd`` values; any other exits 1)."""
 
 
 def _analyse(model, system, args, opts, progress, on_branch=None):
@@ -305,8 +319,6 @@ def _print_text(fr, model, factors, notes=()) -> None:
                       f"({verdict}; tried " + ", ".join(f"R = {r}: {d:.2g}" for r, d in acc["tried"]) + ")")
         for p in b.special_points:
             print("  " + _special_line(p, b.parameter))
-    if not fr.success:
-        print(f"warning: {fr.message}", file=sys.stderr)
 
 
 def _multiplier_text(mu: complex) -> str:
