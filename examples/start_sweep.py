@@ -29,9 +29,20 @@ ROOT = Path(__file__).resolve().parents[1]
 MODELS = ROOT / "models"
 
 
+# A train with no mean load has no natural frequency "in contact" to centre its range on: its
+# teeth float in the backlash.  gear_rattle's 1T motion impacts both flanks from Lambda = 0.5 up to
+# the grazing fold at 0.89, above which it floats free of contact (no impacts: its mean is
+# undetermined, no isolated orbit); below 0.5 integration finds 3T, 2T and chaos.
+RANGES = {"gear_rattle": (0.5, 0.85)}
+
+
 def sweep_range(model_path: Path, spacing: float) -> tuple[float, float]:
-    """(low, high): 0.5 to 1.25 times the lowest natural frequency, rounded outwards to ``spacing``."""
+    """(low, high): 0.5 to 1.25 times the lowest natural frequency, rounded outwards to ``spacing``
+    (or the model's entry in RANGES)."""
     from gear_casadi import load_model
+
+    if model_path.stem in RANGES:
+        return RANGES[model_path.stem]
 
     w1 = float(min(load_model(model_path).natural_frequencies))
     lo = max(spacing, spacing * math.floor(0.5 * w1 / spacing + 1e-9))

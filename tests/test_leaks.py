@@ -102,40 +102,35 @@ def test_overflowing_arguments_give_one_error_line(argv):
 
 # --- exit 130 after Ctrl-C --------------------------------------------------------------------
 
-def _sigint_when(argv, ready, *, delay: float = 0.0, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    """Run the CLI with SIGINT at its default (whatever this process inherited), SIGINT it ``delay``
-    s after ``ready()`` holds; the child is killed if it outlives ``timeout``."""
+def _sigint_when(children, argv, ready, *, delay: float = 0.0, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    """Run the CLI as a child of ``children`` (SIGINT at its default, its own process group, killed on
+    timeout), SIGINT it ``delay`` s after ``ready()`` holds."""
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "gear_casadi", *map(str, argv)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT,
-                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    try:
-        t0 = time.monotonic()
-        while not ready():
-            if proc.poll() is not None:
-                out, err = proc.communicate()
-                raise AssertionError(f"finished before it could be interrupted: exit {proc.returncode}: {err}")
-            if time.monotonic() - t0 > timeout:
-                raise AssertionError("never became ready")
-            time.sleep(0.05)
-        time.sleep(delay)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=timeout)
-        return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+    proc = children.start([sys.executable, "-m", "gear_casadi", *map(str, argv)], stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+    t0 = time.monotonic()
+    while not ready():
+        if proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"finished before it could be interrupted: exit {proc.returncode}: {err}")
+        if time.monotonic() - t0 > timeout:
+            children.kill(proc)
+            raise AssertionError("never became ready")
+        time.sleep(0.05)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    out, err = children.communicate(proc, timeout=timeout)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
 @pytest.mark.slow
-def test_hbm_switch_stopped_during_continuation_exits_130(tmp_path):
+def test_hbm_switch_stopped_during_continuation_exits_130(tmp_path, child_processes):
     # the first branch is written, then the signal lands while its period-doubling children
     # are continued: the continuation ends INTERRUPTED, the command exits 130 keeping branch 0
     out = tmp_path / "hbm"
     argv = ["hbm", "al_shyyab_2005", "--harmonics", "12", "--from", "4.5", "--to", "0.5", "--switch",
             "--max-period-multiple", "8", "--no-certify", "--out", out]
-    run = _sigint_when(argv, lambda: (out / "branch_0.csv").exists(), delay=1.0)
+    run = _sigint_when(child_processes, argv, lambda: (out / "branch_0.csv").exists(), delay=1.0)
     assert run.returncode == 130, (run.returncode, run.stderr)
     assert "Traceback" not in run.stderr and "interrupted" in run.stderr
     manifest = json.loads((out / "branch.json").read_text())

@@ -526,7 +526,13 @@ def continue_branch(
                     # the drift test first: a step it rejects needs no tangent (one solve saved)
                     ok = drift <= (5.0 if ds <= opts.corner_step else opts.max_drift) * ds
                 if ok:
-                    t_new = prob.tangent(y_new, t_prev, J_new)
+                    try:
+                        t_new = prob.tangent(y_new, t_prev, J_new)
+                    except np.linalg.LinAlgError:
+                        # a singular bordered matrix (e.g. an orbit that floats free of contact,
+                        # its mean undetermined): a failed step, retried shorter or rescued
+                        t_new, ok = None, False
+                if ok:
                     if ds <= opts.corner_step:
                         ok = float(t_new @ t_prev) > 0.0
                     else:

@@ -262,10 +262,16 @@ class NearbyContinuation:
 
 
 def _at(problem: _Problem, mesh_frequency: float) -> PeriodicOrbit:
-    """Plain Newton from the static configuration at another mesh frequency."""
+    """Plain Newton from the static configuration at another mesh frequency, else the orbit that
+    integration from rest settles on there (a train with no mean load has no static contact to
+    start Newton from)."""
     u, nrm, it, ok, _ = newton_solve(problem.fun(mesh_frequency=mesh_frequency), problem.static(),
                                      tol=problem.tol, max_iter=problem.max_iter)
-    return problem.orbit(u, nrm, it, ok, "newton", mesh_frequency=mesh_frequency)
+    o = problem.orbit(u, nrm, it, ok, "newton", mesh_frequency=mesh_frequency)
+    if o.success or np.any(problem.system.static_guess):
+        return o
+    seeded = IntegrationSeed()(replace(problem, mesh_frequency=mesh_frequency))
+    return seeded.orbit if seeded.success else o
 
 
 def _state_text(state) -> str:
