@@ -144,17 +144,32 @@ def test_hbm_start_on_cli(capsys):
     assert "--start-state" in capsys.readouterr().err
 
 
+def test_an_orbit_integration_does_not_reach_is_found_and_said_so():
+    """The rattle pair at Lambda = 0.4: integration from rest settles on 3T; the 1T that coexists
+    (symmetric, impacting both flanks) is reached by continuation from a nearby mesh frequency,
+    and the orbit says that integration went elsewhere."""
+    system = _system("gear_rattle")
+    fns = hb_functions(system, harmonics=24)
+    o = solve_orbit(system, 0.4, functions=fns, start_strategy=starts.StartLadder("ni"))
+    assert o.success and o.start_method == "continuation"
+    assert "3T" in o.message
+    assert np.max(np.abs(o.state(np.linspace(0.0, o.period, 256))[0])) > 1.0  # impacts
+    exact = shoot(system, o.state(0.0), 0.4, period_multiple=1)
+    assert exact.success and np.max(np.abs(exact.x0 - o.state(0.0))) < 1e-3
+
+
 def test_no_orbit_of_that_period_is_a_clear_failure(capsys):
-    """The rattle pair at Lambda = 0.4: integration from rest settles on 3T; no 1T start converges."""
+    """The rattle pair at Lambda = 1.2, above its grazing fold: the motion floats inside the backlash
+    (no impacts, its mean undetermined), so no isolated 1T orbit exists and every start fails."""
     system = _system("gear_rattle")
     fns = hb_functions(system, harmonics=12)
     with pytest.raises(ConvergenceError) as err:
-        solve_orbit(system, 0.4, functions=fns, start_strategy=starts.StartLadder("ni"))
+        solve_orbit(system, 1.2, functions=fns, start_strategy=starts.StartLadder("ni"))
     text = str(err.value)
-    assert "no 1T orbit" in text and "3T" in text
+    assert "no 1T orbit" in text
     for what in ("Newton", "damped Newton", "continuation", "integration", "homotopy"):
         assert what in text
-    assert main(["hbm", str(MODELS / "gear_rattle.toml"), "--from", "0.4", "--to", "0.45", "--stability",
+    assert main(["hbm", str(MODELS / "gear_rattle.toml"), "--from", "1.2", "--to", "1.25", "--stability",
                  "none"]) == 1
     err_text = capsys.readouterr().err
     assert "no 1T orbit" in err_text and "Traceback" not in err_text
