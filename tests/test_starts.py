@@ -166,7 +166,7 @@ def test_no_orbit_of_that_period_is_a_clear_failure(capsys):
     with pytest.raises(ConvergenceError) as err:
         solve_orbit(system, 1.2, functions=fns, start_strategy=starts.StartLadder("ni"))
     text = str(err.value)
-    assert "no 1T orbit" in text
+    assert "no 1T orbit" in text and "floats inside the backlash" in text
     for what in ("Newton", "damped Newton", "continuation", "integration", "homotopy"):
         assert what in text
     assert main(["hbm", str(MODELS / "gear_rattle.toml"), "--from", "1.2", "--to", "1.25", "--stability",

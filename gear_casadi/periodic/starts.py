@@ -315,7 +315,19 @@ class IntegrationSeed:
         c = embed_coefficients(sim.coefficients, problem.functions.harmonics)
         o = problem.newton(c.ravel(), self.name, damped_after=True)
         detail = f"{where}: a {eta}T motion, its fit " + ("converged" if o.success else _residual_text(o))
+        if not o.success and _floats(problem.system, o):
+            detail += (" (the motion never touches a flank: it floats inside the backlash with its mean "
+                       "undetermined, a continuum of orbits with no isolated one for the harmonic balance)")
         return StartAttempt(self.name, o.success, detail, o if o.success else None)
+
+
+def _floats(system: MechanicalSystem, orbit: PeriodicOrbit) -> bool:
+    """Whether ``orbit`` stays strictly inside every dead zone (no contact anywhere on it)."""
+    if system.switching_offset is not None:
+        return False  # switching surfaces that move in time: not decided here
+    p = orbit.state(np.linspace(0.0, orbit.period, 256, endpoint=False))[: system.n_dof]
+    sw = np.asarray(system.switching.map(p.shape[1])(p, system.theta))  # rows: delta - b, delta + b per element
+    return bool(np.all(sw[0::2] < 0.0) and np.all(sw[1::2] > 0.0))
 
 
 @dataclass(frozen=True)
