@@ -36,7 +36,7 @@ import numpy as np
 
 import gear_casadi as gc
 from gear_casadi.periodic import codim2
-from gear_casadi.studies.study import apply_overrides
+from gear_casadi.model.overrides import apply_overrides
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 BOX = (0.5, 4.5)

@@ -73,7 +73,7 @@ import numpy as np
 
 from gear_casadi import load_model
 from gear_casadi.ni.sweep import mesh_frequency_grid, sweep
-from gear_casadi.periodic import fourier
+from gear_casadi import fourier
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
 from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm, solve_orbit

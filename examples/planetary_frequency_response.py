@@ -54,7 +54,7 @@ import numpy as np  # noqa: E402
 import gear_casadi as gc  # noqa: E402
 from gear_casadi.model.modelfile import parse_model  # noqa: E402
 from gear_casadi.model.rotations import shaft_rotations  # noqa: E402
-from gear_casadi.periodic import fourier  # noqa: E402
+from gear_casadi import fourier  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SUN_ERROR = 2e-6  # m, first mesh harmonic of every sun-planet mesh

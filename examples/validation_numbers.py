@@ -37,7 +37,7 @@ import numpy as np
 from gear_casadi.paper import figures
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.ni.coexistence import coexisting_motions, grid_initial_states
-from gear_casadi.periodic.fourier import evaluate
+from gear_casadi.fourier import evaluate
 from gear_casadi.ni.integration import simulate
 from gear_casadi.ni.lyapunov import largest_lyapunov_exponent
 from gear_casadi.stability.shooting import shoot

@@ -16,13 +16,18 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import platform
 import re
 import secrets
 import sys
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, Iterator
+from fractions import Fraction
+from typing import Callable, Iterator, Mapping
 
+import numpy as np
+
+from ._version import __version__
 from .errors import GearCasadiError
 
 __all__ = [
@@ -33,7 +38,10 @@ __all__ = [
     "atomic_write_text",
     "digest_of",
     "file_digest",
+    "read_manifest",
+    "jsonable",
     "remove_leftovers",
+    "versions",
     "report_damage",
 ]
 
@@ -123,6 +131,38 @@ def atomic_write_json(path, data, *, indent: int | None = 1) -> dict:
     return atomic_write_text(path, json.dumps(data, indent=indent))
 
 
+def read_manifest(path, *, expected: dict | None = None, what: str = "manifest",
+                  required: tuple[str, ...] = ()) -> dict:
+    """The JSON object of a manifest file, checked before it is used (every store reads through this).
+
+    Takes the path, ``expected`` (the ``{"bytes", "sha256"}`` another manifest recorded for
+    this file, checked when given), what the file is (for the messages) and the keys it must
+    hold.  Returns the parsed object.  Raises DamagedFileError naming the file and what is wrong:
+    missing, a size or checksum that differs from ``expected``, not JSON (half-written), not an
+    object, or without a required key.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise DamagedFileError(path, f"missing; expected the {what}") from None
+    if isinstance(expected, dict):
+        if len(raw) != expected.get("bytes"):
+            raise DamagedFileError(path, f"has {len(raw)} bytes, expected {expected.get('bytes')}")
+        if digest_of(raw)["sha256"] != expected.get("sha256"):
+            raise DamagedFileError(path, "its SHA-256 differs from the one recorded (the file was altered)")
+    try:
+        data = json.loads(raw)
+    except ValueError:  # JSONDecodeError, UnicodeDecodeError
+        raise DamagedFileError(path, f"not valid JSON; it may be half-written (expected the {what})") from None
+    if not isinstance(data, dict):
+        raise DamagedFileError(path, f"not a JSON object; expected the {what}")
+    missing = [k for k in required if k not in data]
+    if missing:
+        raise DamagedFileError(path, f"lacks {', '.join(missing)}; expected the {what}")
+    return data
+
+
 #: The temporary names of :func:`atomic_path`: ``.<final name>.<pid>.<8 hex digits>.tmp``.
 _TEMPORARY = re.compile(r"\.(?P<name>.+)\.\d+\.[0-9a-f]{8}\.tmp")
 
@@ -150,3 +190,37 @@ def remove_leftovers(directory, names: Callable[[str], bool] | None = None) -> i
 def report_damage(text: str) -> None:
     """Say on stderr, in one line, that a stored file was found damaged and what is done about it."""
     print(f"warning: {text}", file=sys.stderr, flush=True)
+
+
+def jsonable(x):
+    """A JSON-ready copy of a value: numpy arrays and scalars as plain types, complex numbers as
+    [re, im], Fractions as an int or "p/q", paths as strings, NaN and inf as null."""
+    if isinstance(x, Mapping):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, (complex, np.complexfloating)):
+        return [jsonable(x.real), jsonable(x.imag)]
+    if isinstance(x, Fraction):
+        return int(x) if x.denominator == 1 else f"{x.numerator}/{x.denominator}"
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, Path):
+        return str(x)
+    return x
+
+
+def versions() -> dict[str, str]:
+    import casadi
+    import matplotlib
+
+    return {"gear_casadi": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
+            "matplotlib": matplotlib.__version__, "python": platform.python_version()}

@@ -307,11 +307,12 @@ def test_where_shooting_fails_the_point_is_located_at_growing_R(system, monkeypa
 
 
 def test_a_branch_in_a_model_parameter_is_certified_in_that_parameter(system):
-    from gear_casadi.periodic.continuation import _theta_index, continue_branch
+    from gear_casadi.model.system import theta_index
+    from gear_casadi.periodic.continuation import continue_branch
     from gear_casadi.periodic.harmonic_balance import solve_orbit
 
     par = "stiffness_harmonics[1,0,0]"  # the second mesh's stiffness amplitude, at Lambda = 3.7
-    k = _theta_index(system, par)
+    k = theta_index(system, par)
     br = continue_branch(system, solve_orbit(system, 3.7, harmonics=12), bounds=(0.09, 0.3), parameter=par,
                          direction=-1)
     (pd,) = certify_special_points(br, system).period_doublings()

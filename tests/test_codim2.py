@@ -28,7 +28,7 @@ import gear_casadi as gc
 from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
 from gear_casadi.periodic import codim2
-from gear_casadi.studies.study import apply_overrides
+from gear_casadi.model.overrides import apply_overrides
 
 ZETA = 0.02
 

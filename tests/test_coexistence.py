@@ -12,7 +12,7 @@ from gear_casadi import load_model
 from gear_casadi.ni.coexistence import coexisting_motions, grid_initial_states, random_initial_states
 from gear_casadi.errors import ParameterError
 from gear_casadi.ni.fixed_step import fixed_step_integrator
-from gear_casadi.periodic.fourier import evaluate
+from gear_casadi.fourier import evaluate
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 LAMBDA = 1.35

@@ -15,7 +15,7 @@ from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
 from gear_casadi import load_model
-from gear_casadi.periodic import fourier
+from gear_casadi import fourier
 from gear_casadi.model.system import MechanicalSystem, ParameterLayout
 from gear_casadi.errors import ParameterError
 from gear_casadi.stability.floquet import (

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gear_casadi.periodic import fourier
+from gear_casadi import fourier
 from gear_casadi.errors import ParameterError
 from gear_casadi.periodic.harmonic_balance import (
     default_samples,

@@ -1,4 +1,10 @@
-"""The package layout: no import cycles (not even inside functions), solvers never import the export layer."""
+"""The package layout: layers that run one way, checked on every import (function bodies included).
+
+The layers, lowest first (docs: README.md#layout).  A module may import its own layer's
+modules (without cycles) and any lower layer's, never a higher one's nor a sibling's of the
+same rank: ``ni`` and ``stability`` know nothing of each other, nor do ``charts`` and
+``studies``, nor ``codegen`` and ``plotting``.
+"""
 
 from __future__ import annotations
 
@@ -7,10 +13,22 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "gear_casadi"
 
-# Layers that compute must not depend on the ones that present or export.
-SOLVERS = ("gear_casadi.model", "gear_casadi.periodic", "gear_casadi.stability", "gear_casadi.ni",
-           "gear_casadi.results", "gear_casadi.studies", "gear_casadi.native")
-EXPORT = ("gear_casadi.codegen", "gear_casadi.cli", "gear_casadi.plotting", "gear_casadi.paper")
+#: rank -> the top-level names (modules or subpackages of gear_casadi) of that layer
+LAYERS = {
+    0: ("_equality", "_version", "errors", "deprecation", "interrupt", "progress", "limits", "storage", "native",
+        "fourier"),
+    1: ("model",),
+    2: ("ni", "stability"),
+    3: ("periodic",),
+    4: ("results",),
+    5: ("charts", "studies"),
+    6: ("codegen", "plotting"),
+    7: ("paper",),
+    8: ("cli", "__main__"),
+}
+RANK = {name: rank for rank, names in LAYERS.items() for name in names}
+#: the ranks whose members are independent of each other (the base modules and the CLI build on each other)
+INDEPENDENT = (2, 5, 6)
 
 
 def _module_name(path: Path) -> str:
@@ -81,10 +99,38 @@ def test_no_import_cycles():
             visit(n)
 
 
-def test_solvers_never_import_the_export_layer():
-    graph = _graph()
-    for name, deps in graph.items():
-        if name.startswith(SOLVERS):
-            bad = sorted(d for d in deps if d.startswith(EXPORT))
-            assert not bad, f"{name} imports {bad}"
-        assert "gear_casadi" not in deps or name == "gear_casadi.__main__", f"{name} imports the package root"
+def _top(module: str) -> str:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else ""
+
+
+def test_every_module_belongs_to_a_layer():
+    unplaced = sorted(n for n in _graph() if n != "gear_casadi" and _top(n) not in RANK)
+    assert not unplaced, f"modules in no layer of LAYERS: {unplaced}"
+
+
+def test_imports_run_down_the_layers():
+    bad = []
+    for name, deps in sorted(_graph().items()):
+        if name == "gear_casadi":  # the package root re-exports the public names of every layer
+            continue
+        for dep in sorted(deps):
+            if dep == "gear_casadi":
+                bad.append(f"{name} imports the package root")
+                continue
+            a, b = _top(name), _top(dep)
+            if a != b and (RANK[b] > RANK[a] or (RANK[b] == RANK[a] and RANK[a] in INDEPENDENT)):
+                bad.append(f"{name} (layer {RANK[a]}) imports {dep} (layer {RANK[b]})")
+    assert not bad, "imports against the layer order:\n" + "\n".join(bad)
+
+
+def test_no_module_reaches_into_another_modules_private_names():
+    """What two modules share is public in the lower one (``from x import _name`` is refused)."""
+    bad = []
+    for path in sorted(PKG.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("gear_casadi")):
+                private = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
+                if private:
+                    bad.append(f"{path.relative_to(PKG.parent)}:{node.lineno} imports {', '.join(private)}")
+    assert not bad, "private names imported across modules:\n" + "\n".join(bad)

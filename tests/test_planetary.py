@@ -593,7 +593,7 @@ def test_shaft_harmonics_for_every_form(capsys, name):
 def test_floquet_product_method_on_a_loop_with_transmission_errors(mesh_frequency):
     """The dead zones of the chord meshes move with the errors the loops carry: the product method
     splits its steps at the true switching times (switching + switching_offset) and agrees with CVODES."""
-    from gear_casadi.periodic import fourier
+    from gear_casadi import fourier
     from gear_casadi.stability.floquet import floquet_multipliers, monodromy_from_state
 
     doc = raw(P3)

@@ -24,7 +24,8 @@ from gear_casadi.cli import main  # noqa: E402
 from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.errors import ParameterError  # noqa: E402
 from gear_casadi.paper import figures  # noqa: E402
-from gear_casadi.studies.study import IslandSearch, apply_overrides, load_study, run_study  # noqa: E402
+from gear_casadi.model.overrides import apply_overrides  # noqa: E402
+from gear_casadi.studies.study import IslandSearch, load_study, run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = str(ROOT / "models" / "al_shyyab_2005.toml")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gear_casadi import ParameterError, load_model
-from gear_casadi.studies.study import apply_overrides
+from gear_casadi.model.overrides import apply_overrides
 
 ROOT = Path(__file__).resolve().parents[1]
 CHAIN = ROOT / "models" / "three_mesh_chain.toml"

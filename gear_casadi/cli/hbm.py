@@ -99,7 +99,7 @@ def run(args) -> int:
     from ..periodic.continuation import ContinuationOptions
     from ..progress import TextProgress
     from ..limits import resolve_harmonics
-    from ..results.branch import BranchWriter
+    from ..results.store import BranchWriter
 
     # a path that cannot be written fails now, not after the computation
     check_outputs(out=args.out, plot=args.plot)
@@ -201,7 +201,7 @@ def _traced(*args):
 
 def _interrupted_branch(fr) -> bool:
     """A branch ended INTERRUPTED, or the measurement of its accuracy was."""
-    from ..results.branch import BranchEnd
+    from ..periodic.branch import BranchEnd
 
     return any(b.end == BranchEnd.INTERRUPTED or bool((b.accuracy or {}).get("interrupted")) for b in fr.branches)
 

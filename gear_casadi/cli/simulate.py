@@ -98,7 +98,7 @@ def shaft_harmonics(model, result, system=None) -> dict:
     for a dimensionless model (no radii) or a record without a Fourier analysis.
     """
     from ..model.rotations import shaft_rotations
-    from ..periodic import fourier
+    from .. import fourier
 
     rot = shaft_rotations(model)
     keep = int(np.searchsorted(result.orders, _MAX_ORDER + 1e-12))

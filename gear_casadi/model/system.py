@@ -37,7 +37,8 @@ import numpy as np
 from ..errors import ParameterError
 from .parameters import DimensionlessParameters, SystemParameters
 
-__all__ = ["MechanicalSystem", "ParameterLayout", "build_system", "dead_zone", "system_layout", "two_mesh_system"]
+__all__ = ["MechanicalSystem", "ParameterLayout", "as_system", "build_system", "dead_zone", "system_layout", "theta_index",
+           "two_mesh_system"]
 
 
 @dataclass(frozen=True)
@@ -322,3 +323,43 @@ def build_system(params: SystemParameters, *, name: str = "gear train") -> Mecha
 def two_mesh_system(params: DimensionlessParameters, *, name: str = "two-mesh gear train") -> MechanicalSystem:
     """The paper's system, Eq. (5a): coordinates p1, p2 (relative mesh displacements)."""
     return build_system(params.system_parameters(), name=name)
+
+
+def as_system(model_or_system) -> MechanicalSystem:
+    """The MechanicalSystem of a model (anything with a ``system()`` method) or the system itself.
+
+    Every entry point that takes "a model or a system" reads it through this.  Raises
+    ParameterError for anything else.
+    """
+    if isinstance(model_or_system, MechanicalSystem):
+        return model_or_system
+    system = getattr(model_or_system, "system", None)
+    if callable(system):
+        built = system()
+        if isinstance(built, MechanicalSystem):
+            return built
+    raise ParameterError(f"expected a GearTrainModel or MechanicalSystem, got {type(model_or_system).__name__}")
+
+
+def theta_index(system: MechanicalSystem, parameter: str) -> int:
+    """The flat index into theta of a named entry: ``"force[1]"``, ``"zeta[0,1]"``, ``"backlash"`` (size 1 only).
+
+    Raises ParameterError naming the parameter for an unknown name, an index outside its
+    shape, or a name of several entries given without an index.
+    """
+    name, _, rest = parameter.partition("[")
+    try:
+        sl = system.layout.slice(name)
+        shape = system.layout.shape(name)
+    except ParameterError as exc:
+        raise ParameterError(f"parameter {parameter!r}: {exc}") from None
+    if rest:
+        try:
+            idx = tuple(int(i) for i in rest.rstrip("]").split(","))
+            flat = int(np.ravel_multi_index(idx, shape))
+        except (ValueError, TypeError):
+            raise ParameterError(f"parameter {parameter!r}: expected an index within shape {shape}") from None
+        return sl.start + flat
+    if sl.stop - sl.start != 1:
+        raise ParameterError(f"parameter {parameter!r} has shape {shape}; name one entry, e.g. {name}[0]")
+    return sl.start

@@ -38,7 +38,7 @@ from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..progress import as_meter
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
-from ..periodic.fourier import coefficients_from_samples, rms_eq14
+from ..fourier import coefficients_from_samples, rms_eq14
 from .lyapunov import default_tangent
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
 

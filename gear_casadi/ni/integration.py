@@ -33,8 +33,8 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from ..periodic import fourier
-from ..model.system import MechanicalSystem
+from .. import fourier
+from ..model.system import MechanicalSystem, as_system
 from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
@@ -124,20 +124,6 @@ def _check_int(name: str, value, *, minimum: int) -> int:
     return value
 
 
-def _as_system(system_or_model) -> MechanicalSystem:
-    if isinstance(system_or_model, MechanicalSystem):
-        return system_or_model
-    system = getattr(system_or_model, "system", None)
-    if callable(system):
-        built = system()
-        if isinstance(built, MechanicalSystem):
-            return built
-    raise ParameterError(
-        "system_or_model must be a MechanicalSystem or a GearTrainModel, "
-        f"got {type(system_or_model).__name__}"
-    )
-
-
 @functools.lru_cache(maxsize=64)
 def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
     """The ODE in mesh-period time tau = t/T, p = [Lambda; theta]."""
@@ -210,7 +196,7 @@ def flow_map(system_or_model, *, periods: int = 1, method: str = "adams",
     Raises
         ParameterError for a bad system, period count, method or tolerance.
     """
-    system = _as_system(system_or_model)
+    system = as_system(system_or_model)
     periods = _check_int("periods", periods, minimum=1)
     method = _check_method(method)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
@@ -236,7 +222,7 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
     Raises
         ParameterError for bad arguments.
     """
-    system = _as_system(system_or_model)
+    system = as_system(system_or_model)
     periods = _check_int("periods", periods, minimum=1)
     samples = _check_int("samples_per_period", samples_per_period, minimum=1)
     method = _check_method(method)
@@ -513,7 +499,7 @@ def simulate(
     Raises
         ParameterError for invalid arguments (the message names the argument).
     """
-    system = _as_system(system_or_model)
+    system = as_system(system_or_model)
     lam = check_mesh_frequency(mesh_frequency)
     E = int(system.excitation_period)
     default_periods, default_transient = default_record(E)

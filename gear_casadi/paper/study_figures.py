@@ -40,8 +40,9 @@ from ..errors import ParameterError
 from ..model.modelfile import GearTrainModel, load_model
 from ..ni.integration import simulate
 from ..periodic.continuation import ContinuationOptions
-from ..periodic.fourier import evaluate, rms_eq14
-from ..studies.study import IslandSearch, StudyResult, apply_overrides, run_study
+from ..fourier import evaluate, rms_eq14
+from ..model.overrides import apply_overrides
+from ..studies.study import IslandSearch, StudyResult, run_study
 from .base import BASELINE, DEFAULT_OUT, FigureResult
 
 __all__ = [

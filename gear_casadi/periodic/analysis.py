@@ -22,7 +22,8 @@ import numpy as np
 
 from .compiled import AUTO_COMPILE_MAX_SIZE, compiled_hb_functions
 from .continuation import ContinuationOptions, _Problem, _stability_method, continue_branch
-from ..model.system import MechanicalSystem
+from ..model.system import MechanicalSystem, as_system
+from ..fourier import odd_indices
 from ..errors import ConvergenceError, ParameterError
 from ..limits import check_excited, check_mesh_frequency, check_period_multiple, resolve_harmonics
 from ..native import compiled_or_vm
@@ -36,7 +37,7 @@ from .harmonic_balance import (
 from .starts import SEED_PERIOD_ATOL, _check_start_on, find_orbit
 from .._equality import ValueEquality
 from ..progress import as_meter
-from ..results import Branch, BranchEnd, SpecialPoint
+from .branch import Branch, BranchEnd, SpecialPoint
 
 __all__ = [
     "FrequencyResponse",
@@ -69,14 +70,6 @@ class FrequencyResponse(ValueEquality):
         return tuple(p for b in self.branches for p in b.special_points)
 
 
-def _as_system(model_or_system) -> MechanicalSystem:
-    if isinstance(model_or_system, MechanicalSystem):
-        return model_or_system
-    if hasattr(model_or_system, "system"):
-        return model_or_system.system()
-    raise ParameterError(f"expected a GearTrainModel or MechanicalSystem, got {type(model_or_system).__name__}")
-
-
 def _hb(system, *, harmonics, period_multiple, samples=None, compiled="auto"):
     """The harmonic-balance functions, compiled to C (cached) or in CasADi's VM (:func:`~gear_casadi.native.resolve_compiled`)."""
     kw = dict(harmonics=harmonics, period_multiple=period_multiple, samples=samples)
@@ -85,16 +78,6 @@ def _hb(system, *, harmonics, period_multiple, samples=None, compiled="auto"):
         return vm  # gcc would take minutes on the DFT tables of so large a series (the VM costs none)
     return compiled_or_vm(compiled, lambda: compiled_hb_functions(system, **kw, hb=vm), lambda: vm,
                           what="the harmonic-balance functions")
-
-
-def _odd_indices(n_dof: int, harmonics: int) -> np.ndarray:
-    """Indices (in the flat coefficient vector) of the odd harmonics of every coordinate."""
-    nc = 2 * harmonics + 1
-    idx = []
-    for i in range(n_dof):
-        for k in range(1, harmonics + 1, 2):
-            idx += [i * nc + 2 * k - 1, i * nc + 2 * k]
-    return np.array(idx, dtype=int)
 
 
 #: The harmonic counts ``harmonics="auto"`` chooses from.
@@ -361,7 +344,7 @@ def frequency_response(
     ParameterError
         For a bad argument (the message names it).
     """
-    system = _as_system(model_or_system)
+    system = as_system(model_or_system)
     as_meter(progress)  # a bad meter fails here, before any work
     start, stop = check_mesh_frequency(start, "start"), check_mesh_frequency(stop, "stop")
     check_period_multiple(period_multiple)
@@ -605,7 +588,7 @@ def switch_at_period_doubling(
         raise ConvergenceError(f"the {eta}T representation of the orbit at mesh_frequency = {lam:.6g} "
                                f"did not converge: {sym.message}")
     _, J, _ = fns.evaluate(sym.coefficients.ravel(), lam, system.theta)
-    odd = _odd_indices(system.n_dof, R)
+    odd = odd_indices(system.n_dof, R)
     _, sv, vt = np.linalg.svd(J[np.ix_(odd, odd)])
     phi = np.zeros(fns.n_unknowns + 1)
     phi[odd] = vt[-1]

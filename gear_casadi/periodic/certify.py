@@ -68,8 +68,8 @@ import numpy as np
 from .._equality import ValueEquality
 from ..errors import ParameterError
 from .bracket import illinois_update
-from ..model.system import MechanicalSystem
-from ..results import Branch, SpecialPoint
+from ..model.system import MechanicalSystem, as_system, theta_index
+from .branch import Branch, SpecialPoint
 from ..stability.shooting import FLOW_TOL, SHOOTING_TOL, flow_jacobian
 
 __all__ = ["Certification", "CertifyOptions", "branch_distance", "certify_branch", "certify_special_point",
@@ -165,14 +165,6 @@ class Certification(ValueEquality):
         return self.method != "failed"
 
 
-def _as_system(model_or_system) -> MechanicalSystem:
-    if isinstance(model_or_system, MechanicalSystem):
-        return model_or_system
-    if hasattr(model_or_system, "system"):
-        return model_or_system.system()
-    raise ParameterError(f"expected a GearTrainModel or MechanicalSystem, got {type(model_or_system).__name__}")
-
-
 def _sorted(mu) -> np.ndarray:
     mu = np.asarray(mu, dtype=complex)
     return mu[np.argsort(-np.abs(mu), kind="stable")]
@@ -231,11 +223,8 @@ def _rank(branch: Branch, point: SpecialPoint) -> int:
 
 
 def _theta_index(system: MechanicalSystem, parameter: str) -> int | None:
-    if parameter == "mesh_frequency":
-        return None
-    from .continuation import _theta_index as index_of
-
-    return index_of(system, parameter)
+    """None for a branch in the mesh frequency, else :func:`~gear_casadi.model.system.theta_index`."""
+    return None if parameter == "mesh_frequency" else theta_index(system, parameter)
 
 
 class _Curve:
@@ -568,7 +557,7 @@ def certify_special_point(system, branch: Branch, point: SpecialPoint, *, theta=
     :class:`Certification`; a failure is ``method == "failed"``, not an exception.
     Raises ParameterError for bad arguments.
     """
-    system = _as_system(system)
+    system = as_system(system)
     opts = options or CertifyOptions()
     if not isinstance(point, SpecialPoint):
         raise ParameterError(f"point must be a SpecialPoint, got {type(point).__name__}")
@@ -622,7 +611,7 @@ def certify_branch(branch: Branch, system, *, theta=None, options: CertifyOption
     """The branch with every special point certified (:func:`certify_special_point`)."""
     if not isinstance(branch, Branch):
         raise ParameterError(f"branch must be a Branch, got {type(branch).__name__}")
-    system = _as_system(system)
+    system = as_system(system)
     pts = [_certified_point(p, certify_special_point(system, branch, p, theta=theta, options=options))
            for p in branch.special_points]
     return replace(branch, special_points=tuple(_note_coincident(pts)))
@@ -636,7 +625,7 @@ def certify_special_points(branch_or_response, system, *, theta=None, options: C
     :class:`~gear_casadi.results.SpecialPoint`).  ``system`` is the MechanicalSystem (or
     model) the branches were traced on.
     """
-    system = _as_system(system)
+    system = as_system(system)
     if isinstance(branch_or_response, Branch):
         return certify_branch(branch_or_response, system, theta=theta, options=options)
     # a FrequencyResponse (not imported: analysis.py imports this module)
@@ -669,7 +658,7 @@ def branch_distance(system, branch: Branch, *, points: int = 8, theta=None, samp
     """
     from ..stability.shooting import orbit_distance
 
-    system = _as_system(system)
+    system = as_system(system)
     if isinstance(points, bool) or not isinstance(points, int) or points < 1:
         raise ParameterError(f"points must be a positive integer, got {points!r}")
     th = np.array(system.theta if theta is None else theta, dtype=float).ravel()

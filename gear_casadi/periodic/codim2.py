@@ -3,7 +3,7 @@
 A fold, period-doubling or Neimark-Sacker point located on an eta-T
 harmonic-balance branch (:func:`~gear_casadi.periodic.analysis.frequency_response`)
 is followed in two parameters, the mesh frequency Lambda and any model parameter
-p a study can vary (:func:`gear_casadi.studies.study.apply_overrides`), by
+p a study can vary (:func:`gear_casadi.model.overrides.apply_overrides`), by
 pseudo-arclength continuation of a *minimally augmented* system:
 
     y = [U (n), Lambda, p],     F(y) = [ S(U, Lambda, theta(p)) ]  = 0,
@@ -87,7 +87,8 @@ from ..errors import ConvergenceError, ParameterError
 from .bracket import illinois_update
 from ..model.system import MechanicalSystem
 from ..progress import as_meter
-from . import fourier
+from .. import fourier
+from ..fourier import odd_indices
 from .harmonic_balance import (
     HarmonicBalanceFunctions,
     PeriodicOrbit,
@@ -157,7 +158,7 @@ class ParameterMap:
     """``p -> theta(p)`` and ``dtheta/dp`` for one named parameter.
 
     ``source`` is a :class:`~gear_casadi.model.modelfile.GearTrainModel` (``parameter`` any name
-    :func:`~gear_casadi.studies.study.apply_overrides` accepts; ``overrides`` fixed other
+    :func:`~gear_casadi.model.overrides.apply_overrides` accepts; ``overrides`` fixed other
     values) or a :class:`MechanicalSystem` (``parameter`` one entry of theta, ``"force[0]"``,
     ``"zeta[1,1]"``, a size-1 name).  Every p must give a system of the same structure
     (same equations, layout and excitation period); ParameterError otherwise.
@@ -197,7 +198,7 @@ class ParameterMap:
             th[self.index] = value
             sys_ = replace(self.base, theta=th)
         else:
-            from ..studies.study import apply_overrides
+            from ..model.overrides import apply_overrides
 
             sys_ = apply_overrides(self.model, {**self.overrides, self.name: value})
         ref = self._reference
@@ -238,15 +239,6 @@ class ParameterMap:
 # ---------------------------------------------------------------------------
 # The singular matrices and their exact second derivatives (CasADi, cached)
 # ---------------------------------------------------------------------------
-
-def _odd_indices(n_dof: int, harmonics: int) -> np.ndarray:
-    nc = 2 * harmonics + 1
-    idx = []
-    for i in range(n_dof):
-        for k in range(1, harmonics + 1, 2):
-            idx += [i * nc + 2 * k - 1, i * nc + 2 * k]
-    return np.array(idx, dtype=int)
-
 
 def _embedding_matrix(n_dof: int, harmonics: int) -> np.ndarray:
     """E with ``U_2 = E U``: the eta-T series (R terms) as the 2 eta-T series (2R terms), even harmonics."""
@@ -368,7 +360,7 @@ def _block_functions(jac: ca.Function, n: int, n_theta: int, embed: tuple | None
     else:
         n_dof, R = embed
         E = ca.sparsify(ca.DM(_embedding_matrix(n_dof, R)))
-        odd = _odd_indices(n_dof, 2 * R)
+        odd = odd_indices(n_dof, 2 * R)
         Pm = np.zeros((len(odd), n_dof * (4 * R + 1)))
         Pm[np.arange(len(odd)), odd] = 1.0
         Pm = ca.sparsify(ca.DM(Pm))
@@ -944,7 +936,7 @@ def _certify_point(kind, system, orbit, mu, j, theta, fns) -> dict:
     (:func:`gear_casadi.periodic.certify.certify_special_point`: Newton on the CVODES flow map,
     the exact test function, +1, -1 or the unit circle).
     """
-    from ..results import Branch, BranchEnd, SpecialPoint
+    from .branch import Branch, BranchEnd, SpecialPoint
     from .certify import CertifyOptions, certify_special_point
 
     lam = orbit.mesh_frequency
@@ -1637,7 +1629,7 @@ def period_doubling_criticality(system: MechanicalSystem, coefficients, mesh_fre
     sym = solve_orbit(system, lam, initial=c2, functions=fns2)
     if not sym.success:
         raise ConvergenceError(f"no {2 * eta}T representation at mesh_frequency = {lam:.6g}: {sym.message}")
-    odd = _odd_indices(system.n_dof, 2 * R)
+    odd = odd_indices(system.n_dof, 2 * R)
     M = np.array(resolved_jacobian(system, 2 * R, 2 * eta, 2 * fns.samples)(sym.coefficients.ravel(), lam, th))
     _, _, vt = np.linalg.svd(M[np.ix_(odd, odd)])
     phi = np.zeros(fns2.n_unknowns + 1)
@@ -2454,7 +2446,7 @@ class ChartWriter:
         return self.directory / "chart.json"
 
     def _write_manifest(self, complete: bool) -> dict:
-        from ..results import jsonable, versions
+        from ..storage import jsonable, versions
         from ..storage import atomic_write_json
 
         meta = {"format": CHART_FORMAT, "complete": complete,
@@ -2464,7 +2456,7 @@ class ChartWriter:
 
     def add(self, k: int, curve: SpecialPointCurve, extra: Mapping[str, Any] | None = None):
         from ..interrupt import deferred
-        from ..results import jsonable
+        from ..storage import jsonable
         from ..storage import atomic_write_bytes, atomic_write_json
 
         csv_bytes = _curve_csv(curve)

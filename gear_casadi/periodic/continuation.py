@@ -40,7 +40,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..model.system import MechanicalSystem
+from ..model.system import MechanicalSystem, theta_index
 from ..errors import ParameterError
 from .bracket import illinois_update
 from ..interrupt import guard
@@ -55,7 +55,7 @@ from .harmonic_balance import (
 from ..stability.floquet import FloquetSolver, multiplier_distance
 from ..progress import as_meter
 from .._equality import ValueEquality
-from ..results import Branch, BranchEnd, SpecialPoint
+from .branch import Branch, BranchEnd, SpecialPoint
 
 __all__ = ["ContinuationOptions", "ContinuationPoint", "continue_branch", "StabilityMethod"]
 
@@ -151,7 +151,7 @@ class _Problem:
         if parameter == "mesh_frequency":
             self.index = None
         else:
-            self.index = _theta_index(system, parameter)
+            self.index = theta_index(system, parameter)
             if mesh_frequency is None:
                 raise ParameterError("mesh_frequency is required when continuing in a model parameter")
         self.parameter = parameter
@@ -320,26 +320,6 @@ def _solve(M: np.ndarray, b: np.ndarray):
         return np.linalg.solve(M, b)
     except np.linalg.LinAlgError:
         return None
-
-
-def _theta_index(system: MechanicalSystem, parameter: str) -> int:
-    """``"force[1]"``, ``"zeta[0,1]"``, ``"backlash"`` (size-1 only) -> flat index into theta."""
-    name, _, rest = parameter.partition("[")
-    try:
-        sl = system.layout.slice(name)
-        shape = system.layout.shape(name)
-    except ParameterError as exc:
-        raise ParameterError(f"parameter {parameter!r}: {exc}") from None
-    if rest:
-        try:
-            idx = tuple(int(i) for i in rest.rstrip("]").split(","))
-            flat = int(np.ravel_multi_index(idx, shape))
-        except (ValueError, TypeError):
-            raise ParameterError(f"parameter {parameter!r}: expected an index within shape {shape}") from None
-        return sl.start + flat
-    if sl.stop - sl.start != 1:
-        raise ParameterError(f"parameter {parameter!r} has shape {shape}; name one entry, e.g. {name}[0]")
-    return sl.start
 
 
 def _n_unstable(m) -> int:

@@ -57,7 +57,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import fourier
+from .. import fourier
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError

@@ -42,7 +42,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..results import Branch, BranchEnd
+from .branch import Branch, BranchEnd
 from .harmonic_balance import embed_coefficients
 
 #: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance to cut

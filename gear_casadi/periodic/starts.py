@@ -228,7 +228,7 @@ class NearbyContinuation:
     def attempts(self, problem: _Problem, *, every: bool) -> list[StartAttempt]:
         """The first success (or one failure naming every factor); ``every``: one attempt per success."""
         from .continuation import ContinuationOptions, continue_branch
-        from ..results import BranchEnd
+        from .branch import BranchEnd
 
         A = problem.mesh_frequency
         opts = problem.options if problem.options is not None else ContinuationOptions(tol=problem.tol)

@@ -8,7 +8,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from ..errors import ParameterError
-from ..periodic import fourier
+from .. import fourier
 
 __all__ = ["plot_frequency_response", "PERIOD_COLOURS"]
 

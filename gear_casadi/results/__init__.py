@@ -1,6 +1,13 @@
-"""Result objects and their storage (CSV columns plus JSON metadata; never pickle)."""
+"""Results on disk: branches as CSV columns plus a JSON manifest (never pickle).
 
-from .branch import SPECIAL_KINDS, Branch, BranchEnd, SpecialPoint, jsonable, load_branch, save_branches, versions
+The result types themselves live with the layer that computes them
+(:class:`~gear_casadi.periodic.branch.Branch` in :mod:`gear_casadi.periodic`) and are
+re-exported here for readers of stored results.
+"""
 
-__all__ = ["SPECIAL_KINDS", "Branch", "BranchEnd", "SpecialPoint", "jsonable", "load_branch", "save_branches",
-           "versions"]
+from ..periodic.branch import SPECIAL_KINDS, Branch, BranchEnd, SpecialPoint
+from ..storage import jsonable, versions
+from .store import BRANCHES_FORMAT, BranchWriter, load_branch, load_branches, save_branches
+
+__all__ = ["BRANCHES_FORMAT", "SPECIAL_KINDS", "Branch", "BranchEnd", "BranchWriter", "SpecialPoint", "jsonable",
+           "load_branch", "load_branches", "save_branches", "versions"]

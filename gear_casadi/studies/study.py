@@ -42,7 +42,7 @@ Storage
 -------
 With ``out_dir`` each finished value is written at once --
 ``value_NNN/branch_K.csv`` and ``value_NNN/branch.json`` by
-:class:`gear_casadi.results.branch.BranchWriter` (with each CSV's size, SHA-256 and
+:class:`gear_casadi.results.store.BranchWriter` (with each CSV's size, SHA-256 and
 point count) -- and then recorded in ``study.json`` with the size and SHA-256 of its
 branch.json; every file is written to a temporary name and renamed.  An interrupted
 study keeps every finished curve and ``resume=True`` checks each stored one and
@@ -61,7 +61,6 @@ import re
 import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
-from fractions import Fraction
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -69,27 +68,26 @@ import numpy as np
 
 from ..periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response
 from ..periodic.continuation import ContinuationOptions
-from ..model.system import MechanicalSystem, two_mesh_system
-from ..errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
+from ..model.system import MechanicalSystem
+from ..errors import ConvergenceError, GearCasadiError, ParameterError
 from ..ni.coexistence import coexisting_motions, random_initial_states
-from ..periodic.fourier import harmonic_amplitudes, rms_eq14
+from ..fourier import harmonic_amplitudes, rms_eq14
 from ..periodic.harmonic_balance import hb_functions, solve_orbit
 from ..model.modelfile import GearTrainModel, load_model, parse_model
 from .._equality import ValueEquality
 from ..progress import as_meter
-from ..results import Branch, BranchEnd, load_branch, versions
-from ..results.branch import BranchWriter
+from ..results import Branch, BranchEnd, load_branch, load_branches
+from ..storage import jsonable, versions
+from ..results.store import BranchWriter
 from ..interrupt import deferred
+from ..model.overrides import apply_overrides, check_value, is_number, parameter_kind
 from ..storage import DamagedFileError, atomic_write_json, digest_of, remove_leftovers, report_damage
 
 __all__ = [
-    "CONVENIENCE_PARAMETERS",
-    "DIMENSIONLESS_PARAMETERS",
     "EXECUTORS",
     "IslandSearch",
     "StudyResult",
     "StudyTask",
-    "apply_overrides",
     "load_study",
     "run_study",
     "run_task",
@@ -97,199 +95,13 @@ __all__ = [
     "value_label",
 ]
 
-#: Coefficients of Eq. (5) that a study can set directly (see the module docstring).
-DIMENSIONLESS_PARAMETERS = ("omega_squared", "zeta", "force", "backlash", "frequency_ratio",
-                            "stiffness_harmonics", "force_harmonics", "transmission_error_harmonics")
-#: The paper's parameters of Figs. 23 and 24.
-CONVENIENCE_PARAMETERS = ("damping_ratio", "stiffness_amplitude")
 EXECUTORS = ("process", "serial", "dask")
-
-#: Table 1's c1, c2 give the single-pair damping ratio 0.05 of Sec. 4.1 (PAPER-NOTES item 2).
-REFERENCE_DAMPING_RATIO = 0.05
 
 _STUDY_FILE = "study.json"
 _FORMAT = "gear_casadi.study/1"
 # CasADi integrators are not thread safe: a worker that runs tasks in several
 # threads (a dask worker with --nthreads > 1) must still run them one at a time.
 _TASK_LOCK = threading.Lock()
-
-
-# ---------------------------------------------------------------------------
-# Parameters
-# ---------------------------------------------------------------------------
-
-def _plain(value):
-    """A JSON-ready copy of a value (numpy arrays and scalars, Fractions as "p/q")."""
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Fraction):
-        return int(value) if value.denominator == 1 else f"{value.numerator}/{value.denominator}"
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def _is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
-
-
-def _kind(model: GearTrainModel, name: str) -> str:
-    """"convenience", "dimensionless" or "field" (a model-file field); ParameterError otherwise."""
-    if not isinstance(name, str) or not name:
-        raise ParameterError(f"parameter must be a non-empty string, got {name!r}")
-    if name in CONVENIENCE_PARAMETERS:
-        return "convenience"
-    if name in DIMENSIONLESS_PARAMETERS:
-        if model.form == "topology":
-            raise ParameterError(
-                f"parameter {name!r} is a coefficient of the two-mesh Eq. (5); a topology model is varied through "
-                f"its named fields, e.g. {', '.join(model.fields()[:3])}, or {', '.join(CONVENIENCE_PARAMETERS)}")
-        return "dimensionless"
-    try:
-        model._resolve_field(name)
-    except ModelFileError as exc:
-        raise ParameterError(
-            f"unknown parameter {name!r}: expected a model-file field ({exc.detail}), one of the dimensionless "
-            f"parameters {', '.join(DIMENSIONLESS_PARAMETERS)}, or one of {', '.join(CONVENIENCE_PARAMETERS)}"
-        ) from None
-    if name.startswith("model."):
-        raise ParameterError(f"parameter {name!r} does not change the dynamics; expected a physical field")
-    return "field"
-
-
-def _broadcast(name: str, value, params) -> Any:
-    """The value of a dimensionless parameter in the model-file shape, scalars broadcast where obvious."""
-    if name == "frequency_ratio":
-        if isinstance(value, str) or isinstance(value, Fraction):
-            return value if isinstance(value, str) else _plain(value)
-        if _is_number(value):
-            r = Fraction(float(value)).limit_denominator(64)
-            if abs(float(r) - float(value)) > 1e-12:
-                raise ParameterError(f"frequency_ratio must be a ratio of integers up to 64 (e.g. 1.5 or \"3/2\"), "
-                                     f"got {value!r}")
-            return int(r) if r.denominator == 1 else f"{r.numerator}/{r.denominator}"
-        raise ParameterError(f"frequency_ratio must be a number or a string \"p/q\", got {value!r}")
-    if _is_number(value):
-        x = float(value)
-        if name == "zeta":
-            return [[x, x], [x, x]]
-        if name == "backlash":
-            return [x, x]
-        raise ParameterError(
-            f"parameter {name!r} has shape {np.shape(getattr(params, name))}; a single number {value!r} has no "
-            "obvious reading for it"
-            + ("; use 'stiffness_amplitude' for kappa_2 of both meshes" if name == "stiffness_harmonics" else "")
-            + "; give the full value")
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"parameter {name!r}: expected numbers, got {value!r}") from None
-    return arr.tolist()
-
-
-def _check_value(kind: str, name: str, value) -> None:
-    if kind == "convenience":
-        if not _is_number(value) or not math.isfinite(float(value)):
-            raise ParameterError(f"{name} must be a finite number, got {value!r}")
-        if name == "damping_ratio" and not float(value) >= 0:
-            raise ParameterError(f"damping_ratio must be non-negative, got {value!r}")
-
-
-def apply_overrides(model: GearTrainModel, overrides: Mapping[str, Any] | Sequence[tuple[str, Any]]) -> MechanicalSystem:
-    """The system of ``model`` with study parameters changed (see the module docstring).
-
-    Takes the model and a mapping (or sequence of pairs) parameter -> value.
-    Returns a :class:`MechanicalSystem`; its static guess is that of the
-    changed coefficients.  Raises ParameterError naming the parameter for an
-    unknown name, a value of the wrong shape or one that fails validation.
-    """
-    if not isinstance(model, GearTrainModel):
-        raise ParameterError(f"model must be a GearTrainModel, got {type(model).__name__}")
-    items = list(overrides.items()) if isinstance(overrides, Mapping) else list(overrides)
-    kinds = [(_kind(model, k), k, v) for k, v in items]
-    names = [k for _, k, _ in kinds]
-    if "damping_ratio" in names and "zeta" in names:
-        raise ParameterError("damping_ratio and zeta both set the damping; give only one of them")
-    if "stiffness_amplitude" in names and "stiffness_harmonics" in names:
-        raise ParameterError("stiffness_amplitude and stiffness_harmonics both set the stiffness; give only one")
-    for kind, k, v in kinds:
-        _check_value(kind, k, v)
-    fields = {k: _plain(v) for kind, k, v in kinds if kind == "field"}
-    current = model
-    if fields:
-        try:
-            current = model.with_overrides(fields)
-        except ModelFileError as exc:
-            raise ParameterError(f"parameter {exc.field or ', '.join(fields)}: {exc.detail}") from None
-    later = [(kind, k, v) for kind, k, v in kinds if kind != "field"]
-    if current.form == "topology" and later:
-        current = _topology_convenience(current, later)
-        later = []
-    if "damping_ratio" in names and current.form == "dimensional":
-        z = float(dict(items)["damping_ratio"])
-        c = current.dimensional.damping * (z / REFERENCE_DAMPING_RATIO)
-        try:
-            current = current.with_overrides({"meshes.damping": c.tolist()})
-        except ModelFileError as exc:
-            raise ParameterError(f"damping_ratio = {z!r}: {exc.detail}") from None
-        later = [t for t in later if t[1] != "damping_ratio"]
-    if not later:
-        return current.system()
-    params = current.parameters
-    body = params.as_dict()
-    for kind, k, v in later:
-        if k == "damping_ratio":
-            body["zeta"] = (np.asarray(body["zeta"]) * (float(v) / REFERENCE_DAMPING_RATIO)).tolist()
-        elif k == "stiffness_amplitude":
-            kappa = np.asarray(body["stiffness_harmonics"], dtype=float).reshape(2, -1, 2)
-            if kappa.shape[1] == 0:
-                kappa = np.zeros((2, 1, 2))
-            kappa[:, 0, 0] = float(v)
-            body["stiffness_harmonics"] = kappa.tolist()
-        else:
-            body[k] = _broadcast(k, v, params)
-    doc = {"model": {"name": current.name}, "dimensionless": body}
-    try:
-        reduced = parse_model(doc, source=current.source)
-    except ModelFileError as exc:
-        field_name = (exc.field or "").split(".", 1)[-1]
-        which = field_name
-        if field_name == "stiffness_harmonics" and "stiffness_amplitude" in names:
-            which = "stiffness_amplitude"
-        if field_name == "zeta" and "damping_ratio" in names:
-            which = "damping_ratio"
-        raise ParameterError(f"parameter {which}: {exc.detail}") from None
-    return two_mesh_system(reduced.parameters)
-
-
-def _topology_convenience(model: GearTrainModel, items) -> GearTrainModel:
-    """The paper's study parameters on a topology model: every mesh gets the value.
-
-    ``damping_ratio`` sets each mesh's damping ratio (replacing a damping in N s/m: the
-    paper's zeta of Sec. 4.1 is that very ratio); ``stiffness_amplitude`` the cos
-    coefficient of each mesh's first stiffness harmonic.
-    """
-    fields: dict[str, Any] = {}
-    meshes = [row["name"] for row in model.document.get("mesh", [])]
-    for _, k, v in items:
-        for name, row in zip(meshes, model.document["mesh"]):
-            if k == "damping_ratio":
-                fields[f"mesh.{name}.damping_ratio"] = float(v)
-                fields[f"mesh.{name}.damping"] = None
-            else:
-                kappa = [list(p) for p in row.get("stiffness_harmonics", [])] or [[0.0, 0.0]]
-                kappa[0][0] = float(v)
-                fields[f"mesh.{name}.stiffness_harmonics"] = kappa
-    try:
-        return model.with_overrides(fields)
-    except ModelFileError as exc:
-        raise ParameterError(f"parameter {', '.join(k for _, k, _ in items)}: {exc.detail}") from None
 
 
 # ---------------------------------------------------------------------------
@@ -336,7 +148,7 @@ class IslandSearch:
         if isinstance(eta, bool) or not isinstance(eta, (int, np.integer)) or eta < 1:
             raise ParameterError(f"IslandSearch.period_multiple must be a positive integer, got {eta!r}")
         lams = self.mesh_frequencies
-        if _is_number(lams):
+        if is_number(lams):
             lams = (lams,)
         try:
             lams = tuple(float(x) for x in lams)
@@ -364,7 +176,7 @@ class IslandSearch:
         h = self.harmonics
         if h is not None and (isinstance(h, bool) or not isinstance(h, (int, np.integer)) or h < 1):
             raise ParameterError(f"IslandSearch.harmonics must be a positive integer or None, got {h!r}")
-        if not (_is_number(self.max_step) and math.isfinite(self.max_step) and self.max_step > 0):
+        if not (is_number(self.max_step) and math.isfinite(self.max_step) and self.max_step > 0):
             raise ParameterError(f"IslandSearch.max_step must be a positive number, got {self.max_step!r}")
         if self.bounds is not None:
             try:
@@ -393,7 +205,7 @@ class IslandSearch:
         return sp.copy()
 
     def as_dict(self) -> dict:
-        return _plain(asdict(self))
+        return jsonable(asdict(self))
 
 
 def _on_branch(coefficients: np.ndarray, mesh_frequency: float, branches: Sequence[Branch], *, rtol: float = 0.05) -> bool:
@@ -627,9 +439,9 @@ class StudyResult(ValueEquality):
 
     def response(self, value) -> FrequencyResponse | None:
         """The response of one value (compared after JSON normalisation)."""
-        key = json.dumps(_plain(value))
+        key = json.dumps(jsonable(value))
         for v, r in zip(self.values, self.responses):
-            if json.dumps(_plain(v)) == key:
+            if json.dumps(jsonable(v)) == key:
                 return r
         raise ParameterError(f"value {value!r} is not one of the study's values {list(self.values)!r}")
 
@@ -641,7 +453,7 @@ class StudyResult(ValueEquality):
 
     def summary(self) -> dict:
         """JSON-ready: the study, and per value its branches' :meth:`Branch.summary`."""
-        return _plain({
+        return jsonable({
             "parameter": self.parameter, "values": list(self.values), "labels": list(self.labels),
             "overrides": dict(self.overrides), "analysis": dict(self.analysis),
             "model": {k: v for k, v in self.model.items() if k != "document"},
@@ -659,7 +471,7 @@ def value_label(parameter: str, value, *, tex: bool = True) -> str:
     ``tex=False`` gives plain text (for terminals and file names' neighbours).
     """
     def num(x):
-        return f"{x:g}" if _is_number(x) else str(_plain(x))
+        return f"{x:g}" if is_number(x) else str(jsonable(x))
 
     key = parameter.split(".")[-1]
     symbols = {
@@ -678,12 +490,12 @@ def value_label(parameter: str, value, *, tex: bool = True) -> str:
 
 def _write_json_atomic(path: Path, data) -> dict:
     """Write ``data`` (made JSON-ready) to ``path`` atomically; returns its size and SHA-256."""
-    return atomic_write_json(path, _plain(data))
+    return atomic_write_json(path, jsonable(data))
 
 
 def _signature(meta: Mapping[str, Any]) -> dict:
     """What must agree between a stored study and one resumed into the same directory."""
-    return json.loads(json.dumps(_plain({
+    return json.loads(json.dumps(jsonable({
         "parameter": meta["parameter"], "document": meta["model"]["document"],
         "overrides": meta["overrides"], "analysis": meta["analysis"]})))
 
@@ -722,9 +534,9 @@ def _save_value(out: Path, directory: str, task: StudyTask, response: FrequencyR
     for branch in response.branches:
         writer.add(branch)
     digest = writer.finish()
-    key = json.dumps(_plain(task.value))
+    key = json.dumps(jsonable(task.value))
     meta["done"] = [r for r in meta["done"] if json.dumps(r["value"]) != key]
-    meta["done"].append({"value": _plain(task.value), "directory": directory, "success": response.success,
+    meta["done"].append({"value": jsonable(task.value), "directory": directory, "success": response.success,
                          "message": response.message, "elapsed_seconds": elapsed,
                          "branches": len(response.branches), "branch_json": digest})
     _write_json_atomic(out / _STUDY_FILE, meta)
@@ -847,7 +659,7 @@ def _check_positive_int(name, v):
 
 
 def _check_frequency(name, v):
-    if not _is_number(v) or not math.isfinite(float(v)) or float(v) <= 0:
+    if not is_number(v) or not math.isfinite(float(v)) or float(v) <= 0:
         raise ParameterError(f"{name} must be a positive mesh frequency, got {v!r}")
     return float(v)
 
@@ -919,10 +731,10 @@ def run_study(
         Propagated after the finished values have been written.
     """
     m, spec = _model_spec(model)
-    kind = _kind(m, parameter)
+    kind = parameter_kind(m, parameter)
     if isinstance(values, (str, bytes)) or not isinstance(values, (Sequence, np.ndarray)):
         raise ParameterError(f"values must be a sequence of values of {parameter!r}, got {values!r}")
-    values = [_plain(v) for v in values]
+    values = [jsonable(v) for v in values]
     if not values:
         raise ParameterError("values must hold at least one value")
     keys = [json.dumps(v) for v in values]
@@ -935,7 +747,7 @@ def run_study(
     if parameter in fixed:
         raise ParameterError(f"parameter {parameter!r} is also in overrides; give it only once")
     for k in fixed:
-        _kind(m, k)
+        parameter_kind(m, k)
     start, stop = _check_frequency("start", start), _check_frequency("stop", stop)
     if start == stop:
         raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
@@ -953,7 +765,7 @@ def run_study(
         options = ContinuationOptions(max_points=3000)
     if not isinstance(options, ContinuationOptions):
         raise ParameterError(f"options must be a ContinuationOptions, got {type(options).__name__}")
-    if max_rms is not None and not (_is_number(max_rms) and math.isfinite(max_rms) and max_rms > 0):
+    if max_rms is not None and not (is_number(max_rms) and math.isfinite(max_rms) and max_rms > 0):
         raise ParameterError(f"max_rms must be a positive number or None, got {max_rms!r}")
     searches = () if search is None else ((search,) if isinstance(search, IslandSearch) else tuple(search))
     for s in searches:
@@ -978,19 +790,19 @@ def run_study(
         "max_harmonics": max_harmonics, "stability": stability, "max_rms": max_rms,
         "options": asdict(options), "search": [s.as_dict() for s in searches],
     }
-    fixed_plain = {k: _plain(v) for k, v in fixed.items()}
+    fixed_plain = {k: jsonable(v) for k, v in fixed.items()}
     tasks = []
     for k, v in enumerate(values):
         pairs = tuple(fixed_plain.items()) + ((parameter, v),)
         # validate every value here, where errors are plain to report
         if kind == "convenience":
-            _check_value(kind, parameter, v)
+            check_value(kind, parameter, v)
         apply_overrides(m, pairs)
         tasks.append(StudyTask(index=k, value=v, model=spec, overrides=pairs, analysis=analysis))
 
     meta = {
         "format": _FORMAT, "parameter": parameter, "values": values,
-        "model": {"name": m.name, "form": m.form, "source": m.source, "document": _plain(dict(m.document))},
+        "model": {"name": m.name, "form": m.form, "source": m.source, "document": jsonable(dict(m.document))},
         "overrides": fixed_plain, "analysis": analysis, "versions": versions(), "done": [],
     }
     out = Path(out_dir) if out_dir is not None else None

@@ -25,6 +25,7 @@ __all__ = [
     "derivative_matrix",
     "evaluate",
     "harmonic_amplitudes",
+    "odd_indices",
     "rms_eq14",
     "sample_phases",
     "synthesis_matrix",
@@ -202,3 +203,13 @@ def galerkin_gather(harmonics: int):
                     terms = C(k - l) + [(i, -v) for i, v in C(k + l)]
             put(row, col, terms)
     return np.array(rows), np.array(cols), np.array(vals), (n * n, 4 * R + 1)
+
+
+def odd_indices(n_dof: int, harmonics: int) -> np.ndarray:
+    """Indices (in the flat coefficient vector, coordinate-major) of the odd harmonics of every coordinate."""
+    nc = 2 * harmonics + 1
+    idx = []
+    for i in range(n_dof):
+        for k in range(1, harmonics + 1, 2):
+            idx += [i * nc + 2 * k - 1, i * nc + 2 * k]
+    return np.array(idx, dtype=int)

@@ -1,35 +1,28 @@
-"""Branch results and their storage (CSV columns plus JSON metadata; never pickle).
+"""Branches of periodic orbits as results: :class:`Branch`, :class:`SpecialPoint`, :class:`BranchEnd`.
 
 A :class:`Branch` holds a traced branch column by column -- parameter,
 mesh frequency, Fourier coefficients, residual, Floquet multipliers,
 stability -- plus its :class:`SpecialPoint` s, with accessors in the manner of
 BifurcationKit's ``ContResult``.  How its tracing ended is a :class:`BranchEnd` status
 (``Branch.end``), not a message to parse; docs/results.md lists the whole vocabulary.
+Their storage (CSV columns plus JSON metadata) is :mod:`gear_casadi.results`.
 """
 
 from __future__ import annotations
 
-import csv
-import io
-import platform
-import re
 from dataclasses import dataclass
 from enum import StrEnum
-from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from .._equality import ValueEquality
 from ..errors import ParameterError
-from ..periodic import fourier
-from ..interrupt import deferred
-from .._version import __version__
-from ..periodic.harmonic_balance import PeriodicOrbit
-from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, digest_of, remove_leftovers
+from .. import fourier
+from ..storage import jsonable
+from .harmonic_balance import PeriodicOrbit
 
-__all__ = ["BRANCHES_FORMAT", "Branch", "BranchEnd", "BranchWriter", "SpecialPoint", "jsonable", "load_branch",
-           "save_branches", "versions"]
+__all__ = ["SPECIAL_KINDS", "Branch", "BranchEnd", "SpecialPoint"]
 
 SPECIAL_KINDS = ("fold", "period-doubling", "neimark-sacker", "branch-point")
 
@@ -90,36 +83,6 @@ class BranchEnd(StrEnum):
         except ValueError:
             raise ParameterError(f"{name}: expected one of {', '.join(repr(e.value) for e in cls)}, "
                                  f"got {value!r}") from None
-
-
-# The messages the releases before BranchEnd wrote, first match wins ("closed loop: returned to
-# the starting orbit" is a closed loop, not a return to a parent).
-_OLD_MESSAGES = (
-    ("closed loop", BranchEnd.CLOSED_LOOP),
-    ("returned to the start bound", BranchEnd.RETURNED_TO_START),
-    ("reached ", BranchEnd.REACHED),
-    ("returned to the ", BranchEnd.RETURNED_TO_PARENT),
-    ("passed a symmetric orbit", BranchEnd.SYMMETRIC_COPY),
-    ("stopped by callback", BranchEnd.CALLBACK),
-    ("stopped where the Eq. (14a) r.m.s. exceeded max_rms", BranchEnd.MAX_RMS),
-    ("stopped at max_points", BranchEnd.MAX_POINTS),
-    ("step fell below min_step", BranchEnd.MIN_STEP),
-    ("interrupted", BranchEnd.INTERRUPTED),
-)
-
-
-def _end_from_message(message: str) -> BranchEnd:
-    """The end of a branch stored before ``end`` was recorded, read from its message.
-
-    The one place a message is parsed: :func:`load_branch`, for old ``branch.json`` files.
-    The two halves of a branch traced both ways are joined by "; " (the worse end wins); a
-    message none of the old texts starts is a caller's stop condition.
-    """
-    end = None
-    for part in str(message).split("; "):
-        found = next((e for prefix, e in _OLD_MESSAGES if part.startswith(prefix)), BranchEnd.STOPPED)
-        end = found if end is None else end.worse(found)
-    return end or BranchEnd.STOPPED
 
 
 @dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
@@ -457,308 +420,3 @@ def _replace_index(p: SpecialPoint, index: int) -> SpecialPoint:
     from dataclasses import replace
 
     return replace(p, index=index)
-
-
-def versions() -> dict[str, str]:
-    import casadi
-    import matplotlib
-
-    return {"gear_casadi": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
-            "matplotlib": matplotlib.__version__, "python": platform.python_version()}
-
-
-def _columns(branch: Branch):
-    names = branch.coordinate_names
-    cols: dict[str, np.ndarray] = {"parameter": branch.parameter_values, "mesh_frequency": branch.mesh_frequency}
-    rms, mean, amp = branch.rms, branch.mean, branch.amplitudes
-    for i, nm in enumerate(names):
-        cols[f"rms_{nm}"] = rms[:, i]
-    for i, nm in enumerate(names):
-        cols[f"mean_{nm}"] = mean[:, i]
-    # an empty cell where stability was not computed (load_branch reads it back as None)
-    cols["stable"] = [None] * len(branch) if branch.stable is None else branch.stable.astype(int)
-    cols["max_multiplier"] = branch.max_multiplier
-    cols["residual_norm"] = branch.residual_norm
-    cols["arclength"] = branch.arclength
-    if branch.point_harmonics is not None:
-        cols["harmonics"] = branch.point_harmonics
-    for k in range(branch.multipliers.shape[1]):
-        cols[f"multiplier_{k}_re"] = branch.multipliers[:, k].real
-        cols[f"multiplier_{k}_im"] = branch.multipliers[:, k].imag
-    for i, nm in enumerate(names):
-        for r in range(amp.shape[2]):
-            cols[f"A_{nm}_{r + 1}"] = amp[:, i, r]
-    R = branch.harmonics
-    for i, nm in enumerate(names):
-        cols[f"c_{nm}_0"] = branch.coefficients[:, i, 0]
-        for r in range(1, R + 1):
-            cols[f"c_{nm}_a{r}"] = branch.coefficients[:, i, 2 * r - 1]
-            cols[f"c_{nm}_b{r}"] = branch.coefficients[:, i, 2 * r]
-    return cols
-
-
-def _csv_bytes(branch: Branch) -> bytes:
-    """The CSV file of one branch (header, then one row per point; floats exactly as repr)."""
-    cols = _columns(branch)
-    buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(list(cols))
-    for row in zip(*cols.values()):
-        w.writerow(["" if x is None else repr(float(x)) for x in row])
-    return buf.getvalue().encode("utf-8")
-
-
-def _branch_record(br: Branch, name: str) -> dict[str, Any]:
-    """The JSON record of one branch in ``<stem>.json`` (without the file's size and checksum)."""
-    return {
-        "file": name, "period_multiple": br.period_multiple, "harmonics": br.harmonics,
-        "samples": br.samples, "excitation_period": br.excitation_period, "parameter": br.parameter,
-        "success": br.success, "end": str(br.end), "message": br.message, "origin": br.origin,
-        "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
-        "start_method": br.start_method,
-        "elapsed_seconds": br.elapsed,
-        "special_points": [p.to_dict() for p in br.special_points],
-        **({} if br.accuracy is None else {"accuracy": jsonable(br.accuracy)}),
-        "coordinates": list(br.coordinate_names),
-        "mesh_frequency": br.mesh_frequency.tolist(),
-        "rms": br.rms.T.tolist(),
-        "mean": br.mean.T.tolist(),
-    }
-
-
-#: ``format`` of a ``<stem>.json`` written by :class:`BranchWriter` (files without it are older).
-BRANCHES_FORMAT = "gear_casadi.branches/1"
-
-
-class BranchWriter:
-    """Writes branches to a directory one at a time, each as soon as it is finished.
-
-    Every :meth:`add` writes ``<stem>_<k>.csv`` and then rewrites the manifest
-    ``<stem>.json``, both atomically (:mod:`gear_casadi.storage`), so after a kill the
-    manifest lists exactly the branches whose files are complete.  The manifest holds
-    ``format`` (:data:`BRANCHES_FORMAT`), ``complete`` (False until :meth:`finish`),
-    ``branches`` (one record per CSV with its ``file``, ``bytes``, ``sha256`` and
-    ``points``, which :func:`load_branch` checks), ``versions`` and the caller's metadata.
-
-    A directory that holds an earlier run keeps it until this run writes its first file:
-    then every ``<stem>_<k>.csv`` (and leftover temporary file) of the earlier run is
-    removed, so no stale branch lies around or is listed.  Other files are left alone.
-    """
-
-    def __init__(self, directory: str | Path, *, metadata: Mapping[str, Any] | None = None, stem: str = "branch"):
-        """Takes the directory (created at the first write), metadata merged into the manifest
-        and the file stem.  Writes nothing yet."""
-        self.directory = Path(directory)
-        self.stem = stem
-        self.metadata = dict(metadata or {})
-        self.records: list[dict[str, Any]] = []
-        self.paths: list[Path] = []
-        self._started = False
-
-    @property
-    def manifest(self) -> Path:
-        return self.directory / f"{self.stem}.json"
-
-    def _start(self) -> None:
-        if self._started:
-            return
-        self.directory.mkdir(parents=True, exist_ok=True)
-        stale = re.compile(rf"{re.escape(self.stem)}_\d+\.csv")
-        for p in self.directory.iterdir():
-            if stale.fullmatch(p.name) and p.is_file():
-                p.unlink()
-        remove_leftovers(self.directory, lambda name: bool(stale.fullmatch(name)) or name == self.manifest.name)
-        self._started = True
-
-    def _write_manifest(self, complete: bool) -> dict:
-        meta = {"format": BRANCHES_FORMAT, "complete": complete, "branches": self.records, "versions": versions()}
-        # the caller's metadata may replace "versions" (as before) but not what the writer vouches for
-        meta.update({k: v for k, v in self.metadata.items() if k not in ("format", "complete", "branches")})
-        return atomic_write_json(self.manifest, jsonable(meta))
-
-    def add(self, branch: Branch, extra: Mapping[str, Any] | None = None) -> Path:
-        """Write one branch (``extra`` entries go into its record, e.g. ``dynamic_factor``).
-
-        Returns the CSV path.  Raises OSError when the directory cannot be written.
-        """
-        data = _csv_bytes(branch)
-        # a Ctrl-C between the file and the manifest that lists it would orphan the file
-        with deferred():
-            self._start()
-            path = self.directory / f"{self.stem}_{len(self.records)}.csv"
-            digest = atomic_write_bytes(path, data)
-            rec = {**_branch_record(branch, path.name), **digest, "points": len(branch)}
-            if extra:
-                rec.update(extra)
-            self.records.append(rec)
-            self.paths.append(path)
-            self._write_manifest(False)
-        return path
-
-    def finish(self, **metadata) -> dict:
-        """Write the manifest with ``complete`` True and ``metadata`` merged in (e.g. ``success``).
-
-        Returns the manifest's ``{"bytes", "sha256"}`` (:func:`gear_casadi.storage.digest_of`).
-        """
-        self._start()
-        self.metadata.update(metadata)
-        return self._write_manifest(True)
-
-
-def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata: dict | None = None,
-                  stem: str = "branch", extra: Sequence[Mapping[str, Any]] | None = None) -> list[Path]:
-    """Write ``<stem>_<k>.csv`` per branch and ``<stem>.json`` with metadata and special points.
-
-    Takes the branches, the directory (created if missing), ``metadata`` merged into the
-    JSON document, the file stem and ``extra``: one mapping per branch whose entries are
-    added to that branch's JSON record (e.g. ``dynamic_factor``).  Every record also holds
-    ``coordinates`` and, per coordinate, ``rms`` and ``mean`` over the branch points, and
-    the file's ``bytes``, ``sha256`` and ``points`` (see :class:`BranchWriter`, which this
-    uses: files are written atomically and earlier ``<stem>_<k>.csv`` files removed).
-    Returns the written paths; :func:`load_branch` reads a branch back.  Raises
-    ParameterError when ``extra`` does not have one entry per branch.
-    """
-    branches = list(branches)
-    if extra is not None and len(extra) != len(branches):
-        raise ParameterError(f"extra: expected one mapping per branch ({len(branches)}), got {len(extra)}")
-    writer = BranchWriter(directory, metadata=metadata, stem=stem)
-    for k, br in enumerate(branches):
-        writer.add(br, None if extra is None else extra[k])
-    writer.finish()
-    return [*writer.paths, writer.manifest]
-
-
-def jsonable(x):
-    """numpy arrays and scalars, complex numbers and paths as plain JSON types; NaN/inf become null."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if np.isfinite(x) else None
-    if isinstance(x, (complex, np.complexfloating)):
-        return [jsonable(x.real), jsonable(x.imag)]
-    if isinstance(x, Path):
-        return str(x)
-    return x
-
-
-def load_branch(csv_path: str | Path, record: dict) -> Branch:
-    """Read one branch back from its CSV and its JSON record (see :func:`save_branches`).
-
-    Files written before ``end`` was recorded get it from their message; before an unknown
-    stability was written as empty ``stable`` cells, a branch traced with ``stability_method``
-    "none" gets ``stable`` None.
-
-    The CSV is checked against the record before it is used: its size and SHA-256 (records
-    written since they were stored), its number of rows (``points``, or the length of the
-    record's ``mesh_frequency`` in older files), that every row is complete and numeric, and
-    that its mesh frequencies are the record's.  Raises DamagedFileError (naming the file and
-    what differs) when any of that fails or the file is missing; KeyError or TypeError for a
-    record that lacks its fields.
-    """
-    header, data = _read_checked_csv(csv_path, record)
-    col = {h: data[:, i] for i, h in enumerate(header)}
-    names = tuple(record["coordinate_names"])
-    R = record["harmonics"]
-    n = data.shape[0]
-    coeffs = np.zeros((n, len(names), 2 * R + 1))
-    for i, nm in enumerate(names):
-        coeffs[:, i, 0] = col[f"c_{nm}_0"]
-        for r in range(1, R + 1):
-            coeffs[:, i, 2 * r - 1] = col[f"c_{nm}_a{r}"]
-            coeffs[:, i, 2 * r] = col[f"c_{nm}_b{r}"]
-    k = 0
-    mult = []
-    while f"multiplier_{k}_re" in col:
-        mult.append(col[f"multiplier_{k}_re"] + 1j * col[f"multiplier_{k}_im"])
-        k += 1
-    sps = tuple(_special_point_from_record(p) for p in record["special_points"])
-    unknown = np.isnan(col["stable"]).all() or record.get("stability_method") == "none"
-    stable = None if unknown else col["stable"].astype(bool)
-    return Branch(
-        period_multiple=record["period_multiple"], harmonics=R, samples=record["samples"],
-        excitation_period=record["excitation_period"], parameter=record["parameter"],
-        parameter_values=col["parameter"], mesh_frequency=col["mesh_frequency"], coefficients=coeffs,
-        residual_norm=col["residual_norm"], multipliers=np.array(mult).T if mult else np.zeros((n, 0)),
-        stable=stable, arclength=col["arclength"], special_points=sps,
-        success=record["success"], message=record["message"],
-        end=record["end"] if "end" in record else _end_from_message(record["message"]),
-        stability_method=record["stability_method"],
-        coordinate_names=names, elapsed=record.get("elapsed_seconds", 0.0), origin=record.get("origin", ""),
-        accuracy=record.get("accuracy"),
-        point_harmonics=col["harmonics"].astype(int) if "harmonics" in col else None,
-        start_method=record.get("start_method", ""),
-    )
-
-
-def _special_point_from_record(p: Mapping[str, Any]) -> SpecialPoint:
-    """A SpecialPoint from its ``branch.json`` entry (records without certification: not certified)."""
-    ex = p.get("exact_multiplier")
-    state = p.get("exact_state")
-    return SpecialPoint(
-        kind=p["type"], index=p["index"], parameter=p["parameter"], mesh_frequency=p["mesh_frequency"],
-        coefficients=np.array(p["coefficients"]), state=np.array(p["state"]),
-        multiplier=complex(*p["multiplier"]), eigenvector=None, cross_check=p["cross_check"],
-        period_multiple=p["period_multiple"],
-        certified_parameter=p.get("certified_parameter"), certified_mesh_frequency=p.get("certified_mesh_frequency"),
-        certified_kind=p.get("certified_type"),
-        exact_multiplier=None if ex is None else complex(*ex),
-        exact_state=None if state is None else np.array(state, dtype=float),
-        distance=p.get("distance"), certification=p.get("certification"),
-        certification_message=p.get("certification_message", ""),
-    )
-
-
-def _read_checked_csv(csv_path: str | Path, record: Mapping[str, Any]) -> tuple[list[str], np.ndarray]:
-    """The header and the (rows, columns) numbers of a branch CSV, checked against its record.
-
-    See :func:`load_branch` for the checks; raises DamagedFileError naming the file.
-    """
-    path = Path(csv_path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DamagedFileError(path, "missing (listed in the manifest)") from None
-    if "bytes" in record and len(raw) != record["bytes"]:
-        raise DamagedFileError(path, f"has {len(raw)} bytes, the manifest says {record['bytes']}")
-    if "sha256" in record and digest_of(raw)["sha256"] != record["sha256"]:
-        raise DamagedFileError(path, "its SHA-256 differs from the manifest's (the file was altered)")
-    try:
-        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise DamagedFileError(path, f"not a CSV text file ({type(exc).__name__})") from None
-    if not rows:
-        raise DamagedFileError(path, "empty; expected a header and one row per branch point")
-    header = rows[0]
-    names = list(record["coordinate_names"])
-    needed = ["parameter", "mesh_frequency", "stable", "residual_norm", "arclength"]
-    needed += [f"c_{nm}_{part}" for nm in names for part in
-               ["0", *(f"{ab}{r}" for r in range(1, int(record["harmonics"]) + 1) for ab in "ab")]]
-    missing = [h for h in needed if h not in header]
-    if missing:
-        raise DamagedFileError(path, f"lacks the column(s) {', '.join(missing[:4])}"
-                                     f"{' ...' if len(missing) > 4 else ''}")
-    points = record.get("points", len(record["mesh_frequency"]) if "mesh_frequency" in record else None)
-    if points is not None and len(rows) - 1 != points:
-        raise DamagedFileError(path, f"has {len(rows) - 1} rows, the manifest says {points} branch points")
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, r in enumerate(rows[1:]):
-        if len(r) != len(header):
-            raise DamagedFileError(path, f"row {i + 2} has {len(r)} fields, expected {len(header)}")
-        try:
-            data[i] = [float(x) if x != "" else np.nan for x in r]
-        except ValueError:
-            raise DamagedFileError(path, f"row {i + 2} holds a field that is not a number") from None
-    if "mesh_frequency" in record:
-        stored = np.array([np.nan if x is None else x for x in record["mesh_frequency"]], dtype=float)
-        lam = data[:, header.index("mesh_frequency")]
-        if stored.shape != lam.shape or not np.allclose(lam, stored, rtol=1e-12, atol=0.0, equal_nan=True):
-            raise DamagedFileError(path, "its mesh frequencies differ from the manifest's")
-    return header, data
