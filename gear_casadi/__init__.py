@@ -1,41 +1,93 @@
 """gear_casadi: non-linear dynamics of gear trains on CasADi.
 
-Declarative model files (:func:`load_model`) or trains declared in Python (:class:`GearTrain`),
-the equations of motion derived as CasADi
-graphs (:mod:`gear_casadi.model.system`), numerical integration with CVODES
-(:func:`simulate`), harmonic balance with continuation and Floquet stability
-(:mod:`gear_casadi.periodic`, :mod:`gear_casadi.stability`).
+One entry per task, and the result types, are here; each subpackage exports its own public
+names (``gear_casadi.ni``, ``gear_casadi.stability``, ``gear_casadi.periodic``, ...).
+
+* Models: :func:`load_model` (a model file), :class:`GearTrain` (a train declared in Python),
+  :func:`shipped_models`; both give a :class:`GearTrainModel` whose ``system()`` is the
+  :class:`MechanicalSystem` every solver takes.
+* Integration: :func:`simulate`, :func:`sweep` (bifurcation sweeps),
+  :func:`coexisting_motions`, :func:`largest_lyapunov_exponent`.
+* Harmonic balance: :func:`solve_orbit`, :func:`frequency_response` (with its options
+  :class:`HarmonicBalanceOptions`, :class:`ContinuationOptions`, :class:`StabilityOptions`,
+  :class:`CertifyOptions`), :func:`continue_branch`, :func:`certify_special_points`.
+* Stability: :func:`floquet_multipliers`, :func:`shoot`.
+* Studies and charts: :func:`run_study`, :func:`stability_chart`; C code: :func:`generate_code`.
+* Results on disk: :func:`save_branches`, :func:`load_branches`, :func:`load_branch`.
+
+The names are imported on first use, so ``import gear_casadi`` is quick and loads CasADi only
+when a name that needs it is asked for.  Importing changes no environment variable: the solvers'
+dense algebra is on small matrices, where OpenBLAS threads only contend (a 195 x 195 solve took
+0.3 ms single-threaded and 5-57 ms threaded on a busy 2-core machine), so a script that wants
+the speed sets ``OPENBLAS_NUM_THREADS=1`` before numpy is imported, as the ``gear-casadi``
+command does (docs: README.md#performance).
 """
 
-import os as _os
+from __future__ import annotations
 
-# The dense linear algebra of the solvers is on matrices of at most a few hundred rows,
-# where OpenBLAS threads only contend: a 195 x 195 solve took 0.3 ms single-threaded and
-# 5-57 ms threaded on a busy 2-core machine.  An explicit user setting wins, and this has
-# no effect when numpy was imported before gear_casadi.
-_os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-from .errors import ConvergenceError, GearCasadiError, ModelFileError, ParameterError
-from .model.modelfile import GearTrainModel, load_model, parse_model
-from .model.declaration import (
-    Carrier, Coupling, Gear, GearTrain, Mesh, PlanetaryStage, Planets, Shaft, StageGear, StageMesh,
-)
-from .model.catalogue import shipped_model_path, shipped_models
-from .model.system import MechanicalSystem, build_system, two_mesh_system
-from .periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
-from .periodic.continuation import ContinuationOptions, continue_branch
-from .periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
-from .ni.integration import SimulationResult, simulate
-from .results import Branch, BranchEnd, SpecialPoint, load_branch, save_branches
+import importlib
 
 from ._version import __version__
 
-__all__ = [
-    "Branch", "BranchEnd", "Carrier", "ContinuationOptions", "Coupling", "Gear", "GearTrain", "Mesh", "PlanetaryStage",
-    "Planets", "Shaft", "StageGear", "StageMesh", "build_system",
-    "shipped_model_path", "shipped_models", "ConvergenceError", "FrequencyResponse", "GearCasadiError",
-    "GearTrainModel", "MechanicalSystem", "ModelFileError", "ParameterError", "PeriodicOrbit",
-    "SimulationResult", "SpecialPoint", "branch_from_orbit", "continue_branch", "frequency_response",
-    "hb_functions", "load_branch", "load_model", "parse_model", "save_branches", "simulate",
-    "solve_orbit", "switch_at_period_doubling", "two_mesh_system", "__version__",
-]
+#: public name -> the module that defines it
+_EXPORTS = {
+    # errors
+    "GearCasadiError": "errors", "ModelFileError": "errors", "ParameterError": "errors",
+    "ConvergenceError": "errors",
+    # models
+    "load_model": "model.modelfile", "parse_model": "model.modelfile", "GearTrainModel": "model.modelfile",
+    "GearTrain": "model.declaration", "Shaft": "model.declaration", "Gear": "model.declaration",
+    "Mesh": "model.declaration", "Coupling": "model.declaration", "Carrier": "model.declaration",
+    "PlanetaryStage": "model.declaration", "Planets": "model.declaration", "StageGear": "model.declaration",
+    "StageMesh": "model.declaration",
+    "shipped_models": "model.catalogue", "shipped_model_path": "model.catalogue",
+    "MechanicalSystem": "model.system",
+    # integration
+    "simulate": "ni.integration", "SimulationResult": "ni.integration",
+    "sweep": "ni.sweep", "load_sweep": "ni.sweep", "SweepResult": "ni.sweep",
+    "coexisting_motions": "ni.coexistence", "largest_lyapunov_exponent": "ni.lyapunov",
+    # stability
+    "floquet_multipliers": "stability.floquet", "FloquetResult": "stability.floquet",
+    "shoot": "stability.shooting", "ShootingResult": "stability.shooting",
+    # harmonic balance and continuation
+    "solve_orbit": "periodic.harmonic_balance", "PeriodicOrbit": "periodic.harmonic_balance",
+    "ContinuationOptions": "periodic.continuation", "continue_branch": "periodic.continuation",
+    "frequency_response": "periodic.analysis", "FrequencyResponse": "periodic.analysis",
+    "branch_from_orbit": "periodic.analysis", "switch_at_period_doubling": "periodic.analysis",
+    "CertifyOptions": "periodic.certify", "certify_special_points": "periodic.certify",
+    "Branch": "periodic.branch", "BranchEnd": "periodic.branch", "SpecialPoint": "periodic.branch",
+    # results on disk
+    "save_branches": "results.store", "load_branch": "results.store", "load_branches": "results.store",
+    # studies, charts, code
+    "run_study": "studies.study", "load_study": "studies.study", "StudyResult": "studies.study",
+    "stability_chart": "periodic.codim2", "load_chart": "periodic.codim2",
+    "generate_code": "codegen.export",
+}
+
+#: names that were exported here before and now live only in their subpackage
+_MOVED = {
+    "hb_functions": ("periodic.harmonic_balance", "gear_casadi.periodic.hb_functions"),
+    "build_system": ("model.system", "gear_casadi.model.system.build_system"),
+    "two_mesh_system": ("model.system", "gear_casadi.model.system.two_mesh_system"),
+}
+
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    elif name in _MOVED:
+        from .deprecation import warn_renamed
+
+        module, new = _MOVED[name]
+        warn_renamed("gear_casadi", f"gear_casadi.{name}", new)
+        return getattr(importlib.import_module(f".{module}", __name__), name)
+    else:
+        raise AttributeError(f"module 'gear_casadi' has no attribute {name!r}")
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

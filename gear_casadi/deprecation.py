@@ -41,7 +41,7 @@ def renamed_keywords(**old_to_new: str) -> Callable[[F], F]:
     """
 
     def decorate(fn: F) -> F:
-        where = fn.__qualname__
+        where = fn.__qualname__.removesuffix(".__init__")
 
         @functools.wraps(fn)
         def wrapper(*args, **kwargs):

@@ -3,7 +3,7 @@
 import os
 
 # The solvers' dense algebra is on small matrices, where OpenBLAS threads only contend (see
-# gear_casadi/__init__.py); a test module that imports numpy before gear_casadi would miss that.
+# gear_casadi/__init__.py); the tests run the solvers as the `gear-casadi` command does.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 

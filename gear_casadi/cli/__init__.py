@@ -9,8 +9,14 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import traceback
+
+# A program may set its own environment, the library does not (gear_casadi/__init__.py): the
+# solvers' dense algebra is on small matrices, where OpenBLAS threads only contend.  Set before
+# any subcommand imports numpy; an explicit user setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from ..errors import ConvergenceError, GearCasadiError
 

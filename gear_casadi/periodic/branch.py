@@ -19,6 +19,7 @@ import numpy as np
 from .._equality import ValueEquality
 from ..errors import ParameterError
 from .. import fourier
+from ..deprecation import renamed_attribute, renamed_keywords
 from ..storage import jsonable
 from .harmonic_balance import PeriodicOrbit
 
@@ -99,12 +100,15 @@ class SpecialPoint(ValueEquality):
         CVODES monodromy of the shot exact orbit at the located point (None when
         not checked, inf when shooting failed).
 
-    ``parameter``, ``mesh_frequency``, ``multiplier``, ``state`` and ``coefficients`` are
+    value : the continuation parameter's value there (the branch's ``parameter`` names it; on a
+        branch in the mesh frequency it equals ``mesh_frequency``).
+
+    ``value``, ``mesh_frequency``, ``multiplier``, ``state`` and ``coefficients`` are
     those of the harmonic-balance (HB) series where the bulk method located the point.
     Certification (:mod:`gear_casadi.periodic.certify`) relocates it on the exact
     periodic orbit and fills in (all None when it was not certified):
 
-    certified_parameter, certified_mesh_frequency : where the exact test function
+    certified_value, certified_mesh_frequency : where the exact test function
         vanishes (the continuation parameter and the mesh frequency; the same number
         on a branch in the mesh frequency).
     exact_multiplier : the critical multiplier of the exact orbit there (+1 at a fold
@@ -114,7 +118,7 @@ class SpecialPoint(ValueEquality):
         (it can differ: a "branch-point" of the HB bulk multipliers may be a
         period-doubling of the exact orbit, or the fold itself seen off the HB fold).
     exact_state : the state [p; p'] at t = 0 of the exact orbit there.
-    distance : ``|parameter - certified_parameter|``, how far the HB location is
+    distance : ``|value - certified_value|``, how far the HB location is
         from the exact one.
     certification : how it was certified: ``"shooting"`` (Newton on the CVODES flow
         map with the exact test function), ``"harmonics R=<R>"`` (HB relocated at
@@ -125,7 +129,7 @@ class SpecialPoint(ValueEquality):
 
     kind: str
     index: int
-    parameter: float
+    value: float
     mesh_frequency: float
     coefficients: np.ndarray
     state: np.ndarray
@@ -133,7 +137,7 @@ class SpecialPoint(ValueEquality):
     eigenvector: np.ndarray | None
     cross_check: float | None
     period_multiple: int
-    certified_parameter: float | None = None
+    certified_value: float | None = None
     certified_mesh_frequency: float | None = None
     certified_kind: str | None = None
     exact_multiplier: complex | None = None
@@ -141,6 +145,9 @@ class SpecialPoint(ValueEquality):
     distance: float | None = None
     certification: str | None = None
     certification_message: str = ""
+
+    parameter = renamed_attribute("value", "parameter")
+    certified_parameter = renamed_attribute("certified_value", "certified_parameter")
 
     @property
     def certified(self) -> bool:
@@ -150,18 +157,18 @@ class SpecialPoint(ValueEquality):
     def to_dict(self) -> dict[str, Any]:
         ex = self.exact_multiplier
         return {
-            "type": self.kind,
+            "kind": self.kind,
             "index": self.index,
-            "parameter": self.parameter,
+            "value": self.value,
             "mesh_frequency": self.mesh_frequency,
             "period_multiple": self.period_multiple,
             "multiplier": [self.multiplier.real, self.multiplier.imag],
             "multiplier_modulus": abs(self.multiplier),
             "cross_check": self.cross_check,
             "certification": self.certification,
-            "certified_parameter": self.certified_parameter,
+            "certified_value": self.certified_value,
             "certified_mesh_frequency": self.certified_mesh_frequency,
-            "certified_type": self.certified_kind,
+            "certified_kind": self.certified_kind,
             "exact_multiplier": None if ex is None else [ex.real, ex.imag],
             "exact_multiplier_modulus": None if ex is None else abs(ex),
             "distance": self.distance,
@@ -169,7 +176,14 @@ class SpecialPoint(ValueEquality):
             "exact_state": None if self.exact_state is None else np.asarray(self.exact_state).tolist(),
             "state": self.state.tolist(),
             "coefficients": self.coefficients.tolist(),
+            # the names of the releases before the one vocabulary, written for one more release
+            "type": self.kind, "parameter": self.value, "certified_parameter": self.certified_value,
+            "certified_type": self.certified_kind,
         }
+
+
+# the field names of the releases before the one vocabulary keep working for one release
+SpecialPoint.__init__ = renamed_keywords(parameter="value", certified_parameter="certified_value")(SpecialPoint.__init__)
 
 
 @dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
@@ -347,7 +361,7 @@ class Branch(ValueEquality):
         if self.stable is None:
             raise ParameterError("stability_intervals: this branch has no stability (stable is None: it was "
                                  "traced with stability=None); trace it with stability='product' or 'cvodes'")
-        changes = {p.index: (p.certified_parameter if exact and p.certified else p.parameter)
+        changes = {p.index: (p.certified_value if exact and p.certified else p.value)
                    for p in self.special_points}
         out, start, first = [], None, 0
         n = len(self.stable)

@@ -298,16 +298,22 @@ def load_branches(directory: str | Path, *, stem: str = "branch", expected: Mapp
 
 
 def _special_point_from_record(p: Mapping[str, Any]) -> SpecialPoint:
-    """A SpecialPoint from its ``branch.json`` entry (records without certification: not certified)."""
+    """A SpecialPoint from its ``branch.json`` entry (records without certification: not certified).
+
+    Records of the releases before the one vocabulary name ``kind`` "type", ``value``
+    "parameter" and so on; both are read.
+    """
     ex = p.get("exact_multiplier")
     state = p.get("exact_state")
     return SpecialPoint(
-        kind=p["type"], index=p["index"], parameter=p["parameter"], mesh_frequency=p["mesh_frequency"],
+        kind=p["kind"] if "kind" in p else p["type"], index=p["index"],
+        value=p["value"] if "value" in p else p["parameter"], mesh_frequency=p["mesh_frequency"],
         coefficients=np.array(p["coefficients"]), state=np.array(p["state"]),
         multiplier=complex(*p["multiplier"]), eigenvector=None, cross_check=p["cross_check"],
         period_multiple=p["period_multiple"],
-        certified_parameter=p.get("certified_parameter"), certified_mesh_frequency=p.get("certified_mesh_frequency"),
-        certified_kind=p.get("certified_type"),
+        certified_value=p["certified_value"] if "certified_value" in p else p.get("certified_parameter"),
+        certified_mesh_frequency=p.get("certified_mesh_frequency"),
+        certified_kind=p["certified_kind"] if "certified_kind" in p else p.get("certified_type"),
         exact_multiplier=None if ex is None else complex(*ex),
         exact_state=None if state is None else np.array(state, dtype=float),
         distance=p.get("distance"), certification=p.get("certification"),
