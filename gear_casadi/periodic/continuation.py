@@ -889,7 +889,7 @@ def _special(kind, index, prob, y, mu, vec, check, fns, N):
     coeffs = u.reshape(N, -1)
     orbit = PeriodicOrbit(lam, fns.period_multiple, fns.excitation_period, coeffs, 0.0, 0, True, "", fns.samples)
     return SpecialPoint(
-        kind=kind, index=index, parameter=float(y[-1]), mesh_frequency=float(lam),
+        kind=kind, index=index, value=float(y[-1]), mesh_frequency=float(lam),
         coefficients=coeffs, state=orbit.state(0.0), multiplier=complex(mu),
         eigenvector=None if vec is None else np.asarray(vec), cross_check=check,
         period_multiple=fns.period_multiple,
