@@ -5,7 +5,7 @@ Run:  python benchmarks/bench_charts.py [--values K] [--quick]
 The chart of the baseline's 1T motion with every period-doubling tongue for
 kappa_2 = 0 ... 0.5 (the stiffness amplitude of both meshes) is computed two ways:
 
-* "chart": :func:`gear_casadi.periodic.codim2.stability_chart` -- the period-doublings of
+* "chart": :func:`gear_casadi.charts.stability_chart` -- the period-doublings of
   the 1T branch at kappa = 0.5, each continued in (Lambda, kappa) by the minimally augmented
   system (shooting checks and criticality off, so that both ways compute the same thing:
   the boundaries);
@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 import gear_casadi as gc
+from gear_casadi import charts
 from gear_casadi.periodic import codim2
 from gear_casadi.model.overrides import apply_overrides
 
@@ -47,7 +48,7 @@ def brute(model, values):
     out = {}
     for k in values:
         system = apply_overrides(model, {"stiffness_amplitude": float(k)})
-        seeds = codim2.chart_seeds(system, kinds=("period-doubling",), mesh_bounds=BOX)
+        seeds = charts.chart_seeds(system, kinds=("period-doubling",), mesh_frequency_range=BOX)
         out[float(k)] = sorted(p.mesh_frequency for p in seeds)
     return out
 
@@ -62,13 +63,13 @@ def main() -> None:
     version = getattr(gc, "__version__", "")
     print(f"{platform.platform()}, {os.cpu_count()} CPUs, gear_casadi {version}")
     # warm-up: the CasADi graphs (HB, 2T, test matrices) are built once per structure
-    codim2.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.45,
+    charts.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.45,
                            kinds=("period-doubling",), options=codim2.CurveOptions(check=False, criticality=0,
                                                                                    max_points=3))
     opts = codim2.CurveOptions(check=False, criticality=0)
     t0 = time.perf_counter()
-    curves, seeds = codim2.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
-                                           kinds=("period-doubling",), mesh_bounds=BOX, options=opts)
+    curves, seeds = charts.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
+                                           kinds=("period-doubling",), mesh_frequency_range=BOX, options=opts)
     t_chart = time.perf_counter() - t0
     values = np.linspace(0.0, 0.5, n_values)
     t0 = time.perf_counter()
@@ -82,11 +83,11 @@ def main() -> None:
 
     print("\ntongue tips (minimum kappa of each tongue)")
     for c in curves:
-        for q in c.points_of_type("tip"):
-            near = [k for k, v in grid.items() if k >= q.parameter
+        for q in c.points_of_kind("tip"):
+            near = [k for k, v in grid.items() if k >= q.value
                     and any(abs(x - q.mesh_frequency) < 0.05 for x in v)]
-            below = max((k for k in values if k < q.parameter), default=float("nan"))
-            print(f"  chart: Lambda = {q.mesh_frequency:.6f}, kappa = {q.parameter:.6f};  grid: lowest value with "
+            below = max((k for k in values if k < q.value), default=float("nan"))
+            print(f"  chart: Lambda = {q.mesh_frequency:.6f}, kappa = {q.value:.6f};  grid: lowest value with "
                   f"a period-doubling within 0.05 of it = {min(near) if near else float('nan'):.3f}, the value "
                   f"below the tip = {below:.3f}")
 

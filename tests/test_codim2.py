@@ -1,4 +1,5 @@
-"""Two-parameter continuation of special points (gear_casadi.periodic.codim2) and ``gear-casadi chart``.
+"""Two-parameter continuation of special points (gear_casadi.periodic.codim2), charts (gear_casadi.charts)
+and ``gear-casadi chart``.
 
 Checks against what is known independently of the harmonic balance:
 
@@ -27,6 +28,7 @@ from scipy.optimize import brentq
 import gear_casadi as gc
 from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
+from gear_casadi import charts
 from gear_casadi.periodic import codim2
 from gear_casadi.model.overrides import apply_overrides
 
@@ -83,8 +85,8 @@ def test_mathieu_tongue_boundaries_match_an_independent_floquet_computation(math
     for kappa in (0.3, 0.2, 0.12, 0.09):
         for sp in pds:
             bounds = (kappa, 0.3) if kappa < 0.3 else (0.0, 0.3)
-            c = codim2.continue_special_point(model, sp, "stiffness_amplitude", value=0.3, bounds=bounds,
-                                              mesh_bounds=(1.0, 3.0), harmonics=8, options=FAST, direction=-1)
+            c = codim2.continue_special_point(model, sp, "stiffness_amplitude", value=0.3, value_range=bounds,
+                                              mesh_frequency_range=(1.0, 3.0), harmonics=8, options=FAST, direction=-1)
             k = -1 if kappa < 0.3 else 0
             assert c.values[k] == pytest.approx(kappa, abs=1e-12)
             lam = c.mesh_frequency[k]
@@ -94,17 +96,17 @@ def test_mathieu_tongue_boundaries_match_an_independent_floquet_computation(math
 
 def test_mathieu_tongue_tip_and_exact_multiplier(mathieu):
     model, pds = mathieu
-    c = codim2.continue_special_point(model, pds[0], "stiffness_amplitude", value=0.3, bounds=(0.0, 0.3),
-                                      mesh_bounds=(1.0, 3.0), harmonics=8,
+    c = codim2.continue_special_point(model, pds[0], "stiffness_amplitude", value=0.3, value_range=(0.0, 0.3),
+                                      mesh_frequency_range=(1.0, 3.0), harmonics=8,
                                       options=codim2.CurveOptions(criticality=0))
     assert c.end == "boundary" and c.success
     # through the tip onto the other boundary: the curve ends at the other seed
     assert c.mesh_frequency[-1] == pytest.approx(pds[1].mesh_frequency, abs=1e-3)
-    tips = c.points_of_type("tip")
+    tips = c.points_of_kind("tip")
     assert len(tips) == 1
     tip = tips[0]
     # classical first-order estimate: kappa_tip = 4 zeta at Lambda = 2 omega_n
-    assert tip.parameter == pytest.approx(4 * ZETA, rel=1e-3)
+    assert tip.value == pytest.approx(4 * ZETA, rel=1e-3)
     assert tip.mesh_frequency == pytest.approx(2.0, abs=2e-3)
     # the exact orbit's multiplier is -1 at the ends and at the tip (no contact: a linear mesh)
     distances = [ch["distance"] for ch in c.checks] + [q.check["distance"] for q in c.codim2]
@@ -153,7 +155,7 @@ def test_augmented_jacobian_matches_finite_differences(kind):
     sp = [p for p in fr.special_points if p.kind == kind][0]
     pmap = codim2.ParameterMap(model, name)
     fns = gc.hb_functions(system, harmonics=12)
-    aug = codim2._Augmented(codim2._Test(kind, system, fns), pmap, fns, 0.5, system.forcing_scale)
+    aug = codim2.AugmentedSystem(codim2.CriticalMatrix(kind, system, fns), pmap, fns, 0.5, system.forcing_scale)
     y = np.concatenate([sp.coefficients.ravel(), [sp.mesh_frequency, value / 0.5]])
     aug.init_borders(y)
     aug.accept(y, aug.c, aug.b)
@@ -176,14 +178,14 @@ def test_fold_curve_with_a_cusp_in_damping():
     fr = gc.frequency_response(system, start=4.5, stop=1.0, harmonics=12)
     folds = sorted((p for p in fr.special_points if p.kind == "fold"), key=lambda p: p.mesh_frequency)
     assert len(folds) == 2
-    c = codim2.continue_special_point(model, folds[0], "damping_ratio", value=0.05, bounds=(0.05, 0.2),
-                                      mesh_bounds=(0.5, 4.5), options=codim2.CurveOptions(criticality=0))
-    assert c.type == "fold" and c.end == "boundary"
+    c = codim2.continue_special_point(model, folds[0], "damping_ratio", value=0.05, value_range=(0.05, 0.2),
+                                      mesh_frequency_range=(0.5, 4.5), options=codim2.CurveOptions(criticality=0))
+    assert c.kind == "fold" and c.end == "boundary"
     assert c.values[-1] == pytest.approx(0.05) and c.mesh_frequency[-1] == pytest.approx(
         folds[1].mesh_frequency, abs=5e-3)
-    cusps = c.points_of_type("cusp")
+    cusps = c.points_of_kind("cusp")
     assert len(cusps) == 1
-    assert 1.5 < cusps[0].mesh_frequency < 1.7 and 0.09 < cusps[0].parameter < 0.12
+    assert 1.5 < cusps[0].mesh_frequency < 1.7 and 0.09 < cusps[0].value < 0.12
     assert np.all(c.contact_loss)  # folds need the non-linearity: every orbit on the curve impacts
 
 
@@ -194,14 +196,14 @@ def test_period_doubling_does_not_depend_on_the_mean_load():
     model = gc.load_model("models/al_shyyab_2005.toml")
     fr = gc.frequency_response(model.system(), start=4.5, stop=3.3, harmonics=12)
     sp = min((p for p in fr.special_points if p.kind == "period-doubling"), key=lambda p: p.mesh_frequency)
-    c = codim2.continue_special_point(model, sp, "load.input_torque", value=100.0, bounds=(50.0, 150.0),
-                                      mesh_bounds=(0.5, 4.5), options=codim2.CurveOptions(criticality=0))
+    c = codim2.continue_special_point(model, sp, "load.input_torque", value=100.0, value_range=(50.0, 150.0),
+                                      mesh_frequency_range=(0.5, 4.5), options=codim2.CurveOptions(criticality=0))
     assert c.end == "boundary" and c.success
     assert c.values[0] == pytest.approx(50.0) and c.values[-1] == pytest.approx(150.0)
     assert np.all(np.diff(c.values) > 0)  # one curve, both halves joined
     assert np.ptp(c.mesh_frequency) < 1e-9
     assert not np.any(c.contact_loss)
-    assert [q.type for q in c.codim2] == ["boundary", "boundary"]
+    assert [q.kind for q in c.codim2] == ["boundary", "boundary"]
     assert max(ch["distance"] for ch in c.checks) < 1e-6
 
 
@@ -215,13 +217,13 @@ def test_neimark_sacker_curve_of_a_combination_tongue():
     fr = gc.frequency_response(system, start=3.2, stop=2.5, harmonics=12)
     ns = [p for p in fr.special_points if p.kind == "neimark-sacker"]
     assert len(ns) == 2
-    c = codim2.continue_special_point(model, ns[0], "damping_ratio", value=0.05, bounds=(0.05, 0.08),
-                                      mesh_bounds=(2.0, 3.5), overrides=fixed,
+    c = codim2.continue_special_point(model, ns[0], "damping_ratio", value=0.05, value_range=(0.05, 0.08),
+                                      mesh_frequency_range=(2.0, 3.5), overrides=fixed,
                                       options=codim2.CurveOptions(criticality=0))
-    assert c.type == "neimark-sacker" and c.end == "boundary"
+    assert c.kind == "neimark-sacker" and c.end == "boundary"
     assert c.mesh_frequency[-1] == pytest.approx(ns[1].mesh_frequency, abs=1e-3)
-    (tip,) = c.points_of_type("tip")
-    assert 2.7 < tip.mesh_frequency < 2.85 and 0.055 < tip.parameter < 0.07
+    (tip,) = c.points_of_kind("tip")
+    assert 2.7 < tip.mesh_frequency < 2.85 and 0.055 < tip.value < 0.07
     checks = list(c.checks) + [q.check for q in c.codim2]
     assert max(ch["distance"] for ch in checks) < 1e-6  # |mu| = 1 on the exact orbit
     # the angle of the critical pair is the one the curve carries
@@ -240,12 +242,13 @@ def test_neimark_sacker_tongue_of_the_shipped_idler_train():
     fr = gc.frequency_response(pmap.system(0.5), start=2.5, stop=0.9, harmonics=12)
     ns = sorted((p for p in fr.special_points if p.kind == "neimark-sacker"), key=lambda p: p.mesh_frequency)
     assert [round(p.mesh_frequency, 3) for p in ns] == [1.582, 1.718]
-    c = codim2.continue_special_point(model, ns[1], name, value=0.5, bounds=(0.5, 0.25), mesh_bounds=(0.9, 2.5),
+    c = codim2.continue_special_point(model, ns[1], name, value=0.5, value_range=(0.5, 0.25),
+                                      mesh_frequency_range=(0.9, 2.5),
                                       harmonics=12, options=codim2.CurveOptions(criticality=0))
-    assert c.type == "neimark-sacker" and c.end == "boundary"
+    assert c.kind == "neimark-sacker" and c.end == "boundary"
     assert c.mesh_frequency[-1] == pytest.approx(ns[0].mesh_frequency, abs=1e-4)  # the tongue's other side
-    (tip,) = c.points_of_type("tip")
-    assert tip.parameter == pytest.approx(0.2793, abs=5e-4) and tip.mesh_frequency == pytest.approx(1.6475, abs=1e-3)
+    (tip,) = c.points_of_kind("tip")
+    assert tip.value == pytest.approx(0.2793, abs=5e-4) and tip.mesh_frequency == pytest.approx(1.6475, abs=1e-3)
     checks = list(c.checks) + [q.check for q in c.codim2]
     assert max(ch["distance"] for ch in checks) < 1e-6  # |mu| = 1 on the exact orbit
     # above the tip the frequency response has its two Neimark-Sacker points on the curve, below none
@@ -268,22 +271,22 @@ def test_switch_at_a_fold_flip_onto_the_period_doubling_curve():
     pmap = codim2.ParameterMap(model, "damping_ratio")
     fr = gc.frequency_response(pmap.system(0.05), start=1.0, stop=2.0, harmonics=12)
     fold = min((p for p in fr.special_points if p.kind == "fold"), key=lambda p: abs(p.mesh_frequency - 1.2405))
-    box = {"bounds": (0.02, 0.2), "mesh_bounds": (0.5, 4.5)}
+    box = {"value_range": (0.02, 0.2), "mesh_frequency_range": (0.5, 4.5)}
     c = codim2.continue_special_point(model, fold, "damping_ratio", value=0.05, harmonics=12, parameter_map=pmap,
                                       options=codim2.CurveOptions(check=False, criticality=0), **box)
-    (ff,) = c.points_of_type("fold-flip")
-    assert ff.mesh_frequency == pytest.approx(1.0582, abs=1e-3) and ff.parameter == pytest.approx(0.0339, abs=1e-3)
-    where = {"mesh_bounds": box["mesh_bounds"], "value_bounds": box["bounds"]}
+    (ff,) = c.points_of_kind("fold-flip")
+    assert ff.mesh_frequency == pytest.approx(1.0582, abs=1e-3) and ff.value == pytest.approx(0.0339, abs=1e-3)
+    where = {"mesh_frequency_range": box["mesh_frequency_range"], "value_range": box["value_range"]}
     assert codim2.codim2_switches([c], **where) == [(0, ff)]
     pd = codim2.switch_at_codim2(model, c, ff, parameter_map=pmap,
                                  options=codim2.CurveOptions(check=False, criticality=0), **box)
     assert codim2.codim2_switches([c, pd], **where) == []  # each passes the other's fold-flip
-    assert pd.type == "period-doubling" and pd.end == "boundary"
-    (back,) = pd.points_of_type("fold-flip")
+    assert pd.kind == "period-doubling" and pd.end == "boundary"
+    (back,) = pd.points_of_kind("fold-flip")
     assert back.mesh_frequency == pytest.approx(ff.mesh_frequency, abs=1e-8)
-    assert back.parameter == pytest.approx(ff.parameter, abs=1e-8)
-    (tip,) = pd.points_of_type("tip")
-    assert tip.parameter == pytest.approx(0.0403, abs=5e-4)
+    assert back.value == pytest.approx(ff.value, abs=1e-8)
+    (tip,) = pd.points_of_kind("tip")
+    assert tip.value == pytest.approx(0.0403, abs=5e-4)
     crossings = codim2.curve_crossings(pd, 0.03, model)
     assert len(crossings) == 2
     # traced down from above the 2 omega_n1 tongue through the hysteresis (its middle branch, already
@@ -293,7 +296,7 @@ def test_switch_at_a_fold_flip_onto_the_period_doubling_curve():
     for x in crossings:
         assert min(abs(x - y) for y in located) < 1e-3
     with pytest.raises(ParameterError):
-        codim2.switch_at_codim2(model, c, c.codim2[0] if c.codim2[0].type == "boundary" else tip, **box)
+        codim2.switch_at_codim2(model, c, c.codim2[0] if c.codim2[0].kind == "boundary" else tip, **box)
 
 
 def write_mathieu_model(path):
@@ -329,8 +332,8 @@ def test_cli_chart_json_out_resume_and_plot(tmp_path, capsys):
         assert r["stable_motions"] == (0 if inside else 1) and r["motions"] == ([] if inside else ["1T"])
     assert png.stat().st_size > 1000
     manifest = json.loads((out / "chart.json").read_text())
-    assert manifest["complete"] and manifest["format"] == codim2.CHART_FORMAT
-    loaded = codim2.load_chart(out)[1]
+    assert manifest["complete"] and manifest["format"] == charts.CHART_FORMAT
+    loaded = charts.load_chart(out)[1]
     assert len(loaded) == 1
     curve = next(iter(loaded.values()))
     assert np.allclose(curve.mesh_frequency, c["mesh_frequency"])
@@ -345,7 +348,7 @@ def test_cli_chart_json_out_resume_and_plot(tmp_path, capsys):
     assert main(["chart", *argv, "--out", str(out), "--resume"]) == 0
     err = capsys.readouterr().err
     assert "damaged" in err and "kept from the earlier run" not in err
-    assert codim2.load_chart(out)[1]
+    assert charts.load_chart(out)[1]
 
 
 def test_cli_chart_rejects_bad_arguments(tmp_path, capsys):
@@ -368,9 +371,9 @@ def test_plot_chart_draws_every_curve(mathieu):
     from gear_casadi.plotting.charts import plot_chart
 
     model, pds = mathieu
-    c = codim2.continue_special_point(model, pds[0], "stiffness_amplitude", value=0.3, bounds=(0.0, 0.3),
-                                      mesh_bounds=(1.0, 3.0), harmonics=8, options=FAST)
-    regions = codim2.tongue_regions([c], model)
+    c = codim2.continue_special_point(model, pds[0], "stiffness_amplitude", value=0.3, value_range=(0.0, 0.3),
+                                      mesh_frequency_range=(1.0, 3.0), harmonics=8, options=FAST)
+    regions = charts.tongue_regions([c], model)
     assert len(regions) == 1 and regions[0]["unstable"] == 1
     fig, ax = plt.subplots()
     assert plot_chart([c], ax, regions=regions, marks={"2": 2.0}) is ax
@@ -385,7 +388,8 @@ def test_chart_cells_cut_the_box_along_the_curves():
     lam = np.linspace(1.0, 3.0, 41)
     tongue = SimpleNamespace(mesh_frequency=lam, values=0.1 + 0.4 * (lam - 2.0) ** 2 / 1.0 + 0.0 * lam)
     line = SimpleNamespace(mesh_frequency=np.array([3.5, 3.5]), values=np.array([0.0, 0.5]))
-    cells = codim2.chart_cells([tongue, line], mesh_bounds=(0.5, 4.5), value_bounds=(0.0, 0.5), resolution=(200, 100))
+    cells = charts.chart_cells([tongue, line], mesh_frequency_range=(0.5, 4.5), value_range=(0.0, 0.5),
+                               resolution=(200, 100))
     assert cells.count == 3
     inside, left, right = cells.cell_at(2.0, 0.3), cells.cell_at(0.7, 0.05), cells.cell_at(4.0, 0.25)
     assert len({inside, left, right}) == 3 and 0 not in (inside, left, right)
@@ -398,9 +402,9 @@ def test_chart_cells_cut_the_box_along_the_curves():
     assert np.all(filled > 0)
     # a curve that ends inside the box does not separate anything
     half = SimpleNamespace(mesh_frequency=np.array([1.0, 2.0]), values=np.array([0.25, 0.25]))
-    assert codim2.chart_cells([half], mesh_bounds=(0.5, 4.5), value_bounds=(0.0, 0.5)).count == 1
+    assert charts.chart_cells([half], mesh_frequency_range=(0.5, 4.5), value_range=(0.0, 0.5)).count == 1
     with pytest.raises(ParameterError):
-        codim2.chart_cells([half], mesh_bounds=(1.0, 1.0), value_bounds=(0.0, 0.5))
+        charts.chart_cells([half], mesh_frequency_range=(1.0, 1.0), value_range=(0.0, 0.5))
 
 
 def test_motion_label():
@@ -415,11 +419,11 @@ def test_motion_label():
 def test_baseline_motion_regions_hb_against_integration():
     """The stable motions of every region of the baseline's (Lambda, kappa) chart: HB branches against NI."""
     model = gc.load_model("models/al_shyyab_2005.toml")
-    curves, _ = codim2.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
+    curves, _ = charts.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
                                        options=codim2.CurveOptions(check=False, criticality=0))
-    box = {"mesh_bounds": (0.5, 4.5), "value_bounds": (0.0, 0.5)}
-    hb, cells = codim2.motion_regions(curves, model, "stiffness_amplitude", method="hb", **box)
-    ni, _ = codim2.motion_regions(curves, model, "stiffness_amplitude", method="ni", **box)
+    box = {"mesh_frequency_range": (0.5, 4.5), "value_range": (0.0, 0.5)}
+    hb, cells = charts.motion_regions(curves, model, "stiffness_amplitude", method="hb", **box)
+    ni, _ = charts.motion_regions(curves, model, "stiffness_amplitude", method="ni", **box)
     big = [k for k, r in enumerate(hb) if r["probe"] is not None and r["area"] > 0.02]
     assert len(big) >= 6
     for k in big:
@@ -437,13 +441,13 @@ def test_baseline_motion_regions_hb_against_integration():
 def test_baseline_kappa_chart_tongues():
     """The baseline's principal tongues at 2 omega_n1 and 2 omega_n2 and their tips (docs/charts.md)."""
     model = gc.load_model("models/al_shyyab_2005.toml")
-    curves, seeds = codim2.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
+    curves, seeds = charts.stability_chart(model, "stiffness_amplitude", start_value=0.5, stop_value=0.0,
                                            kinds=("period-doubling",))
-    tips = sorted((q for c in curves for q in c.points_of_type("tip")), key=lambda q: q.mesh_frequency)
+    tips = sorted((q for c in curves for q in c.points_of_kind("tip")), key=lambda q: q.mesh_frequency)
     near = lambda x: [q for q in tips if abs(q.mesh_frequency - x) < 0.05]  # noqa: E731
     (t1,), (t2,) = near(1.92), near(3.72)
-    assert t1.parameter == pytest.approx(0.1032, abs=5e-4)
-    assert t2.parameter == pytest.approx(0.2001, abs=5e-4)
+    assert t1.value == pytest.approx(0.1032, abs=5e-4)
+    assert t2.value == pytest.approx(0.2001, abs=5e-4)
     assert t1.check["distance"] < 1e-6 and t2.check["distance"] < 1e-6
 
 
@@ -453,8 +457,8 @@ def test_certified_checks_put_impacting_curve_points_on_the_exact_orbit():
     import gear_casadi as gc
 
     model = gc.load_model("models/al_shyyab_2005.toml")
-    curves, _ = codim2.stability_chart(model, "stiffness_amplitude", start_value=0.3, stop_value=0.25,
-                                       kinds=("period-doubling",), mesh_bounds=(1.7, 2.3),
+    curves, _ = charts.stability_chart(model, "stiffness_amplitude", start_value=0.3, stop_value=0.25,
+                                       kinds=("period-doubling",), mesh_frequency_range=(1.7, 2.3),
                                        options=codim2.CurveOptions(certify=True, criticality=0))
     checks = [ch for c in curves for ch in c.checks]
     assert len(checks) == 4 and all(ch["contact_loss"] for ch in checks)
@@ -467,3 +471,90 @@ def test_certified_checks_put_impacting_curve_points_on_the_exact_orbit():
     print("\ncertified tongue ends: " + ", ".join(
         f"{ch['mesh_frequency']:.6f} -> {ch['certified_mesh_frequency']:.6f} (|mu + 1| {ch['distance']:.1e} -> "
         f"{ch['exact_distance']:.1e})" for ch in relocated))
+
+
+def test_curve_options_extend_the_continuation_options_with_the_defaults_of_a_curve():
+    from gear_casadi.periodic.continuation import ContinuationOptions
+
+    opts = codim2.CurveOptions()
+    assert isinstance(opts, ContinuationOptions)
+    assert (opts.max_points, opts.locate_tol, opts.max_step, opts.min_cos_angle, opts.corner_step) == (
+        2000, 1e-8, 0.1, 0.9, 1e-4)
+    assert (opts.step, opts.min_step, opts.tol, opts.max_iter, opts.growth, opts.shrink, opts.max_drift) == (
+        0.02, 1e-6, 1e-10, 8, 1.5, 0.5, 0.5)
+    assert (opts.max_jump, opts.multipliers, opts.check, opts.criticality, opts.certify) == (0.02, True, True, 5, False)
+    for bad in ({"locate_tol": 0.0}, {"criticality": -1}, {"step": 1.0}, {"corner_step": -1.0}, {"max_points": 1}):
+        with pytest.raises(ParameterError, match="Options"):
+            codim2.CurveOptions(**bad)
+
+
+def test_old_names_of_the_chart_vocabulary_still_work_and_warn(mathieu):
+    from types import SimpleNamespace
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from gear_casadi.plotting.charts import plot_chart
+
+    model, pds = mathieu
+    hopf = SimpleNamespace(kind="hopf")
+    # keywords: bounds -> value_range, mesh_bounds -> mesh_frequency_range, value_bounds -> value_range
+    with pytest.warns(DeprecationWarning, match="bounds"), pytest.raises(ParameterError, match="point must be"):
+        codim2.continue_special_point(model, hopf, "stiffness_amplitude", value=0.3, bounds=(0.0, 0.3),
+                                      mesh_bounds=(1.0, 3.0))
+    with pytest.warns(DeprecationWarning, match="bounds"), pytest.raises(ParameterError, match="no curve to switch"):
+        codim2.switch_at_codim2(model, SimpleNamespace(kind="fold"), SimpleNamespace(kind="tip"),
+                                bounds=(0.0, 0.3), mesh_bounds=(1.0, 3.0))
+    with pytest.warns(DeprecationWarning, match="bounds"):
+        assert codim2.codim2_switches([], mesh_bounds=(1.0, 3.0), value_bounds=(0.0, 0.3)) == []
+    line = SimpleNamespace(mesh_frequency=np.array([2.0, 2.0]), values=np.array([0.0, 0.5]))
+    with pytest.warns(DeprecationWarning, match="bounds"):
+        cells = charts.chart_cells([line], mesh_bounds=(1.0, 3.0), value_bounds=(0.0, 0.5), resolution=(40, 20))
+    assert cells.count == 2 and cells.mesh_frequency_range == (1.0, 3.0) and cells.value_range == (0.0, 0.5)
+    with pytest.warns(DeprecationWarning, match="mesh_bounds"):
+        assert cells.mesh_bounds == (1.0, 3.0)
+    with pytest.warns(DeprecationWarning, match="value_bounds"):
+        assert cells.value_bounds == (0.0, 0.5)
+    with pytest.warns(DeprecationWarning, match="bounds"):
+        again = charts.ChartCells(labels=cells.labels, mesh_frequency=cells.mesh_frequency, values=cells.values,
+                                  mesh_bounds=(1.0, 3.0), value_bounds=(0.0, 0.5))
+    assert again.mesh_frequency_range == (1.0, 3.0)
+    with pytest.warns(DeprecationWarning, match="bounds"), pytest.raises(ParameterError, match="method"):
+        charts.motion_regions([line], model, "stiffness_amplitude", mesh_bounds=(1.0, 3.0), value_bounds=(0.0, 0.5),
+                              method="guess")
+    with pytest.warns(DeprecationWarning, match="mesh_bounds"), pytest.raises(ParameterError, match="kinds"):
+        charts.stability_chart(model, "stiffness_amplitude", start_value=0.3, stop_value=0.0, kinds=("hopf",),
+                               mesh_bounds=(1.0, 3.0))
+    with pytest.warns(DeprecationWarning, match="mesh_bounds"):
+        seeds = charts.chart_seeds(model.system(), kinds=("period-doubling",), harmonics=8, mesh_bounds=(1.5, 2.5))
+    assert [s.mesh_frequency for s in seeds] == pytest.approx([p.mesh_frequency for p in pds], abs=1e-6)
+    fig, ax = plt.subplots()
+    with pytest.warns(DeprecationWarning, match="bounds"):
+        plot_chart([], ax, mesh_bounds=(1.0, 3.0), value_bounds=(0.0, 0.5), legend=False)
+    assert ax.get_xlim() == (1.0, 3.0)
+    plt.close(fig)
+    # the result types: type -> kind, and the number of a point parameter -> value
+    with pytest.warns(DeprecationWarning, match="type"):
+        q = codim2.Codim2Point(type="tip", mesh_frequency=2.0, value=0.1, index=1, coefficients=np.zeros((1, 3)))
+    with pytest.warns(DeprecationWarning, match="parameter"):
+        assert codim2.Codim2Point(kind="tip", mesh_frequency=2.0, parameter=0.1, index=1,
+                                  coefficients=np.zeros((1, 3))) == q
+    with pytest.warns(DeprecationWarning, match="type"):
+        assert q.type == "tip"
+    with pytest.warns(DeprecationWarning, match="parameter"):
+        assert q.parameter == 0.1
+    assert q.to_dict()["type"] == "tip" and q.to_dict()["parameter"] == 0.1  # the JSON keys are unchanged
+    with pytest.warns(DeprecationWarning, match="type"):
+        c = codim2.SpecialPointCurve(
+            type="period-doubling", parameter="stiffness_amplitude", mesh_frequency=np.array([2.0]),
+            values=np.array([0.1]), period_multiple=1, harmonics=1, coefficients=np.zeros((1, 1, 3)), multipliers=None,
+            beta_T=None, codim2=(q,), checks=(), criticality=(), seed=(2.0, 0.1), success=True, message="", end="")
+    assert c.kind == "period-doubling"
+    with pytest.warns(DeprecationWarning, match="type"):
+        assert c.type == "period-doubling"
+    with pytest.warns(DeprecationWarning, match="points_of_type"):
+        assert c.points_of_type("tip") == (q,)
+    with pytest.warns(DeprecationWarning, match="CODIM2_TYPES"):
+        assert codim2.CODIM2_TYPES == codim2.CODIM2_KINDS

@@ -85,6 +85,10 @@ def test_no_import_cycles():
         state[n] = 1
         stack.append(n)
         for m in sorted(graph[n]):
+            if n.startswith(m + "."):
+                # a module's own package: Python has begun running its __init__ (which may re-export
+                # the module's names); a cycle between two submodules still shows, edge by edge
+                continue
             if state.get(m) == 1:
                 raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(m):] + [m]))
             if m not in state:

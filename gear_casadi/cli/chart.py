@@ -7,7 +7,10 @@ import sys
 from ._common import (add_model_argument, check_outputs, finite_float, nonnegative_int, positive_float, positive_int,
                       print_json, read_model)
 
+# the choices as literals: importing gear_casadi.charts here would cost every subcommand ~0.15 s
+# (the API checks them again: CURVE_KINDS, COUNT_MOTIONS)
 _KINDS = ("fold", "period-doubling", "neimark-sacker")
+_COUNT_MOTIONS = ("hb", "ni", "none")
 
 
 def _kinds(text: str) -> list[str]:
@@ -79,7 +82,7 @@ def register(sub) -> None:
                    help="do not shoot the exact orbit at the ends and codim-2 points")
     p.add_argument("--no-regions", action="store_true",
                    help="do not probe the regions between the curves at all")
-    p.add_argument("--count-motions", choices=("hb", "ni", "none"), default="hb",
+    p.add_argument("--count-motions", choices=_COUNT_MOTIONS, default="hb",
                    help="how the stable motions of each region between the curves are counted: hb (default: the "
                         "stable orbits of the branches through the region's probe point), ni (the attractors "
                         "reached by integration from the HB orbits and random states: isolas, quasi-periodic "
@@ -116,7 +119,8 @@ def _seed_value(args) -> float:
 def run(args) -> int:
     from ..errors import ParameterError
     from ..limits import check_period_multiple, resolve_harmonics
-    from ..periodic import codim2
+    from .. import charts
+    from ..periodic.codim2 import CurveOptions, ParameterMap
     from ..progress import TextProgress
 
     if args.resume and not args.out:
@@ -138,26 +142,25 @@ def run(args) -> int:
     options = _options(args)
     meta = {"model": {"name": model.name, "source": model.source, "form": model.form}, "options": options}
     step = min(0.02, args.max_step)
-    opts = codim2.CurveOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2),
-                               criticality=args.criticality, check=not args.no_check,
-                               certify=bool(args.certify) and not args.no_check)
+    opts = CurveOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2),
+                        criticality=args.criticality, check=not args.no_check,
+                        certify=bool(args.certify) and not args.no_check)
 
     stored: dict = {}
     old_records: dict = {}
     if args.resume:
-        manifest, stored, old_records = codim2.load_chart(args.out)
+        manifest, stored, old_records = charts.load_chart(args.out)
         if manifest is not None and manifest.get("options") != options:
             print("warning: the chart in --out was computed with other options; starting afresh", file=sys.stderr)
             stored, old_records = {}, {}
-    writer = codim2.ChartWriter(args.out, metadata=meta, records=old_records) if args.out else None
+    writer = charts.ChartWriter(args.out, metadata=meta, records=old_records) if args.out else None
     seeds_seen: list = []
 
     def skip(k):
         c = stored.get(k)
         if c is None:
             return None
-        sp = seeds_seen[k] if k < len(seeds_seen) else None
-        if sp is not None and (c.type != sp.kind or abs(c.seed[0] - sp.mesh_frequency) > 1e-6 * max(1, abs(c.seed[0]))):
+        if not charts.resumable(c, seeds_seen[k] if k < len(seeds_seen) else None):
             return None
         print(f"curve {k}: kept from the earlier run ({len(c)} points)", file=sys.stderr)
         return c
@@ -169,34 +172,38 @@ def run(args) -> int:
 
     progress = TextProgress() if args.progress else None
     try:
-        pmap = codim2.ParameterMap(model, args.parameter, overrides)
+        pmap = ParameterMap(model, args.parameter, overrides)
         lo, hi = min(args.value_from, args.value_to), max(args.value_from, args.value_to)
         if not lo <= _seed_value(args) <= hi:
             raise ParameterError(f"--seed-value {args.seed_value:g} must lie within [{lo:g}, {hi:g}]")
         system = pmap.system(_seed_value(args))
-        seeds = codim2.chart_seeds(system, kinds=args.kinds, period_multiple=args.period_multiple,
-                                   harmonics=args.harmonics, mesh_bounds=(args.start, args.stop), switch=args.switch)
+        seeds = charts.chart_seeds(system, kinds=args.kinds, period_multiple=args.period_multiple,
+                                   harmonics=args.harmonics, mesh_frequency_range=(args.start, args.stop),
+                                   switch=args.switch)
         seeds_seen.extend(seeds)
-        curves, seeds, indices = _run_chart(model, args, overrides, opts, progress, on_curve, skip, seeds)
+        chart = charts.chart_curves(
+            model, args.parameter, seeds, value=_seed_value(args), value_range=(args.value_from, args.value_to),
+            mesh_frequency_range=(args.start, args.stop), harmonics=args.harmonics,
+            period_multiple=args.period_multiple, overrides=overrides, options=opts,
+            switch_codim2=args.switch_codim2, progress=progress, on_curve=on_curve, skip=skip,
+            report=lambda text: print(text, file=sys.stderr))
     finally:
         if progress is not None:
             progress.close()
+    curves, seeds, indices = list(chart.curves), list(chart.seeds), list(chart.indices)
     tongues, regions, cells = [], [], None
     if not args.no_regions:
-        tongues = codim2.tongue_regions(curves, model, args.parameter, overrides=overrides)
-        drawn = [c for c in curves if len(c) >= 2]
-        if args.count_motions != "none" and drawn:
-            progress = TextProgress() if args.progress else None
-            try:
-                regions, cells = codim2.motion_regions(
-                    drawn, model, args.parameter, overrides=overrides, mesh_bounds=(args.start, args.stop),
-                    value_bounds=(args.value_from, args.value_to), method=args.count_motions,
-                    harmonics=args.harmonics, period_multiple=args.period_multiple, bands=args.motion_bands,
-                    progress=progress)
-            finally:
-                if progress is not None:
-                    progress.close()
-    ok = all(c.success for c in curves)
+        progress = TextProgress() if args.progress else None
+        try:
+            tongues, regions, cells = charts.chart_regions(
+                curves, model, args.parameter, overrides=overrides, mesh_frequency_range=(args.start, args.stop),
+                value_range=(args.value_from, args.value_to), count_motions=args.count_motions,
+                harmonics=args.harmonics, period_multiple=args.period_multiple, bands=args.motion_bands,
+                progress=progress)
+        finally:
+            if progress is not None:
+                progress.close()
+    ok = chart.success
     written = {"regions": regions, "tongue_regions": [_region_dict(r, indices) for r in tongues]}
     if writer is not None:
         writer.finish(success=ok, seeds=[_seed_dict(s) for s in seeds], **written)
@@ -206,66 +213,12 @@ def run(args) -> int:
     if args.json:
         print_json({**meta, "success": ok, "seeds": [_seed_dict(s) for s in seeds],
                     "curves": [{**c.to_dict(), "seed_index": k} for k, c in zip(indices, curves)],
-                    "codim2_points": [{**q.to_dict(c.parameter), "curve": k, "curve_type": c.type}
+                    "codim2_points": [{**q.to_dict(c.parameter), "curve": k, "curve_type": c.kind}
                                       for k, c in zip(indices, curves) for q in c.codim2],
                     **written})
     else:
         _print_text(curves, seeds, indices, tongues, regions, model, args)
     return 0 if ok else 1
-
-
-def _run_chart(model, args, overrides, opts, progress, on_curve, skip, seeds):
-    """The curves of every seed (the seeds already found), in the manner of :func:`codim2.stability_chart`."""
-    from ..errors import ConvergenceError
-    from ..periodic import codim2
-
-    pmap = codim2.ParameterMap(model, args.parameter, overrides)
-    curves, indices = [], []
-    bounds = (args.value_from, args.value_to)
-    for k, sp in enumerate(seeds):
-        c = skip(k)
-        v = _seed_value(args)
-        if c is None and any(codim2._passes(q, sp, v) for q in curves):
-            print(f"curve {k}: the {sp.kind} point at Lambda = {sp.mesh_frequency:.5f} lies on an earlier curve",
-                  file=sys.stderr)
-            continue
-        if c is None:
-            R = args.harmonics * sp.period_multiple // args.period_multiple
-            try:
-                c = codim2.continue_special_point(model, sp, args.parameter, value=v, bounds=bounds,
-                                                  mesh_bounds=(args.start, args.stop), harmonics=R, options=opts,
-                                                  parameter_map=pmap, progress=progress,
-                                                  label=f"curve {k + 1}/{len(seeds)} ")
-            except ConvergenceError as exc:
-                c = codim2._failed_curve(sp, args.parameter, v, R, str(exc))
-        if c.end == "interrupted":
-            raise KeyboardInterrupt  # the finished curves are written; the interrupted one is not
-        curves.append(c)
-        indices.append(k)
-        on_curve(k, c)
-    if args.switch_codim2:
-        k = len(seeds)
-        for j, q in codim2.codim2_switches(curves, mesh_bounds=(args.start, args.stop),
-                                           value_bounds=bounds):
-            c = skip(k)
-            if c is None:
-                print(f"curve {k}: from the {q.type} point of curve {indices[j]} at Lambda = {q.mesh_frequency:.5f}, "
-                      f"{args.parameter} = {q.parameter:.5g}", file=sys.stderr)
-                try:
-                    c = codim2.switch_at_codim2(model, curves[j], q, bounds=bounds,
-                                                mesh_bounds=(args.start, args.stop), options=opts,
-                                                parameter_map=pmap, progress=progress)
-                except ConvergenceError as exc:
-                    print(f"curve {k}: {exc}", file=sys.stderr)
-                    k += 1
-                    continue
-            if c.end == "interrupted":
-                raise KeyboardInterrupt
-            curves.append(c)
-            indices.append(k)
-            on_curve(k, c)
-            k += 1
-    return curves, seeds, indices
 
 
 def _region_dict(r, indices) -> dict:
@@ -286,7 +239,7 @@ def _print_text(curves, seeds, indices, tongues, regions, model, args) -> None:
           + ", ".join(f"{s.kind} {s.mesh_frequency:.4f} ({s.period_multiple}T)" for s in seeds))
     for k, c in zip(indices, curves):
         lam, p = c.mesh_frequency, c.values
-        print(f"curve {k}: {c.type} of {c.period_multiple}T from Lambda = {c.seed[0]:.5f}, {len(c)} points, "
+        print(f"curve {k}: {c.kind} of {c.period_multiple}T from Lambda = {c.seed[0]:.5f}, {len(c)} points, "
               f"Lambda in [{lam.min():.4f}, {lam.max():.4f}], {args.parameter} in [{p.min():.4g}, {p.max():.4g}], "
               f"{c.elapsed:.1f} s, {c.message}")
         for q in c.codim2:
@@ -294,7 +247,7 @@ def _print_text(curves, seeds, indices, tongues, regions, model, args) -> None:
             if q.check is not None:
                 chk = (f", exact orbit: |mu - target| = {q.check['distance']:.1e}"
                        + (" (contact loss)" if q.check.get("contact_loss") else ""))
-            print(f"  {q.type:28s} Lambda = {q.mesh_frequency:.6f}  {args.parameter} = {q.parameter:.6g}{chk}")
+            print(f"  {q.kind:28s} Lambda = {q.mesh_frequency:.6f}  {args.parameter} = {q.value:.6g}{chk}")
         crit = [x for x in c.criticality if x.get("criticality") in ("supercritical", "subcritical")]
         if crit:
             print("  criticality: " + ", ".join(f"{x['criticality'][:3]} at {x['mesh_frequency']:.4f}" for x in crit))
@@ -342,7 +295,8 @@ def _plot(curves, tongues, regions, cells, model, args) -> None:
     fig, ax = plt.subplots(figsize=(11.0, 5.5) if counted else (8.0, 5.5))
     plot_chart(curves, ax, regions=tongues, motion_regions=regions if counted else None, cells=cells,
                title=f"{model.name}: stability chart, R = {args.harmonics}",
-               mesh_bounds=(args.start, args.stop), value_bounds=(args.value_from, args.value_to), marks=marks,
+               mesh_frequency_range=(args.start, args.stop), value_range=(args.value_from, args.value_to),
+               marks=marks,
                value_marks=_marks(args.mark_value, option="--mark-value"))
     fig.tight_layout()
     save_figure(fig, args.plot)

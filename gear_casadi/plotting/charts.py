@@ -1,9 +1,9 @@
 """Stability charts: curves of special points in (Lambda, p) and their codimension-two points.
 
 Every function takes an optional matplotlib ``ax`` and returns it; nothing here computes
-(the curves come from :mod:`gear_casadi.periodic.codim2`, the regions from
-:func:`gear_casadi.periodic.codim2.motion_regions` -- the cells between the curves and the
-number of stable motions in each -- or :func:`gear_casadi.periodic.codim2.tongue_regions`).
+(the curves come from :mod:`gear_casadi.periodic.codim2` and :func:`gear_casadi.charts.stability_chart`,
+the regions from :func:`gear_casadi.charts.motion_regions` -- the cells between the curves and the
+number of stable motions in each -- or :func:`gear_casadi.charts.tongue_regions`).
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from __future__ import annotations
 from typing import Iterable, Sequence
 
 import numpy as np
+
+from ..deprecation import renamed_keywords
 
 __all__ = ["CURVE_STYLES", "CODIM2_MARKERS", "MOTION_COUNT_COLOURS", "SUBHARMONIC_COLOURS", "motion_label",
            "plot_chart", "plot_curve", "shade_motion_counts", "shade_regions"]
@@ -21,7 +23,7 @@ CURVE_STYLES = {"fold": ("tab:blue", "fold (mu = +1)"), "period-doubling": ("tab
 #: Colours of the curves of 2T, 4T ... motions (the 1T ones are those of CURVE_STYLES).
 SUBHARMONIC_COLOURS = {2: {"fold": "tab:cyan", "period-doubling": "tab:purple", "neimark-sacker": "olive"},
                        4: {"fold": "steelblue", "period-doubling": "tab:brown", "neimark-sacker": "darkolivegreen"}}
-#: Marker, colour and label of each type of codim-2 point (the box edge is not marked).
+#: Marker, colour and label of each kind of codim-2 point (the box edge is not marked).
 CODIM2_MARKERS = {
     "cusp": ("v", "black", "cusp"),
     "isola": ("d", "teal", "isola appears or vanishes"),
@@ -84,9 +86,9 @@ def plot_curve(curve, ax=None, *, colour=None, label=None, codim2: bool = True, 
     """
     ax = _axes(ax)
     seen = set() if seen is None else seen
-    c, default = CURVE_STYLES.get(curve.type, ("grey", curve.type))
+    c, default = CURVE_STYLES.get(curve.kind, ("grey", curve.kind))
     if curve.period_multiple > 1:
-        c = SUBHARMONIC_COLOURS.get(curve.period_multiple, {}).get(curve.type, "grey")
+        c = SUBHARMONIC_COLOURS.get(curve.period_multiple, {}).get(curve.kind, "grey")
     c = colour or c
     text = label or (f"{default} of {curve.period_multiple}T" if curve.period_multiple > 1 else default)
     lam, p = np.asarray(curve.mesh_frequency), np.asarray(curve.values)
@@ -105,18 +107,18 @@ def plot_curve(curve, ax=None, *, colour=None, label=None, codim2: bool = True, 
     seen.add(text)
     if codim2:
         for q in curve.codim2:
-            style = CODIM2_MARKERS.get(q.type)
+            style = CODIM2_MARKERS.get(q.kind)
             if style is None:
                 continue
             m, mc, name = style
-            ax.plot([q.mesh_frequency], [q.parameter], m, color=mc, ms=7, mfc="white" if m in "^v" else mc,
+            ax.plot([q.mesh_frequency], [q.value], m, color=mc, ms=7, mfc="white" if m in "^v" else mc,
                     mew=1.4, ls="none", label=None if name in seen else name, zorder=5)
             seen.add(name)
     return ax
 
 
 def shade_regions(regions: Iterable[dict], ax=None, *, colour="tab:red", alpha=0.15, label="1T unstable"):
-    """Fill the regions of :func:`~gear_casadi.periodic.codim2.tongue_regions` whose orbit is unstable.
+    """Fill the regions of :func:`~gear_casadi.charts.tongue_regions` whose orbit is unstable.
 
     Each region is a dict with ``polygon`` ((k, 2) Lambda, p) and ``unstable`` (the number of
     multipliers outside the unit circle inside it); those with ``unstable > 0`` are filled.
@@ -136,7 +138,7 @@ def shade_motion_counts(regions: Sequence[dict], cells, ax=None, *, alpha: float
                         legend_handles: list | None = None):
     """Fill every cell of a chart by the number of stable periodic motions found in it.
 
-    ``regions`` and ``cells`` are what :func:`~gear_casadi.periodic.codim2.motion_regions`
+    ``regions`` and ``cells`` are what :func:`~gear_casadi.charts.motion_regions`
     returns; the pixels of the curves take the colour of the nearest cell, a cell that was not
     probed stays white.  Cells of at least ``annotate`` of the box are labelled with their motions
     (:func:`motion_label`) at the probe point.  ``legend_handles``, a list, receives one patch per
@@ -153,7 +155,7 @@ def shade_motion_counts(regions: Sequence[dict], cells, ax=None, *, alpha: float
         if n is not None:
             value[labels == k] = min(int(n), 3)
     cmap = ListedColormap([MOTION_COUNT_COLOURS[k] for k in range(4)])
-    (l0, l1), (p0, p1) = cells.mesh_bounds, cells.value_bounds
+    (l0, l1), (p0, p1) = cells.mesh_frequency_range, cells.value_range
     ax.imshow(np.ma.masked_invalid(value), origin="lower", extent=(l0, l1, p0, p1), aspect="auto", cmap=cmap,
               vmin=-0.5, vmax=3.5, alpha=alpha, interpolation="nearest", zorder=0)
     shown = sorted({min(int(n), 3) for n in count.values() if n is not None})
@@ -177,16 +179,18 @@ def shade_motion_counts(regions: Sequence[dict], cells, ax=None, *, alpha: float
     return ax
 
 
+@renamed_keywords(mesh_bounds="mesh_frequency_range", value_bounds="value_range")
 def plot_chart(curves: Sequence, ax=None, *, regions: Iterable[dict] | None = None, parameter_label=None,
-               title=None, legend: bool = True, mesh_bounds=None, value_bounds=None, marks: dict | None = None,
+               title=None, legend: bool = True, mesh_frequency_range=None, value_range=None, marks: dict | None = None,
                motion_regions: Sequence[dict] | None = None, cells=None, value_marks: dict | None = None):
     """A stability chart: every curve, its codim-2 points, the regions shaded.
 
-    With ``motion_regions`` and ``cells`` (:func:`~gear_casadi.periodic.codim2.motion_regions`)
+    With ``motion_regions`` and ``cells`` (:func:`~gear_casadi.charts.motion_regions`)
     every cell is filled by its number of stable motions (:func:`shade_motion_counts`); otherwise
-    the unstable ``regions`` of :func:`~gear_casadi.periodic.codim2.tongue_regions` are.
+    the unstable ``regions`` of :func:`~gear_casadi.charts.tongue_regions` are.
     ``marks``: ``{label: Lambda}`` vertical guides (e.g. ``{"2 omega_n1": 1.921}``); ``value_marks``:
-    ``{label: p}`` horizontal ones.
+    ``{label: p}`` horizontal ones.  ``mesh_frequency_range``, ``value_range``: the limits of the
+    axes (deprecated names ``mesh_bounds``, ``value_bounds``).
     """
     ax = _axes(ax)
     handles: list = []
@@ -210,10 +214,10 @@ def plot_chart(curves: Sequence, ax=None, *, regions: Iterable[dict] | None = No
     name = curves[0].parameter if curves else ""
     ax.set_xlabel(r"mesh frequency $\Lambda$")
     ax.set_ylabel(parameter_label or _label(name))
-    if mesh_bounds is not None:
-        ax.set_xlim(*sorted(mesh_bounds))
-    if value_bounds is not None:
-        lo, hi = sorted(value_bounds)
+    if mesh_frequency_range is not None:
+        ax.set_xlim(*sorted(mesh_frequency_range))
+    if value_range is not None:
+        lo, hi = sorted(value_range)
         pad = 0.02 * (hi - lo)
         ax.set_ylim(lo - pad, hi + pad)
     if title:
