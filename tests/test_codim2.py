@@ -30,6 +30,8 @@ from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
 from gear_casadi import charts
 from gear_casadi.periodic import codim2
+from gear_casadi.periodic.codim2.augmented import AugmentedSystem
+from gear_casadi.periodic.codim2.testfunctions import CriticalMatrix
 from gear_casadi.model.overrides import apply_overrides
 
 ZETA = 0.02
@@ -155,7 +157,7 @@ def test_augmented_jacobian_matches_finite_differences(kind):
     sp = [p for p in fr.special_points if p.kind == kind][0]
     pmap = codim2.ParameterMap(model, name)
     fns = gc.hb_functions(system, harmonics=12)
-    aug = codim2.AugmentedSystem(codim2.CriticalMatrix(kind, system, fns), pmap, fns, 0.5, system.forcing_scale)
+    aug = AugmentedSystem(CriticalMatrix(kind, system, fns), pmap, fns, 0.5, system.forcing_scale)
     y = np.concatenate([sp.coefficients.ravel(), [sp.mesh_frequency, value / 0.5]])
     aug.init_borders(y)
     aug.accept(y, aug.c, aug.b)

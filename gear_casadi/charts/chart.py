@@ -16,8 +16,9 @@ from ..errors import ConvergenceError, ParameterError
 from ..model.system import MechanicalSystem
 from ..periodic.analysis import frequency_response
 from ..periodic.codim2 import (CURVE_KINDS, CurveOptions, ParameterMap, SpecialPointCurve, codim2_switches,
-                               continue_special_point, failed_curve, passes_through, switch_at_codim2)
-from .regions import ChartCells, motion_regions, tongue_regions
+                               continue_special_point, switch_at_codim2)
+from ..periodic.codim2.curve import failed_curve, passes_through
+from .regions import MOTION_COUNT_METHODS, ChartCells, motion_regions, tongue_regions
 
 __all__ = ["COUNT_MOTIONS", "ChartCurves", "chart_curves", "chart_regions", "chart_seeds", "stability_chart"]
 
@@ -225,7 +226,7 @@ def chart_curves(
 
 
 #: How the regions of :func:`chart_regions` are probed: ``none`` leaves the motions uncounted.
-COUNT_MOTIONS = ("hb", "ni", "none")
+COUNT_MOTIONS = MOTION_COUNT_METHODS + ("none",)
 
 
 def chart_regions(curves: Sequence[SpecialPointCurve], model, parameter: str, *,

@@ -76,34 +76,26 @@ switches at its codim-2 points).
 from __future__ import annotations
 
 from ...deprecation import warn_renamed
-from .augmented import AugmentedSystem
-from .checks import CERTIFY_ABOVE, contact_margin, shooting_check
+from .checks import CERTIFY_ABOVE
 from .criticality import period_doubling_criticality
-from .curve import CODIM2_KINDS, CURVE_KINDS, Codim2Point, CurveOptions, SpecialPointCurve, failed_curve, passes_through
+from .curve import CODIM2_KINDS, CURVE_KINDS, Codim2Point, CurveOptions, SpecialPointCurve
 from .parameters import ParameterMap
-from .testfunctions import CriticalMatrix, null_vectors, resolved_jacobian
+from .testfunctions import resolved_jacobian
 from .tracker import codim2_switches, continue_special_point, curve_crossings, switch_at_codim2
 
 __all__ = [
-    "AugmentedSystem",
     "CERTIFY_ABOVE",
     "CODIM2_KINDS",
     "CURVE_KINDS",
     "Codim2Point",
-    "CriticalMatrix",
     "CurveOptions",
     "ParameterMap",
     "SpecialPointCurve",
     "codim2_switches",
-    "contact_margin",
     "continue_special_point",
     "curve_crossings",
-    "failed_curve",
-    "null_vectors",
-    "passes_through",
     "period_doubling_criticality",
     "resolved_jacobian",
-    "shooting_check",
     "switch_at_codim2",
 ]
 
