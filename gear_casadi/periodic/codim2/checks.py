@@ -125,7 +125,7 @@ def _certify_point(kind, system, orbit, mu, j, theta, fns) -> dict:
     after[mu == crit] *= 1.001 / max(abs(crit), 1e-300)
     C = np.asarray(orbit.coefficients, dtype=float)
     sp_kind = {"fold": "fold", "period-doubling": "period-doubling"}.get(kind, "neimark-sacker")
-    point = SpecialPoint(kind=sp_kind, index=1, parameter=lam, mesh_frequency=lam, coefficients=C,
+    point = SpecialPoint(kind=sp_kind, index=1, value=lam, mesh_frequency=lam, coefficients=C,
                          state=orbit.state(0.0), multiplier=complex(crit), eigenvector=None, cross_check=None,
                          period_multiple=fns.period_multiple)
     branch = Branch(period_multiple=fns.period_multiple, harmonics=fns.harmonics, samples=fns.samples,
