@@ -27,7 +27,8 @@ import numpy as np
 from gear_casadi import codegen, load_model
 from gear_casadi.periodic.compiled import compiled_hb_functions
 from gear_casadi.periodic.continuation import ContinuationOptions, continue_branch
-from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.orbit import solve_orbit
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from gear_casadi import load_model
 from gear_casadi.stability.floquet import FloquetSolver, monodromy_from_state, multiplier_distance, period_of
-from gear_casadi.periodic.harmonic_balance import solve_orbit
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.ni.integration import simulate
 from gear_casadi.stability.shooting import shoot
 

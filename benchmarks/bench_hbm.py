@@ -36,7 +36,8 @@ import numpy as np
 from gear_casadi import load_model
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
-from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
+from gear_casadi.periodic.orbit import solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
 

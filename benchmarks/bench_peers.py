@@ -76,7 +76,8 @@ from gear_casadi.ni.sweep import mesh_frequency_grid, sweep
 from gear_casadi import fourier
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
-from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
+from gear_casadi.periodic.orbit import solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "al_shyyab_2005.toml"

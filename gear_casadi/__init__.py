@@ -22,7 +22,8 @@ from .model.declaration import (
 )
 from .model.catalogue import shipped_model_path, shipped_models
 from .model.system import MechanicalSystem, build_system, two_mesh_system
-from .periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
+from .periodic.orbit import PeriodicOrbit, solve_orbit
+from .periodic.harmonic_balance import hb_functions
 from .periodic.continuation import ContinuationOptions, continue_branch
 from .periodic.analysis import FrequencyResponse, branch_from_orbit, frequency_response, switch_at_period_doubling
 from .ni.integration import SimulationResult, simulate

@@ -179,7 +179,7 @@ def assert_on_orbit(system, p, tol=1e-7):
 # --------------------------------------------------------------------------- fast
 
 def test_flow_jacobian_matches_the_monodromy_and_finite_differences(system):
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
 
     sh = shoot(system, solve_orbit(system, 0.8, harmonics=12).state(0.0), 0.8)  # 1T with contact loss
     assert sh.success
@@ -309,7 +309,7 @@ def test_where_shooting_fails_the_point_is_located_at_growing_R(system, monkeypa
 def test_a_branch_in_a_model_parameter_is_certified_in_that_parameter(system):
     from gear_casadi.model.system import theta_index
     from gear_casadi.periodic.continuation import continue_branch
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
 
     par = "stiffness_harmonics[1,0,0]"  # the second mesh's stiffness amplitude, at Lambda = 3.7
     k = theta_index(system, par)

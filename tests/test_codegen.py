@@ -16,7 +16,8 @@ from gear_casadi import codegen, load_model, native, parse_model
 from gear_casadi.periodic.compiled import compiled_hb_functions
 from gear_casadi.cli import main
 from gear_casadi.errors import GearCasadiError, ParameterError
-from gear_casadi.periodic.harmonic_balance import HarmonicBalanceFunctions, hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import HarmonicBalanceFunctions, hb_functions
+from gear_casadi.periodic.orbit import solve_orbit
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 R = 2  # small, to keep compilation fast

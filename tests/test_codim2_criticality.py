@@ -27,7 +27,8 @@ import gear_casadi as gc
 from gear_casadi.ni.integration import simulate
 from gear_casadi.periodic import codim2
 from gear_casadi.periodic.analysis import switch_at_period_doubling
-from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.orbit import solve_orbit
 
 DISTANCES = (0.005, 0.01, 0.02, 0.04, 0.08)  # doubling, for the exponent from successive increments
 

@@ -10,7 +10,8 @@ from gear_casadi.periodic.analysis import branch_from_orbit, frequency_response,
 from gear_casadi.cli import main
 from gear_casadi.periodic.continuation import ContinuationOptions, continue_branch
 from gear_casadi.errors import ParameterError
-from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.ni.integration import simulate
 from gear_casadi.model.modelfile import load_model
 from gear_casadi.results import load_branch, save_branches

@@ -327,7 +327,7 @@ def test_without_kink_splitting_accuracy_drops(baseline, contact_loss_orbit):
 
 
 def test_hb_orbit_methods_agree_to_truncation_error(baseline, contact_loss_orbit):
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
     lam, eta = 3.8, 2
     gaps = {}
     for R in (6, 24):
@@ -495,7 +495,7 @@ def test_compiled_product_matches_the_numpy_kernels(baseline, lam, eta):
 
     if shutil.which("gcc") is None:
         pytest.skip("gcc not available")
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
 
     R = 12
     orbit = solve_orbit(baseline, lam, harmonics=R, period_multiple=eta)

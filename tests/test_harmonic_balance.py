@@ -8,12 +8,8 @@ import pytest
 
 from gear_casadi import fourier
 from gear_casadi.errors import ParameterError
-from gear_casadi.periodic.harmonic_balance import (
-    default_samples,
-    embed_coefficients,
-    hb_functions,
-    solve_orbit,
-)
+from gear_casadi.periodic.harmonic_balance import default_samples, hb_functions
+from gear_casadi.periodic.orbit import embed_coefficients, solve_orbit
 from gear_casadi.model.modelfile import load_model, parse_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +103,7 @@ def test_jacobian_matches_finite_differences_away_from_kinks():
 def test_newton_reports_failure_instead_of_a_wrong_point():
     system = load_model(BASELINE).system()
     orbit = solve_orbit(system, 0.84, harmonics=8, max_iter=3,
-                        initial=np.array([[1.0, 5.0, 5.0] + [0.0] * 14, [1.0, -5.0, 5.0] + [0.0] * 14]))
+                        initial_coefficients=np.array([[1.0, 5.0, 5.0] + [0.0] * 14, [1.0, -5.0, 5.0] + [0.0] * 14]))
     assert not orbit.success
     assert orbit.residual_norm > 1e-10
     assert "did not reach" in orbit.message
@@ -117,7 +113,8 @@ def test_sub_harmonic_series_embeds_the_period_one_orbit():
     """A 1T orbit written as a 2T series (only even harmonics) solves the 2T equations too."""
     system = load_model(BASELINE).system()
     one = solve_orbit(system, 3.0, harmonics=12)
-    two = solve_orbit(system, 3.0, harmonics=24, period_multiple=2, initial=embed_coefficients(one.coefficients, 24, 2))
+    two = solve_orbit(system, 3.0, harmonics=24, period_multiple=2,
+                      initial_coefficients=embed_coefficients(one.coefficients, 24, 2))
     assert one.success and two.success
     np.testing.assert_allclose(two.coefficients[:, 3::4], one.coefficients[:, 1::2], atol=1e-9)  # a_{2r} = a_r
     np.testing.assert_allclose(two.coefficients[:, 4::4], one.coefficients[:, 2::2], atol=1e-9)  # b_{2r} = b_r
@@ -140,7 +137,7 @@ def test_default_samples_and_argument_checks():
     with pytest.raises(ParameterError, match="mesh_frequency"):
         solve_orbit(system, -1.0)
     with pytest.raises(ParameterError, match="initial"):
-        solve_orbit(system, 1.0, initial=np.zeros((3, 5)))
+        solve_orbit(system, 1.0, initial_coefficients=np.zeros((3, 5)))
 
 
 def test_functions_are_built_once_per_structure():
@@ -153,9 +150,9 @@ def test_functions_are_built_once_per_structure():
 def test_casadi_rootfinder_reaches_the_same_orbit():
     system = load_model(BASELINE).system()
     a = solve_orbit(system, 3.8, harmonics=8, period_multiple=2,
-                    initial=solve_orbit(system, 3.8, harmonics=8, period_multiple=2).coefficients * 1.01)
+                    initial_coefficients=solve_orbit(system, 3.8, harmonics=8, period_multiple=2).coefficients * 1.01)
     b = solve_orbit(system, 3.8, harmonics=8, period_multiple=2, newton="rootfinder",
-                    initial=a.coefficients * 1.01)
+                    initial_coefficients=a.coefficients * 1.01)
     assert a.success and b.success
     np.testing.assert_allclose(b.coefficients, a.coefficients, atol=1e-11)
     with pytest.raises(ParameterError, match="newton"):
@@ -183,7 +180,7 @@ def test_rational_frequency_ratio_uses_the_common_period():
     assert amps[1, 2] > 1e-3 and amps[1, 2] > 2 * amps[1, 0]  # odd harmonics of Lambda/2 are real content
     from gear_casadi.ni.integration import simulate
 
-    sim = simulate(system, 0.7, initial=orbit.state(0.0), transient=40, periods=16)
+    sim = simulate(system, 0.7, initial_state=orbit.state(0.0), transient=40, periods=16)
     assert sim.period_multiple == 1  # one common excitation period
     np.testing.assert_allclose(sim.rms, orbit.rms, rtol=1e-3)
 
@@ -208,7 +205,7 @@ def _with_nonlinear_damping(system):
 @pytest.mark.parametrize("variant", ["baseline", "nonlinear damping"])
 @pytest.mark.parametrize("R, eta, Q", [(5, 2, 64), (12, 1, None)])
 def test_evaluator_matches_the_casadi_jacobian_function(variant, R, eta, Q):
-    from gear_casadi.periodic.harmonic_balance import _BufferedJacobian
+    from gear_casadi.periodic.evaluators import BufferedJacobian
 
     system = load_model(BASELINE).system()
     if variant != "baseline":
@@ -216,7 +213,7 @@ def test_evaluator_matches_the_casadi_jacobian_function(variant, R, eta, Q):
     fns = hb_functions(system, harmonics=R, period_multiple=eta, samples=Q)
     kinds = {k for k, _, _ in dict(fns.sample_layout)["varying"]}
     assert kinds == ({"p"} if variant == "baseline" else {"p", "v"})
-    ref = _BufferedJacobian(fns.jacobian)
+    ref = BufferedJacobian(fns.jacobian)
     rng = np.random.default_rng(3)
     u = np.zeros(fns.n_unknowns)
     u[0], u[fns.n_coefficients] = 1.02, 1.03
@@ -252,3 +249,12 @@ def test_compiled_evaluator_matches_the_virtual_machine(tmp_path):
     u = solve_orbit(system, 1.9, harmonics=6).coefficients.ravel()
     for a, b in zip(c.evaluate(u, 1.9, system.theta), vm.evaluate(u, 1.9, system.theta)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * max(1.0, np.abs(b).max()))
+
+
+def test_solve_orbit_takes_the_old_keyword_initial_with_a_warning():
+    system = load_model(BASELINE).system()
+    start = solve_orbit(system, 3.0, harmonics=6)
+    with pytest.warns(DeprecationWarning, match="initial_coefficients"):
+        old = solve_orbit(system, 3.0, harmonics=6, initial=start.coefficients)
+    new = solve_orbit(system, 3.0, harmonics=6, initial_coefficients=start.coefficients)
+    np.testing.assert_array_equal(old.coefficients, new.coefficients)

@@ -16,7 +16,7 @@ PKG = Path(__file__).resolve().parents[1] / "gear_casadi"
 #: rank -> the top-level names (modules or subpackages of gear_casadi) of that layer
 LAYERS = {
     0: ("_equality", "_version", "errors", "deprecation", "interrupt", "progress", "limits", "storage", "native",
-        "fourier"),
+        "fourier", "newton"),
     1: ("model",),
     2: ("ni", "stability"),
     3: ("periodic",),
@@ -68,10 +68,13 @@ def _graph() -> dict[str, set[str]]:
     graph = {}
     for name, path in modules.items():
         deps = set()
+        own = {".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)}
         for target in _imports(path):
-            # importing a.b.c also runs the packages a and a.b
+            # importing a.b.c also runs the packages a and a.b -- except the module's own packages,
+            # which are already running (so a subpackage's __init__ may re-export its modules' names)
             parts = target.split(".")
-            deps |= {".".join(parts[:i]) for i in range(2, len(parts) + 1)} & set(modules)
+            deps |= ({".".join(parts[:i]) for i in range(2, len(parts))} - own) & set(modules)
+            deps |= {target} & set(modules)
         graph[name] = deps - {name}
     return graph
 

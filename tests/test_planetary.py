@@ -30,7 +30,7 @@ from gear_casadi.cli import main
 from gear_casadi.model.forces import element_deflections
 from gear_casadi.model.modelfile import parse_model
 from gear_casadi.model.rotations import natural_modes, shaft_rotations
-from gear_casadi.periodic.harmonic_balance import solve_orbit
+from gear_casadi.periodic.orbit import solve_orbit
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 P3 = MODELS / "planetary_3p.toml"
@@ -250,7 +250,7 @@ def _compare(model, R, J, torque, elements, mesh_frequency, periods=12):
     scale = red.element_scale[ce]
     q0 = (R[ce] @ theta0 + e0[ce]) / scale
     v0 = ed0[ce] / scale
-    sim = gc.simulate(system, mesh_frequency, transient=0, periods=periods, initial=np.concatenate([q0, v0]),
+    sim = gc.simulate(system, mesh_frequency, transient=0, periods=periods, initial_state=np.concatenate([q0, v0]),
                       samples_per_period=16, rtol=1e-11, atol=1e-12)
     assert sim.success, sim.message
     ours = element_deflections(system, sim.t, sim.x, mesh_frequency) * red.element_scale[None, :]
@@ -400,7 +400,7 @@ def test_harmonic_balance_matches_integration_on_a_stage_with_contact_loss():
     orbit = solve_orbit(system, lam, harmonics=24)
     assert orbit.success
     x0 = orbit.state(0.0)
-    sim = gc.simulate(system, lam, transient=300, periods=8, initial=x0, rtol=1e-10, atol=1e-12)
+    sim = gc.simulate(system, lam, transient=300, periods=8, initial_state=x0, rtol=1e-10, atol=1e-12)
     assert sim.period_multiple == 1
     np.testing.assert_allclose(orbit.rms, sim.rms, rtol=5e-3)
     assert np.min(element_deflections(system, sim.t, sim.x, lam)) < model.system_parameters.backlash[0]
@@ -606,7 +606,7 @@ def test_floquet_product_method_on_a_loop_with_transmission_errors(mesh_frequenc
     sim = gc.simulate(system, lam, transient=400, periods=4, rtol=1e-11, atol=1e-13)
     assert sim.period_multiple == 1
     x0 = sim.final_state
-    one = gc.simulate(system, lam, transient=0, periods=1, initial=x0, samples_per_period=512, rtol=1e-12,
+    one = gc.simulate(system, lam, transient=0, periods=1, initial_state=x0, samples_per_period=512, rtol=1e-12,
                       atol=1e-14)
     C = fourier.coefficients_from_samples(one.x[:-1, : system.n_dof], 200)  # the shot orbit, R = 200
     d = element_deflections(system, one.t, one.x, lam)

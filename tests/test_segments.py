@@ -21,7 +21,7 @@ from gear_casadi.errors import ParameterError
 from gear_casadi.periodic import segments
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import continue_branch
-from gear_casadi.periodic.harmonic_balance import embed_coefficients, solve_orbit
+from gear_casadi.periodic.orbit import embed_coefficients, solve_orbit
 from gear_casadi.results import BranchEnd, load_branch, save_branches
 from gear_casadi.stability.shooting import orbit_distance
 

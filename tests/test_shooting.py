@@ -104,7 +104,7 @@ def test_shooting_reports_failure_instead_of_raising(baseline):
 
 
 def test_orbit_distance_of_harmonic_balance_orbits(baseline):
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
     lam = 3.8
     sim = simulate(baseline, lam, transient=400, periods=8)
     sh = shoot(baseline, sim.poincare[-1], lam, period_multiple=2)
@@ -122,7 +122,7 @@ def test_orbit_distance_of_harmonic_balance_orbits(baseline):
 
 
 def test_orbit_distance_without_contact_loss_is_at_integration_level(baseline):
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
     # 1T at Lambda = 3.0 stays in contact: the orbit is smooth and HB is exact to rounding
     orb = solve_orbit(baseline, 3.0, harmonics=12)
     assert orb.success
@@ -147,7 +147,7 @@ def test_bad_input(baseline):
 def test_cvodes_failures_are_results_and_print_nothing(baseline, capfd):
     # a tolerance CVODES refuses at t = 0 on every flow map of the fallback ladder: each entry
     # point returns a failed result naming every setting tried, and nothing reaches stdout/stderr
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
     from gear_casadi.stability.floquet import monodromy_from_state
     from gear_casadi.stability.shooting import flow_jacobian
     orb = solve_orbit(baseline, 3.0, harmonics=6)

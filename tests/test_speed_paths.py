@@ -17,7 +17,8 @@ import pytest
 from gear_casadi import load_model
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
-from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.stability.floquet import FloquetSolver
 
 BASELINE = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
@@ -34,6 +35,7 @@ def system():
 @pytest.mark.parametrize("R, eta, Q", [(5, 2, 64), (12, 1, None)])
 def test_native_kernel_matches_the_numpy_evaluator(system, tmp_path, variant, R, eta, Q):
     from gear_casadi.periodic.compiled import compiled_hb_functions
+    from gear_casadi.periodic.kernel import KernelBinding
     from test_harmonic_balance import _with_nonlinear_damping
 
     sys_ = system if variant == "baseline" else _with_nonlinear_damping(system)
@@ -41,7 +43,7 @@ def test_native_kernel_matches_the_numpy_evaluator(system, tmp_path, variant, R,
     fast = compiled_hb_functions(sys_, harmonics=R, period_multiple=eta, hb=ref, cache_dir=tmp_path)
     assert fast.native_library is not None
     ev_ref, ev = ref.bordered(), fast.bordered()
-    assert ev.into.__name__ == "_into_native"
+    assert isinstance(ev.into.__self__, KernelBinding)
     rng = np.random.default_rng(7)
     n = ref.n_unknowns
     u = np.zeros(n)
@@ -124,7 +126,7 @@ def test_the_1T_branch_is_the_same_on_every_path(system):
 
 
 def test_compiled_corrector_takes_the_steps_of_the_python_one(system):
-    from gear_casadi.periodic import harmonic_balance as hb
+    from gear_casadi.periodic.evaluators import AFTEvaluator
     from gear_casadi.periodic.analysis import _hb
     from gear_casadi.periodic.continuation import _Problem
 
@@ -132,7 +134,7 @@ def test_compiled_corrector_takes_the_steps_of_the_python_one(system):
     fast = _Problem(system, fns, "mesh_frequency", system.theta, None)
     slow = _Problem(system, fns, "mesh_frequency", system.theta, None)
     slow.ev.correct = lambda *a, **k: None  # the numpy iteration of _Problem.correct
-    assert fast.ev.correct.__func__ is hb._AFTEvaluator.correct
+    assert fast.ev.correct.__func__ is AFTEvaluator.correct
     n = fns.n_unknowns
     for lam in (3.0, 1.0, 0.7):
         y0 = np.append(solve_orbit(system, lam, harmonics=12, functions=fns).coefficients.ravel(), lam)

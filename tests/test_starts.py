@@ -19,7 +19,9 @@ from gear_casadi.model.modelfile import load_model
 from gear_casadi.ni.integration import simulate
 from gear_casadi.periodic import starts
 from gear_casadi.periodic.analysis import frequency_response
-from gear_casadi.periodic.harmonic_balance import hb_functions, newton_solve, residual_norm, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
+from gear_casadi.newton import newton_solve
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.results import load_branch, save_branches
 from gear_casadi.stability.shooting import shoot
 

@@ -27,7 +27,7 @@ from gear_casadi.ni.lyapunov import largest_lyapunov_exponent  # noqa: E402
 from gear_casadi.ni.sweep import load_sweep, motion_label, sweep  # noqa: E402
 from gear_casadi.periodic.analysis import frequency_response  # noqa: E402
 from gear_casadi.periodic.continuation import ContinuationOptions, continue_branch  # noqa: E402
-from gear_casadi.periodic.harmonic_balance import solve_orbit  # noqa: E402
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.progress import TextProgress  # noqa: E402
 from gear_casadi.results import BranchEnd, load_branch, save_branches  # noqa: E402
 from gear_casadi.stability.floquet import FloquetSolver  # noqa: E402

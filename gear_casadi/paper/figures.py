@@ -60,7 +60,8 @@ from ..periodic.analysis import branch_from_orbit, frequency_response
 from ..ni.coexistence import coexisting_motions, grid_initial_states
 from ..periodic.continuation import ContinuationOptions
 from ..errors import ConvergenceError, GearCasadiError, ParameterError
-from ..periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
+from ..periodic.orbit import PeriodicOrbit, solve_orbit
+from ..periodic.harmonic_balance import hb_functions
 from ..ni.integration import simulate
 from ..ni.lyapunov import largest_lyapunov_exponent
 from ..model.modelfile import GearTrainModel, load_model

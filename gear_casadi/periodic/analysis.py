@@ -28,12 +28,8 @@ from ..errors import ConvergenceError, ParameterError
 from ..limits import check_excited, check_mesh_frequency, check_period_multiple, resolve_harmonics
 from ..native import compiled_or_vm
 from ..ni.integration import simulate
-from .harmonic_balance import (
-    PeriodicOrbit,
-    embed_coefficients,
-    hb_functions,
-    solve_orbit,
-)
+from .orbit import PeriodicOrbit, embed_coefficients, solve_orbit
+from .harmonic_balance import hb_functions
 from .starts import SEED_PERIOD_ATOL, _check_start_on, find_orbit
 from .._equality import ValueEquality
 from ..progress import as_meter

@@ -20,7 +20,7 @@ from .._equality import ValueEquality
 from ..errors import ParameterError
 from .. import fourier
 from ..storage import jsonable
-from .harmonic_balance import PeriodicOrbit
+from .orbit import PeriodicOrbit
 
 __all__ = ["SPECIAL_KINDS", "Branch", "BranchEnd", "SpecialPoint"]
 

@@ -486,7 +486,8 @@ def _same_kind(a: str, b: str) -> bool:
 def _by_harmonics(system, branch: Branch, point: SpecialPoint, theta, opts, t0, why) -> Certification:
     """Locate the point again on the HB series at 2R, 4R, ... until it settles."""
     from .continuation import ContinuationOptions, continue_branch
-    from .harmonic_balance import embed_coefficients, hb_functions, solve_orbit
+    from .orbit import embed_coefficients, solve_orbit
+    from .harmonic_balance import hb_functions
 
     if branch.parameter != "mesh_frequency":
         return _failed(point, f"{why}; growing R is done for branches in the mesh frequency only", 0, t0)
@@ -502,7 +503,7 @@ def _by_harmonics(system, branch: Branch, point: SpecialPoint, theta, opts, t0, 
     while 2 * R <= opts.max_harmonics:
         R *= 2
         fns = hb_functions(system, harmonics=R, period_multiple=branch.period_multiple)
-        start = solve_orbit(system, lam_a, initial=branch.coefficients[ia], functions=fns, theta=theta)
+        start = solve_orbit(system, lam_a, initial_coefficients=branch.coefficients[ia], functions=fns, theta=theta)
         if not start.success:
             tried.append(f"R={R}: no orbit")
             break

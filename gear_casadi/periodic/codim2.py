@@ -89,15 +89,9 @@ from ..model.system import MechanicalSystem
 from ..progress import as_meter
 from .. import fourier
 from ..fourier import odd_indices
-from .harmonic_balance import (
-    HarmonicBalanceFunctions,
-    PeriodicOrbit,
-    embed_coefficients,
-    galerkin_dm,
-    hb_functions,
-    residual_norm,
-    solve_orbit,
-)
+from .harmonic_balance import HarmonicBalanceFunctions, hb_functions, residual_norm
+from .orbit import PeriodicOrbit, embed_coefficients, solve_orbit
+from .collocation import galerkin_dm
 
 __all__ = [
     "CHART_FORMAT",

@@ -45,13 +45,9 @@ from ..errors import ParameterError
 from .bracket import illinois_update
 from ..interrupt import guard
 from ..stability.shooting import shoot
-from .harmonic_balance import (
-    HarmonicBalanceFunctions,
-    PeriodicOrbit,
-    hb_functions,
-    newton_solve,
-    residual_norm,
-)
+from .harmonic_balance import HarmonicBalanceFunctions, hb_functions, residual_norm
+from .orbit import PeriodicOrbit
+from ..newton import newton_solve
 from ..stability.floquet import FloquetSolver, multiplier_distance
 from ..progress import as_meter
 from .._equality import ValueEquality

@@ -43,7 +43,7 @@ from typing import Callable
 import numpy as np
 
 from .branch import Branch, BranchEnd
-from .harmonic_balance import embed_coefficients
+from .orbit import embed_coefficients
 
 #: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance to cut
 #: a branch into segments (both ends included).

@@ -45,14 +45,9 @@ import numpy as np
 
 from ..errors import ConvergenceError, ParameterError
 from ..model.system import MechanicalSystem
-from .harmonic_balance import (
-    HarmonicBalanceFunctions,
-    PeriodicOrbit,
-    embed_coefficients,
-    initial_coefficients,
-    newton_solve,
-    residual_norm,
-)
+from .harmonic_balance import HarmonicBalanceFunctions, residual_norm
+from .orbit import PeriodicOrbit, embed_coefficients, initial_coefficients
+from ..newton import newton_solve
 
 __all__ = [
     "AmplitudeHomotopy",

@@ -72,7 +72,8 @@ from ..model.system import MechanicalSystem
 from ..errors import ConvergenceError, GearCasadiError, ParameterError
 from ..ni.coexistence import coexisting_motions, random_initial_states
 from ..fourier import harmonic_amplitudes, rms_eq14
-from ..periodic.harmonic_balance import hb_functions, solve_orbit
+from ..periodic.harmonic_balance import hb_functions
+from ..periodic.orbit import solve_orbit
 from ..model.modelfile import GearTrainModel, load_model, parse_model
 from .._equality import ValueEquality
 from ..progress import as_meter
