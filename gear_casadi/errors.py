@@ -2,7 +2,8 @@
 
 Every error a user can cause derives from :class:`GearCasadiError` (a
 ``ValueError``), so scripts may catch one type and the CLI can turn each into a
-one-line message with exit status 2.
+one-line message with exit status 2.  The library reports what it did instead of what was
+asked through warnings (:class:`CompilerFallbackWarning`), never by printing.
 """
 
 from __future__ import annotations
@@ -39,3 +40,7 @@ class ParameterError(GearCasadiError):
 
 class ConvergenceError(RuntimeError):
     """A numerical method did not reach its stated tolerance."""
+
+
+class CompilerFallbackWarning(UserWarning):
+    """Generated C could not be compiled under ``compiled="auto"``: the CasADi virtual machine runs instead."""

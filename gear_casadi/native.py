@@ -13,14 +13,14 @@ import hashlib
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import casadi as ca
 
-from .errors import GearCasadiError, ParameterError
+from .errors import CompilerFallbackWarning, GearCasadiError, ParameterError
 from .storage import atomic_path
 
 __all__ = ["COMPILED_CHOICES", "CompilerError", "c_function", "cache_directory", "compile_functions", "compiled_or_vm",
@@ -69,8 +69,9 @@ def resolve_compiled(value) -> bool:
 def compiled_or_vm(compiled, build_c, build_vm, *, what: str):
     """``build_c()`` when ``compiled`` resolves to C (:func:`resolve_compiled`), else ``build_vm()``.
 
-    With ``compiled="auto"`` a :class:`CompilerError` of ``build_c`` falls back to ``build_vm`` with one
-    line on stderr naming ``what`` was built; with ``compiled=True`` it propagates.
+    With ``compiled="auto"`` a :class:`CompilerError` of ``build_c`` falls back to ``build_vm`` with a
+    :class:`~gear_casadi.errors.CompilerFallbackWarning` naming ``what`` was built; with
+    ``compiled=True`` it propagates.
     """
     if not resolve_compiled(compiled):
         return build_vm()
@@ -79,7 +80,8 @@ def compiled_or_vm(compiled, build_c, build_vm, *, what: str):
     except CompilerError as exc:
         if compiled is True:
             raise
-        print(f"gear_casadi: compiling {what} failed ({exc}); using the CasADi VM", file=sys.stderr)
+        warnings.warn(f"gear_casadi: compiling {what} failed ({exc}); using the CasADi VM", CompilerFallbackWarning,
+                      stacklevel=2)
     return build_vm()
 
 

@@ -6,7 +6,7 @@ import pytest
 import gear_casadi as gc
 from gear_casadi import native
 from gear_casadi.cli import build_parser
-from gear_casadi.errors import ParameterError
+from gear_casadi.errors import CompilerFallbackWarning, ParameterError
 from gear_casadi.native import CompilerError, compiled_or_vm, find_compiler, resolve_compiled
 from gear_casadi.periodic.analysis import _hb
 from gear_casadi.periodic.continuation import ContinuationOptions
@@ -42,15 +42,16 @@ def test_auto_without_a_compiler_is_the_vm(no_compiler):
     assert resolve_compiled(True) is True  # forcing C is the caller's choice (compiling then fails)
 
 
-def test_a_failed_compile_falls_back_under_auto_only(capsys):
+def test_a_failed_compile_falls_back_under_auto_only():
     def fail():
         raise CompilerError("gcc: boom")
 
     assert compiled_or_vm(False, fail, lambda: "vm", what="x") == "vm"
     if find_compiler() is not None:
-        assert compiled_or_vm("auto", fail, lambda: "vm", what="the test functions") == "vm"
-        err = capsys.readouterr().err
-        assert "compiling the test functions failed (gcc: boom); using the CasADi VM" in err
+        with pytest.warns(CompilerFallbackWarning) as record:
+            assert compiled_or_vm("auto", fail, lambda: "vm", what="the test functions") == "vm"
+        assert [str(w.message) for w in record] == [
+            "gear_casadi: compiling the test functions failed (gcc: boom); using the CasADi VM"]
     with pytest.raises(CompilerError, match="boom"):
         compiled_or_vm(True, fail, lambda: "vm", what="x")
 

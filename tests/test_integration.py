@@ -129,7 +129,7 @@ def test_lti_limit_matches_analytic_harmonic_response():
     model = lti_model(force_harmonics=[[[fc[0], fs[0]]], [[fc[1], fs[1]]]])
     P = frequency_response(lam, fc - 1j * fs)
     static = 1.0 + OFFSET  # b + K^-1 f0
-    r = simulate(model, lam, transient=200, periods=16, initial=np.r_[static, 0.0, 0.0])
+    r = simulate(model, lam, transient=200, periods=16, initial_state=np.r_[static, 0.0, 0.0])
     assert r.success and r.period_multiple == 1
     assert np.min(r.x[:, :2]) > 1.0  # in contact throughout: the linear limit holds
     np.testing.assert_allclose(r.mean, static, atol=1e-7)
@@ -154,7 +154,7 @@ def test_lti_limit_with_excitation_period_two():
     P1 = frequency_response(lam, np.array([0.04, 0.0]))
     P2 = frequency_response(w2, np.array([0.0, -(w2**2) * eps]))  # e2'' = -w2^2 eps cos(w2 t)
     static = 1.0 + OFFSET
-    r = simulate(system, lam, transient=200, periods=16, initial=np.r_[static, 0.0, 0.0])
+    r = simulate(system, lam, transient=200, periods=16, initial_state=np.r_[static, 0.0, 0.0])
     assert r.period_multiple == 1 and r.analysis_periods == 2
     assert r.poincare.shape == (9, 4)  # one sample every 2 T, both ends included
     np.testing.assert_allclose(r.fundamental, lam / 2)
@@ -214,7 +214,7 @@ def test_strict_detection_tolerance_sees_integration_noise(baseline):
 
 
 def test_aperiodic_path_analyses_the_whole_record(orbit_2t, baseline):
-    r = simulate(baseline, 3.8, max_period=1)
+    r = simulate(baseline, 3.8, max_period_multiple=1)
     assert r.period_multiple is None and "no period <= 1" in r.message
     assert r.analysis_periods == r.periods == 64
     np.testing.assert_allclose(r.fundamental, 3.8 / 64)
@@ -314,10 +314,10 @@ def test_integrator_failure_is_reported_not_raised(baseline, failing_cvodes):
         ({"periods": 0}, "periods must be an integer >= 1"),
         ({"periods": 2.5}, "periods must be an integer"),
         ({"transient": -1}, "transient must be an integer >= 0"),
-        ({"initial": [0.0, 0.0, 0.0]}, r"initial must be 4 numbers"),
-        ({"initial": [0.0, 0.0, float("inf"), 0.0]}, "initial must be finite"),
+        ({"initial_state": [0.0, 0.0, 0.0]}, r"initial_state must be 4 numbers"),
+        ({"initial_state": [0.0, 0.0, float("inf"), 0.0]}, "initial_state must be finite"),
         ({"samples_per_period": 2}, "samples_per_period must be an integer >= 4"),
-        ({"max_period": 0}, "max_period must be an integer >= 1"),
+        ({"max_period_multiple": 0}, "max_period_multiple must be an integer >= 1"),
         ({"period_rtol": -1e-3}, "period_rtol must be a non-negative"),
         ({"period_atol": float("inf")}, "period_atol must be a non-negative"),
         ({"rtol": 0.0}, r"rtol must be in \[1e-14, 0.001\]"),
@@ -380,3 +380,18 @@ def test_plot_orbit_draws_four_panels(orbit_2t, tmp_path):
     plt.close(fig)
     with pytest.raises(ParameterError, match="coordinate must be an integer in"):
         plot_orbit(orbit_2t, coordinate=2)
+
+
+def test_simulate_takes_the_old_keywords_and_attributes_with_a_warning(baseline):
+    new = simulate(baseline, 3.8, transient=0, periods=2, initial_state=[1.0, 1.0, 0.0, 0.0], max_period_multiple=2)
+    with pytest.warns(DeprecationWarning, match="initial_state"):
+        old = simulate(baseline, 3.8, transient=0, periods=2, initial=[1.0, 1.0, 0.0, 0.0], max_period_multiple=2)
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        old2 = simulate(baseline, 3.8, transient=0, periods=2, initial_state=[1.0, 1.0, 0.0, 0.0], max_period=2)
+    np.testing.assert_array_equal(old.x, new.x)
+    np.testing.assert_array_equal(old2.x, new.x)
+    with pytest.warns(DeprecationWarning, match="initial_state"):
+        np.testing.assert_array_equal(new.initial, new.initial_state)
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        assert new.max_period == new.max_period_multiple == 2
+    assert new.to_dict()["initial"] == [1.0, 1.0, 0.0, 0.0] and new.to_dict()["max_period"] == 2

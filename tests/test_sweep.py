@@ -101,6 +101,18 @@ def test_sweep_rejects_bad_options(gear, tmp_path):
         sweep(gear, start=3.0, stop=2.9, step=-0.05, workers=0)
     with pytest.raises(ParameterError, match="progress"):
         sweep(gear, start=3.0, stop=2.9, step=-0.05, progress=42)
+    with pytest.raises(ParameterError, match="max_period_multiple"):
+        sweep(gear, start=3.0, stop=2.9, step=-0.05, max_period_multiple=0)
+
+
+def test_sweep_takes_the_old_keyword_max_period_with_a_warning(gear):
+    kw = dict(start=3.85, stop=3.8, step=-0.05, initial_state=[1.0, 1.0, 0.0, 0.0], transient=20, record=8,
+              lyapunov=False)
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        old = sweep(gear, max_period=2, **kw)
+    new = sweep(gear, max_period_multiple=2, **kw)
+    np.testing.assert_array_equal(old.poincare, new.poincare)
+    assert old.to_dict()["options"] == new.to_dict()["options"]
 
 
 def test_generic_fraction_meters_plug_in(gear):

@@ -311,9 +311,9 @@ def test_cvodes_integration_matches_scipy(path, mesh_frequency):
     E = system.excitation_period
     # a state on the steady motion (the package's integration from the static configuration)
     start = np.concatenate([system.static_guess, np.zeros(system.n_dof)])
-    x0 = gc.simulate(system, lam, transient=200, periods=E, initial=start).final_state.copy()
+    x0 = gc.simulate(system, lam, transient=200, periods=E, initial_state=start).final_state.copy()
     samples = 8
-    sim = gc.simulate(system, lam, transient=0, periods=P, initial=x0, samples_per_period=samples,
+    sim = gc.simulate(system, lam, transient=0, periods=P, initial_state=x0, samples_per_period=samples,
                       rtol=1e-11, atol=1e-12)
     assert sim.success, sim.message
     T = 2 * math.pi / lam
@@ -415,7 +415,7 @@ def test_harmonic_balance_rms_matches_integration(path, mesh_frequency):
     floquet = monodromy_from_state(system, orbit.state(0.0), L, 1)
     assert floquet.success and floquet.stable, floquet.max_multiplier
     # NI from the orbit's state settles on the same 1T motion
-    sim = gc.simulate(system, L, initial=orbit.state(0.0), rtol=1e-10, atol=1e-12)
+    sim = gc.simulate(system, L, initial_state=orbit.state(0.0), rtol=1e-10, atol=1e-12)
     assert sim.success, sim.message
     assert sim.period_multiple == 1, sim.message
     err = np.abs(orbit.rms / sim.rms - 1)

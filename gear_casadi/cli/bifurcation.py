@@ -122,7 +122,7 @@ def run(args) -> int:
         result = sweep(
             system, start=args.start, stop=args.stop, step=step, initial_state=args.initial,
             transient=args.transient, record=args.record, steps_per_period=args.steps_per_period,
-            lyapunov=not args.no_lyapunov, max_period=args.max_period, out_dir=args.out, resume=args.resume,
+            lyapunov=not args.no_lyapunov, max_period_multiple=args.max_period, out_dir=args.out, resume=args.resume,
             workers=args.workers, prerun=args.prerun, progress=meter,
             metadata={"model": model.name, "model_file": model.source},
         )

@@ -149,7 +149,7 @@ def _text(model, result, s: dict) -> str:
                      f"{result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
                      f"analysed over the whole record; give a longer --transient or --max-transient")
     else:
-        lines.append(f"motion: aperiodic, no period <= {result.max_period} within tolerance and no convergence "
+        lines.append(f"motion: aperiodic, no period <= {result.max_period_multiple} within tolerance and no convergence "
                      f"(smallest mismatch {result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
                      f"analysed over the whole record")
     lines += [
@@ -204,8 +204,8 @@ def run(args) -> int:
     meter = TextProgress() if args.progress else None
     try:
         result = simulate(
-            system, args.mesh_frequency, periods=periods, transient=transient, initial=args.initial,
-            samples_per_period=args.samples_per_period, max_period=args.max_period, rtol=args.rtol,
+            system, args.mesh_frequency, periods=periods, transient=transient, initial_state=args.initial,
+            samples_per_period=args.samples_per_period, max_period_multiple=args.max_period, rtol=args.rtol,
             atol=args.atol, method=args.method, progress=meter, max_transient=args.max_transient,
         )
     finally:

@@ -34,7 +34,7 @@ from .system import MechanicalSystem, build_system, two_mesh_system
 from .planetary import MEMBER_KEYS, MESH_SUBKEYS
 from .topology import KEYS as TOPOLOGY_KEYS
 from .topology import TopologyReduction, is_topology_document, reduce_topology
-from .validation import _Key, _Validator, _did_you_mean, _is_number, _plain, _show, check_reduced
+from .validation import Key, Validator, check_reduced, did_you_mean, is_number, plain, show
 
 #: Model files are a few kB; a larger one is a mistake (or hostile), refused before reading.
 MAX_MODEL_FILE_BYTES = 1 << 20
@@ -54,47 +54,47 @@ __all__ = [
 
 
 _PAIRS_PER_MESH = "per mesh, [cos, sin] pairs for h = 1, 2, ..."
-_DIMENSIONAL_SCHEMA: dict[str, dict[str, _Key]] = {
+_DIMENSIONAL_SCHEMA: dict[str, dict[str, Key]] = {
     "model": {
-        "name": _Key(True, "the model's name"),
-        "description": _Key(False, "a free-text description"),
+        "name": Key(True, "the model's name"),
+        "description": Key(False, "a free-text description"),
     },
     "gears": {
-        "base_radius": _Key(True, "base-circle radii r1..r4 in m"),
-        "inertia": _Key(False, "polar inertias I1..I4 in kg m^2"),
-        "mass": _Key(False, "masses m1..m4 in kg"),
+        "base_radius": Key(True, "base-circle radii r1..r4 in m"),
+        "inertia": Key(False, "polar inertias I1..I4 in kg m^2"),
+        "mass": Key(False, "masses m1..m4 in kg"),
     },
     "meshes": {
-        "mean_stiffness": _Key(True, "mean mesh stiffnesses k1m, k2m in N/m"),
-        "damping": _Key(True, "mesh damping coefficients c1, c2 in N s/m"),
-        "half_backlash": _Key(True, "half backlashes b1, b2 in m"),
-        "stiffness_harmonics": _Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
-        "frequency_ratio": _Key(True, "n = Z2/Z3"),
-        "transmission_error_harmonics": _Key(False, f"e_i(t) in m {_PAIRS_PER_MESH}"),
+        "mean_stiffness": Key(True, "mean mesh stiffnesses k1m, k2m in N/m"),
+        "damping": Key(True, "mesh damping coefficients c1, c2 in N s/m"),
+        "half_backlash": Key(True, "half backlashes b1, b2 in m"),
+        "stiffness_harmonics": Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
+        "frequency_ratio": Key(True, "n = Z2/Z3"),
+        "transmission_error_harmonics": Key(False, f"e_i(t) in m {_PAIRS_PER_MESH}"),
     },
     "load": {
-        "input_torque": _Key(True, "mean T1 in N m"),
-        "output_torque": _Key(False, "mean T4 in N m"),
-        "output_torque_sign": _Key(False, "sign of T4 from static equilibrium"),
-        "input_torque_harmonics": _Key(False, "alternating T1 in N m, [cos, sin] pairs for l = 1, 2, ..."),
-        "output_torque_harmonics": _Key(False, "alternating T4 in N m, [cos, sin] pairs for l = 1, 2, ..."),
+        "input_torque": Key(True, "mean T1 in N m"),
+        "output_torque": Key(False, "mean T4 in N m"),
+        "output_torque_sign": Key(False, "sign of T4 from static equilibrium"),
+        "input_torque_harmonics": Key(False, "alternating T1 in N m, [cos, sin] pairs for l = 1, 2, ..."),
+        "output_torque_harmonics": Key(False, "alternating T4 in N m, [cos, sin] pairs for l = 1, 2, ..."),
     },
     "scales": {
-        "length": _Key(True, "characteristic length b_c in m"),
-        "frequency": _Key(False, "characteristic frequency omega_c in rad/s"),
+        "length": Key(True, "characteristic length b_c in m"),
+        "frequency": Key(False, "characteristic frequency omega_c in rad/s"),
     },
 }
-_DIMENSIONLESS_SCHEMA: dict[str, dict[str, _Key]] = {
+_DIMENSIONLESS_SCHEMA: dict[str, dict[str, Key]] = {
     "model": _DIMENSIONAL_SCHEMA["model"],
     "dimensionless": {
-        "omega_squared": _Key(True, "omega_ij^2 of Eq. (5a)"),
-        "zeta": _Key(True, "zeta_ij of Eq. (5a)"),
-        "force": _Key(True, "mean forces f_1^(1), f_1^(2) of Eq. (6c,d)"),
-        "backlash": _Key(True, "half backlashes b1, b2"),
-        "stiffness_harmonics": _Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
-        "frequency_ratio": _Key(True, "n = Z2/Z3"),
-        "force_harmonics": _Key(False, "alternating f_i per mesh, [cos, sin] pairs for l = 1, 2, ..., Eq. (6c,d)"),
-        "transmission_error_harmonics": _Key(False, f"e_i(t) / b_c {_PAIRS_PER_MESH}"),
+        "omega_squared": Key(True, "omega_ij^2 of Eq. (5a)"),
+        "zeta": Key(True, "zeta_ij of Eq. (5a)"),
+        "force": Key(True, "mean forces f_1^(1), f_1^(2) of Eq. (6c,d)"),
+        "backlash": Key(True, "half backlashes b1, b2"),
+        "stiffness_harmonics": Key(True, f"kappa_i(t) - 1 {_PAIRS_PER_MESH}, Eq. (6a,b)"),
+        "frequency_ratio": Key(True, "n = Z2/Z3"),
+        "force_harmonics": Key(False, "alternating f_i per mesh, [cos, sin] pairs for l = 1, 2, ..., Eq. (6c,d)"),
+        "transmission_error_harmonics": Key(False, f"e_i(t) / b_c {_PAIRS_PER_MESH}"),
     },
 }
 _DIMENSIONAL_TABLES = ("gears", "meshes", "load", "scales")
@@ -233,7 +233,7 @@ class GearTrainModel:
             if value is None:
                 target.pop(name, None)
             else:
-                target[name] = _plain(value)
+                target[name] = plain(value)
         try:
             return parse_model(doc, source=self.source)
         except ModelFileError as exc:
@@ -270,7 +270,7 @@ class GearTrainModel:
                 if len(hits) == 1:
                     return tuple(hits[0].split(".", 1))
         bare = [k.split(".", 1)[1] for k in known if not k.startswith("model.")] if self.form != "topology" else []
-        hint = _did_you_mean(str(key), list(known) + bare)
+        hint = did_you_mean(str(key), list(known) + bare)
         shown = ", ".join(known) if len(known) <= 40 else ", ".join(known[:40]) + ", ..."
         raise ModelFileError(
             self.source, str(key),
@@ -381,7 +381,7 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
     """
     if not isinstance(doc, Mapping):
         raise ModelFileError(source, None, f"expected a table at the top level, got {type(doc).__name__}")
-    v = _Validator(source)
+    v = Validator(source)
     if is_topology_document(doc):
         return _parse_topology(doc, v)
     dim_tables = [t for t in _DIMENSIONAL_TABLES if t in doc]
@@ -426,12 +426,12 @@ def parse_model(doc: Mapping[str, Any], *, source: str | None = None) -> GearTra
     )
 
 
-def _parse_topology(doc: Mapping[str, Any], v: _Validator) -> GearTrainModel:
+def _parse_topology(doc: Mapping[str, Any], v: Validator) -> GearTrainModel:
     if "model" not in doc or not isinstance(doc["model"], Mapping):
         v.fail("model", "missing table; expected [model] with the key name")
     for key in doc["model"]:
         if key not in _DIMENSIONAL_SCHEMA["model"]:
-            v.fail(f"model.{key}", f"unknown key{_did_you_mean(str(key), _DIMENSIONAL_SCHEMA['model'])}; "
+            v.fail(f"model.{key}", f"unknown key{did_you_mean(str(key), _DIMENSIONAL_SCHEMA['model'])}; "
                                    f"expected one of {', '.join(_DIMENSIONAL_SCHEMA['model'])}")
     v._schema = {"model": _DIMENSIONAL_SCHEMA["model"]}
     name = v.string(doc["model"], "model.name")
@@ -443,7 +443,7 @@ def _parse_topology(doc: Mapping[str, Any], v: _Validator) -> GearTrainModel:
     )
 
 
-def _parse_dimensional(doc: Mapping[str, Any], v: "_Validator") -> DimensionalParameters:
+def _parse_dimensional(doc: Mapping[str, Any], v: "Validator") -> DimensionalParameters:
     gears, meshes, load, scales = doc["gears"], doc["meshes"], doc["load"], doc["scales"]
     radius = v.vector(gears, "gears.base_radius", 4, positive=True)
     if "inertia" in gears:
@@ -490,7 +490,7 @@ def _parse_dimensional(doc: Mapping[str, Any], v: "_Validator") -> DimensionalPa
     )
 
 
-def _parse_dimensionless(doc: Mapping[str, Any], v: "_Validator") -> DimensionlessParameters:
+def _parse_dimensionless(doc: Mapping[str, Any], v: "Validator") -> DimensionlessParameters:
     d = doc["dimensionless"]
     om2 = v.matrix(d, "dimensionless.omega_squared", positive=True)
     det = float(np.linalg.det(om2))
@@ -501,9 +501,9 @@ def _parse_dimensionless(doc: Mapping[str, Any], v: "_Validator") -> Dimensionle
         v.fail(
             "dimensionless.omega_squared",
             "expected omega_11^2 omega_22^2 > omega_12^2 omega_21^2 (a positive-definite stiffness, "
-            f"as Eq. (4f-i) always gives), got {_show(d['omega_squared'])} with determinant {det:.6g}",
+            f"as Eq. (4f-i) always gives), got {show(d['omega_squared'])} with determinant {det:.6g}",
         )
-    if _is_number(d["zeta"]):
+    if is_number(d["zeta"]):
         z = v.number(d, "dimensionless.zeta", nonnegative=True)
         zeta = np.full((2, 2), z)
     else:

@@ -32,6 +32,7 @@ from ..errors import ModelFileError, ParameterError
 from ..storage import jsonable
 from .modelfile import GearTrainModel, parse_model
 from .system import MechanicalSystem, two_mesh_system
+from .validation import is_number as validation_is_number
 
 __all__ = ["CONVENIENCE_PARAMETERS", "DIMENSIONLESS_PARAMETERS", "REFERENCE_DAMPING_RATIO", "apply_overrides",
            "check_value", "is_number", "parameter_kind"]
@@ -46,7 +47,8 @@ REFERENCE_DAMPING_RATIO = 0.05
 
 
 def is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, (bool, np.bool_))
+    """Whether x is a number, numpy integers and floats included (not a bool): :func:`.validation.is_number`."""
+    return validation_is_number(x, numpy_scalars=True)
 
 
 def parameter_kind(model: GearTrainModel, name: str) -> str:

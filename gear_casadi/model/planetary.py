@@ -57,7 +57,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .validation import _Validator, _did_you_mean, _show
+from .validation import Validator, did_you_mean, show
 
 __all__ = ["MEMBER_KEYS", "MESH_SUBKEYS", "PLANETARY_KEYS", "Stage", "read_stages", "stage_phases"]
 
@@ -152,49 +152,49 @@ class Stage:
         return 1 + Fraction(self.ring.teeth, self.sun.teeth)
 
 
-def _number(v: _Validator, body, field: str, key: str, meaning: str, *, default=None, positive=False,
+def _number(v: Validator, body, field: str, key: str, meaning: str, *, default=None, positive=False,
             nonnegative=False):
     if key not in body:
         if default is None:
             v.fail(f"{field}.{key}", f"missing required key; expected {meaning}")
         return default
     x = body[key]
-    problem = _Validator._problem(x, positive, nonnegative)
+    problem = Validator._problem(x, positive, nonnegative)
     if problem:
-        v.fail(f"{field}.{key}", f"expected a {_Validator._what(positive, nonnegative)} ({meaning}), got {_show(x)}")
+        v.fail(f"{field}.{key}", f"expected a {Validator._what(positive, nonnegative)} ({meaning}), got {show(x)}")
     return float(x)
 
 
-def _integer(v: _Validator, body, field: str, key: str, meaning: str, *, low: int = 1) -> int:
+def _integer(v: Validator, body, field: str, key: str, meaning: str, *, low: int = 1) -> int:
     x = body.get(key)
     if isinstance(x, bool) or not isinstance(x, int) or x < low:
-        v.fail(f"{field}.{key}", f"expected a positive integer ({meaning}), got {_show(x)}")
+        v.fail(f"{field}.{key}", f"expected a positive integer ({meaning}), got {show(x)}")
     return x
 
 
-def _table(v: _Validator, stage_body, field: str, key: str) -> Mapping[str, Any]:
+def _table(v: Validator, stage_body, field: str, key: str) -> Mapping[str, Any]:
     if key not in stage_body:
         v.fail(f"{field}.{key}", f"missing required key; expected {PLANETARY_KEYS[key]}")
     body = stage_body[key]
     if not isinstance(body, Mapping):
-        v.fail(f"{field}.{key}", f"expected an inline table {PLANETARY_KEYS[key]}, got {_show(body)}")
+        v.fail(f"{field}.{key}", f"expected an inline table {PLANETARY_KEYS[key]}, got {show(body)}")
     return body
 
 
-def _member(v: _Validator, stage_body, field: str, key: str, shafts: Mapping[str, Any]) -> Member:
+def _member(v: Validator, stage_body, field: str, key: str, shafts: Mapping[str, Any]) -> Member:
     body = _table(v, stage_body, field, key)
     f = f"{field}.{key}"
     keys = MEMBER_KEYS[key]
     for k in body:
         if k not in keys:
-            v.fail(f"{f}.{k}", f"unknown key{_did_you_mean(str(k), keys)}; expected one of {', '.join(keys)}")
+            v.fail(f"{f}.{k}", f"unknown key{did_you_mean(str(k), keys)}; expected one of {', '.join(keys)}")
     for k in _MEMBER_REQUIRED[key]:
         if k not in body:
             v.fail(f"{f}.{k}", f"missing required key; expected {keys[k]}")
     shaft = body["shaft"]
     if not isinstance(shaft, str) or shaft not in shafts:
-        hint = _did_you_mean(str(shaft), shafts) if isinstance(shaft, str) else ""
-        v.fail(f"{f}.shaft", f"unknown shaft {_show(shaft)}{hint}; expected one of the shafts {', '.join(shafts)}")
+        hint = did_you_mean(str(shaft), shafts) if isinstance(shaft, str) else ""
+        v.fail(f"{f}.shaft", f"unknown shaft {show(shaft)}{hint}; expected one of the shafts {', '.join(shafts)}")
     if key == "carrier":
         return Member(shaft=shaft, teeth=0, base_radius=0.0,
                       inertia=_number(v, body, f, "inertia", keys["inertia"], nonnegative=True))
@@ -203,17 +203,17 @@ def _member(v: _Validator, stage_body, field: str, key: str, shafts: Mapping[str
                   inertia=_number(v, body, f, "inertia", keys["inertia"], nonnegative=True))
 
 
-def _floats(v: _Validator, body, field: str, key: str, count: int) -> tuple[float, ...] | None:
+def _floats(v: Validator, body, field: str, key: str, count: int) -> tuple[float, ...] | None:
     if key not in body:
         return None
     x = body[key]
-    if not (isinstance(x, list) and len(x) == count and all(_Validator._problem(a, False, False) is None for a in x)):
+    if not (isinstance(x, list) and len(x) == count and all(Validator._problem(a, False, False) is None for a in x)):
         v.fail(f"{field}.{key}", f"expected a list of {count} finite numbers, one per planet "
-                                 f"({MEMBER_KEYS['planets'][key]}), got {_show(x)}")
+                                 f"({MEMBER_KEYS['planets'][key]}), got {show(x)}")
     return tuple(float(a) for a in x)
 
 
-def read_stages(doc: Mapping[str, Any], v: _Validator, shafts: Mapping[str, Any], used_names: dict[str, str],
+def read_stages(doc: Mapping[str, Any], v: Validator, shafts: Mapping[str, Any], used_names: dict[str, str],
                 mesh_properties) -> list[Stage]:
     """Read and check every [[planetary]] table (geometry, assembly, fit; see the module docstring).
 
@@ -227,7 +227,7 @@ def read_stages(doc: Mapping[str, Any], v: _Validator, shafts: Mapping[str, Any]
         v.fail("planetary", "expected an array of tables [[planetary]] (double brackets), got a single "
                             "[planetary] table")
     if not isinstance(rows, list) or not all(isinstance(x, Mapping) for x in rows):
-        v.fail("planetary", f"expected an array of tables [[planetary]], got {_show(rows)}")
+        v.fail("planetary", f"expected an array of tables [[planetary]], got {show(rows)}")
     stages: list[Stage] = []
     names: set[str] = set()
     for i, body in enumerate(rows):
@@ -236,14 +236,14 @@ def read_stages(doc: Mapping[str, Any], v: _Validator, shafts: Mapping[str, Any]
         if not isinstance(name, str) or not name.strip() or "." in name or name.strip() != name \
                 or any(c in name for c in "\n\r\t\x1b"):
             v.fail(f"{where}.name", f"expected a non-empty name without dots, control characters or surrounding "
-                                    f"blanks ({PLANETARY_KEYS['name']}), got {_show(name)}")
+                                    f"blanks ({PLANETARY_KEYS['name']}), got {show(name)}")
         if name in names:
             v.fail(f"{where}.name", f"two planetary stages are named {name!r}; expected unique names")
         names.add(name)
         f = f"planetary.{name}"
         for key in body:
             if key not in PLANETARY_KEYS:
-                v.fail(f"{f}.{key}", f"unknown key{_did_you_mean(str(key), PLANETARY_KEYS)}; expected one of "
+                v.fail(f"{f}.{key}", f"unknown key{did_you_mean(str(key), PLANETARY_KEYS)}; expected one of "
                                      f"{', '.join(PLANETARY_KEYS)}")
         sun = _member(v, body, f, "sun", shafts)
         ring = _member(v, body, f, "ring", shafts)
@@ -252,7 +252,7 @@ def read_stages(doc: Mapping[str, Any], v: _Validator, shafts: Mapping[str, Any]
         fp = f"{f}.planets"
         for k in pl:
             if k not in MEMBER_KEYS["planets"]:
-                v.fail(f"{fp}.{k}", f"unknown key{_did_you_mean(str(k), MEMBER_KEYS['planets'])}; expected one "
+                v.fail(f"{fp}.{k}", f"unknown key{did_you_mean(str(k), MEMBER_KEYS['planets'])}; expected one "
                                     f"of {', '.join(MEMBER_KEYS['planets'])}")
         for k in _MEMBER_REQUIRED["planets"]:
             if k not in pl:
@@ -328,7 +328,7 @@ def read_stages(doc: Mapping[str, Any], v: _Validator, shafts: Mapping[str, Any]
         for key, mesh_body in (("sun_mesh", sun_mesh), ("ring_mesh", ring_mesh)):
             for k in mesh_body:
                 if k not in MESH_SUBKEYS:
-                    v.fail(f"{f}.{key}.{k}", f"unknown key{_did_you_mean(str(k), MESH_SUBKEYS)}; expected the keys "
+                    v.fail(f"{f}.{key}.{k}", f"unknown key{did_you_mean(str(k), MESH_SUBKEYS)}; expected the keys "
                                              f"of a [[mesh]] without name and gears: {', '.join(MESH_SUBKEYS)}")
             props[key] = mesh_properties(mesh_body, f"{f}.{key}")
         for label in ("sun", "ring"):

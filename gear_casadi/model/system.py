@@ -325,11 +325,11 @@ def two_mesh_system(params: DimensionlessParameters, *, name: str = "two-mesh ge
     return build_system(params.system_parameters(), name=name)
 
 
-def as_system(model_or_system) -> MechanicalSystem:
+def as_system(model_or_system, *, name: str | None = None) -> MechanicalSystem:
     """The MechanicalSystem of a model (anything with a ``system()`` method) or the system itself.
 
     Every entry point that takes "a model or a system" reads it through this.  Raises
-    ParameterError for anything else.
+    ParameterError for anything else (naming the argument ``name`` when given).
     """
     if isinstance(model_or_system, MechanicalSystem):
         return model_or_system
@@ -338,6 +338,9 @@ def as_system(model_or_system) -> MechanicalSystem:
         built = system()
         if isinstance(built, MechanicalSystem):
             return built
+    if name is not None:
+        raise ParameterError(f"{name} must be a MechanicalSystem or a GearTrainModel, "
+                             f"got {type(model_or_system).__name__}")
     raise ParameterError(f"expected a GearTrainModel or MechanicalSystem, got {type(model_or_system).__name__}")
 
 

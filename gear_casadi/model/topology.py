@@ -59,7 +59,7 @@ import numpy as np
 
 from .parameters import SystemParameters
 from .planetary import Stage, read_stages, stage_phases
-from .validation import _MAX_RATIO_TERM, _Validator, _did_you_mean, _show, check_reduced, check_stiffness_positive
+from .validation import MAX_RATIO_TERM, Validator, check_reduced, check_stiffness_positive, did_you_mean, show
 
 __all__ = ["TOPOLOGY_TABLES", "TopologyReduction", "fraction_text", "is_topology_document", "reduce_topology"]
 
@@ -222,7 +222,7 @@ class _Element:
 class _Reader:
     """Field checks for arrays of tables; fields are named ``mesh.m1.gears`` (or ``mesh[2]``)."""
 
-    def __init__(self, v: _Validator):
+    def __init__(self, v: Validator):
         self.v = v
 
     def fail(self, field: str, message: str):
@@ -238,7 +238,7 @@ class _Reader:
         if isinstance(val, Mapping):
             self.fail(table, f"expected an array of tables [[{table}]] (double brackets), got a single [{table}] table")
         if not isinstance(val, list) or not all(isinstance(x, Mapping) for x in val):
-            self.fail(table, f"expected an array of tables [[{table}]], got {_show(val)}")
+            self.fail(table, f"expected an array of tables [[{table}]], got {show(val)}")
         if required and not val:
             self.fail(table, f"expected at least one [[{table}]] table")
         return val
@@ -250,7 +250,7 @@ class _Reader:
         if "name" not in body:
             self.fail(f"{where}.name", f"missing; expected a name ({KEYS[table]['name']}): every [[{table}]] has one")
         if not isinstance(name, str) or not name.strip():
-            self.fail(f"{where}.name", f"expected a non-empty string, got {_show(name)}")
+            self.fail(f"{where}.name", f"expected a non-empty string, got {show(name)}")
         if name.strip() != name or any(c in name for c in "\n\r\t\x1b") or "." in name:
             self.fail(f"{where}.name", f"expected a name without dots, control characters or surrounding "
                                        f"blanks, got {name!r}")
@@ -263,7 +263,7 @@ class _Reader:
         seen[name] = table
         for key in body:
             if key not in KEYS[table]:
-                hint = _did_you_mean(str(key), KEYS[table])
+                hint = did_you_mean(str(key), KEYS[table])
                 self.fail(f"{prefix}.{key}", f"unknown key{hint}; expected one of {', '.join(KEYS[table])}")
         for key in REQUIRED[table]:
             if key not in body:
@@ -274,10 +274,10 @@ class _Reader:
         if key not in body:
             return default
         x = body[key]
-        problem = _Validator._problem(x, positive, nonnegative)
+        problem = Validator._problem(x, positive, nonnegative)
         if problem:
-            what = _Validator._what(positive, nonnegative)
-            self.fail(f"{field}.{key}", f"expected a {what} ({KEYS[table][key]}), got {_show(x)}")
+            what = Validator._what(positive, nonnegative)
+            self.fail(f"{field}.{key}", f"expected a {what} ({KEYS[table][key]}), got {show(x)}")
         return float(x)
 
     def boolean(self, body, field, key, table, default=False) -> bool:
@@ -285,7 +285,7 @@ class _Reader:
             return default
         x = body[key]
         if not isinstance(x, bool):
-            self.fail(f"{field}.{key}", f"expected true or false ({KEYS[table][key]}), got {_show(x)}")
+            self.fail(f"{field}.{key}", f"expected true or false ({KEYS[table][key]}), got {show(x)}")
         return x
 
     def pairs(self, body, field, key, table) -> np.ndarray:
@@ -299,20 +299,20 @@ class _Reader:
     def names(self, body, field, key, table, known: Mapping[str, Any], what: str) -> tuple[str, str]:
         val = body[key]
         if not (isinstance(val, list) and len(val) == 2 and all(isinstance(x, str) for x in val)):
-            self.fail(f"{field}.{key}", f"expected two {what} names [a, b] ({KEYS[table][key]}), got {_show(val)}")
+            self.fail(f"{field}.{key}", f"expected two {what} names [a, b] ({KEYS[table][key]}), got {show(val)}")
         for x in val:
             if x not in known:
-                hint = _did_you_mean(x, known)
+                hint = did_you_mean(x, known)
                 self.fail(f"{field}.{key}", f"unknown {what} {x!r}{hint}; expected one of the {what}s "
                                             f"{', '.join(known) or '(none declared)'}")
         return val[0], val[1]
 
 
-def _read(doc: Mapping[str, Any], v: _Validator):
+def _read(doc: Mapping[str, Any], v: Validator):
     r = _Reader(v)
     for table in doc:
         if table not in TOPOLOGY_TABLES:
-            hint = _did_you_mean(str(table), TOPOLOGY_TABLES)
+            hint = did_you_mean(str(table), TOPOLOGY_TABLES)
             extra = ""
             if table in ("gears", "meshes", "dimensionless"):
                 extra = "; the two-mesh forms ([gears], [meshes], [dimensionless]) cannot be mixed with [[shaft]]/[[gear]]/[[mesh]]"
@@ -321,10 +321,10 @@ def _read(doc: Mapping[str, Any], v: _Validator):
     for table in ("load", "scales"):
         if table in doc:
             if not isinstance(doc[table], Mapping):
-                r.fail(table, f"expected a table [{table}], got {_show(doc[table])}")
+                r.fail(table, f"expected a table [{table}], got {show(doc[table])}")
             for key in doc[table]:
                 if key not in KEYS[table]:
-                    hint = _did_you_mean(str(key), KEYS[table])
+                    hint = did_you_mean(str(key), KEYS[table])
                     r.fail(f"{table}.{key}", f"unknown key{hint}; expected one of {', '.join(KEYS[table])}")
     if "scales" not in doc:
         r.fail("scales", "missing table; expected [scales] with length (b_c in m) and optionally frequency")
@@ -346,12 +346,12 @@ def _read(doc: Mapping[str, Any], v: _Validator):
         name, f = r.named("gear", body, i, gear_names)
         shaft = body["shaft"]
         if not isinstance(shaft, str) or shaft not in shafts:
-            hint = _did_you_mean(str(shaft), shafts) if isinstance(shaft, str) else ""
-            r.fail(f"{f}.shaft", f"unknown shaft {_show(shaft)}{hint}; expected one of the shafts "
+            hint = did_you_mean(str(shaft), shafts) if isinstance(shaft, str) else ""
+            r.fail(f"{f}.shaft", f"unknown shaft {show(shaft)}{hint}; expected one of the shafts "
                                  f"{', '.join(shafts)} (the one the gear sits on)")
         teeth = body["teeth"]
         if isinstance(teeth, bool) or not isinstance(teeth, int) or teeth < 1:
-            r.fail(f"{f}.teeth", f"expected a positive integer number of teeth, got {_show(teeth)}")
+            r.fail(f"{f}.teeth", f"expected a positive integer number of teeth, got {show(teeth)}")
         gears[name] = _Gear(
             name=name, shaft=shaft, teeth=teeth,
             base_radius=r.number(body, f, "base_radius", "gear", positive=True),
@@ -407,8 +407,8 @@ def _read(doc: Mapping[str, Any], v: _Validator):
     balance = load.get("balance")
     if "balance" in load:
         if not isinstance(balance, str) or balance not in shafts:
-            hint = _did_you_mean(str(balance), shafts) if isinstance(balance, str) else ""
-            r.fail("load.balance", f"unknown shaft {_show(balance)}{hint}; expected one of {', '.join(shafts)}")
+            hint = did_you_mean(str(balance), shafts) if isinstance(balance, str) else ""
+            r.fail("load.balance", f"unknown shaft {show(balance)}{hint}; expected one of {', '.join(shafts)}")
         if shafts[balance].fixed:
             r.fail("load.balance", f"shaft {balance!r} is fixed: it does not turn, so its torque does no work and "
                                    "cannot balance the train; expected a shaft that turns")
@@ -712,7 +712,7 @@ def _planet_elements(stage: Stage) -> list[_Element]:
     return out
 
 
-def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParameters, TopologyReduction]:
+def reduce_topology(doc: Mapping[str, Any], v: Validator) -> tuple[SystemParameters, TopologyReduction]:
     """Validate a topology document and derive its equations (see the module docstring).
 
     Takes the parsed document and the validator naming its source.  Returns the general
@@ -734,10 +734,10 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
     for e in elements:
         if e.kind == "mesh":
             ratio = e.driver_teeth * abs(_relative_speed(e, omega)) / (ref.driver_teeth * abs(_relative_speed(ref, omega)))
-            if ratio.numerator > _MAX_RATIO_TERM or ratio.denominator > _MAX_RATIO_TERM:
+            if ratio.numerator > MAX_RATIO_TERM or ratio.denominator > MAX_RATIO_TERM:
                 r.fail(f"{e.field}.gears" if e.field.startswith("mesh") else e.field,
                        f"the tooth counts make this mesh's frequency {ratio} times the reference "
-                       f"mesh's; expected terms up to {_MAX_RATIO_TERM} in lowest terms (the common "
+                       f"mesh's; expected terms up to {MAX_RATIO_TERM} in lowest terms (the common "
                        "excitation period is the denominator, in reference mesh periods)")
             ratios.append(ratio)
         else:
@@ -745,9 +745,9 @@ def reduce_topology(doc: Mapping[str, Any], v: _Validator) -> tuple[SystemParame
     period = 1
     for q in ratios:
         period = math.lcm(period, q.denominator)
-    if period > _MAX_RATIO_TERM:
+    if period > MAX_RATIO_TERM:
         r.fail("mesh", f"the mesh frequency ratios {', '.join(str(q) for q in ratios if q)} have a common period of "
-                       f"{period} reference mesh periods; expected at most {_MAX_RATIO_TERM}")
+                       f"{period} reference mesh periods; expected at most {MAX_RATIO_TERM}")
 
     free = [n for n in bodies if n not in shafts or not shafts[n].fixed]
     col = {n: i for i, n in enumerate(free)}

@@ -15,7 +15,9 @@ import numpy as np
 from ..errors import ModelFileError
 
 
-class _Key(NamedTuple):
+class Key(NamedTuple):
+    """One key of a model-file table: whether it is required, and what it means (quoted in messages)."""
+
     required: bool
     meaning: str  # quoted in messages, so a user sees what the key is for and its unit
 
@@ -24,22 +26,25 @@ class _Key(NamedTuple):
 #: every harmonic is a term of every equation, so thousands would make graphs of gigabytes.
 MAX_HARMONICS = 100
 
-# n = Z2/Z3 sets the common excitation period (its denominator, in mesh
-# periods); larger terms make every harmonic-balance system needlessly long.
-_MAX_RATIO_TERM = 64
+#: The largest numerator or denominator of a tooth ratio: n = Z2/Z3 sets the common excitation
+#: period (its denominator, in mesh periods); larger terms make every harmonic-balance system
+#: needlessly long.
+MAX_RATIO_TERM = 64
 
 
 # ---------------------------------------------------------------------------
 # Validation helpers: every failure names file, field and expectation.
 # ---------------------------------------------------------------------------
 
-def _is_number(x: Any) -> bool:
+def is_number(x: Any, *, numpy_scalars: bool = False) -> bool:
+    """Whether x is a number: an int or a float, not a bool (and numpy integers and floats with ``numpy_scalars``)."""
     # bool is an int subclass, but `true` for a stiffness is a mistake, not 1.
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
+    return (isinstance(x, (int, float)) and not isinstance(x, bool)) or (
+        numpy_scalars and isinstance(x, (np.integer, np.floating)))
 
 
 def _is_finite_number(x: Any) -> bool:
-    if not _is_number(x):
+    if not is_number(x):
         return False
     try:
         return math.isfinite(float(x))
@@ -47,18 +52,24 @@ def _is_finite_number(x: Any) -> bool:
         return False
 
 
-def _show(x: Any) -> str:
+def show(x: Any) -> str:
+    """``repr(x)`` cut to 80 characters, for an error message."""
     text = repr(x)
     return text if len(text) <= 80 else text[:77] + "..."
 
 
-def _did_you_mean(word: str, options) -> str:
+def did_you_mean(word: str, options) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``options`` to ``word``, or an empty string."""
     close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.75)
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
-def _plain(value: Any) -> Any:
-    """numpy values and Fractions as the plain TOML-like types the validator reads."""
+def plain(value: Any) -> Any:
+    """numpy values and Fractions as the plain TOML-like types the validator reads.
+
+    Unlike :func:`gear_casadi.storage.jsonable` it keeps NaN and infinities (so that the validator
+    refuses them as not finite, naming the field) and the mapping keys as they are.
+    """
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -66,19 +77,21 @@ def _plain(value: Any) -> Any:
     if isinstance(value, Fraction):
         return int(value) if value.denominator == 1 else f"{value.numerator}/{value.denominator}"
     if isinstance(value, (list, tuple)):
-        return [_plain(x) for x in value]
+        return [plain(x) for x in value]
     if isinstance(value, Mapping):
-        return {k: _plain(x) for k, x in value.items()}
+        return {k: plain(x) for k, x in value.items()}
     return value
 
 
 _RATIO_RE = re.compile(r"\s*([0-9]+)\s*(?:/\s*([0-9]+)\s*)?")
 
 
-class _Validator:
+class Validator:
+    """Reads one model document: every failure names the file, the dotted field and what was expected."""
+
     def __init__(self, source: str | None):
         self.source = source
-        self._schema: dict[str, dict[str, _Key]] = {}
+        self._schema: dict[str, dict[str, Key]] = {}
 
     def fail(self, fieldname: str | None, message: str):
         raise ModelFileError(self.source, fieldname, message)
@@ -88,23 +101,23 @@ class _Validator:
         entry = self._schema.get(table, {}).get(key)
         return f" ({entry.meaning})" if entry else ""
 
-    def check_tables(self, doc: Mapping[str, Any], schema: dict[str, dict[str, _Key]]):
+    def check_tables(self, doc: Mapping[str, Any], schema: dict[str, dict[str, Key]]):
         self._schema = schema
         tables = ", ".join(f"[{t}]" for t in schema)
         for table, body in doc.items():
             if table not in schema:
                 what = "table" if isinstance(body, Mapping) else "top-level key"
-                hint = _did_you_mean(str(table), schema)
+                hint = did_you_mean(str(table), schema)
                 self.fail(str(table), f"unknown {what}{hint}; expected only the tables {tables}")
         for table, keys in schema.items():
             if table not in doc:
                 self.fail(table, f"missing table; expected [{table}] with the keys {', '.join(keys)}")
             body = doc[table]
             if not isinstance(body, Mapping):
-                self.fail(table, f"expected a table [{table}], got {_show(body)}")
+                self.fail(table, f"expected a table [{table}], got {show(body)}")
             for key in body:
                 if key not in keys:
-                    hint = _did_you_mean(str(key), keys)
+                    hint = did_you_mean(str(key), keys)
                     self.fail(f"{table}.{key}", f"unknown key{hint}; expected one of {', '.join(keys)}")
             for key, spec in keys.items():
                 if spec.required and key not in body:
@@ -127,13 +140,13 @@ class _Validator:
         val = table[key]
         if not isinstance(val, str) or (required and not val.strip()):
             kind = "a non-empty string" if required else "a string"
-            self.fail(fieldname, f"expected {kind}{self._meaning(fieldname)}, got {_show(val)}")
+            self.fail(fieldname, f"expected {kind}{self._meaning(fieldname)}, got {show(val)}")
         # Names are printed to terminals and written into file headers: a newline or an ANSI
         # escape in one would forge output.  Free text (a description) may span lines.
         allowed = "\n\t" if not required else ""
         bad = [c for c in val if unicodedata.category(c)[0] == "C" and c not in allowed]
         if bad:
-            self.fail(fieldname, f"expected printable text{self._meaning(fieldname)}, got {_show(val)} with the "
+            self.fail(fieldname, f"expected printable text{self._meaning(fieldname)}, got {show(val)} with the "
                                  f"control character {bad[0]!r}")
         return val
 
@@ -143,7 +156,7 @@ class _Validator:
             return default
         val = table[key]
         if not isinstance(val, str) or val not in options:
-            self.fail(fieldname, f"expected one of {', '.join(repr(o) for o in options)}, got {_show(val)}")
+            self.fail(fieldname, f"expected one of {', '.join(repr(o) for o in options)}, got {show(val)}")
         return val
 
     @staticmethod
@@ -157,14 +170,14 @@ class _Validator:
     @staticmethod
     def _problem(x, positive, nonnegative) -> str | None:
         """Why x is not acceptable, or None if it is."""
-        if not _is_number(x):
-            return f"is {_show(x)}, not a number"
+        if not is_number(x):
+            return f"is {show(x)}, not a number"
         if not _is_finite_number(x):
-            return f"is {_show(x)}, not finite"
+            return f"is {show(x)}, not finite"
         if positive and not x > 0:
-            return f"is {_show(x)}, not positive"
+            return f"is {show(x)}, not positive"
         if nonnegative and not x >= 0:
-            return f"is {_show(x)}, negative"
+            return f"is {show(x)}, negative"
         return None
 
     def number(self, table, fieldname, *, positive=False, nonnegative=False, required=True):
@@ -176,21 +189,21 @@ class _Validator:
         val = table[key]
         if self._problem(val, positive, nonnegative) is not None:
             what = self._what(positive, nonnegative)
-            self.fail(fieldname, f"expected a {what}{self._meaning(fieldname)}, got {_show(val)}")
+            self.fail(fieldname, f"expected a {what}{self._meaning(fieldname)}, got {show(val)}")
         return float(val)
 
     def vector(self, table, fieldname, length, *, positive=False, nonnegative=False):
         val = table[self._key(fieldname)]
         what = f"a list of {length} {self._what(positive, nonnegative)}s{self._meaning(fieldname)}"
         if not isinstance(val, list):
-            self.fail(fieldname, f"expected {what}, got {_show(val)}")
+            self.fail(fieldname, f"expected {what}, got {show(val)}")
         if len(val) != length:
             entries = "entry" if len(val) == 1 else "entries"
-            self.fail(fieldname, f"expected {what}, got {len(val)} {entries}: {_show(val)}")
+            self.fail(fieldname, f"expected {what}, got {len(val)} {entries}: {show(val)}")
         for i, x in enumerate(val):
             problem = self._problem(x, positive, nonnegative)
             if problem:
-                self.fail(fieldname, f"expected {what}, got {_show(val)}: entry [{i}] {problem}")
+                self.fail(fieldname, f"expected {what}, got {show(val)}: entry [{i}] {problem}")
         return np.array(val, dtype=float)
 
     def matrix(self, table, fieldname, *, positive=False, nonnegative=False, scalar_ok=False):
@@ -201,21 +214,21 @@ class _Validator:
         what += self._meaning(fieldname)
         if (not isinstance(val, list) or len(val) != 2
                 or not all(isinstance(row, list) and len(row) == 2 for row in val)):
-            self.fail(fieldname, f"expected {what}, got {_show(val)}")
+            self.fail(fieldname, f"expected {what}, got {show(val)}")
         for i, row in enumerate(val):
             for j, x in enumerate(row):
                 problem = self._problem(x, positive, nonnegative)
                 if problem:
-                    self.fail(fieldname, f"expected {what}, got {_show(val)}: entry [{i}][{j}] {problem}")
+                    self.fail(fieldname, f"expected {what}, got {show(val)}: entry [{i}][{j}] {problem}")
         return np.array(val, dtype=float)
 
     def ratio(self, table, fieldname) -> Fraction:
         val = table[self._key(fieldname)]
         what = 'a positive integer or a string "p/q" of positive integers such as "3/2"' + self._meaning(fieldname)
         r = None
-        if _is_number(val):
+        if is_number(val):
             if isinstance(val, float) and math.isfinite(val) and not val.is_integer():
-                self.fail(fieldname, f"expected {what}, got {_show(val)}; write a non-integer ratio as a string")
+                self.fail(fieldname, f"expected {what}, got {show(val)}; write a non-integer ratio as a string")
             if _is_finite_number(val) and float(val).is_integer():
                 r = Fraction(int(val))
         elif isinstance(val, str):
@@ -223,30 +236,30 @@ class _Validator:
             if m and not (m.group(2) is not None and int(m.group(2)) == 0):
                 r = Fraction(int(m.group(1)), int(m.group(2) or 1))
         if r is None or r <= 0:
-            self.fail(fieldname, f"expected {what}, got {_show(val)}")
-        if r.numerator > _MAX_RATIO_TERM or r.denominator > _MAX_RATIO_TERM:
+            self.fail(fieldname, f"expected {what}, got {show(val)}")
+        if r.numerator > MAX_RATIO_TERM or r.denominator > MAX_RATIO_TERM:
             self.fail(
                 fieldname,
-                f"expected {what} with terms up to {_MAX_RATIO_TERM} in lowest terms (the common "
-                f"excitation period is the denominator, in mesh periods), got {_show(val)}",
+                f"expected {what} with terms up to {MAX_RATIO_TERM} in lowest terms (the common "
+                f"excitation period is the denominator, in mesh periods), got {show(val)}",
             )
         return r
 
     def _pairs(self, fieldname, pairs, what, val, where: str) -> None:
         """Check a list of [cos, sin] pairs; ``where`` prefixes entry indices in messages."""
         if not isinstance(pairs, list):
-            self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where or '[]'} is not a list")
+            self.fail(fieldname, f"expected {what}, got {show(val)}: entry {where or '[]'} is not a list")
         if len(pairs) > MAX_HARMONICS:
             self.fail(fieldname, f"expected {what} with at most {MAX_HARMONICS} harmonics (each is a term of every "
                                  f"equation), got {len(pairs)}")
         for h, p in enumerate(pairs):
             if not (isinstance(p, list) and len(p) == 2):
-                self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where}[{h}] is "
-                                     f"{_show(p)}, not a [cos, sin] pair")
+                self.fail(fieldname, f"expected {what}, got {show(val)}: entry {where}[{h}] is "
+                                     f"{show(p)}, not a [cos, sin] pair")
             for c, x in enumerate(p):
                 problem = self._problem(x, False, False)
                 if problem:
-                    self.fail(fieldname, f"expected {what}, got {_show(val)}: entry {where}[{h}][{c}] {problem}")
+                    self.fail(fieldname, f"expected {what}, got {show(val)}: entry {where}[{h}][{c}] {problem}")
 
     def harmonics_list(self, table, fieldname) -> np.ndarray:
         """``[[cos, sin], ...]`` for l = 1..L; missing means none."""
@@ -269,7 +282,7 @@ class _Validator:
         what = ("two lists (mesh 1, mesh 2) of [cos, sin] pairs of finite numbers, "
                 f"e.g. [[[0.3, 0.0]], [[0.3, 0.0]]]{self._meaning(fieldname)}")
         if not isinstance(val, list) or len(val) != 2:
-            self.fail(fieldname, f"expected {what}, got {_show(val)}")
+            self.fail(fieldname, f"expected {what}, got {show(val)}")
         for i, mesh in enumerate(val):
             self._pairs(fieldname, mesh, what, val, f"[{i}]")
         k = max(len(val[0]), len(val[1]))
@@ -318,12 +331,12 @@ def stiffness_minimum(kappa: np.ndarray) -> tuple[float, bool]:
         n *= 4
 
 
-def check_stiffness_positive(v: "_Validator", fieldname: str, kappa: np.ndarray, label: str = "kappa") -> None:
+def check_stiffness_positive(v: "Validator", fieldname: str, kappa: np.ndarray, label: str = "kappa") -> None:
     """Fail unless the stiffness variation ``kappa`` ((K, 2) [cos, sin]) provably keeps kappa(t) > 0."""
     lowest, proven = stiffness_minimum(kappa)
     if proven:
         return
-    shown = _show(np.asarray(kappa).tolist())
+    shown = show(np.asarray(kappa).tolist())
     if lowest > 0:
         v.fail(fieldname, f"expected harmonics that keep the mesh stiffness {label}(t) = 1 + sum(...) positive, got "
                           f"{shown}: its minimum {lowest:.3g} is too close to 0 to be told from it")
@@ -338,7 +351,7 @@ MAX_COEFFICIENT = 1e12
 MAX_FREQUENCY_SPREAD = 1e6
 
 
-def check_reduced(v: "_Validator", params, sources: Mapping[str, Sequence[str]], static_force=None,
+def check_reduced(v: "Validator", params, sources: Mapping[str, Sequence[str]], static_force=None,
                   force_scale=None) -> None:
     """Fail unless a reduction gave finite, bounded coefficients and a positive-definite stiffness.
 
@@ -364,11 +377,11 @@ def check_reduced(v: "_Validator", params, sources: Mapping[str, Sequence[str]],
     eig = np.linalg.eigvals(params.linear_stiffness)
     if not (np.all(np.isfinite(eig)) and np.all(np.abs(np.imag(eig)) <= 1e-9 * np.abs(eig)) and np.all(np.real(eig) > 0)):
         fields = list(sources.get("stiffness_matrix", ()))
-        v.fail(fields[0] if fields else None, f"the reduced stiffness matrix has eigenvalues {_show(np.round(eig, 6).tolist())}; "
+        v.fail(fields[0] if fields else None, f"the reduced stiffness matrix has eigenvalues {show(np.round(eig, 6).tolist())}; "
                                               "expected a positive-definite stiffness (a static equilibrium)")
     wn = np.sqrt(np.real(eig))
     if float(wn.min()) < 1.0 / MAX_FREQUENCY_SPREAD or float(wn.max()) > MAX_FREQUENCY_SPREAD:
-        v.fail("scales.frequency", f"the natural frequencies are {_show(np.sort(wn).tolist())} times omega_c; expected "
+        v.fail("scales.frequency", f"the natural frequencies are {show(np.sort(wn).tolist())} times omega_c; expected "
                                    f"them within a factor {MAX_FREQUENCY_SPREAD:g} of 1: choose omega_c near them")
     if static_force is not None and not np.all(np.isfinite(static_force)):
         fields = list(sources.get("force", ()))

@@ -36,9 +36,11 @@ import numpy as np
 from .. import fourier
 from ..model.system import MechanicalSystem, as_system
 from .._equality import ValueEquality
+from ..deprecation import renamed_attribute, renamed_keywords
 from ..errors import ParameterError
 from ..interrupt import guard
 from ..progress import as_meter
+from ..storage import jsonable
 from ..limits import MAX_PERIODS, check_integration_size, check_mesh_frequency, check_tolerance
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodStatus, detect_period_multiple
 
@@ -196,7 +198,7 @@ def flow_map(system_or_model, *, periods: int = 1, method: str = "adams",
     Raises
         ParameterError for a bad system, period count, method or tolerance.
     """
-    system = as_system(system_or_model)
+    system = as_system(system_or_model, name="system_or_model")
     periods = _check_int("periods", periods, minimum=1)
     method = _check_method(method)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
@@ -222,7 +224,7 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
     Raises
         ParameterError for bad arguments.
     """
-    system = as_system(system_or_model)
+    system = as_system(system_or_model, name="system_or_model")
     periods = _check_int("periods", periods, minimum=1)
     samples = _check_int("samples_per_period", samples_per_period, minimum=1)
     method = _check_method(method)
@@ -254,20 +256,20 @@ class SimulationResult(ValueEquality):
         Sample times of the record (after the transient), both ends included.
     x : (S, n_state) array
         States [p; p'] at those times, one row per sample.
-    initial : (n_state,) array
-        State at t = 0.
+    initial_state : (n_state,) array
+        State at t = 0 (``initial``: its deprecated name).
     poincare : (K, n_state) array
         States at t = k * excitation_period * T over the record (K =
         periods / excitation_period + 1).
     period_multiple : int or None
         eta of an eta-T motion: the Poincaré samples repeat every eta
         excitation periods within ``period_tolerance``; None when no
-        eta <= ``max_period`` does (aperiodic within tolerance, or not settled).
+        eta <= ``max_period_multiple`` does (aperiodic within tolerance, or not settled).
     period_mismatch, period_tolerance : float
         Largest ``|x_{k+eta} - x_k|`` for the eta found (the smallest over all
         tried when none passed) and the threshold it was compared with.
     period_status : str
-        ``"periodic"``, ``"aperiodic"`` (no period <= ``max_period`` and nothing
+        ``"periodic"``, ``"aperiodic"`` (no period <= ``max_period_multiple`` and nothing
         converging: chaotic or quasi-periodic) or ``"not settled"`` (the Poincaré
         samples were still converging when ``max_transient`` was used up; the
         values of :class:`~gear_casadi.ni.periodicity.PeriodStatus`); ``""`` after
@@ -295,8 +297,8 @@ class SimulationResult(ValueEquality):
     rms : (N,) array
         The paper's "r.m.s." of Eq. (14a), sqrt(sum_r A_r^2) with the mean
         excluded: sqrt(2) times the statistical r.m.s. of the alternating part.
-    max_period : int
-        Largest eta the detection tried.
+    max_period_multiple : int
+        Largest eta the detection tried (``max_period``: its deprecated name).
     transient, periods, samples_per_period : int
         Mesh periods discarded (the transient asked for, extended while the
         motion had not settled), mesh periods recorded, samples per mesh period.
@@ -317,12 +319,12 @@ class SimulationResult(ValueEquality):
     t: np.ndarray
     tau: np.ndarray
     x: np.ndarray
-    initial: np.ndarray
+    initial_state: np.ndarray
     poincare: np.ndarray
     period_multiple: int | None
     period_mismatch: float
     period_tolerance: float
-    max_period: int
+    max_period_multiple: int
     period_status: str
     period_decay: float
     analysis_periods: int
@@ -342,6 +344,9 @@ class SimulationResult(ValueEquality):
     success: bool
     message: str
 
+    initial = renamed_attribute("initial_state", "initial")
+    max_period = renamed_attribute("max_period_multiple", "max_period")
+
     @property
     def n_dof(self) -> int:
         return len(self.state_names) // 2
@@ -360,7 +365,7 @@ class SimulationResult(ValueEquality):
 
     @property
     def final_state(self) -> np.ndarray:
-        return self.x[-1] if len(self.x) else self.initial
+        return self.x[-1] if len(self.x) else self.initial_state
 
     def amplitude_at(self, order: float) -> np.ndarray:
         """Amplitudes (N,) of the harmonic at ``order`` times the mesh frequency.
@@ -395,39 +400,31 @@ class SimulationResult(ValueEquality):
             "rtol": self.rtol,
             "atol": self.atol,
             "method": self.method,
-            "initial": self.initial.tolist(),
+            "initial": self.initial_state.tolist(),
             "final_state": self.final_state.tolist(),
             "period_multiple": self.period_multiple,
-            "period_mismatch": _plain(self.period_mismatch),
-            "period_tolerance": _plain(self.period_tolerance),
-            "max_period": self.max_period,
+            "period_mismatch": jsonable(self.period_mismatch),
+            "period_tolerance": jsonable(self.period_tolerance),
+            "max_period": self.max_period_multiple,
             "period_status": self.period_status,
-            "period_decay": _plain(self.period_decay),
+            "period_decay": jsonable(self.period_decay),
             "analysis_periods": self.analysis_periods,
             "fundamental": self.fundamental,
-            "mean": _plain_list(self.mean),
-            "rms": _plain_list(self.rms),
+            "mean": jsonable(self.mean),
+            "rms": jsonable(self.rms),
             "rms_definition": "Eq. (14a): sqrt(sum_r A_r^2), mean excluded (sqrt(2) x statistical r.m.s.)",
             "orders": self.orders[:keep].tolist(),
-            "amplitudes": _plain_list(self.amplitudes[:, :keep]),
-            "coefficients": _plain_list(self.coefficients[:, : 2 * keep + 1]),
-            "poincare": _plain_list(self.poincare),
+            "amplitudes": jsonable(self.amplitudes[:, :keep]),
+            "coefficients": jsonable(self.coefficients[:, : 2 * keep + 1]),
+            "poincare": jsonable(self.poincare),
             "n_steps": self.n_steps,
             "success": self.success,
             "message": self.message,
         }
         if record:
-            out.update({"t": self.t.tolist(), "tau": self.tau.tolist(), "x": _plain_list(self.x)})
+            out.update({"t": self.t.tolist(), "tau": self.tau.tolist(), "x": jsonable(self.x)})
         return out
 
-
-def _plain(v: float):
-    v = float(v)
-    return v if math.isfinite(v) else None
-
-
-def _plain_list(a: np.ndarray):
-    return [_plain_list(r) for r in a] if np.ndim(a) > 1 else [_plain(v) for v in np.asarray(a).ravel()]
 
 
 # ---------------------------------------------------------------------------
@@ -440,15 +437,16 @@ def _auto_period_atol(poincare: np.ndarray, rtol: float, atol: float) -> float:
     return max(DEFAULT_PERIOD_ATOL, _NOISE_FACTOR * (rtol * scale + atol))
 
 
+@renamed_keywords(initial="initial_state", max_period="max_period_multiple")
 def simulate(
     system_or_model,
     mesh_frequency: float,
     *,
     periods: int | None = None,
     transient: int | None = None,
-    initial: Sequence[float] | None = None,
+    initial_state: Sequence[float] | None = None,
     samples_per_period: int = DEFAULT_SAMPLES_PER_PERIOD,
-    max_period: int = 64,
+    max_period_multiple: int = 64,
     period_rtol: float = DEFAULT_PERIOD_RTOL,
     period_atol: float | None = None,
     rtol: float = DEFAULT_RTOL,
@@ -457,7 +455,7 @@ def simulate(
     progress=None,
     max_transient: int | None = None,
 ) -> SimulationResult:
-    """Integrate from ``initial``, discard a transient, record and analyse the motion.
+    """Integrate from ``initial_state``, discard a transient, record and analyse the motion.
 
     Takes
         system_or_model: a MechanicalSystem or a GearTrainModel (its
@@ -467,9 +465,10 @@ def simulate(
             the excitation period); None: :func:`default_record`.
         transient: mesh periods integrated and discarded first (non-negative
             multiple of the excitation period); None: :func:`default_record`.
-        initial: state [p; p'] at t = 0 (``n_state`` numbers); None = rest (zeros).
+        initial_state: state [p; p'] at t = 0 (``n_state`` numbers); None = rest (zeros).
         samples_per_period: record samples per mesh period (>= 4).
-        max_period: largest eta tried by the period detection.
+        max_period_multiple: largest eta tried by the period detection.
+        (The old keywords ``initial`` and ``max_period`` still work, with a DeprecationWarning.)
         period_rtol, period_atol: detection tolerance
             ``atol + rtol * extent`` (extent = largest range of any state over the
             Poincaré samples).  ``period_atol=None`` sets it above the
@@ -499,7 +498,7 @@ def simulate(
     Raises
         ParameterError for invalid arguments (the message names the argument).
     """
-    system = as_system(system_or_model)
+    system = as_system(system_or_model, name="system_or_model")
     lam = check_mesh_frequency(mesh_frequency)
     E = int(system.excitation_period)
     default_periods, default_transient = default_record(E)
@@ -512,7 +511,7 @@ def simulate(
                 f"{name} must be a multiple of the excitation period ({E} mesh periods for this model), got {value}"
             )
     samples = _check_int("samples_per_period", samples_per_period, minimum=4)
-    max_period = _check_int("max_period", max_period, minimum=1)
+    max_period = _check_int("max_period_multiple", max_period_multiple, minimum=1)
     period_rtol = _check_nonnegative("period_rtol", period_rtol)
     if period_atol is not None:
         period_atol = _check_nonnegative("period_atol", period_atol)
@@ -531,21 +530,22 @@ def simulate(
     method = _check_method(method)
     report = _progress_reporter(progress)
     n = system.n_state
-    if initial is None:
+    if initial_state is None:
         x0 = np.zeros(n)
     else:
         try:
-            x0 = np.asarray(initial, dtype=float)
+            x0 = np.asarray(initial_state, dtype=float)
         except (TypeError, ValueError):
-            raise ParameterError(f"initial must be {n} numbers {list(system.state_names)}, got {initial!r}") from None
+            raise ParameterError(f"initial_state must be {n} numbers {list(system.state_names)}, "
+                                 f"got {initial_state!r}") from None
         if x0.shape != (n,):
             raise ParameterError(
-                f"initial must be {n} numbers {list(system.state_names)}, got an array of shape {x0.shape}"
+                f"initial_state must be {n} numbers {list(system.state_names)}, got an array of shape {x0.shape}"
             )
         if not np.all(np.isfinite(x0)):
-            raise ParameterError(f"initial must be finite, got {x0.tolist()}")
+            raise ParameterError(f"initial_state must be finite, got {x0.tolist()}")
         if float(np.max(np.abs(x0))) > MAX_INITIAL_STATE:
-            raise ParameterError(f"initial must be at most {MAX_INITIAL_STATE:g} in magnitude (units of b_c), "
+            raise ParameterError(f"initial_state must be at most {MAX_INITIAL_STATE:g} in magnitude (units of b_c), "
                                  f"got {x0.tolist()}")
     p = np.concatenate([[lam], np.asarray(system.theta, dtype=float)])
 
@@ -631,7 +631,7 @@ def simulate(
         message = failure
     return SimulationResult(
         mesh_frequency=lam, excitation_period=E, state_names=tuple(system.state_names),
-        t=tau * T, tau=tau, x=x, initial=x0, poincare=poincare,
+        t=tau * T, tau=tau, x=x, initial_state=x0, poincare=poincare,
         transient=transient, periods=periods, samples_per_period=samples,
         rtol=rtol, atol=atol, method=method, n_steps=n_steps,
         success=failure is None, message=message, **analysis,
@@ -654,7 +654,7 @@ def _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
     """Period detection and the Fourier analysis of the coordinates."""
     nan = float("nan")
     empty = {
-        "period_multiple": None, "period_mismatch": nan, "period_tolerance": nan, "max_period": max_period,
+        "period_multiple": None, "period_mismatch": nan, "period_tolerance": nan, "max_period_multiple": max_period,
         "period_status": "", "period_decay": nan,
         "analysis_periods": max(recorded, 1), "fundamental": lam / max(recorded, 1),
         "mean": np.full(N, nan), "coefficients": np.full((N, 1), nan), "orders": np.zeros(0),
@@ -671,7 +671,7 @@ def _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
     coeffs = fourier.coefficients_from_samples(seg, R)
     return {
         "period_multiple": det.period_multiple, "period_mismatch": det.mismatch,
-        "period_tolerance": det.tolerance, "max_period": max_period,
+        "period_tolerance": det.tolerance, "max_period_multiple": max_period,
         "period_status": det.status, "period_decay": nan if det.period_multiple is not None else det.decay,
         "analysis_periods": window, "fundamental": lam / window,
         "mean": coeffs[:, 0].copy(), "coefficients": coeffs,

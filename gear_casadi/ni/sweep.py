@@ -59,6 +59,7 @@ import numpy as np
 from ..model.system import MechanicalSystem, ParameterLayout
 from ..errors import ConvergenceError, ParameterError
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..progress import TextProgress, as_meter
 from ..limits import check_integration_size, check_mesh_frequency
 from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, remove_leftovers, report_damage
@@ -518,6 +519,7 @@ def _assemble(recs: Mapping[int, SweepPoint], grid, meta, *, seconds=0.0, messag
 # ---------------------------------------------------------------------------
 # the sweep
 
+@renamed_keywords(max_period="max_period_multiple")
 def sweep(
     system: MechanicalSystem,
     *,
@@ -530,7 +532,7 @@ def sweep(
     record: int = 64,
     steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
     lyapunov: bool = True,
-    max_period: int = 64,
+    max_period_multiple: int = 64,
     period_rtol: float = DEFAULT_PERIOD_RTOL,
     period_atol: float = DEFAULT_PERIOD_ATOL,
     out_dir: str | Path | None = None,
@@ -547,7 +549,8 @@ def sweep(
     t = 0 of the first step (default: zeros) and a start tangent; the periods
     discarded (``transient``) and recorded (``record``) per step, in Poincare
     periods; RK4 steps per mesh period; whether to compute Lyapunov exponents;
-    the periodicity test's ``max_period``/``period_rtol``/``period_atol``;
+    the periodicity test's ``max_period_multiple``/``period_rtol``/``period_atol`` (``max_period``: the
+    deprecated name of the first);
     ``out_dir`` to write records as they finish and ``resume`` to continue one;
     ``workers`` processes over contiguous chunks; ``prerun`` extra periods at the
     first step of each chunk (default ``transient``); ``progress``: None or a meter
@@ -579,7 +582,7 @@ def sweep(
         record=_check_int(record, "record", 2),
         steps_per_period=_check_int(steps_per_period, "steps_per_period", 4),
         lyapunov=bool(lyapunov),
-        max_period=_check_int(max_period, "max_period", 1),
+        max_period=_check_int(max_period_multiple, "max_period_multiple", 1),
         period_rtol=_check_pos(period_rtol, "period_rtol"),
         period_atol=_check_pos(period_atol, "period_atol"),
         prerun=_check_int(transient if prerun is None else prerun, "prerun", 0),
