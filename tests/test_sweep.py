@@ -11,6 +11,7 @@ import pytest
 from gear_casadi import load_model
 from gear_casadi.errors import ParameterError
 from gear_casadi.ni.lyapunov import cvodes_poincare_samples
+from gear_casadi.ni.periodicity import detect_period_multiple
 from gear_casadi.ni.sweep import classify_poincare, load_sweep, mesh_frequency_grid, sweep
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
@@ -218,3 +219,15 @@ def test_fig8_sweep_down_from_4(gear):
     assert ly[2.3] > 0.005 and pm[2.3] is None
     assert pm[2.35] == 20
     assert pm[2.0] == 2
+
+
+def test_period_detection_takes_the_old_keyword_max_period_with_a_warning():
+    series = np.tile(np.array([[0.0, 1.0], [1.0, 0.0]]), (12, 1))
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        assert classify_poincare(series, max_period=4) == classify_poincare(series, max_period_multiple=4) == (2, "2T")
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        old = detect_period_multiple(series, max_period=4)
+    new = detect_period_multiple(series, max_period_multiple=4)
+    assert old == new and new.max_period_multiple == 4
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        assert new.max_period == 4

@@ -37,6 +37,12 @@ def _pairs(x) -> list[list[float]]:
     return [[float(c), float(s)] for c, s in np.asarray(x, dtype=float).reshape(-1, 2)] if len(x) else []
 
 
+def _add_harmonics(out: dict, key: str, harmonics) -> None:
+    """``out[key]`` = the [cos, sin] pairs of ``harmonics`` when there are any."""
+    if len(harmonics):
+        out[key] = _pairs(harmonics)
+
+
 def _plain_number(x):
     return x.item() if isinstance(x, np.generic) else x
 
@@ -56,8 +62,7 @@ class Shaft:
     def document(self) -> dict[str, Any]:
         out: dict[str, Any] = {"name": self.name, "inertia": _plain_number(self.inertia),
                                "torque": _plain_number(self.torque)}
-        if len(self.torque_harmonics):
-            out["torque_harmonics"] = _pairs(self.torque_harmonics)
+        _add_harmonics(out, "torque_harmonics", self.torque_harmonics)
         if self.fixed:
             out["fixed"] = bool(self.fixed)
         return out
@@ -103,8 +108,7 @@ class Mesh:
         if self.damping_ratio is not None:
             out["damping_ratio"] = _plain_number(self.damping_ratio)
         out["stiffness_harmonics"] = _pairs(self.stiffness_harmonics)
-        if len(self.transmission_error_harmonics):
-            out["transmission_error_harmonics"] = _pairs(self.transmission_error_harmonics)
+        _add_harmonics(out, "transmission_error_harmonics", self.transmission_error_harmonics)
         if self.phase:
             out["phase"] = _plain_number(self.phase)
         return out

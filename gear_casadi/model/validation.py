@@ -83,6 +83,9 @@ def plain(value: Any) -> Any:
     return value
 
 
+#: what :meth:`Validator._value` returns for a key that is not in its table
+_ABSENT = object()
+
 _RATIO_RE = re.compile(r"\s*([0-9]+)\s*(?:/\s*([0-9]+)\s*)?")
 
 
@@ -131,13 +134,20 @@ class Validator:
         entry = self._schema.get(fieldname.split(".", 1)[0], {}).get(self._key(fieldname))
         self.fail(fieldname, "missing required key; expected " + (entry.meaning if entry else "a value for it"))
 
-    def string(self, table, fieldname, required=True):
+    def _value(self, table, fieldname, required):
+        """The value of the field's key in ``table``; :data:`_ABSENT` when it is not there (a missing
+        required key fails)."""
         key = self._key(fieldname)
         if key not in table:
             if required:
                 self._missing(fieldname)
+            return _ABSENT
+        return table[key]
+
+    def string(self, table, fieldname, required=True):
+        val = self._value(table, fieldname, required)
+        if val is _ABSENT:
             return None
-        val = table[key]
         if not isinstance(val, str) or (required and not val.strip()):
             kind = "a non-empty string" if required else "a string"
             self.fail(fieldname, f"expected {kind}{self._meaning(fieldname)}, got {show(val)}")
@@ -181,12 +191,9 @@ class Validator:
         return None
 
     def number(self, table, fieldname, *, positive=False, nonnegative=False, required=True):
-        key = self._key(fieldname)
-        if key not in table:
-            if required:
-                self._missing(fieldname)
+        val = self._value(table, fieldname, required)
+        if val is _ABSENT:
             return None
-        val = table[key]
         if self._problem(val, positive, nonnegative) is not None:
             what = self._what(positive, nonnegative)
             self.fail(fieldname, f"expected a {what}{self._meaning(fieldname)}, got {show(val)}")
@@ -273,12 +280,9 @@ class Validator:
 
     def harmonics_per_mesh(self, table, fieldname, required=True) -> np.ndarray:
         """``[[[cos, sin], ...], [[cos, sin], ...]]`` per mesh; the shorter list is zero-padded."""
-        key = self._key(fieldname)
-        if key not in table:
-            if required:
-                self._missing(fieldname)
+        val = self._value(table, fieldname, required)
+        if val is _ABSENT:
             return np.zeros((2, 0, 2))
-        val = table[key]
         what = ("two lists (mesh 1, mesh 2) of [cos, sin] pairs of finite numbers, "
                 f"e.g. [[[0.3, 0.0]], [[0.3, 0.0]]]{self._meaning(fieldname)}")
         if not isinstance(val, list) or len(val) != 2:

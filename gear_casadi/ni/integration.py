@@ -662,7 +662,7 @@ def _analyse(x, poincare, recorded, lam, E, samples, N, max_period, period_rtol,
     }
     if not complete or len(poincare) < 2:
         return empty
-    det = detect_period_multiple(poincare, max_period=max_period, rtol=period_rtol, atol=period_atol)
+    det = detect_period_multiple(poincare, max_period_multiple=max_period, rtol=period_rtol, atol=period_atol)
     window = det.period_multiple * E if det.period_multiple is not None else recorded
     Q = window * samples
     # Q samples of one period, endpoint excluded (fourier convention, Eq. 11).

@@ -35,6 +35,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from ..deprecation import renamed_attribute, renamed_keywords
 from ..errors import ParameterError
 
 __all__ = [
@@ -67,7 +68,7 @@ class PeriodStatus(StrEnum):
     """What :func:`detect_period_multiple` concluded (plain strings: ``status == "periodic"`` holds).
 
     PERIODIC : the samples repeat every ``period_multiple`` sections within the tolerance.
-    APERIODIC : no shift up to ``max_period`` repeats and none is converging: chaotic,
+    APERIODIC : no shift up to ``max_period_multiple`` repeats and none is converging: chaotic,
         quasi-periodic, or periodic with a longer period.
     NOT_SETTLED : no shift repeats yet, but the best one's mismatch is still falling along
         the record: a transient that has not died.  Integrate longer.
@@ -94,11 +95,13 @@ class PeriodDetection:
     period_multiple: int | None
     mismatch: float
     tolerance: float
-    max_period: int
+    max_period_multiple: int
     status: PeriodStatus = PeriodStatus.APERIODIC
     noise: float = float("nan")
     best_shift: int | None = None
     decay: float = float("nan")
+
+    max_period = renamed_attribute("max_period_multiple", "max_period")
 
     @property
     def settled(self) -> bool:
@@ -122,10 +125,11 @@ def _trend(e: np.ndarray) -> tuple[float, float]:
     return slope, slope / np.sqrt(s2 / sxx)
 
 
+@renamed_keywords(max_period="max_period_multiple")
 def detect_period_multiple(
     samples: np.ndarray,
     *,
-    max_period: int = 64,
+    max_period_multiple: int = 64,
     rtol: float = DEFAULT_PERIOD_RTOL,
     atol: float = DEFAULT_PERIOD_ATOL,
 ) -> PeriodDetection:
@@ -135,8 +139,8 @@ def detect_period_multiple(
     ----------
     samples : (K, n) array
         Successive Poincaré samples (states at t = k * excitation period).
-    max_period : int
-        Largest m tried.  Testing m needs ``K >= m + min(m, 8)`` samples, so
+    max_period_multiple : int
+        Largest m tried (``max_period``: its deprecated name).  Testing m needs ``K >= m + min(m, 8)`` samples, so
         that each test compares at least ``min(m, 8)`` pairs; larger m are skipped.
     rtol, atol : float
         ``tol = atol + rtol * extent`` where ``extent`` is the largest range of
@@ -161,8 +165,9 @@ def detect_period_multiple(
         raise ParameterError(f"samples must be a (K, n) array with K >= 2, got shape {np.shape(samples)}")
     if not np.all(np.isfinite(x)):
         raise ParameterError("samples contain NaN or infinite values")
+    max_period = max_period_multiple
     if max_period < 1:
-        raise ParameterError(f"max_period must be >= 1, got {max_period}")
+        raise ParameterError(f"max_period_multiple must be >= 1, got {max_period}")
     K = x.shape[0]
     with np.errstate(over="ignore", invalid="ignore"):  # finite samples whose range overflows
         extent = float(np.max(np.ptp(x, axis=0)))

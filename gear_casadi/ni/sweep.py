@@ -130,20 +130,21 @@ def motion_label(period_multiple: int | None, lyapunov: float = float("nan")) ->
     return f"{int(period_multiple)}T"
 
 
+@renamed_keywords(max_period="max_period_multiple")
 def classify_poincare(
     samples,
     lyapunov: float = float("nan"),
     *,
-    max_period: int = 64,
+    max_period_multiple: int = 64,
     rtol: float = DEFAULT_PERIOD_RTOL,
     atol: float = DEFAULT_PERIOD_ATOL,
 ) -> tuple[int | None, str]:
-    """Period multiple (None if none <= max_period) and label of a ``(K, n_state)`` Poincare series.
+    """Period multiple (None if none <= max_period_multiple) and label of a ``(K, n_state)`` Poincare series.
 
     The label is ``"mT"``, or without a period ``"chaotic"`` when ``lyapunov`` > 0 and
     ``"aperiodic"`` otherwise.  Raises ParameterError for a malformed series.
     """
-    det = detect_period_multiple(samples, max_period=max_period, rtol=rtol, atol=atol)
+    det = detect_period_multiple(samples, max_period_multiple=max_period_multiple, rtol=rtol, atol=atol)
     return det.period_multiple, motion_label(det.period_multiple, lyapunov)
 
 
@@ -305,7 +306,8 @@ def _run_point(integ, index, lam, x, w, opts: _Options, theta, extra_periods=0) 
     samples = states[-opts.record:]
     if not np.all(np.isfinite(samples)) or (opts.lyapunov and not np.isfinite(lyap)):
         raise ConvergenceError(f"the integration diverged at Lambda = {lam:g} (non-finite state)")
-    det = detect_period_multiple(samples, max_period=opts.max_period, rtol=opts.period_rtol, atol=opts.period_atol)
+    det = detect_period_multiple(samples, max_period_multiple=opts.max_period, rtol=opts.period_rtol,
+                                 atol=opts.period_atol)
     return SweepPoint(
         index=index, mesh_frequency=float(lam), period_multiple=det.period_multiple, lyapunov=lyap,
         mismatch=float(det.mismatch), poincare=samples.copy(), final_state=states[-1].copy(),

@@ -21,7 +21,7 @@ algorithm (the accepted points and special points are those of a plain Newton on
 ``HarmonicBalanceFunctions.evaluate``, to rounding): the corrector writes residual and
 Jacobian straight into one column-major bordered matrix and solves it in place with LAPACK
 (``_solve``), and with compiled functions the whole corrector is one call of their C library
-(the same iteration, evaluations and LAPACK solves; see ``_AFTEvaluator.correct``); a step that
+(the same iteration, evaluations and LAPACK solves; see ``evaluators.AFTEvaluator.correct``); a step that
 the drift test rejects gets no tangent; Floquet multipliers are computed without eigenvectors at
 ordinary points (those of a special point come from the solver's last monodromy); the regula
 falsi of a stability change skips the tangent it does not use; and one interrupt guard covers
@@ -199,7 +199,7 @@ class _Problem:
     def correct(self, y_pred, t, *, tol, max_iter, step_tol=1e-13):
         """Newton on the bordered system from y_pred; ``(y, norm, iterations, converged, M)``.
 
-        The iteration of :func:`~gear_casadi.harmonic_balance.newton_solve` (same tests, same
+        The iteration of :func:`~gear_casadi.newton.newton_solve` (same tests, same
         iterates), with the Jacobian written into one preallocated column-major matrix and
         solved in place by LAPACK.  M is the bordered matrix [J_U, J_lambda; t] at the returned
         y (a copy, for :meth:`tangent`).
@@ -366,7 +366,7 @@ def continue_branch(
     Parameters
     ----------
     start : PeriodicOrbit
-        A converged orbit (e.g. from :func:`~gear_casadi.harmonic_balance.solve_orbit`).
+        A converged orbit (e.g. from :func:`~gear_casadi.periodic.orbit.solve_orbit`).
     bounds : (low, high)
         Range of the continuation parameter; the run ends at the first point
         outside it (that point is corrected onto the bound).

@@ -3,12 +3,12 @@
 Plain Newton from the static configuration (the linear solution) converges away from
 resonance; near a contact-loss resonance the static configuration lies outside the basin
 of every orbit and the iteration stalls on a kink of the dead zone.  A *start* is one way of
-producing a converged :class:`~gear_casadi.periodic.harmonic_balance.PeriodicOrbit` at a
+producing a converged :class:`~gear_casadi.periodic.orbit.PeriodicOrbit` at a
 given mesh frequency; :func:`find_orbit` tries them as a ladder, cheapest first, and records
 in ``PeriodicOrbit.start_method`` the one that succeeded:
 
 ``"newton"``
-    plain Newton (:func:`~gear_casadi.periodic.harmonic_balance.newton_solve`) from the
+    plain Newton (:func:`~gear_casadi.newton.newton_solve`) from the
     static configuration -- milliseconds, bit-identical to what a start always was;
 ``"damped-newton"``
     Newton with a backtracking (Armijo) line search on the residual norm
@@ -80,7 +80,7 @@ def damped_newton_solve(fun, y0, *, tol: float, max_iter: int = 40, armijo: floa
                         min_damping: float = 2.0 ** -12, history: list | None = None):
     """Newton with a backtracking line search on the residual norm (Armijo-type).
 
-    ``fun(y) -> (F, J, norm)`` as for :func:`~gear_casadi.periodic.harmonic_balance.newton_solve`,
+    ``fun(y) -> (F, J, norm)`` as for :func:`~gear_casadi.newton.newton_solve`,
     and the same return value ``(y, norm, iterations, converged, J)``.  Each iteration takes
     the Newton step ``dy = J^-1 F`` scaled by the largest ``alpha`` in 1, 1/2, 1/4, ... for
     which ``norm(y - alpha dy) <= (1 - armijo alpha) norm(y)``; below ``min_damping`` the
