@@ -92,7 +92,7 @@ def main(argv=None) -> int:
             sim = simulate(system, lam, transient=800, periods=16)
             sh = shoot(system, sim.poincare[-1], lam, period_multiple=eta)
             init = sim.coefficients
-        orb = solve_orbit(system, lam, harmonics=R, period_multiple=eta, initial=init)
+        orb = solve_orbit(system, lam, harmonics=R, period_multiple=eta, initial_coefficients=init)
         if not (orb.success and sh.success):
             print(f"{label:20s} {lam:6.2f}  (orbit not found: {orb.message}; {sh.message})")
             continue

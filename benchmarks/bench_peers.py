@@ -302,7 +302,7 @@ def run_auto(system, gc_branch_ref, repeat, ntst=AUTO_NTST):
         N = (ndim - 2) // 2
         t = np.mod(np.arctan2(st[:, 2 * N], st[:, 2 * N + 1]), 2 * np.pi) / L
         i = int(np.argmin(np.abs(gc_branch_ref.mesh_frequency - L)))
-        hb = solve_orbit(system, L, harmonics=HARMONICS, initial=gc_branch_ref.orbit(i))
+        hb = solve_orbit(system, L, harmonics=HARMONICS, initial_coefficients=gc_branch_ref.orbit(i))
         err = np.max(np.abs(st[:, :N] - fourier.evaluate(hb.coefficients, t, L).T))
         print(f"    orbit at Lambda = {L:.3f}: max |p_AUTO - p_gear_casadi| = {err:.1e} "
               f"(smoothing eps = {AUTO_EPS:g})")

@@ -56,7 +56,7 @@ def main(argv=None) -> int:
         prev = None
         for R in args.harmonics:
             t0 = time.perf_counter()
-            orb = solve_orbit(system, lam, harmonics=R, period_multiple=eta, initial=sim.coefficients)
+            orb = solve_orbit(system, lam, harmonics=R, period_multiple=eta, initial_coefficients=sim.coefficients)
             t_hb = time.perf_counter() - t0
             if not orb.success:
                 print(f"  {R:4d}  HB failed: {orb.message}")

@@ -171,7 +171,7 @@ def ni_sweep(system, grid, *, transient, settle, periods, measures):
     """NI at each Lambda of grid in order, each from the previous final state (rest at the first)."""
     out, state = [], None
     for k, lam in enumerate(grid):
-        r = gc.simulate(system, float(lam), initial=state, transient=transient if k == 0 else settle,
+        r = gc.simulate(system, float(lam), initial_state=state, transient=transient if k == 0 else settle,
                         periods=periods, samples_per_period=64)
         state = r.x[-1]
         rec = {"mesh_frequency": float(lam), "period_multiple": r.period_multiple, "success": bool(r.success)}
@@ -192,7 +192,7 @@ def hb_at(system, branch, lam, target_rms, measures, harmonics):
         if not (lo - 1e-12 <= lam <= hi + 1e-12) or not (stable[i] or stable[i + 1]):
             continue
         start = branch.coefficients[i] if abs(x[i] - lam) < abs(x[i + 1] - lam) else branch.coefficients[i + 1]
-        orbit = gc.solve_orbit(system, lam, harmonics=harmonics, initial=start, samples=branch.samples)
+        orbit = gc.solve_orbit(system, lam, harmonics=harmonics, initial_coefficients=start, samples=branch.samples)
         if not orbit.success:
             continue
         m = measures.of_orbit(orbit)

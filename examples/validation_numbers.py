@@ -189,8 +189,8 @@ def long_checks(sweep_name, lams, fast, *, transient=4000):
     sw = figures.bifurcation_sweep(sweep_name, BASELINE, fast=fast).result
     out = []
     for lam in lams:
-        sim = simulate(system, lam, transient=transient, periods=256, initial=sw.final_state[sw.at(lam)],
-                       rtol=1e-10, atol=1e-12, max_period=64)
+        sim = simulate(system, lam, transient=transient, periods=256, initial_state=sw.final_state[sw.at(lam)],
+                       rtol=1e-10, atol=1e-12, max_period_multiple=64)
         ly = largest_lyapunov_exponent(system, lam, initial_state=sim.final_state, transient=0, periods=2000)
         out.append({"lambda": lam, "period_multiple": sim.period_multiple, "lyapunov": ly.exponent,
                     "type": motion_label(sim.period_multiple, ly.exponent)})
