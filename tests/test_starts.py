@@ -122,8 +122,8 @@ def test_start_on_choices_pick_and_validate():
         solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("middle"))
     with pytest.raises(ParameterError, match="start_on"):
         solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder([0.0, 1.0]))
-    with pytest.raises(ParameterError, match="initial or start_strategy"):
-        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("ni"), initial=ni)
+    with pytest.raises(ParameterError, match="initial_coefficients or start_strategy"):
+        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("ni"), initial_coefficients=ni)
 
 
 def test_hbm_start_on_cli(capsys):

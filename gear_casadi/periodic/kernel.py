@@ -105,7 +105,7 @@ class KernelBinding:
             keep.append(a)
             return a.ctypes.data
 
-        # the gathers of every Galerkin block follow one pattern (built so in _plan): entry k of
+        # the gathers of every Galerkin block follow one pattern (built so in AFTEvaluator._plan): entry k of
         # block a is flat[origin_a + offset[k]] = sums_a[col1[k]] + sums_a[col2[k]]; ordered
         # column-major, the writes are contiguous
         nb = nc * nc
