@@ -258,3 +258,11 @@ def test_solve_orbit_takes_the_old_keyword_initial_with_a_warning():
         old = solve_orbit(system, 3.0, harmonics=6, initial=start.coefficients)
     new = solve_orbit(system, 3.0, harmonics=6, initial_coefficients=start.coefficients)
     np.testing.assert_array_equal(old.coefficients, new.coefficients)
+
+
+def test_the_periodic_package_exports_its_public_names():
+    import gear_casadi.periodic as periodic
+    from gear_casadi.periodic.compiled import compiled_hb_functions
+
+    assert all(hasattr(periodic, name) for name in periodic.__all__)
+    assert periodic.solve_orbit is solve_orbit and periodic.compiled_hb_functions is compiled_hb_functions
