@@ -54,7 +54,7 @@ class BufferedJacobian:
 
 
 class BorderedFallback:
-    """:meth:`~gear_casadi.periodic.harmonic_balance.HarmonicBalanceFunctions.bordered` through the CasADi Jacobian Function."""
+    """``HarmonicBalanceFunctions.bordered`` through the CasADi Jacobian Function."""
 
     def __init__(self, fns):
         n = fns.n_unknowns
@@ -75,8 +75,9 @@ class BorderedFallback:
 class AFTEvaluator:
     """Residual and exact Jacobian of the harmonic-balance equations, linear maps in numpy.
 
-    The same mathematics as the MX graph of :func:`~gear_casadi.periodic.collocation.build_graphs` (whose Functions stay the
-    reference; the tests check one against the other to 1e-12): p, p', p'' synthesised at
+    The same mathematics as the MX graph of :func:`~gear_casadi.periodic.collocation.build_graphs`
+    (whose Functions stay the reference; the tests check one against the other to 1e-12): p, p', p''
+    synthesised at
     the Q samples (one matrix product), the model and its derivatives at every sample in
     one call of ``sample_function`` (compiled C, or CasADi's virtual machine), then
 

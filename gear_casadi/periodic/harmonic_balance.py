@@ -37,9 +37,9 @@ buffers (``AFTEvaluator._numpy_into``; the residual and dS/dLambda written by th
 straight into the bordered system): about 55 us an evaluation at R = 12, 31 us of which the
 model at the 128 samples.  With compiled functions
 (:func:`~gear_casadi.periodic.compiled.compiled_hb_functions`) the same plan runs as one C
-kernel around the generated model (``periodic/_c/bordered.c``, :mod:`gear_casadi.periodic.kernel`: the products as vectorised
-loops, the Galerkin gathers by one block pattern): 15-18 us instead of 35-45 us at R = 12, and
-the continuation's whole Newton corrector (``AFTEvaluator.correct``: evaluations, LAPACK
+kernel around the generated model (``periodic/_c/bordered.c``, :mod:`gear_casadi.periodic.kernel`:
+the products as vectorised loops, the Galerkin gathers by one block pattern): 15-18 us instead of
+35-45 us at R = 12, and the continuation's whole Newton corrector (``AFTEvaluator.correct``: evaluations, LAPACK
 solves through scipy's exported dgesv, the tests of ``continuation._Problem.correct``) is one
 call of the same library.
 
@@ -104,7 +104,8 @@ class HarmonicBalanceFunctions:
     jacobian: ca.Function
     jacobian_theta: ca.Function
     #: the model at every sample, ``(X[N x 3Q], mesh_frequency, theta) -> (Z, U)`` (see
-    #: :func:`~gear_casadi.periodic.collocation.sample_function`); :meth:`evaluate` does the linear maps around it in numpy
+    #: :func:`~gear_casadi.periodic.collocation.sample_function`); :meth:`evaluate` does the linear
+    #: maps around it in numpy
     sample_function: ca.Function | None = None
     sample_layout: tuple = ()
     #: True for :func:`~gear_casadi.periodic.compiled.compiled_hb_functions` (solvers built
