@@ -76,7 +76,8 @@ from gear_casadi.ni.sweep import mesh_frequency_grid, sweep
 from gear_casadi import fourier
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
-from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
+from gear_casadi.periodic.orbit import solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "models" / "al_shyyab_2005.toml"
@@ -301,7 +302,7 @@ def run_auto(system, gc_branch_ref, repeat, ntst=AUTO_NTST):
         N = (ndim - 2) // 2
         t = np.mod(np.arctan2(st[:, 2 * N], st[:, 2 * N + 1]), 2 * np.pi) / L
         i = int(np.argmin(np.abs(gc_branch_ref.mesh_frequency - L)))
-        hb = solve_orbit(system, L, harmonics=HARMONICS, initial=gc_branch_ref.orbit(i))
+        hb = solve_orbit(system, L, harmonics=HARMONICS, initial_coefficients=gc_branch_ref.orbit(i))
         err = np.max(np.abs(st[:, :N] - fourier.evaluate(hb.coefficients, t, L).T))
         print(f"    orbit at Lambda = {L:.3f}: max |p_AUTO - p_gear_casadi| = {err:.1e} "
               f"(smoothing eps = {AUTO_EPS:g})")

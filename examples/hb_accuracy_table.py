@@ -28,7 +28,7 @@ from pathlib import Path
 
 from gear_casadi import load_model
 from gear_casadi.stability.floquet import floquet_multipliers, multiplier_distance
-from gear_casadi.periodic.harmonic_balance import solve_orbit
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.ni.integration import simulate
 from gear_casadi.stability.shooting import orbit_distance, shoot
 
@@ -56,7 +56,7 @@ def main(argv=None) -> int:
         prev = None
         for R in args.harmonics:
             t0 = time.perf_counter()
-            orb = solve_orbit(system, lam, harmonics=R, period_multiple=eta, initial=sim.coefficients)
+            orb = solve_orbit(system, lam, harmonics=R, period_multiple=eta, initial_coefficients=sim.coefficients)
             t_hb = time.perf_counter() - t0
             if not orb.success:
                 print(f"  {R:4d}  HB failed: {orb.message}")

@@ -50,7 +50,7 @@ _EXPORTS = {
     "floquet_multipliers": "stability.floquet", "FloquetResult": "stability.floquet",
     "shoot": "stability.shooting", "ShootingResult": "stability.shooting",
     # harmonic balance and continuation
-    "solve_orbit": "periodic.harmonic_balance", "PeriodicOrbit": "periodic.harmonic_balance",
+    "solve_orbit": "periodic.orbit", "PeriodicOrbit": "periodic.orbit",
     "ContinuationOptions": "periodic.continuation", "continue_branch": "periodic.continuation",
     "frequency_response": "periodic.analysis", "FrequencyResponse": "periodic.analysis",
     "branch_from_orbit": "periodic.analysis", "switch_at_period_doubling": "periodic.analysis",

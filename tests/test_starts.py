@@ -19,7 +19,9 @@ from gear_casadi.model.modelfile import load_model
 from gear_casadi.ni.integration import simulate
 from gear_casadi.periodic import starts
 from gear_casadi.periodic.analysis import frequency_response
-from gear_casadi.periodic.harmonic_balance import hb_functions, newton_solve, residual_norm, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
+from gear_casadi.newton import newton_solve
+from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.results import load_branch, save_branches
 from gear_casadi.stability.shooting import shoot
 
@@ -120,8 +122,8 @@ def test_start_on_choices_pick_and_validate():
         solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("middle"))
     with pytest.raises(ParameterError, match="start_on"):
         solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder([0.0, 1.0]))
-    with pytest.raises(ParameterError, match="initial or start_strategy"):
-        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("ni"), initial=ni)
+    with pytest.raises(ParameterError, match="initial_coefficients or start_strategy"):
+        solve_orbit(system, 0.575, functions=fns, start_strategy=starts.StartLadder("ni"), initial_coefficients=ni)
 
 
 def test_hbm_start_on_cli(capsys):

@@ -11,6 +11,7 @@ import pytest
 from gear_casadi import load_model
 from gear_casadi.errors import ParameterError
 from gear_casadi.ni.lyapunov import cvodes_poincare_samples
+from gear_casadi.ni.periodicity import detect_period_multiple
 from gear_casadi.ni.sweep import classify_poincare, load_sweep, mesh_frequency_grid, sweep
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
@@ -101,6 +102,18 @@ def test_sweep_rejects_bad_options(gear, tmp_path):
         sweep(gear, start=3.0, stop=2.9, step=-0.05, workers=0)
     with pytest.raises(ParameterError, match="progress"):
         sweep(gear, start=3.0, stop=2.9, step=-0.05, progress=42)
+    with pytest.raises(ParameterError, match="max_period_multiple"):
+        sweep(gear, start=3.0, stop=2.9, step=-0.05, max_period_multiple=0)
+
+
+def test_sweep_takes_the_old_keyword_max_period_with_a_warning(gear):
+    kw = dict(start=3.85, stop=3.8, step=-0.05, initial_state=[1.0, 1.0, 0.0, 0.0], transient=20, record=8,
+              lyapunov=False)
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        old = sweep(gear, max_period=2, **kw)
+    new = sweep(gear, max_period_multiple=2, **kw)
+    np.testing.assert_array_equal(old.poincare, new.poincare)
+    assert old.to_dict()["options"] == new.to_dict()["options"]
 
 
 def test_generic_fraction_meters_plug_in(gear):
@@ -206,3 +219,15 @@ def test_fig8_sweep_down_from_4(gear):
     assert ly[2.3] > 0.005 and pm[2.3] is None
     assert pm[2.35] == 20
     assert pm[2.0] == 2
+
+
+def test_period_detection_takes_the_old_keyword_max_period_with_a_warning():
+    series = np.tile(np.array([[0.0, 1.0], [1.0, 0.0]]), (12, 1))
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        assert classify_poincare(series, max_period=4) == classify_poincare(series, max_period_multiple=4) == (2, "2T")
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        old = detect_period_multiple(series, max_period=4)
+    new = detect_period_multiple(series, max_period_multiple=4)
+    assert old == new and new.max_period_multiple == 4
+    with pytest.warns(DeprecationWarning, match="max_period_multiple"):
+        assert new.max_period == 4

@@ -25,7 +25,8 @@ from ..ni.coexistence import coexisting_motions, random_initial_states
 from ..periodic.analysis import frequency_response
 from ..periodic.codim2 import ParameterMap, SpecialPointCurve
 from ..periodic.continuation import ContinuationOptions
-from ..periodic.harmonic_balance import PeriodicOrbit, hb_functions, solve_orbit
+from ..periodic.harmonic_balance import hb_functions
+from ..periodic.orbit import PeriodicOrbit, solve_orbit
 from ..progress import as_meter
 from ..stability.floquet import FloquetSolver
 

@@ -59,6 +59,7 @@ import numpy as np
 from ..model.system import MechanicalSystem, ParameterLayout
 from ..errors import ConvergenceError, ParameterError
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..progress import TextProgress, as_meter
 from ..limits import check_integration_size, check_mesh_frequency
 from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, remove_leftovers, report_damage
@@ -129,20 +130,21 @@ def motion_label(period_multiple: int | None, lyapunov: float = float("nan")) ->
     return f"{int(period_multiple)}T"
 
 
+@renamed_keywords(max_period="max_period_multiple")
 def classify_poincare(
     samples,
     lyapunov: float = float("nan"),
     *,
-    max_period: int = 64,
+    max_period_multiple: int = 64,
     rtol: float = DEFAULT_PERIOD_RTOL,
     atol: float = DEFAULT_PERIOD_ATOL,
 ) -> tuple[int | None, str]:
-    """Period multiple (None if none <= max_period) and label of a ``(K, n_state)`` Poincare series.
+    """Period multiple (None if none <= max_period_multiple) and label of a ``(K, n_state)`` Poincare series.
 
     The label is ``"mT"``, or without a period ``"chaotic"`` when ``lyapunov`` > 0 and
     ``"aperiodic"`` otherwise.  Raises ParameterError for a malformed series.
     """
-    det = detect_period_multiple(samples, max_period=max_period, rtol=rtol, atol=atol)
+    det = detect_period_multiple(samples, max_period_multiple=max_period_multiple, rtol=rtol, atol=atol)
     return det.period_multiple, motion_label(det.period_multiple, lyapunov)
 
 
@@ -304,7 +306,8 @@ def _run_point(integ, index, lam, x, w, opts: _Options, theta, extra_periods=0) 
     samples = states[-opts.record:]
     if not np.all(np.isfinite(samples)) or (opts.lyapunov and not np.isfinite(lyap)):
         raise ConvergenceError(f"the integration diverged at Lambda = {lam:g} (non-finite state)")
-    det = detect_period_multiple(samples, max_period=opts.max_period, rtol=opts.period_rtol, atol=opts.period_atol)
+    det = detect_period_multiple(samples, max_period_multiple=opts.max_period, rtol=opts.period_rtol,
+                                 atol=opts.period_atol)
     return SweepPoint(
         index=index, mesh_frequency=float(lam), period_multiple=det.period_multiple, lyapunov=lyap,
         mismatch=float(det.mismatch), poincare=samples.copy(), final_state=states[-1].copy(),
@@ -518,6 +521,7 @@ def _assemble(recs: Mapping[int, SweepPoint], grid, meta, *, seconds=0.0, messag
 # ---------------------------------------------------------------------------
 # the sweep
 
+@renamed_keywords(max_period="max_period_multiple")
 def sweep(
     system: MechanicalSystem,
     *,
@@ -530,7 +534,7 @@ def sweep(
     record: int = 64,
     steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
     lyapunov: bool = True,
-    max_period: int = 64,
+    max_period_multiple: int = 64,
     period_rtol: float = DEFAULT_PERIOD_RTOL,
     period_atol: float = DEFAULT_PERIOD_ATOL,
     out_dir: str | Path | None = None,
@@ -547,7 +551,8 @@ def sweep(
     t = 0 of the first step (default: zeros) and a start tangent; the periods
     discarded (``transient``) and recorded (``record``) per step, in Poincare
     periods; RK4 steps per mesh period; whether to compute Lyapunov exponents;
-    the periodicity test's ``max_period``/``period_rtol``/``period_atol``;
+    the periodicity test's ``max_period_multiple``/``period_rtol``/``period_atol`` (``max_period``: the
+    deprecated name of the first);
     ``out_dir`` to write records as they finish and ``resume`` to continue one;
     ``workers`` processes over contiguous chunks; ``prerun`` extra periods at the
     first step of each chunk (default ``transient``); ``progress``: None or a meter
@@ -579,7 +584,7 @@ def sweep(
         record=_check_int(record, "record", 2),
         steps_per_period=_check_int(steps_per_period, "steps_per_period", 4),
         lyapunov=bool(lyapunov),
-        max_period=_check_int(max_period, "max_period", 1),
+        max_period=_check_int(max_period_multiple, "max_period_multiple", 1),
         period_rtol=_check_pos(period_rtol, "period_rtol"),
         period_atol=_check_pos(period_atol, "period_atol"),
         prerun=_check_int(transient if prerun is None else prerun, "prerun", 0),

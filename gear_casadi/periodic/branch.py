@@ -21,7 +21,7 @@ from ..errors import ParameterError
 from .. import fourier
 from ..deprecation import renamed_attribute, renamed_keywords
 from ..storage import jsonable
-from .harmonic_balance import PeriodicOrbit
+from .orbit import PeriodicOrbit
 
 __all__ = ["SPECIAL_KINDS", "Branch", "BranchEnd", "SpecialPoint"]
 

@@ -20,7 +20,7 @@ from ...stability.floquet import monodromy_from_state
 from ...stability.shooting import shoot
 from ..branch import Branch, BranchEnd, SpecialPoint
 from ..certify import CertifyOptions, certify_special_point
-from ..harmonic_balance import PeriodicOrbit
+from ..orbit import PeriodicOrbit
 
 __all__ = ["CERTIFY_ABOVE", "contact_margin", "shooting_check"]
 

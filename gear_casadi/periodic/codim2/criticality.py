@@ -12,7 +12,8 @@ from ...fourier import odd_indices
 from ...model.system import MechanicalSystem
 from ...stability.floquet import FloquetSolver
 from ..continuation import ContinuationOptions, continue_branch
-from ..harmonic_balance import HarmonicBalanceFunctions, embed_coefficients, hb_functions, solve_orbit
+from ..harmonic_balance import HarmonicBalanceFunctions, hb_functions
+from ..orbit import embed_coefficients, solve_orbit
 from .testfunctions import resolved_jacobian
 
 __all__ = ["period_doubling_criticality"]

@@ -17,7 +17,8 @@ from ... import fourier
 from ...errors import ParameterError
 from ...fourier import odd_indices
 from ...model.system import MechanicalSystem
-from ..harmonic_balance import HarmonicBalanceFunctions, galerkin_dm, hb_functions
+from ..harmonic_balance import HarmonicBalanceFunctions, hb_functions
+from ..collocation import galerkin_dm
 from .curve import CURVE_KINDS
 
 __all__ = ["CriticalMatrix", "null_vectors", "resolved_jacobian"]

@@ -22,7 +22,8 @@ from ...errors import ConvergenceError, ParameterError
 from ...progress import as_meter
 from ...stability.floquet import FloquetSolver
 from ..bracket import illinois_update
-from ..harmonic_balance import embed_coefficients, hb_functions, solve_orbit
+from ..harmonic_balance import hb_functions
+from ..orbit import embed_coefficients, solve_orbit
 from .augmented import AugmentedSystem
 from .checks import contact_margin, shooting_check
 from .criticality import period_doubling_criticality
