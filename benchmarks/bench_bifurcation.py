@@ -75,7 +75,7 @@ def main() -> None:
         i = res.at(lam)
         x0 = res.final_state[i - 1]
         t0 = time.perf_counter()
-        ref = cvodes_poincare_samples(system, x0, lam, 364, reltol=1e-10, abstol=1e-12)
+        ref = cvodes_poincare_samples(system, x0, lam, 364, rtol=1e-10, atol=1e-12)
         per_cv.append(time.perf_counter() - t0)
         fs = integ.advance(x0, lam, 364)
         err = np.max(np.abs(fs[-64:] - ref[-64:]))

@@ -30,7 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from gear_casadi import load_model
-from gear_casadi.stability.floquet import FloquetSolver, monodromy_from_state, multiplier_distance, period_of
+from gear_casadi.stability.cvodes import period_of
+from gear_casadi.stability.floquet import FloquetSolver, monodromy_from_state
+from gear_casadi.stability.multipliers import multiplier_distance
 from gear_casadi.periodic.harmonic_balance import solve_orbit
 from gear_casadi.ni.integration import simulate
 from gear_casadi.stability.shooting import shoot
@@ -103,7 +105,7 @@ def main(argv=None) -> int:
         rcc = comp.compute(orb.coefficients, lam)
         rc = cvod.compute(orb.coefficients, lam)
         fine = FloquetSolver(system, period_multiple=eta, harmonics=R, steps=4 * rp.steps).compute(orb.coefficients, lam)
-        true = monodromy_from_state(system, sh.x0, lam, eta, tol=1e-12, integrator="adams")
+        true = monodromy_from_state(system, sh.x0, lam, eta, tol=1e-12, method="adams")
         tp = per_call(lambda: prod.compute(orb.coefficients, lam), args.repeat)
         tcc = per_call(lambda: comp.compute(orb.coefficients, lam), args.repeat)
         tc = per_call(lambda: cvod.compute(orb.coefficients, lam), max(5, args.repeat // 50))
@@ -119,8 +121,8 @@ def main(argv=None) -> int:
     sh = shoot(system, sim.poincare[-1], 3.8, period_multiple=2)
     mu_ref = np.linalg.eigvals(scipy_monodromy(system, sh.x0, 3.8, 2))
     for integrator, tol in (("bdf", 1e-8), ("bdf", 1e-10), ("bdf", 1e-12), ("adams", 1e-10), ("adams", 1e-12)):
-        r = monodromy_from_state(system, sh.x0, 3.8, 2, tol=tol, integrator=integrator)
-        t = per_call(lambda: monodromy_from_state(system, sh.x0, 3.8, 2, tol=tol, integrator=integrator), 10)
+        r = monodromy_from_state(system, sh.x0, 3.8, 2, tol=tol, method=integrator)
+        t = per_call(lambda: monodromy_from_state(system, sh.x0, 3.8, 2, tol=tol, method=integrator), 10)
         print(f"  {integrator:5s} tol {tol:.0e}: |mu - mu_ref| = {multiplier_distance(r.multipliers, mu_ref):.1e}, "
               f"{t * 1e3:6.2f} ms per monodromy")
     return 0

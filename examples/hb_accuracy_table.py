@@ -27,7 +27,8 @@ from pathlib import Path
 
 
 from gear_casadi import load_model
-from gear_casadi.stability.floquet import floquet_multipliers, multiplier_distance
+from gear_casadi.stability.floquet import floquet_multipliers
+from gear_casadi.stability.multipliers import multiplier_distance
 from gear_casadi.periodic.harmonic_balance import solve_orbit
 from gear_casadi.ni.integration import simulate
 from gear_casadi.stability.shooting import orbit_distance, shoot

@@ -16,7 +16,8 @@ from .errors import ParameterError
 __all__ = [
     "DEFAULT_HARMONICS", "EXCITATION_MARGIN", "MAX_MEMORY_BYTES", "MAX_MESH_FREQUENCY", "MAX_PERIOD_MULTIPLE",
     "MAX_PERIODS", "MAX_TOLERANCE", "MIN_TOLERANCE", "check_excited", "check_harmonics", "check_hb_memory",
-    "check_integration_size", "check_mesh_frequency", "check_period_multiple", "check_tolerance",
+    "check_int", "check_integration_size", "check_mesh_frequency", "check_period_multiple", "check_positive",
+    "check_state", "check_theta", "check_tolerance",
     "default_harmonics", "excitation_harmonics", "hb_memory_bytes", "resolve_harmonics",
 ]
 
@@ -51,6 +52,55 @@ EXCITATION_MARGIN = 4
 
 def _gib(n: float) -> str:
     return f"{n / 2**30:.3g} GiB"
+
+
+def check_positive(value, name: str, *, what: str = "a positive number") -> float:
+    """A finite number > 0, as float; ParameterError "<name> must be <what>" otherwise (no range limit)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a positive number, got {value!r}") from None
+    if not math.isfinite(v) or v <= 0:
+        raise ParameterError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
+def check_int(value, name: str, *, minimum: int) -> int:
+    """An integer (not a bool) >= minimum, as int; ParameterError otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if int(value) < minimum:
+        raise ParameterError(f"{name} must be an integer >= {minimum}, got {int(value)}")
+    return int(value)
+
+
+def check_state(system, value, name: str = "initial_state") -> np.ndarray:
+    """A state [p; p'] of a system (``system.n_state`` finite numbers), as a float array; ParameterError otherwise."""
+    n = system.n_state
+    try:
+        x = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be {n} numbers {list(system.state_names)}, got {value!r}") from None
+    if x.shape != (n,):
+        raise ParameterError(f"{name} must be {n} numbers {list(system.state_names)}, got an array of shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ParameterError(f"{name} must be finite, got {x.tolist()}")
+    return x
+
+
+def check_theta(system, theta) -> np.ndarray:
+    """A parameter vector of a system's layout (default ``system.theta``), contiguous floats; ParameterError otherwise."""
+    if theta is None:
+        return np.ascontiguousarray(system.theta, dtype=float)
+    try:
+        th = np.asarray(theta, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ParameterError(f"theta must be {system.layout.size} numbers, got {theta!r}") from None
+    if th.size != system.layout.size:
+        raise ParameterError(f"theta must have {system.layout.size} entries (the system's layout), got {th.size}")
+    if not np.all(np.isfinite(th)):
+        raise ParameterError("theta must be finite")
+    return np.ascontiguousarray(th)
 
 
 def check_mesh_frequency(value, name: str = "mesh_frequency") -> float:

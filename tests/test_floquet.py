@@ -18,22 +18,20 @@ from gear_casadi import load_model
 from gear_casadi import fourier
 from gear_casadi.model.system import MechanicalSystem, ParameterLayout
 from gear_casadi.errors import ParameterError
-from gear_casadi.stability.floquet import (
+from gear_casadi.stability.cvodes import period_of
+from gear_casadi.stability.floquet import FloquetSolver, floquet_multipliers, monodromy_from_state
+from gear_casadi.stability.magnus import expm_batch
+from gear_casadi.stability.multipliers import (
     FOLD,
     NEIMARK_SACKER,
     PERIOD_DOUBLING,
     FloquetResult,
-    FloquetSolver,
-    _expm_batch,
-    _SwitchingRoots,
     critical_multiplier,
-    floquet_multipliers,
-    monodromy_from_state,
-    multiplier_kind,
-    period_of,
-    stability_change,
     crossing_distance,
+    multiplier_kind,
+    stability_change,
 )
+from gear_casadi.stability.switching import SwitchingRoots
 from gear_casadi.stability.shooting import shoot
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
@@ -110,10 +108,10 @@ def eigs(M):
 
 def orbit_coefficients(system, x0, lam, period_multiple, harmonics, samples=2048):
     """Fourier coefficients of the trajectory from x0 over one period (tight CVODES)."""
-    from gear_casadi.stability.floquet import _parameters, _period_integrator
+    from gear_casadi.stability.cvodes import flow_parameters, period_integrator
     P = period_of(system, lam, period_multiple)
-    F = _period_integrator(system.rhs, system.n_state, system.layout.size, 1e-12, "adams", samples)
-    X = np.array(F(x0=x0, p=_parameters(lam, system.theta, P))["xf"])
+    F = period_integrator(system.rhs, system.n_state, system.layout.size, 1e-12, "adams", samples)
+    X = np.array(F(x0=x0, p=flow_parameters(lam, system.theta, P))["xf"])
     X = np.concatenate([x0[:, None], X[:, :-1]], axis=1)
     return fourier.coefficients_from_samples(X[: system.n_dof].T, harmonics)
 
@@ -214,7 +212,7 @@ def test_magnus_sixth_order_convergence():
 def test_batched_exponential_matches_scipy():
     rng = np.random.default_rng(1)
     W = rng.normal(size=(20, 4, 4)) * np.linspace(0.01, 3.0, 20)[:, None, None]
-    E = _expm_batch(W)
+    E = expm_batch(W)
     for k in range(20):
         assert_allclose(E[k], expm(W[k]), rtol=0, atol=1e-12 * np.abs(expm(W[k])).max())
 
@@ -229,7 +227,7 @@ def test_switching_roots_analytic(baseline):
     C = np.zeros((2, 2 * R + 1))
     C[0, 0], C[0, 1] = 1.2, 0.5
     C[1, 0] = 1.5
-    roots = _SwitchingRoots(baseline, R, 64)
+    roots = SwitchingRoots(baseline, R, 64)
     assert roots.affine is not None
     ph = roots.phases(C, baseline.theta)
     expected = np.sort([np.arccos(-0.4), 2 * np.pi - np.arccos(-0.4)])
@@ -425,7 +423,7 @@ def test_bad_input(baseline):
         FloquetSolver(baseline, period_multiple=1, harmonics=4, method="rk4")
     with pytest.raises(ParameterError, match="period_multiple"):
         FloquetSolver(baseline, period_multiple=0, harmonics=4)
-    with pytest.raises(ParameterError, match="x0"):
+    with pytest.raises(ParameterError, match="initial_state"):
         monodromy_from_state(baseline, np.zeros(3), 1.0, 1)
     with pytest.raises(ParameterError, match="index"):
         critical_multiplier(fake([0.5, 0.4, 0.3, 0.2]), index=4)
@@ -438,40 +436,40 @@ def test_bad_input(baseline):
 # ---------------------------------------------------------------------------
 
 def test_transposed_kernels_match_the_plain_ones():
-    from gear_casadi.stability.floquet import _magnus6, _magnus6_t, _ordered_product, _ordered_product_t
+    from gear_casadi.stability.magnus import magnus6, magnus6_t, ordered_product
 
     rng = np.random.default_rng(4)
     K, n = 24, 4
     A = rng.normal(size=(K, 3, n, n))
     h = rng.uniform(0.05, 0.2, K)
-    W = _magnus6(A, h)
-    Wt = _magnus6_t(np.ascontiguousarray(A.transpose(1, 0, 3, 2)), h)
+    W = magnus6(A, h)
+    Wt = magnus6_t(np.ascontiguousarray(A.transpose(1, 0, 3, 2)), h)
     assert_allclose(Wt, W.transpose(0, 2, 1), rtol=0, atol=1e-14 * np.abs(W).max())
-    E = _expm_batch(W)
-    Et = _expm_batch(np.ascontiguousarray(W.transpose(0, 2, 1)), transposed=True)
+    E = expm_batch(W)
+    Et = expm_batch(np.ascontiguousarray(W.transpose(0, 2, 1)), transposed=True)
     assert_allclose(Et, E.transpose(0, 2, 1), rtol=0, atol=1e-13 * np.abs(E).max())
-    M = _ordered_product(E)
-    assert_allclose(_ordered_product_t(Et).T, M, rtol=0, atol=1e-13 * np.abs(M).max())
+    M = ordered_product(E)
+    assert_allclose(ordered_product(Et, transposed=True).T, M, rtol=0, atol=1e-13 * np.abs(M).max())
 
 
 def test_eigen_matches_numpy_eig():
-    from gear_casadi.stability.floquet import _eigen
+    from gear_casadi.stability.multipliers import sorted_eigen
 
     rng = np.random.default_rng(5)
     for _ in range(20):
         M = rng.normal(size=(4, 4))
-        w, V = _eigen(M)
+        w, V = sorted_eigen(M)
         w_np, V_np = np.linalg.eig(M)
         order = np.argsort(-np.abs(w_np), kind="stable")
         assert_allclose(w, w_np[order], rtol=0, atol=1e-13)
         assert_allclose(V, V_np[:, order], rtol=0, atol=1e-12)
-        assert_allclose(_eigen(M, vectors=False)[0], w, rtol=0, atol=0)
+        assert_allclose(sorted_eigen(M, vectors=False)[0], w, rtol=0, atol=0)
 
 
 def test_switching_roots_casadi_iteration_matches_numpy(baseline):
     R = 12
     for compiled in (False, True):
-        roots = _SwitchingRoots(baseline, R, 16 * R, compiled=compiled)
+        roots = SwitchingRoots(baseline, R, 16 * R, compiled=compiled)
         rng = np.random.default_rng(6)
         found = 0
         for _ in range(30):
@@ -535,3 +533,34 @@ def test_a_period_too_long_for_the_product_fails_with_a_message(baseline, compil
     assert np.all(np.isnan(mu))
     # the same solver is fine again at an ordinary frequency
     assert solver.compute(C, 3.0).success
+
+
+def test_monodromy_from_state_old_keywords_warn_and_agree(baseline):
+    x0 = np.concatenate([baseline.static_guess, [0.0, 0.0]])
+    new = monodromy_from_state(baseline, initial_state=x0, mesh_frequency=3.0, method="bdf")
+    with pytest.warns(DeprecationWarning, match="'x0' is deprecated, use 'initial_state'"):
+        old = monodromy_from_state(baseline, x0=x0, mesh_frequency=3.0)
+    assert np.array_equal(old.monodromy, new.monodromy)
+    with pytest.warns(DeprecationWarning, match="'integrator' is deprecated, use 'method'"):
+        old = monodromy_from_state(baseline, x0, 3.0, integrator="bdf")
+    assert np.array_equal(old.monodromy, new.monodromy)
+
+
+def test_one_classification_of_multipliers():
+    from gear_casadi.stability.multipliers import (
+        BRACKET_REAL_TOLERANCE, BRANCH_POINT, classify_crossing, is_stable, n_unstable)
+
+    assert n_unstable([1.2, 1.0, -0.5, np.nan]) == 1
+    assert is_stable([0.5, -0.9]) and not is_stable([1.0 - 1e-10, 0.5]) and not is_stable([np.nan])
+    assert is_stable([1.0 - 1e-10, 0.5], margin=0.0)
+    rows = is_stable(np.array([[0.5, 0.2], [1.1, 0.2]]), margin=0.0, axis=1)
+    assert rows.tolist() == [True, False]
+    assert classify_crossing([0.9, 0.5], [0.8, 0.5]) is None
+    assert classify_crossing([0.9, 0.5], [1.1, 0.5]) == (BRANCH_POINT, 1.1 + 0j)
+    assert classify_crossing([-1.1, 0.5], [-0.9, 0.5])[0] == PERIOD_DOUBLING
+    pair = [1.01 + 0.2j, 1.01 - 0.2j]
+    assert classify_crossing([0.95 + 0.2j, 0.95 - 0.2j], pair)[0] == NEIMARK_SACKER
+    # a pair just off the real axis: real for the continuation's bracket tolerance, complex for a FloquetResult
+    mu = 1.05 + 0.5 * BRACKET_REAL_TOLERANCE * 1j
+    assert classify_crossing([0.9], [mu])[0] == BRANCH_POINT
+    assert multiplier_kind(mu) == NEIMARK_SACKER and multiplier_kind(mu.real) == FOLD

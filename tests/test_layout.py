@@ -16,7 +16,7 @@ PKG = Path(__file__).resolve().parents[1] / "gear_casadi"
 #: rank -> the top-level names (modules or subpackages of gear_casadi) of that layer
 LAYERS = {
     0: ("_equality", "_version", "errors", "deprecation", "interrupt", "progress", "limits", "storage", "native",
-        "fourier"),
+        "lapack", "fourier"),
     1: ("model",),
     2: ("ni", "stability"),
     3: ("periodic",),

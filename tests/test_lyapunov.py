@@ -145,7 +145,7 @@ def test_bad_arguments_name_the_argument(gear, kwargs, match):
     (3.8, [1.0, 1.0, 0.0, 0.0], 2e-6),   # 2T with contact loss: the kinks limit the accuracy
 ])
 def test_fixed_step_poincare_samples_match_cvodes(gear, lam, start, tol):
-    ref = cvodes_poincare_samples(gear, start, lam, 400, reltol=1e-10, abstol=1e-12)
+    ref = cvodes_poincare_samples(gear, start, lam, 400, rtol=1e-10, atol=1e-12)
     fs = fixed_step_integrator(gear).advance(start, lam, 400)
     assert np.max(np.abs(fs[-16:] - ref[-16:])) < tol
 
@@ -179,3 +179,17 @@ def test_compiled_library_is_cached_in_the_configured_directory(gear, tmp_path, 
     integ = fixed_step_integrator(gear, steps_per_period=48)
     assert integ.library is not None and integ.library.parent == tmp_path and integ.library.exists()
     assert len(list(tmp_path.glob("*.so"))) == 1
+
+
+def test_old_tolerance_keywords_warn_and_agree(gear):
+    start = [1.0, 1.0, 0.0, 0.0]
+    new = cvodes_poincare_samples(gear, start, 3.0, 3, rtol=1e-9, atol=1e-11)
+    with pytest.warns(DeprecationWarning, match="'reltol' is deprecated, use 'rtol'"):
+        old = cvodes_poincare_samples(gear, start, 3.0, 3, reltol=1e-9, atol=1e-11)
+    assert np.array_equal(old, new)
+    new = largest_lyapunov_exponent(gear, 3.0, initial_state=start, transient=1, periods=2, method="cvodes",
+                                    rtol=1e-9, atol=1e-11)
+    with pytest.warns(DeprecationWarning, match="'abstol' is deprecated, use 'atol'"):
+        old = largest_lyapunov_exponent(gear, 3.0, initial_state=start, transient=1, periods=2, method="cvodes",
+                                        rtol=1e-9, abstol=1e-11)
+    assert np.array_equal(old.history, new.history)

@@ -12,7 +12,8 @@ from scipy.integrate import solve_ivp
 
 from gear_casadi import load_model
 from gear_casadi.errors import ParameterError
-from gear_casadi.stability.floquet import PERIOD_DOUBLING, multiplier_kind, period_of
+from gear_casadi.stability.cvodes import period_of
+from gear_casadi.stability.multipliers import PERIOD_DOUBLING, multiplier_kind
 from gear_casadi.ni.integration import simulate
 from gear_casadi.stability.shooting import orbit_distance, shoot
 
@@ -81,7 +82,8 @@ def test_shooting_finds_the_unstable_1T_orbit(baseline):
 
 def test_1T_instability_range_matches_the_paper(baseline):
     # Sec. 4.1: the 1T motion is unstable within Lambda in (3.5, 3.92), a period doubling
-    from gear_casadi.stability.floquet import monodromy_from_state, stability_change
+    from gear_casadi.stability.floquet import monodromy_from_state
+    from gear_casadi.stability.multipliers import stability_change
     guess = np.concatenate([baseline.static_guess, [0.0, 0.0]])
     res = {}
     for lam in (3.48, 3.53, 3.90, 3.95):
@@ -132,7 +134,7 @@ def test_orbit_distance_without_contact_loss_is_at_integration_level(baseline):
 
 def test_bad_input(baseline):
     x0 = np.concatenate([baseline.static_guess, [0.0, 0.0]])
-    with pytest.raises(ParameterError, match="x0"):
+    with pytest.raises(ParameterError, match="initial_state"):
         shoot(baseline, np.zeros(3), 3.0)
     with pytest.raises(ParameterError, match="mesh_frequency"):
         shoot(baseline, x0, 0.0)
@@ -169,3 +171,23 @@ def test_cvodes_failures_are_results_and_print_nothing(baseline, capfd):
     # the same calls at sane settings succeed on the first flow map
     sh = shoot(baseline, x0, 3.0)
     assert sh.success and (sh.integrator, sh.flow_tol) == ("adams", 1e-11) and sh.message == "converged"
+
+
+def test_old_keywords_warn_and_agree(baseline):
+    from gear_casadi.stability.shooting import flow_jacobian
+    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    x0 = solve_orbit(baseline, 3.0, harmonics=6).state(0.0)
+    new = shoot(baseline, initial_state=x0, mesh_frequency=3.0, method="adams", multipliers=False)
+    with pytest.warns(DeprecationWarning, match="'x0_guess' is deprecated, use 'initial_state'"):
+        old = shoot(baseline, x0_guess=x0, mesh_frequency=3.0, multipliers=False)
+    assert np.array_equal(old.x0, new.x0)
+    with pytest.warns(DeprecationWarning, match="'integrator' is deprecated, use 'method'"):
+        old = shoot(baseline, x0, 3.0, integrator="adams", multipliers=False)
+    assert np.array_equal(old.x0, new.x0)
+    fj = flow_jacobian(baseline, initial_state=new.x0, mesh_frequency=3.0, method="bdf")
+    with pytest.warns(DeprecationWarning, match="'x0' is deprecated, use 'initial_state'"):
+        old = flow_jacobian(baseline, x0=new.x0, mesh_frequency=3.0)
+    assert np.array_equal(old.monodromy, fj.monodromy)
+    with pytest.warns(DeprecationWarning, match="'integrator' is deprecated, use 'method'"):
+        old = flow_jacobian(baseline, new.x0, 3.0, integrator="bdf")
+    assert np.array_equal(old.parameter_derivative, fj.parameter_derivative)

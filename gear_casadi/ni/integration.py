@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from .. import fourier
+from ..model.flow import flow_integrator, scaled_flow
 from ..model.system import MechanicalSystem, as_system
 from .._equality import ValueEquality
 from ..errors import ParameterError
@@ -126,17 +127,10 @@ def _check_int(name: str, value, *, minimum: int) -> int:
 
 @functools.lru_cache(maxsize=64)
 def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
-    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta]."""
+    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta] (SX inlined for an SX right-hand side)."""
     # Inlining an SX right-hand side into an SX DAE avoids a function call per
     # evaluation (measured ~25% faster than the MX form on the baseline model).
-    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
-    x = sym.sym("x", n_state)
-    tau = sym.sym("tau")
-    lam = sym.sym("mesh_frequency")
-    theta = sym.sym("theta", n_theta)
-    T = 2 * ca.pi / lam
-    ode = T * rhs(x, T * tau, lam, theta)
-    return {"x": x, "t": tau, "p": ca.vertcat(lam, theta), "ode": ode}
+    return scaled_flow(rhs, n_state, n_theta, time="mesh")
 
 
 @functools.lru_cache(maxsize=128)
@@ -149,13 +143,8 @@ def _integrator(rhs: ca.Function, n_state: int, n_theta: int, span: int, n_out: 
     (CasADi Functions hash by identity of the underlying object).
     """
     grid = np.arange(1, n_out + 1) * (span / n_out)
-    opts = {
-        "linear_multistep_method": method,
-        "reltol": rtol,
-        "abstol": atol,
-        "max_num_steps": _MAX_NUM_STEPS,
-    }
-    return ca.integrator("mesh_period_flow", "cvodes", _scaled_dae(rhs, n_state, n_theta), 0.0, grid, opts)
+    return flow_integrator("mesh_period_flow", _scaled_dae(rhs, n_state, n_theta), grid, rtol=rtol, atol=atol,
+                           method=method, max_num_steps=_MAX_NUM_STEPS)
 
 
 def _integrator_for(system: MechanicalSystem, span: int, n_out: int, method: str, rtol: float, atol: float):

@@ -14,7 +14,7 @@ the plain variational equation holds almost everywhere.
 Two implementations:
 
 * ``method="cvodes"``: the augmented system [x; w] integrated by CVODES (Adams,
-  default reltol 1e-10), one call per period -- the accurate reference;
+  default rtol 1e-10), one call per period -- the accurate reference;
 * ``method="fixed_step"``: the compiled RK4 loop of :mod:`gear_casadi.fixed_step`
   (the exact tangent of the discrete map), 10-50x faster; the one the sweeps use.
 
@@ -35,8 +35,11 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..errors import ConvergenceError, ParameterError
 from ..interrupt import guard
+from ..limits import check_int, check_positive
+from ..model.flow import flow_integrator, scaled_flow
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 
 __all__ = [
@@ -90,6 +93,7 @@ def exponent_from_growth(log_growth, mesh_frequency: float, excitation_period: i
     return float(np.mean(g) / P)
 
 
+@renamed_keywords(reltol="rtol", abstol="atol")
 def largest_lyapunov_exponent(
     system: MechanicalSystem,
     mesh_frequency: float,
@@ -100,8 +104,8 @@ def largest_lyapunov_exponent(
     periods: int = 64,
     method: str = "fixed_step",
     steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
-    reltol: float = 1e-10,
-    abstol: float = 1e-12,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
     theta=None,
 ) -> LyapunovResult:
     """Largest Lyapunov exponent of the attractor reached from ``initial_state``.
@@ -116,9 +120,9 @@ def largest_lyapunov_exponent(
         raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
     if method not in _METHODS:
         raise ParameterError(f"method must be one of {', '.join(_METHODS)}, got {method!r}")
-    lam = _positive(mesh_frequency, "mesh_frequency")
-    transient = _count(transient, "transient", minimum=0)
-    periods = _count(periods, "periods", minimum=1)
+    lam = check_positive(mesh_frequency, "mesh_frequency", what="a positive finite number")
+    transient = check_int(transient, "transient", minimum=0)
+    periods = check_int(periods, "periods", minimum=1)
     x0 = _vector(initial_state, system.n_state, "initial_state")
     w0 = default_tangent(system.n_state) if tangent is None else _vector(tangent, system.n_state, "tangent")
     if np.linalg.norm(w0) == 0:
@@ -130,9 +134,9 @@ def largest_lyapunov_exponent(
         run = integ.advance_tangent(x0, w0, lam, transient + periods, theta=th)
         states, growth, w = run.states, run.log_growth, run.tangent
     else:
-        _positive(reltol, "reltol")
-        _positive(abstol, "abstol")
-        F = _cvodes_variational(system, float(reltol), float(abstol))
+        check_positive(rtol, "rtol", what="a positive finite number")
+        check_positive(atol, "atol", what="a positive finite number")
+        F = _cvodes_variational(system, float(rtol), float(atol))
         n = system.n_state
         p = np.r_[lam, th]
         x, w = x0.copy(), w0 / np.linalg.norm(w0)
@@ -161,14 +165,15 @@ def largest_lyapunov_exponent(
     )
 
 
+@renamed_keywords(reltol="rtol", abstol="atol")
 def cvodes_poincare_samples(
     system: MechanicalSystem,
     initial_state,
     mesh_frequency: float,
     periods: int,
     *,
-    reltol: float = 1e-10,
-    abstol: float = 1e-12,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
     theta=None,
 ) -> np.ndarray:
     """States at the Poincare sections t = k P, k = 1..periods, by CVODES (the accuracy reference).
@@ -176,11 +181,12 @@ def cvodes_poincare_samples(
     Returns a ``(periods, n_state)`` array.  Raises ParameterError on bad
     input, ConvergenceError if CVODES fails.
     """
-    lam = _positive(mesh_frequency, "mesh_frequency")
-    periods = _count(periods, "periods", minimum=1)
+    lam = check_positive(mesh_frequency, "mesh_frequency", what="a positive finite number")
+    periods = check_int(periods, "periods", minimum=1)
     x = _vector(initial_state, system.n_state, "initial_state")
     th = system.theta if theta is None else _vector(theta, np.size(system.theta), "theta")
-    F = _cvodes_plain(system, _positive(reltol, "reltol"), _positive(abstol, "abstol"), periods)
+    F = _cvodes_plain(system, check_positive(rtol, "rtol", what="a positive finite number"),
+                      check_positive(atol, "atol", what="a positive finite number"), periods)
     try:
         with guard():
             X = np.asarray(F(x0=x, p=np.r_[lam, th])["xf"])
@@ -193,37 +199,27 @@ def cvodes_poincare_samples(
 # CVODES graphs, built once per system structure and tolerance
 
 _LOCK = threading.Lock()
-
-
-def _scaled_ode(system: MechanicalSystem):
-    n = system.n_state
-    x = ca.MX.sym("x", n)
-    tau = ca.MX.sym("tau")  # time in mesh periods
-    p = ca.MX.sym("p", 1 + int(np.size(system.theta)))
-    lam, th = p[0], p[1:]
-    T = 2 * np.pi / lam
-    return x, tau, p, T * system.rhs(x, tau * T, lam, th)
+#: CVODES steps per output interval (one excitation period, or several at small Lambda).
+_MAX_NUM_STEPS = 200_000
 
 
 @functools.lru_cache(maxsize=16)
-def _cvodes_variational_cached(rhs_key, system_holder, reltol, abstol):
+def _cvodes_variational_cached(rhs_key, system_holder, rtol, atol):
     system = system_holder.system
-    n = system.n_state
-    x, tau, p, f = _scaled_ode(system)
-    w = ca.MX.sym("w", n)
-    dae = {"x": ca.vertcat(x, w), "t": tau, "p": p, "ode": ca.vertcat(f, ca.jtimes(f, x, w))}
-    opts = {"reltol": reltol, "abstol": abstol, "linear_multistep_method": "adams", "max_num_steps": 200000}
-    return ca.integrator("lyapunov_cvodes", "cvodes", dae, 0.0, float(system.excitation_period), opts)
+    # time in mesh periods, p = [Lambda; theta]; the tangent w' = (df/dx) w alongside (an MX graph)
+    dae = scaled_flow(system.rhs, system.n_state, int(np.size(system.theta)), time="mesh", variational="tangent",
+                      symbolic=ca.MX)
+    return flow_integrator("lyapunov_cvodes", dae, float(system.excitation_period), rtol=rtol, atol=atol,
+                           method="adams", max_num_steps=_MAX_NUM_STEPS)
 
 
 @functools.lru_cache(maxsize=16)
-def _cvodes_plain_cached(rhs_key, system_holder, reltol, abstol, periods):
+def _cvodes_plain_cached(rhs_key, system_holder, rtol, atol, periods):
     system = system_holder.system
-    x, tau, p, f = _scaled_ode(system)
-    dae = {"x": x, "t": tau, "p": p, "ode": f}
+    dae = scaled_flow(system.rhs, system.n_state, int(np.size(system.theta)), time="mesh", symbolic=ca.MX)
     grid = [float(system.excitation_period * k) for k in range(1, periods + 1)]
-    opts = {"reltol": reltol, "abstol": abstol, "linear_multistep_method": "adams", "max_num_steps": 200000}
-    return ca.integrator("poincare_cvodes", "cvodes", dae, 0.0, grid, opts)
+    return flow_integrator("poincare_cvodes", dae, grid, rtol=rtol, atol=atol, method="adams",
+                           max_num_steps=_MAX_NUM_STEPS)
 
 
 class _Holder:
@@ -240,30 +236,14 @@ class _Holder:
         return isinstance(other, _Holder) and self.key == other.key and self.system.rhs is other.system.rhs
 
 
-def _cvodes_variational(system, reltol, abstol):
+def _cvodes_variational(system, rtol, atol):
     with _LOCK:
-        return _cvodes_variational_cached(id(system.rhs), _Holder(system), reltol, abstol)
+        return _cvodes_variational_cached(id(system.rhs), _Holder(system), rtol, atol)
 
 
-def _cvodes_plain(system, reltol, abstol, periods):
+def _cvodes_plain(system, rtol, atol, periods):
     with _LOCK:
-        return _cvodes_plain_cached(id(system.rhs), _Holder(system), reltol, abstol, periods)
-
-
-def _positive(x, name) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a positive number, got {x!r}") from None
-    if not np.isfinite(v) or v <= 0:
-        raise ParameterError(f"{name} must be a positive finite number, got {x!r}")
-    return v
-
-
-def _count(k, name, *, minimum) -> int:
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {k!r}")
-    return int(k)
+        return _cvodes_plain_cached(id(system.rhs), _Holder(system), rtol, atol, periods)
 
 
 def _vector(x, n, name) -> np.ndarray:

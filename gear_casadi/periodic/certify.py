@@ -70,6 +70,7 @@ from ..errors import ParameterError
 from .bracket import illinois_update
 from ..model.system import MechanicalSystem, as_system, theta_index
 from .branch import Branch, SpecialPoint
+from ..stability.multipliers import BRANCH_POINT, LOCATED_REAL_TOLERANCE, multiplier_kind, n_unstable
 from ..stability.shooting import FLOW_TOL, SHOOTING_TOL, flow_jacobian
 
 __all__ = ["Certification", "CertifyOptions", "branch_distance", "certify_branch", "certify_special_point",
@@ -191,9 +192,7 @@ def _critical(kind: str, mu: np.ndarray, rank: int) -> tuple[str, complex]:
         return "fold", complex(mu[int(np.argmin(np.abs(mu - 1.0)))])
     m = complex(_sorted(mu)[rank])
     m = m.conjugate() if m.imag < 0 else m
-    if abs(m.imag) > 1e-6 * max(1.0, abs(m)):
-        return "neimark-sacker", m
-    return ("branch-point" if m.real > 0 else "period-doubling"), m
+    return multiplier_kind(m, real_tol=LOCATED_REAL_TOLERANCE, plus_one=BRANCH_POINT), m
 
 
 def _target_distance(kind: str, mu: complex) -> float:
@@ -209,17 +208,13 @@ def _fmt(mu: complex) -> str:
     return f"{mu.real:.6g}" if abs(mu.imag) < 5e-7 else f"{mu.real:.6g}{mu.imag:+.6g}i"
 
 
-def _n_unstable(m) -> int:
-    return int(np.sum(np.abs(np.asarray(m)) > 1.0))
-
-
 def _rank(branch: Branch, point: SpecialPoint) -> int:
     """The position (moduli sorted descending) of the multiplier that crosses at a NS point."""
     i = min(max(point.index, 1), len(branch) - 1)
     m0, m1 = branch.multipliers[i - 1], branch.multipliers[i]
     if not (np.all(np.isfinite(m0)) and np.all(np.isfinite(m1))):
         return 0
-    return max(_n_unstable(m0), _n_unstable(m1), 1) - 1
+    return max(n_unstable(m0), n_unstable(m1), 1) - 1
 
 
 def _theta_index(system: MechanicalSystem, parameter: str) -> int | None:
@@ -252,7 +247,7 @@ class _Curve:
         # a failing CVODES run is retried with other settings and, failing those, reported quietly
         fj = flow_jacobian(self.system, x, lam, period_multiple=self.eta, theta=th,
                            parameter_index=self.index, flow_tol=self.opts.flow_tol,
-                           integrator=self.opts.integrator)
+                           method=self.opts.integrator)
         if not fj.success or not (np.all(np.isfinite(fj.monodromy)) and np.all(np.isfinite(fj.xf))):
             return None
         G = fj.xf - x

@@ -52,7 +52,10 @@ from .harmonic_balance import (
     newton_solve,
     residual_norm,
 )
-from ..stability.floquet import FloquetSolver, multiplier_distance
+from ..lapack import lapack_routine
+from ..stability.floquet import FloquetSolver
+from ..stability.multipliers import BRACKET_REAL_TOLERANCE, BRANCH_POINT, BRANCH_STABILITY_MARGIN, classify_crossing, \
+    is_stable, multiplier_distance, multiplier_kind, n_unstable
 from ..progress import as_meter
 from .._equality import ValueEquality
 from .branch import Branch, BranchEnd, SpecialPoint
@@ -297,22 +300,13 @@ class _Problem:
         return y, nrm, it, ok, (np.asfortranarray(M) if ok else None)
 
 
-_DGESV = []
-
-
 def _solve(M: np.ndarray, b: np.ndarray):
     """x with M x = b by LU (LAPACK dgesv, in place when M is column-major); None if singular.
 
     M and b may be overwritten.  scipy's LAPACK wrapper is used when scipy is installed (it
     solves a column-major M without copying), else numpy's.
     """
-    if not _DGESV:
-        try:
-            from scipy.linalg.lapack import dgesv
-        except ImportError:  # scipy is optional
-            dgesv = None
-        _DGESV.append(dgesv)
-    dgesv = _DGESV[0]
+    dgesv = lapack_routine("dgesv")
     if dgesv is not None:
         _, _, x, info = dgesv(M, b, overwrite_a=1, overwrite_b=1)
         return x if info == 0 else None
@@ -320,31 +314,6 @@ def _solve(M: np.ndarray, b: np.ndarray):
         return np.linalg.solve(M, b)
     except np.linalg.LinAlgError:
         return None
-
-
-def _n_unstable(m) -> int:
-    return int(np.sum(np.abs(np.asarray(m)) > 1.0))
-
-
-def _crossing_multiplier(m0, m1):
-    """The multiplier that crossed between two points, taken on the more unstable side.
-
-    Returns None when the number of multipliers outside the unit circle is the
-    same.  On the unstable side the crossing one is the outside multiplier
-    closest to the circle (multipliers are sorted by decreasing modulus).
-    """
-    n0, n1 = _n_unstable(m0), _n_unstable(m1)
-    if n0 == n1:
-        return None
-    hi = np.asarray(m1 if n1 > n0 else m0)
-    order = np.argsort(-np.abs(hi))
-    return complex(hi[order[max(n0, n1) - 1]])
-
-
-def _kind(mu: complex) -> str:
-    if abs(mu.imag) > 1e-3 * max(1.0, abs(mu)):
-        return "neimark-sacker"
-    return "branch-point" if mu.real > 0 else "period-doubling"
 
 
 def continue_branch(
@@ -791,13 +760,13 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
     m0, m1 = pts_mult[-2], pts_mult[-1]
     if m0 is None or m1 is None:
         return
-    mu_cross = _crossing_multiplier(m0, m1)
-    if mu_cross is None:
+    crossing = classify_crossing(m0, m1)
+    if crossing is None:
         return
-    kind = _kind(mu_cross)
-    if kind == "branch-point" and fold:
+    kind, mu_cross = crossing
+    if kind == BRANCH_POINT and fold:
         return  # the +1 crossing is the fold already recorded
-    rank = max(_n_unstable(m0), _n_unstable(m1)) - 1
+    rank = max(n_unstable(m0), n_unstable(m1)) - 1
 
     def test(y, t, m):
         # the rank-th largest modulus minus one: continuous along the branch, and its
@@ -807,7 +776,8 @@ def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials,
 
     y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab, test(y0, t0, m0), test(y1, t1, m1))
     mu, v = _nearest(m_sp, vec_sp, mu_cross)
-    kind = _kind(mu) if abs(abs(mu) - 1.0) < 0.05 else kind
+    if abs(abs(mu) - 1.0) < 0.05:  # the located multiplier, with the tolerance of classify_crossing
+        kind = multiplier_kind(mu, real_tol=BRACKET_REAL_TOLERANCE, plus_one=BRANCH_POINT)
     check = None
     if cvodes is not None and m_sp is not None:
         mc = cvodes(y_sp)
@@ -957,7 +927,7 @@ def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, suc
         lam = np.full(len(Y), prob.fixed_mesh_frequency)
     if all(m is not None for m in pts_mult):
         mult = np.array(pts_mult, dtype=complex)
-        stable = np.all(np.abs(mult) < 1.0, axis=1)
+        stable = is_stable(mult, margin=BRANCH_STABILITY_MARGIN, axis=1)
     else:
         # not computed: NaN multipliers, and no stability at all rather than "unstable everywhere"
         mult = np.full((len(Y), 2 * N), np.nan + 0j)

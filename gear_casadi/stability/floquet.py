@@ -78,410 +78,27 @@ crashing.  Parallelise over processes.
 
 from __future__ import annotations
 
-import contextlib
-import functools
-import io
 import math
-import re
 import threading
-from dataclasses import dataclass, field, replace
 
-import casadi as ca
 import numpy as np
 
 from ..model.system import MechanicalSystem
-from .._equality import ValueEquality
 from ..errors import ParameterError
+from ..deprecation import renamed_keywords
+from ..limits import check_int, check_positive
 from ..native import resolve_compiled
-from ..interrupt import guard
+from .cvodes import CVODES_METHOD, CVODES_TOL, check_cvodes_method, check_orbit_start, check_system, cvodes_monodromy, \
+    period_of
+from .magnus import MIN_STEPS, JacobianBatch, ProductFailure, bucket_steps, expm_batch, magnus6_t, \
+    max_inf_norm_t, node_jacobian_functions, ordered_product, steps_needed
+from .multipliers import FloquetResult, failed_result, result_from_monodromy, sorted_eigen
+from .product import FOLD_SQUARINGS, FoldBatch, product_driver, product_fold_functions
+from .switching import SwitchingRoots, smooth_pieces
 
-__all__ = [
-    "CriticalMultiplier",
-    "FOLD",
-    "FloquetResult",
-    "FloquetSolver",
-    "KINDS",
-    "METHODS",
-    "NEIMARK_SACKER",
-    "PERIOD_DOUBLING",
-    "STABILITY_TOLERANCE",
-    "StabilityChange",
-    "critical_multiplier",
-    "crossing_distance",
-    "multiplier_distance",
-    "floquet_multipliers",
-    "monodromy_from_state",
-    "multiplier_kind",
-    "period_of",
-    "stability_change",
-]
+__all__ = ["FloquetSolver", "METHODS", "floquet_multipliers", "monodromy_from_state"]
 
 METHODS = ("product", "cvodes")
-FOLD = "fold"
-PERIOD_DOUBLING = "period-doubling"
-NEIMARK_SACKER = "neimark-sacker"
-KINDS = (FOLD, PERIOD_DOUBLING, NEIMARK_SACKER)
-
-#: ``FloquetResult.stable`` requires every ``|mu| < 1 - STABILITY_TOLERANCE``.
-STABILITY_TOLERANCE = 1e-9
-#: A multiplier counts as real when ``|Im mu| <= REAL_TOLERANCE * max(1, |mu|)``.
-#: numpy returns exactly real eigenvalues for real ones; the tolerance only
-#: absorbs a pair that has just split off the real axis.
-REAL_TOLERANCE = 1e-7
-
-#: Default CVODES settings of the monodromy.  Measured on the 2T orbit of the
-#: baseline model at Lambda = 3.8 (contact loss) against DOP853 at rtol 1e-12:
-#: BDF at 1e-10 gives ~5e-9 in the multipliers (~7 ms); Adams at 1e-10 only
-#: ~1e-7, Adams at 1e-12 ~3e-9 (~5 ms).
-CVODES_TOL = 1e-10
-CVODES_METHOD = "bdf"
-_CVODES_METHODS = ("adams", "bdf")
-_MAX_NUM_STEPS = 500_000
-
-# Step rule of the automatic "product" step count: h * max(rho, Lambda) <= 0.3,
-# where rho = sqrt(max ||A(t)^2||_inf) bounds the fastest local rate of the
-# variational equation and Lambda that of the excitation.  Measured on the
-# baseline model in contact (1T to 8T, Lambda 0.3-4, against DOP853 at rtol
-# 1e-13): relative error of M below 4e-8, of the multipliers below 3e-8.
-_STEP_RATE = 0.3
-_MIN_STEPS = 16
-# At most this many Magnus steps over one period (~2 GB of work arrays for 2N = 4): an orbit whose
-# period asks for more (a mesh frequency near 0) fails with a message instead of exhausting memory.
-_MAX_PRODUCT_STEPS = 1 << 20
-_GAUSS = np.array([0.5 - math.sqrt(15.0) / 10.0, 0.5, 0.5 + math.sqrt(15.0) / 10.0])
-
-# CVODES is not thread safe (measured: concurrent calls crash).
-_CVODES_LOCK = threading.RLock()
-
-
-# ---------------------------------------------------------------------------
-# Results
-# ---------------------------------------------------------------------------
-
-@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
-class CriticalMultiplier(ValueEquality):
-    """One multiplier with its type and eigenvector.
-
-    ``kind`` is :data:`FOLD` (real, positive: crosses at +1), :data:`PERIOD_DOUBLING`
-    (real, negative: crosses at -1) or :data:`NEIMARK_SACKER` (complex pair).
-    On a branch followed by arclength, a +1 crossing is a fold when the branch
-    turns back in the parameter and a branch point otherwise.
-    """
-
-    value: complex
-    kind: str
-    eigenvector: np.ndarray
-    index: int
-
-    @property
-    def modulus(self) -> float:
-        return float(abs(self.value))
-
-    @property
-    def distance(self) -> float:
-        """``|mu| - 1``: negative inside the unit circle."""
-        return self.modulus - 1.0
-
-
-@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
-class FloquetResult(ValueEquality):
-    """Monodromy matrix and Floquet multipliers of one periodic orbit.
-
-    Attributes
-    ----------
-    multipliers : (2N,) complex array
-        Eigenvalues of the monodromy, sorted by modulus, largest first.
-    monodromy : (2N, 2N) array
-        ``M = X(P)``, state ordered as x = [p; p'].
-    eigenvectors : (2N, 2N) complex array
-        Column j belongs to ``multipliers[j]`` (unit 2-norm).
-    method : str
-        ``"product"`` or ``"cvodes"``.
-    success, message :
-        False (with NaN arrays) when the monodromy could not be computed.
-    period : float
-        P, the period of the orbit in dimensionless time.
-    mesh_frequency : float
-        Lambda.
-    period_multiple : int
-        eta.
-    steps : int
-        Magnus steps over the period ("product"); 0 for "cvodes".
-    switching_times : array
-        Times in [0, P) where a switching function changes sign along the orbit
-        ("product"; empty for "cvodes").
-    """
-
-    multipliers: np.ndarray
-    monodromy: np.ndarray
-    eigenvectors: np.ndarray
-    method: str
-    success: bool
-    message: str
-    period: float = math.nan
-    mesh_frequency: float = math.nan
-    period_multiple: int = 1
-    steps: int = 0
-    switching_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-    @property
-    def moduli(self) -> np.ndarray:
-        return np.abs(self.multipliers)
-
-    @property
-    def max_multiplier(self) -> float:
-        """Largest ``|mu|`` (NaN after a failure)."""
-        return float(np.max(np.abs(self.multipliers))) if self.success else math.nan
-
-    @property
-    def n_unstable(self) -> int:
-        """Number of multipliers with ``|mu| > 1``."""
-        return int(np.sum(np.abs(self.multipliers) > 1.0)) if self.success else 0
-
-    @property
-    def stable(self) -> bool:
-        """True when every ``|mu| < 1 - STABILITY_TOLERANCE`` (False after a failure)."""
-        return bool(self.success and np.all(np.abs(self.multipliers) < 1.0 - STABILITY_TOLERANCE))
-
-    @property
-    def critical(self) -> CriticalMultiplier | None:
-        """The largest multiplier (the one that decides stability)."""
-        return critical_multiplier(self)
-
-
-def _failed(n: int, method: str, message: str, **kw) -> FloquetResult:
-    nan = np.full(n, np.nan + 0j)
-    return FloquetResult(
-        multipliers=nan, monodromy=np.full((n, n), np.nan), eigenvectors=np.full((n, n), np.nan + 0j),
-        method=method, success=False, message=message, **kw,
-    )
-
-
-def _from_monodromy(M: np.ndarray, method: str, **kw) -> FloquetResult:
-    n = M.shape[0]
-    if not np.isfinite(M).all():
-        return _failed(n, method, "the monodromy matrix is not finite", **kw)
-    w, V = _eigen(M)
-    return FloquetResult(multipliers=w, monodromy=M, eigenvectors=V, method=method, success=True, message="ok", **kw)
-
-
-# ---------------------------------------------------------------------------
-# Classification of multipliers and of stability changes
-# ---------------------------------------------------------------------------
-
-def multiplier_distance(a, b) -> float:
-    """Largest distance between two multiplier sets, matched greedily nearest first.
-
-    Takes two equally long sequences of complex multipliers; returns the worst
-    ``|a_i - b_j|`` over the matched pairs.
-    """
-    rest = list(b)
-    worst = 0.0
-    for mu in a:
-        j = int(np.argmin([abs(mu - x) for x in rest]))
-        worst = max(worst, abs(mu - rest[j]))
-        rest.pop(j)
-    return worst
-
-
-def multiplier_kind(mu: complex, *, real_tol: float = REAL_TOLERANCE) -> str:
-    """Crossing type of a multiplier: :data:`FOLD`, :data:`PERIOD_DOUBLING` or :data:`NEIMARK_SACKER`.
-
-    Takes a multiplier; returns the kind it would have if it crossed the unit
-    circle where it is (real positive: +1, real negative: -1, complex: a pair).
-    """
-    mu = complex(mu)
-    if abs(mu.imag) > real_tol * max(1.0, abs(mu)):
-        return NEIMARK_SACKER
-    return FOLD if mu.real > 0 else PERIOD_DOUBLING
-
-
-def _check_index(result: FloquetResult, index) -> int:
-    n = len(result.multipliers)
-    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not 0 <= index < n:
-        raise ParameterError(f"index must be an integer in [0, {n - 1}], got {index!r}")
-    return int(index)
-
-
-def critical_multiplier(result: FloquetResult, index: int = 0) -> CriticalMultiplier | None:
-    """One multiplier of a result with its crossing type and eigenvector.
-
-    Takes a :class:`FloquetResult` and an index into its multipliers (sorted
-    by modulus, largest first; 0, the default, is the multiplier that decides
-    stability).  Returns a :class:`CriticalMultiplier`, or None when the
-    result failed.  Raises ParameterError for an index out of range.
-    """
-    i = _check_index(result, index)
-    if not result.success:
-        return None
-    mu = complex(result.multipliers[i])
-    return CriticalMultiplier(value=mu, kind=multiplier_kind(mu), eigenvector=result.eigenvectors[:, i].copy(), index=i)
-
-
-def crossing_distance(result: FloquetResult, index: int = 0) -> float:
-    """Signed distance ``|mu_index| - 1`` of the index-th largest multiplier to the unit circle.
-
-    The function a continuation brackets and refines (bisection or secant along
-    the branch) to locate a stability change reported by :func:`stability_change`:
-    pass its ``index``.  Sorted moduli are continuous in the orbit, so this
-    stays defined and continuous through a collision of two real multipliers
-    into a complex pair (as at the edge of a parametric-instability tongue),
-    and it changes sign exactly where the number of unstable multipliers goes
-    from ``index`` to more.  NaN when the result failed.
-    """
-    i = _check_index(result, index)
-    return float(abs(result.multipliers[i])) - 1.0 if result.success else math.nan
-
-
-@dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
-class StabilityChange(ValueEquality):
-    """How stability changed between two neighbouring orbits (``before`` -> ``after``).
-
-    Attributes
-    ----------
-    changed : bool
-        The number of multipliers outside the unit circle differs.
-    kind : str or None
-        :data:`FOLD`, :data:`PERIOD_DOUBLING`, :data:`NEIMARK_SACKER`, or
-        ``"multiple"`` when several real multipliers crossed at once; None if
-        nothing changed.
-    direction : str or None
-        ``"lost"`` (more unstable multipliers after), ``"gained"`` (fewer), None.
-    unstable_before, unstable_after : int
-        Numbers of multipliers with ``|mu| > 1``.
-    index : int
-        Position (modulus descending) of the first crossing multiplier: the
-        smaller of the two counts.  Pass it to :func:`crossing_distance`.
-    multiplier_before, multiplier_after : complex or None
-        The multiplier at ``index`` on either side (Im >= 0 for a pair).
-    eigenvector_after : array or None
-        Its eigenvector after the change.
-    distance_before, distance_after : float
-        :func:`crossing_distance` on either side; of opposite signs.
-    """
-
-    changed: bool
-    kind: str | None
-    direction: str | None
-    unstable_before: int
-    unstable_after: int
-    index: int = 0
-    multiplier_before: complex | None = None
-    multiplier_after: complex | None = None
-    eigenvector_after: np.ndarray | None = None
-    distance_before: float = math.nan
-    distance_after: float = math.nan
-
-
-def _upper(result: FloquetResult, i: int) -> int:
-    """Of a conjugate pair at positions i, i+1 (equal moduli), the one with Im >= 0."""
-    m = result.multipliers
-    if i + 1 < len(m) and m[i].imag < 0 and abs(m[i + 1] - np.conj(m[i])) <= 1e-12 * max(1.0, abs(m[i])):
-        return i + 1
-    return i
-
-
-def stability_change(before: FloquetResult, after: FloquetResult) -> StabilityChange:
-    """Whether and how stability changed between two neighbouring branch points.
-
-    Takes the FloquetResults of two neighbouring orbits.  A change is a change
-    in the number of multipliers with ``|mu| > 1``; the crossing multipliers
-    are the smallest unstable ones on the more unstable side, and their type
-    gives ``kind``.  Returns a :class:`StabilityChange`.  Raises ParameterError
-    if either result failed or their sizes differ.
-    """
-    for name, r in (("before", before), ("after", after)):
-        if not isinstance(r, FloquetResult):
-            raise ParameterError(f"{name} must be a FloquetResult, got {type(r).__name__}")
-        if not r.success:
-            raise ParameterError(f"{name} is a failed FloquetResult ({r.message})")
-    if len(before.multipliers) != len(after.multipliers):
-        raise ParameterError(
-            f"before and after must have the same number of multipliers, got "
-            f"{len(before.multipliers)} and {len(after.multipliers)}")
-    nb, na = before.n_unstable, after.n_unstable
-    if nb == na:
-        return StabilityChange(changed=False, kind=None, direction=None, unstable_before=nb, unstable_after=na)
-    hi = after if na > nb else before
-    n_lo, n_hi = min(nb, na), max(nb, na)
-    kinds = [multiplier_kind(mu) for mu in hi.multipliers[n_lo:n_hi]]
-    if NEIMARK_SACKER in kinds:
-        kind = NEIMARK_SACKER
-    elif len(kinds) == 1:
-        kind = kinds[0]
-    else:  # several real multipliers crossed between the two points
-        kind = "multiple"
-    ib, ia = _upper(before, n_lo), _upper(after, n_lo)
-    return StabilityChange(
-        changed=True, kind=kind, direction="lost" if na > nb else "gained",
-        unstable_before=nb, unstable_after=na, index=n_lo,
-        multiplier_before=complex(before.multipliers[ib]), multiplier_after=complex(after.multipliers[ia]),
-        eigenvector_after=after.eigenvectors[:, ia].copy(),
-        distance_before=crossing_distance(before, n_lo), distance_after=crossing_distance(after, n_lo),
-    )
-
-
-# ---------------------------------------------------------------------------
-# Argument checks
-# ---------------------------------------------------------------------------
-
-def _check_system(system) -> MechanicalSystem:
-    if not isinstance(system, MechanicalSystem):
-        raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
-    return system
-
-
-def _check_frequency(value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"mesh_frequency must be a positive number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise ParameterError(f"mesh_frequency must be a positive number, got {value!r}")
-    return v
-
-
-def _check_int(name: str, value, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _check_tol(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a positive number, got {value!r}") from None
-    if not math.isfinite(v) or v <= 0:
-        raise ParameterError(f"{name} must be a positive number, got {value!r}")
-    return v
-
-
-def _check_theta(system: MechanicalSystem, theta) -> np.ndarray:
-    if theta is None:
-        return np.ascontiguousarray(system.theta, dtype=float)
-    try:
-        th = np.asarray(theta, dtype=float).ravel()
-    except (TypeError, ValueError):
-        raise ParameterError(f"theta must be {system.layout.size} numbers, got {theta!r}") from None
-    if th.size != system.layout.size:
-        raise ParameterError(f"theta must have {system.layout.size} entries (the system's layout), got {th.size}")
-    if not np.all(np.isfinite(th)):
-        raise ParameterError("theta must be finite")
-    return np.ascontiguousarray(th)
-
-
-def _check_state(system: MechanicalSystem, x0) -> np.ndarray:
-    n = system.n_state
-    try:
-        x = np.asarray(x0, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"x0 must be {n} numbers {list(system.state_names)}, got {x0!r}") from None
-    if x.shape != (n,):
-        raise ParameterError(f"x0 must be {n} numbers {list(system.state_names)}, got an array of shape {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ParameterError(f"x0 must be finite, got {x.tolist()}")
-    return x
 
 
 def _check_method(method) -> str:
@@ -490,1324 +107,26 @@ def _check_method(method) -> str:
     return method
 
 
-def _check_cvodes_method(value) -> str:
-    if value not in _CVODES_METHODS:
-        raise ParameterError(f"integrator must be 'adams' or 'bdf', got {value!r}")
-    return value
-
-
-def period_of(system: MechanicalSystem, mesh_frequency: float, period_multiple: int) -> float:
-    """P = 2 pi eta b / Lambda, the period of an eta-T motion (b = excitation period)."""
-    return 2.0 * math.pi * period_multiple * system.excitation_period / mesh_frequency
-
-
-# ---------------------------------------------------------------------------
-# CVODES: flow and monodromy over one period, tau = t/P in [0, 1]
-# ---------------------------------------------------------------------------
-
-@functools.lru_cache(maxsize=32)
-def _period_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
-    # Inlining an SX right-hand side into an SX DAE avoids one call per evaluation.
-    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
-    x = sym.sym("x", n_state)
-    tau = sym.sym("tau")
-    par = sym.sym("p", n_theta + 2)  # [Lambda; theta; P]
-    lam, theta, P = par[0], par[1:1 + n_theta], par[1 + n_theta]
-    return {"x": x, "t": tau, "p": par, "ode": P * rhs(x, P * tau, lam, theta)}
-
-
-def _integrator_options(tol: float, method: str) -> dict:
-    return {"abstol": tol, "reltol": tol, "linear_multistep_method": method, "max_num_steps": _MAX_NUM_STEPS}
-
-
-@functools.lru_cache(maxsize=64)
-def _period_integrator(rhs: ca.Function, n_state: int, n_theta: int, tol: float, method: str,
-                       samples: int) -> ca.Function:
-    """CVODES over tau in [0, 1]; outputs at tau = 1 (samples = 0) or at q/samples, q = 1..samples."""
-    grid = 1.0 if samples == 0 else list(np.arange(1, samples + 1) / samples)
-    return ca.integrator("period_flow", "cvodes", _period_dae(rhs, n_state, n_theta), 0.0, grid,
-                         _integrator_options(tol, method))
-
-
-@functools.lru_cache(maxsize=32)
-def _monodromy_function(rhs: ca.Function, n_state: int, n_theta: int, tol: float, method: str) -> ca.Function:
-    """``(x0, p) -> (xf, M)`` with M = d xf / d x0 by CVODES forward sensitivities."""
-    F = _period_integrator(rhs, n_state, n_theta, tol, method, 0)
-    x0 = ca.MX.sym("x0", n_state)
-    par = ca.MX.sym("p", n_theta + 2)
-    xf = F(x0=x0, p=par)["xf"]
-    return ca.Function("monodromy", [x0, par], [xf, ca.jacobian(xf, x0)], ["x0", "p"], ["xf", "monodromy"])
-
-
-def _parameters(lam: float, theta: np.ndarray, P: float) -> np.ndarray:
-    return np.concatenate([[lam], theta, [P]])
-
-
-def _first_line(exc: Exception) -> str:
-    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
-    return lines[-1] if lines else type(exc).__name__
-
-
-class CvodesFailure(Exception):
-    """A CVODES run that stopped (raised by :func:`cvodes_call`; callers turn it into a result)."""
-
-
-def cvodes_call(fn: ca.Function, *args, **kwargs):
-    """``fn(*args, **kwargs)`` for a Function that runs CVODES: locked, interruptible, quiet.
-
-    On a failed run CasADi prints the inputs of every Function on the call stack (hundreds of
-    lines) to ``sys.stderr`` before raising; that text is captured here, and only CVODES's own
-    reason ("At t = ... the error test failed repeatedly ...") is kept, in the message of the
-    :class:`CvodesFailure` raised instead of the RuntimeError.  A SIGINT still ends the call
-    with KeyboardInterrupt (:class:`~gear_casadi.interrupt.guard`).
-    """
-    captured = io.StringIO()
-    try:
-        with _CVODES_LOCK, guard(), contextlib.redirect_stderr(captured):
-            return fn(*args, **kwargs)
-    except RuntimeError as exc:
-        why = [ln.strip() for ln in captured.getvalue().splitlines() if ln.strip().startswith("At t =")]
-        code = re.search(r'CVode returned "(\w+)"', str(exc))
-        head = code.group(1) if code else _first_line(exc)
-        raise CvodesFailure(f"{head}{f' ({why[0]})' if why else ''}") from None
-
-
-def fallback_settings(method: str, tol: float) -> tuple[tuple[str, float], ...]:
-    """The CVODES settings tried in turn when a run at ``(method, tol)`` fails.
-
-    The right-hand side is continuous but its derivative jumps where a mesh loses or regains
-    contact; a step across such a kink can fail CVODES's error test "repeatedly or with |h| =
-    hmin" (measured on the baseline's 1T orbit at Lambda = 0.788, Adams at 1e-11, at one Newton
-    iterate of shooting: a state-dependent event, so whether it happens depends on the last
-    digits of the iterate).  Another step sequence passes the same kink: first the same method
-    ten times tighter (as accurate or more), then the other method at the asked tolerance.
-    """
-    other = "adams" if method == "bdf" else "bdf"
-    return ((method, tol), (method, tol / 10.0), (other, tol))
-
-
-def settings_name(method: str, tol: float) -> str:
-    return f"{method} at {tol:g}"
-
-
-def _cvodes_monodromy(system: MechanicalSystem, x0: np.ndarray, lam: float, eta: int, theta: np.ndarray,
-                      tol: float, method: str) -> FloquetResult:
-    P = period_of(system, lam, eta)
-    info = dict(period=P, mesh_frequency=lam, period_multiple=eta)
-    failures = []
-    for m, t in fallback_settings(method, tol):
-        fn = _monodromy_function(system.rhs, system.n_state, system.layout.size, t, m)
-        try:
-            _, M = cvodes_call(fn, x0, _parameters(lam, theta, P))
-        except CvodesFailure as exc:
-            failures.append(f"{settings_name(m, t)}: {exc}")
-            continue
-        res = _from_monodromy(np.array(M, dtype=float), "cvodes", **info)
-        if res.success and failures:
-            res = replace(res, message=f"ok with {settings_name(m, t)} (CVODES failed with {'; '.join(failures)})")
-        return res
-    return _failed(system.n_state, "cvodes", f"CVODES failed: {'; '.join(failures)}", **info)
-
-
-def monodromy_from_state(system: MechanicalSystem, x0, mesh_frequency: float, period_multiple: int = 1, *,
-                         theta=None, tol: float = CVODES_TOL, integrator: str = CVODES_METHOD) -> FloquetResult:
+@renamed_keywords(x0="initial_state", integrator="method")
+def monodromy_from_state(system: MechanicalSystem, initial_state, mesh_frequency: float, period_multiple: int = 1, *,
+                         theta=None, tol: float = CVODES_TOL, method: str = CVODES_METHOD) -> FloquetResult:
     """Monodromy and multipliers of the orbit through a state, by CVODES sensitivities.
 
     Takes
-        system: a MechanicalSystem; x0: the state [p; p'] at t = 0 on the orbit
-        (e.g. ``ShootingResult.x0``); mesh_frequency: Lambda > 0;
+        system: a MechanicalSystem; initial_state: the state [p; p'] at t = 0 on
+        the orbit (e.g. ``ShootingResult.x0``); mesh_frequency: Lambda > 0;
         period_multiple: eta (the orbit's period is eta excitation periods);
         theta: parameter vector (default ``system.theta``); tol: CVODES
-        relative and absolute tolerance; integrator: ``"bdf"`` or ``"adams"``.
+        relative and absolute tolerance; method: ``"bdf"`` or ``"adams"``
+        (deprecated names: ``x0``, ``integrator``).
     Returns
         a :class:`FloquetResult` with ``method="cvodes"`` (``success=False``
         when CVODES failed).
     Raises
         ParameterError for invalid arguments.
     """
-    system = _check_system(system)
-    x = _check_state(system, x0)
-    lam = _check_frequency(mesh_frequency)
-    eta = _check_int("period_multiple", period_multiple, 1)
-    th = _check_theta(system, theta)
-    return _cvodes_monodromy(system, x, lam, eta, th, _check_tol("tol", tol), _check_cvodes_method(integrator))
-
-
-# ---------------------------------------------------------------------------
-# Product method: kernels
-# ---------------------------------------------------------------------------
-
-def _magnus6(A: np.ndarray, h: np.ndarray) -> np.ndarray:
-    """Sixth-order Magnus exponent on three Gauss-Legendre nodes per step.
-
-    ``A`` is (K, 3, n, n) at t_k + c_i h_k; returns Omega (K, n, n) with
-    X(t_k + h_k) = exp(Omega_k) X(t_k) + O(h^7):
-
-        a1 = h A2,  a2 = sqrt(15)/3 h (A3 - A1),  a3 = 10/3 h (A3 - 2 A2 + A1),
-        C1 = [a1, a2],  C2 = -1/60 [a1, 2 a3 + C1],
-        Omega = a1 + a3/12 + 1/240 [-20 a1 - a3 + C1, a2 + C2]
-
-    (Blanes, Casas & Ros 2000; Blanes, Casas, Oteo & Ros, Phys. Rep. 470 (2009)).
-    Each commutator's two products run as one batched matmul.
-    """
-    hh = h[:, None, None]
-    a1 = hh * A[:, 1]
-    a2 = (math.sqrt(15.0) / 3.0 * hh) * (A[:, 2] - A[:, 0])
-    a3 = (10.0 / 3.0 * hh) * (A[:, 2] + A[:, 0]) - (20.0 / 3.0) * a1
-    K = len(h)
-
-    def comm(x, y):
-        xy = np.matmul(np.concatenate([x, y]), np.concatenate([y, x]))
-        return xy[:K] - xy[K:]
-
-    c1 = comm(a1, a2)
-    c2 = comm(a1, 2.0 * a3 + c1)
-    return a1 + a3 / 12.0 + comm(-20.0 * a1 - a3 + c1, a2 - c2 / 60.0) / 240.0
-
-
-_S15 = math.sqrt(15.0) / 3.0
-# the combinations of :func:`_magnus6_t`, each one BLAS product over the stacked work slots
-# [u, a1, a2, a3, c1, c2, y x, x y] (transposes): a_i from the nodes, u = 2 a3 + c1,
-# [x; y] = [c1 - 20 a1 - a3; a2 - c2 / 60], Omega = a1 + a3 / 12 + (y x - x y) / 240
-_MAGNUS_NODES = np.array([[0.0, 1.0, 0.0], [-_S15, 0.0, _S15], [10.0 / 3.0, -20.0 / 3.0, 10.0 / 3.0]])
-_MAGNUS_U = np.array([[2.0, 1.0]])  # over [a3, c1]
-_MAGNUS_XY = np.array([[-20.0, 0.0, -1.0, 1.0, 0.0], [0.0, 1.0, 0.0, 0.0, -1.0 / 60.0]])  # over [a1 .. c2]
-_MAGNUS_OMEGA = np.array([[1.0, 0.0, 1.0 / 12.0, 0.0, 0.0, 1.0 / 240.0, -1.0 / 240.0]])  # over [a1 .. x y]
-
-
-def _magnus6_t(At: np.ndarray, h: np.ndarray, work: np.ndarray | None = None,
-               out: np.ndarray | None = None) -> np.ndarray:
-    """:func:`_magnus6` on transposed matrices: ``At[i, k] = A_k(c_i)^T`` (3, K, n, n); returns Omega_k^T.
-
-    The same formulas with [x, y]^T = -[x^T, y^T], on contiguous stacks: the linear
-    combinations are BLAS products over stacked slots (``work``, (10, K, n, n)), and each
-    commutator's two products are one batched matmul of a stacked pair (a view of ``work``).
-    ``out`` (K, n, n) receives Omega^T; both are allocated when not given.
-    """
-    K, n = At.shape[1], At.shape[-1]
-    if work is None:
-        work = np.empty((10, K, n, n))
-    S = work[:8]  # [u, a1, a2, a3, c1, c2, y x, x y]
-    XY = work[8:10]
-    flat = S.reshape(8, -1)
-    np.matmul(_MAGNUS_NODES, At.reshape(3, -1), out=flat[1:4])
-    S[1:4] *= h[:, None, None]
-    np.matmul(S[2:0:-1], S[1:3], out=S[6:8])  # (a2 a1, a1 a2)
-    np.subtract(S[6], S[7], out=S[4])  # c1^T = -[a1^T, a2^T]
-    np.matmul(_MAGNUS_U, flat[3:5], out=flat[0:1])  # u^T = 2 a3^T + c1^T
-    np.matmul(S[0:2], S[1::-1], out=S[6:8])  # (u a1, a1 u)
-    np.subtract(S[6], S[7], out=S[5])  # c2^T
-    np.matmul(_MAGNUS_XY, flat[1:6], out=XY.reshape(2, -1))
-    np.matmul(XY[::-1], XY, out=S[6:8])  # (y x, x y)
-    if out is None:
-        out = np.empty((K, n, n))
-    np.matmul(_MAGNUS_OMEGA, flat[1:8], out=out.reshape(1, -1))
-    return out
-
-
-@functools.lru_cache(maxsize=8)
-def _column_sums(n: int) -> np.ndarray:
-    """(n^2, n) 0/1 matrix: vec_row(X) @ it = the column sums of an n x n X (row-major)."""
-    S = np.zeros((n * n, n))
-    S[np.arange(n * n), np.tile(np.arange(n), n)] = 1.0
-    return S
-
-
-def _max_inf_norm_t(Xt: np.ndarray) -> float:
-    """max_k ||X_k||_inf from the transposes (the largest column sum of |X_k^T|)."""
-    if Xt.size == 0:
-        return 0.0
-    n = Xt.shape[-1]
-    return float((np.abs(Xt).reshape(-1, n * n) @ _column_sums(n)).max())
-
-
-def _ordered_product_t(Et: np.ndarray) -> np.ndarray:
-    """(E[K-1] ... E[1] E[0])^T = Et[0] Et[1] ... Et[K-1] from the transposes, as a balanced tree."""
-    n = Et.shape[-1]
-    while Et.shape[0] > 1:
-        if Et.shape[0] % 2:
-            Et = np.concatenate([Et, np.eye(n)[None]], axis=0)
-        Et = Et[0::2] @ Et[1::2]
-    return Et[0]
-
-
-# Taylor coefficients 1/k!, k = 0..12
-_TAYLOR = np.array([1.0 / math.factorial(k) for k in range(13)])
-# B_j = sum_i c_{4j+i} W^i, i = 0..3 (and c_12 W^4 in B_2): rows over the stacked [I, W, W^2, W^3, W^4]
-_TAYLOR_ROWS = np.zeros((3, 5))
-_TAYLOR_ROWS[:, :4] = _TAYLOR[:12].reshape(3, 4)
-_TAYLOR_ROWS[2, 4] = _TAYLOR[12]
-
-
-def _expm_work(K: int, n: int) -> np.ndarray:
-    """Work stack of :func:`_expm_batch`, (9, K, n, n), slot 0 the identities."""
-    work = np.empty((9, K, n, n))
-    work[0] = np.eye(n)
-    return work
-
-
-def _expm_batch(W: np.ndarray, transposed: bool = False, work: np.ndarray | None = None) -> np.ndarray:
-    """exp of a stack of small matrices: degree-12 Taylor, Paterson-Stockmeyer, scaling and squaring.
-
-    After scaling to ||W||_inf <= 1/2 the truncation error is below
-    0.5^13/13! ~ 2e-14 per step; five batched products evaluate the polynomial (W^3 and
-    W^4 as one product W^2 [W, W^2], the blocks B_j as one BLAS product over the stacked
-    powers).  ``transposed``: W holds transposes (exp(W^T) = exp(W)^T), so the scaling is
-    decided on the largest column sum instead.  ``work`` (:func:`_expm_work`) holds the
-    powers and the result (a view of it is returned); allocated when not given.
-    """
-    K, n = W.shape[0], W.shape[-1]
-    if work is None:
-        work = _expm_work(K, n)
-    if W.size == 0:
-        norm = 0.0
-    elif transposed:
-        norm = _max_inf_norm_t(W)
-    else:
-        norm = float(np.max(np.sum(np.abs(W), axis=-1)))
-    s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-    P = work  # I, W, W^2, W^3, W^4 of every step, then B_0, B_1, B_2 and the result
-    if s:
-        np.multiply(W, 0.5 ** s, out=P[1])
-    else:
-        P[1] = W
-    np.matmul(P[1], P[1], out=P[2])
-    np.matmul(P[2], P[1:3], out=P[3:5])  # W^3, W^4
-    B = P[5:8]
-    np.matmul(_TAYLOR_ROWS, P[:5].reshape(5, -1), out=B.reshape(3, -1))
-    E = P[8]
-    np.matmul(P[4], B[2], out=E)
-    E += B[1]
-    np.matmul(P[4], E, out=B[2])
-    np.add(B[2], B[0], out=E)
-    spare = B[0]
-    for _ in range(s):  # squarings, between two slots of the stack
-        np.matmul(E, E, out=spare)
-        E, spare = spare, E
-    return E
-
-
-def _ordered_product(E: np.ndarray) -> np.ndarray:
-    """E[K-1] @ ... @ E[1] @ E[0] as a balanced tree of batched products."""
-    n = E.shape[-1]
-    while E.shape[0] > 1:
-        if E.shape[0] % 2:
-            E = np.concatenate([E, np.eye(n)[None]], axis=0)
-        E = E[1::2] @ E[0::2]
-    return E[0]
-
-
-def _bucket(k: int) -> int:
-    """Round a step count up to 2^j or 1.5 * 2^j (few distinct mapped Functions)."""
-    k = max(_MIN_STEPS, int(k))
-    j = int(math.floor(math.log2(k)))
-    for cand in (2 ** j, 3 * 2 ** (j - 1), 2 ** (j + 1)):
-        if cand >= k:
-            return int(cand)
-    return int(2 ** (j + 1))
-
-
-def _allocate(lengths: np.ndarray, total: int) -> np.ndarray:
-    """Steps per interval, at least one each, summing to ``total``, roughly proportional to length."""
-    if len(lengths) < 8:  # the usual case in plain Python: the same arithmetic (numpy sums < 8 terms in order)
-        ls = lengths.tolist()
-        tot = sum(ls)
-        ks = [max(1, round(total * v / tot)) for v in ls]  # round() is half-to-even like np.rint
-        i = max(range(len(ls)), key=ls.__getitem__)  # the first maximum, like np.argmax
-        ks[i] += total - sum(ks)
-        if ks[i] >= 1:
-            return np.array(ks)
-    ideal = total * lengths / lengths.sum()
-    ks = np.maximum(1, np.rint(ideal)).astype(int)
-    i = int(np.argmax(lengths))
-    ks[i] += total - int(ks.sum())  # the longest interval absorbs the rounding
-    if ks[i] >= 1:
-        return ks
-    # many short intervals each took their one step: largest remainders instead
-    ks = np.maximum(1, np.floor(ideal)).astype(int)
-    diff = total - int(ks.sum())
-    if diff > 0:
-        ks[np.argsort(-(ideal - ks), kind="stable")[:diff]] += 1
-    while diff < 0:
-        j = int(np.argmax(np.where(ks > 1, ks - ideal, -np.inf)))
-        ks[j] -= 1
-        diff += 1
-    return ks
-
-
-_CHUNKS = (64, 8, 1)  # steps per call of the node Jacobians (3 nodes a step); any K is a sum of these
-# the virtual machine's chunks: the same per-node work, fewer calls for the usual K (2^j, 1.5 2^j)
-_VM_CHUNKS = (64, 32, 16, 8, 1)
-
-
-def _expand_cse(fn: ca.Function) -> ca.Function:
-    """One flat SX algorithm for a mapped Function, common subexpressions shared (same values).
-
-    The virtual machine runs this about twice as fast as the Map of a per-node Function.
-    """
-    ex = fn.expand()
-    ins = ex.sx_in()
-    return ca.Function(fn.name(), ins, ca.cse(ex.call(ins)), fn.name_in(), fn.name_out())
-
-
-_NODE_FUNCTIONS: dict = {}
-_NODE_LOCK = threading.Lock()
-
-
-def _node_jacobian_functions(system: MechanicalSystem, compiled: bool) -> tuple[dict, bool]:
-    """``rhs_jacobian`` mapped over 3c nodes for each chunk c, compiled to C or flattened for the VM.
-
-    Returns ({c: Function (x[n x 3c], t[1 x 3c], Lambda, theta) -> A[n x 3c n]}, compiled), c in
-    :data:`_CHUNKS` (compiled) or :data:`_VM_CHUNKS` (virtual machine: fewer calls per orbit).
-    Cached per structure; a failed compilation falls back to the virtual machine (and says so).
-    """
-    jac, n, nth = system.rhs_jacobian, system.n_state, system.layout.size
-    key = (id(jac), n, nth, compiled)
-    with _NODE_LOCK:
-        hit = _NODE_FUNCTIONS.get(key)
-        if hit is not None and hit[0] is jac:
-            return hit[1], hit[2]
-    dense = _dense_jacobian(jac, n, nth)
-    funcs = {}
-    for c in (_CHUNKS if compiled else _VM_CHUNKS):
-        mapped = dense.map(3 * c, [False, False, True, True], [False])
-        X, T = ca.MX.sym("x", n, 3 * c), ca.MX.sym("t", 1, 3 * c)
-        L, TH = ca.MX.sym("mesh_frequency"), ca.MX.sym("theta", nth)
-        funcs[c] = ca.Function(f"floquet_jacobian_{c}", [X, T, L, TH], [mapped(X, T, L, TH)],
-                               ["x", "t", "mesh_frequency", "theta"], ["A"])
-    used = False
-    if compiled:
-        from ..native import CompilerError, compile_functions
-
-        try:
-            loaded, _ = compile_functions({str(c): f for c, f in funcs.items()}, stem="floquet")
-            funcs = {c: loaded[str(c)] for c in funcs}
-            used = True
-        except (CompilerError, RuntimeError) as exc:
-            import sys
-
-            print(f"gear_casadi: compiling the Floquet node Jacobians failed ({exc}); using the CasADi VM",
-                  file=sys.stderr)
-    if not used:
-        funcs = {c: _expand_cse(f) for c, f in funcs.items()}
-    with _NODE_LOCK:
-        _NODE_FUNCTIONS[key] = (jac, funcs, used)
-    return funcs, used
-
-
-_FOLD_SQUARINGS = (0, 1, 2, 3)  # compiled variants of the scaling and squaring of exp(Omega)
-
-
-def _fold_step(system: MechanicalSystem, harmonics: int, squarings: int) -> ca.Function:
-    """One Magnus step as an SX Function, for the compiled product.
-
-    ``(acc, u, c, omega, Lambda, theta) -> acc'`` with u = [phases omega t of the three Gauss
-    nodes, h], c the (N, 2R+1) coefficients row by row, and acc = [vec(M) (n^2, column-major),
-    max ||A_mid^2||_inf, max ||Omega||_inf]: the state at the nodes from the series
-    (:meth:`FloquetSolver._state_at`, cos(r x) and sin(r x) by the rotation recurrence), the
-    node Jacobians, Omega of :func:`_magnus6`, exp(Omega) by the degree-12 Taylor polynomial of
-    :func:`_expm_batch` on Omega / 2^s followed by s squarings, and M <- exp(Omega) M.
-    """
-    n, nth, N, R = system.n_state, system.layout.size, system.n_dof, harmonics
-    nc = 2 * R + 1
-    jac = system.rhs_jacobian
-    acc = ca.SX.sym("acc", n * n + 2)
-    u = ca.SX.sym("u", 4)
-    cf = ca.SX.sym("c", N * nc)
-    omega = ca.SX.sym("omega")
-    lam, th = ca.SX.sym("mesh_frequency"), ca.SX.sym("theta", nth)
-    A = []
-    for i in range(3):
-        ph = u[i]
-        c1, s1 = ca.cos(ph), ca.sin(ph)
-        cr, sr = c1, s1
-        p = [cf[j * nc] for j in range(N)]
-        v = [0.0] * N
-        for r in range(1, R + 1):
-            for j in range(N):
-                a_, b_ = cf[j * nc + 2 * r - 1], cf[j * nc + 2 * r]
-                p[j] = p[j] + a_ * cr + b_ * sr
-                v[j] = v[j] + (omega * r) * (b_ * cr - a_ * sr)
-            cr, sr = cr * c1 - sr * s1, sr * c1 + cr * s1
-        A.append(ca.densify(jac(ca.vertcat(*p, *v), ph / omega, lam, th)))
-    h = u[3]
-    a1 = h * A[1]
-    a2 = (_S15 * h) * (A[2] - A[0])
-    a3 = ((10.0 / 3.0) * h) * (A[2] + A[0]) - (20.0 / 3.0) * a1
-
-    def comm(x, y):
-        return ca.mtimes(x, y) - ca.mtimes(y, x)
-
-    c1 = comm(a1, a2)
-    c2 = comm(a1, 2.0 * a3 + c1)
-    om = a1 + a3 / 12.0 + comm(-20.0 * a1 - a3 + c1, a2 - c2 / 60.0) / 240.0
-    norm = ca.mmax(ca.sum2(ca.fabs(om)))
-    W = om * (0.5 ** squarings)
-    I = ca.SX.eye(n)
-    W2 = ca.mtimes(W, W)
-    W3 = ca.mtimes(W2, W)
-    W4 = ca.mtimes(W2, W2)
-    c = _TAYLOR
-    B0 = c[0] * I + c[1] * W + c[2] * W2 + c[3] * W3
-    B1 = c[4] * I + c[5] * W + c[6] * W2 + c[7] * W3
-    B2 = c[8] * I + c[9] * W + c[10] * W2 + c[11] * W3 + c[12] * W4
-    E = B0 + ca.mtimes(W4, B1 + ca.mtimes(W4, B2))
-    for _ in range(squarings):
-        E = ca.mtimes(E, E)
-    M = ca.mtimes(E, ca.reshape(acc[:n * n], n, n))
-    rate = ca.mmax(ca.sum2(ca.fabs(ca.mtimes(A[1], A[1]))))
-    out = ca.vertcat(ca.vec(M), ca.fmax(acc[n * n], rate), ca.fmax(acc[n * n + 1], norm))
-    return ca.Function(f"floquet_step_s{squarings}", [acc, u, cf, omega, lam, th], [out])
-
-
-_FOLD_FUNCTIONS: dict = {}
-
-#: C driver of the compiled product, appended to the fold library (GC_FOLD_CALL dispatches to the
-#: generated folds).  The loop of FloquetSolver._monodromy_compiled: steps allocated to the smooth
-#: pieces (_allocate's rule), Gauss nodes and step lengths placed (_FoldBatch.place), the chunk
-#: folds chained (64, 8, 1 steps), and the step count and the scaling corrected from the rate and
-#: max ||Omega|| that come out of the loop -- the same arithmetic, in one call.
-_PRODUCT_DRIVER_SOURCE = r"""
-#include <math.h>
-static casadi_int gc_bucket(casadi_int k) {  /* _bucket: 2^j or 1.5 2^j, at least MIN_STEPS */
-  casadi_int j = 0, p;
-  if (k < GC_MIN_STEPS) k = GC_MIN_STEPS;
-  while ((k >> (j + 1)) > 0) ++j;
-  p = (casadi_int) 1 << j;
-  if (p >= k) return p;
-  if (3 * (p >> 1) >= k) return 3 * (p >> 1);
-  return 2 * p;
-}
-
-/* status in out[2]: 0 done, 1 the numpy kernels must do it, 2 more than cap steps (out[0]),
-   3 an allocation _allocate's fast rule does not cover; out[0], out[1] the steps and squarings */
-CASADI_SYMBOL_EXPORT int gear_casadi_floquet_product(
-    casadi_int n, casadi_int m, const casadi_real* edges, const casadi_real* lengths, casadi_int K,
-    casadi_int adapt, casadi_int s, casadi_real P, casadi_real omega, casadi_real lam, const casadi_real* c,
-    const casadi_real* theta, casadi_int cap, casadi_real* u, casadi_real* acc_a, casadi_real* acc_b,
-    casadi_int* ks, casadi_int* iw, casadi_real* w, casadi_int* out, casadi_real* M) {
-  const casadi_real g0 = 0.5 - sqrt(15.0) / 10.0, g2 = 0.5 + sqrt(15.0) / 10.0;
-  casadi_int k_changes = 0, s_changes = 0, i, j, q;
-  casadi_real omega_buf[1], lam_buf[1], *acc = acc_a;
-  omega_buf[0] = omega;
-  lam_buf[0] = lam;
-  for (;;) {
-    casadi_int done, sum = 0, imax = 0, chunk_index;
-    if (K > cap) { out[0] = K; out[1] = s; out[2] = 2; return 0; }
-    if (m == 1) {
-      ks[0] = K;
-    } else {
-      casadi_real tot = 0.0;
-      if (m >= 8) { out[0] = K; out[1] = s; out[2] = 3; return 0; }
-      for (i = 0; i < m; ++i) tot += lengths[i];
-      for (i = 0; i < m; ++i) {
-        casadi_real v = nearbyint((casadi_real) K * lengths[i] / tot);  /* round half to even */
-        ks[i] = v < 1.0 ? 1 : (casadi_int) v;
-        sum += ks[i];
-        if (lengths[i] > lengths[imax]) imax = i;
-      }
-      ks[imax] += K - sum;
-      if (ks[imax] < 1) { out[0] = K; out[1] = s; out[2] = 3; return 0; }
-    }
-    for (i = 0, q = 0; i < m; ++i) {
-      const casadi_real hph = lengths[i] / (casadi_real) ks[i];
-      for (j = 0; j < ks[i]; ++j, ++q) {
-        const casadi_real start = edges[i] + (casadi_real) j * hph;
-        u[4 * q] = start + hph * g0;
-        u[4 * q + 1] = start + hph * 0.5;
-        u[4 * q + 2] = start + hph * g2;
-        u[4 * q + 3] = hph / omega;
-      }
-    }
-    for (i = 0; i < n * n + 2; ++i) acc_a[i] = 0.0;
-    for (i = 0; i < n; ++i) acc_a[i * n + i] = 1.0;
-    acc = acc_a;
-    for (done = 0, chunk_index = 0; chunk_index < 3; ++chunk_index) {
-      const casadi_int chunk = chunk_index == 0 ? 64 : chunk_index == 1 ? 8 : 1;
-      while (K - done >= chunk) {
-        const casadi_real* arg[GC_SZ_ARG];
-        casadi_real* res[GC_SZ_RES];
-        casadi_real* next = acc == acc_a ? acc_b : acc_a;
-        arg[0] = acc; arg[1] = u + 4 * done; arg[2] = c; arg[3] = omega_buf; arg[4] = lam_buf; arg[5] = theta;
-        res[0] = next;
-        if (GC_FOLD_CALL(chunk, s, arg, res, iw, w)) return 1;
-        acc = next;
-        done += chunk;
-      }
-    }
-    if (adapt && k_changes < 2) {  /* the step rule h max(rho, Lambda) <= STEP_RATE */
-      const casadi_real rho = sqrt(acc[n * n]);
-      const casadi_real need_d = ceil(P * (rho >= lam ? rho : lam) / GC_STEP_RATE);
-      /* clamped before the cast (a period near infinity; NaN too): Python refuses above its limit */
-      casadi_int need = need_d < 1e12 ? (casadi_int) need_d : (casadi_int) 1e12;
-      if (need < 2 * m) need = 2 * m;
-      need = gc_bucket(need);
-      if (need > K || 2 * need <= K) { K = need; ++k_changes; continue; }
-    }
-    {
-      const casadi_real norm = acc[n * n + 1];
-      casadi_int need_s = 0;
-      if (!isfinite(norm)) { out[0] = K; out[1] = s; out[2] = 1; return 0; }
-      if (norm > 0.5) {
-        need_s = (casadi_int) ceil(log2(norm / 0.5));
-        if (need_s < 0) need_s = 0;
-      }
-      if (need_s > GC_MAX_SQUARINGS || s_changes > 2) { out[0] = K; out[1] = s; out[2] = 1; return 0; }
-      if (need_s != s) { s = need_s; ++s_changes; continue; }
-    }
-    break;
-  }
-  for (i = 0; i < n; ++i)
-    for (j = 0; j < n; ++j) M[i * n + j] = acc[j * n + i];  /* acc holds vec(M) column-major */
-  out[0] = K; out[1] = s; out[2] = 0;
-  return 0;
-}
-"""
-
-
-def _product_driver_source(funcs: dict, sz_arg: int, sz_res: int) -> str:
-    """:data:`_PRODUCT_DRIVER_SOURCE` with its dispatch to the generated folds ``funcs``."""
-    cases = "\n".join(f"    case {c * 8 + sq}: return {f.name()}(arg, res, iw, w, 0);"
-                      for (c, sq), f in sorted(funcs.items()))
-    return (f"#define GC_MIN_STEPS {_MIN_STEPS}\n#define GC_STEP_RATE {_STEP_RATE!r}\n"
-            f"#define GC_MAX_SQUARINGS {_FOLD_SQUARINGS[-1]}\n#define GC_SZ_ARG {max(sz_arg, 6)}\n"
-            f"#define GC_SZ_RES {max(sz_res, 1)}\n"
-            "static int GC_FOLD_CALL(casadi_int chunk, casadi_int s, const casadi_real** arg, casadi_real** res,\n"
-            "                        casadi_int* iw, casadi_real* w) {\n"
-            "  switch (chunk * 8 + s) {\n" + cases + "\n    default: return 1;\n  }\n}\n"
-            + _PRODUCT_DRIVER_SOURCE)
-
-
-class _ProductDriver:
-    """The C driver of one fold library: ``(M, K, s)`` or a status for the Python paths."""
-
-    def __init__(self, library, loaded: dict, n: int):
-        import ctypes
-
-        from ..native import c_function
-
-        P, L, D = ctypes.c_void_p, ctypes.c_longlong, ctypes.c_double
-        self.fn = c_function(library, "gear_casadi_floquet_product", ctypes.c_int,
-                             [L, L, P, P, L, L, L, D, D, D, P, P, L, P, P, P, P, P, P, P, P])
-        self.n = n
-        self.iw = np.zeros(max(1, max(f.sz_iw() for f in loaded.values())), np.int64)
-        self.w = np.zeros(max(1, max(f.sz_w() for f in loaded.values())))
-        self.acc_a, self.acc_b = np.zeros(n * n + 2), np.zeros(n * n + 2)
-        self.ks = np.zeros(8, np.int64)
-        self.out = np.zeros(3, np.int64)
-        self.M = np.zeros((n, n))
-        self.lengths = None
-        self._grow(256)
-
-    def _grow(self, cap: int) -> None:
-        self.cap = cap
-        self.u = np.zeros((cap, 4))
-        self._work = (self.u.ctypes.data, self.acc_a.ctypes.data, self.acc_b.ctypes.data, self.ks.ctypes.data,
-                      self.iw.ctypes.data, self.w.ctypes.data, self.out.ctypes.data, self.M.ctypes.data)
-
-    def _inputs(self, m: int, n_c: int, n_theta: int) -> None:
-        """Buffers for the per-call inputs (their addresses are taken once)."""
-        self.edges, self.lengths = np.zeros(m + 1), np.zeros(m)
-        self.c, self.theta = np.zeros(n_c), np.zeros(max(1, n_theta))
-        self._in = (self.edges.ctypes.data, self.lengths.ctypes.data, self.c.ctypes.data, self.theta.ctypes.data)
-
-    def __call__(self, edges, lengths, K, adapt, s, P, omega, lam, c, theta):
-        """``(M, K, s, status)``; status 0 done, 1 numpy kernels, 3 Python's allocation."""
-        m = len(lengths)
-        if getattr(self, "lengths", None) is None or self.lengths.size != m or self.c.size != c.size \
-                or self.theta.size != max(1, theta.size):
-            self._inputs(m, c.size, theta.size)
-        self.edges[:] = edges
-        self.lengths[:] = lengths
-        self.c[:] = c
-        self.theta[: theta.size] = theta
-        e, l_, c_, th = self._in
-        out = self.out
-        while True:
-            if self.fn(self.n, m, e, l_, K, int(adapt), s, P, omega, lam, c_, th, self.cap, *self._work) != 0:
-                raise RuntimeError("evaluation of the compiled Floquet product failed")
-            if out[2] != 2:
-                return self.M.copy(), int(out[0]), int(out[1]), int(out[2])
-            if int(out[0]) > _MAX_PRODUCT_STEPS:
-                raise RuntimeError(_too_many_steps(int(out[0]), P))
-            self._grow(min(max(2 * self.cap, int(out[0])), _MAX_PRODUCT_STEPS))
-
-
-_FOLD_DRIVERS: dict = {}
-
-
-
-def _product_fold_functions(system: MechanicalSystem, harmonics: int):
-    """Compiled folds of :func:`_fold_step` over 64, 8 and 1 steps, {(chunk, s): Function}, or None.
-
-    None when rhs_jacobian is not an SX Function or compiling fails (the numpy kernels then
-    do the work).  Cached per structure and R; one library for all variants.
-    """
-    jac, n, nth, N = system.rhs_jacobian, system.n_state, system.layout.size, system.n_dof
-    nc = 2 * harmonics + 1
-    key = (id(jac), n, nth, harmonics)
-    with _NODE_LOCK:
-        hit = _FOLD_FUNCTIONS.get(key)
-        if hit is not None and hit[0] is jac:
-            return hit[1]
-    funcs = None
-    if jac.is_a("SXFunction"):
-        from ..native import CompilerError, compile_functions
-
-        raw = {}
-        for sq in _FOLD_SQUARINGS:
-            step = _fold_step(system, harmonics, sq)
-            for c in _CHUNKS:
-                acc0, U = ca.MX.sym("acc", n * n + 2), ca.MX.sym("u", 4, c)
-                CF, OM = ca.MX.sym("c", N * nc), ca.MX.sym("omega")
-                L, TH = ca.MX.sym("mesh_frequency"), ca.MX.sym("theta", nth)
-                F = step.fold(c) if c > 1 else step
-                raw[f"{c}_{sq}"] = ca.Function(f"floquet_fold_{c}_s{sq}", [acc0, U, CF, OM, L, TH],
-                                               [F(acc0, U, CF, OM, L, TH)],
-                                               ["acc", "u", "c", "omega", "mesh_frequency", "theta"], ["acc_out"])
-        by_step = {(int(k.split("_")[0]), int(k.split("_")[1])): f for k, f in raw.items()}
-        driver_source = _product_driver_source(by_step, max(f.sz_arg() for f in raw.values()),
-                                               max(f.sz_res() for f in raw.values()))
-        driver = None
-        try:
-            try:
-                loaded, library = compile_functions(raw, stem="floquet_fold", extra_source=driver_source)
-                _ProductDriver(library, loaded, n)  # loads the symbol: a library without it falls back here
-                driver = (library, loaded, n)
-            except (CompilerError, OSError, AttributeError):  # the folds without their C driver
-                loaded, _ = compile_functions(raw, stem="floquet_fold")
-            funcs = {(int(k.split("_")[0]), int(k.split("_")[1])): f for k, f in loaded.items()}
-        except (CompilerError, RuntimeError) as exc:
-            import sys
-
-            print(f"gear_casadi: compiling the Floquet product failed ({exc}); using numpy", file=sys.stderr)
-        with _NODE_LOCK:
-            _FOLD_DRIVERS[key] = (jac, driver if funcs is not None else None)
-    with _NODE_LOCK:
-        _FOLD_FUNCTIONS[key] = (jac, funcs)
-    return funcs
-
-
-def _product_driver(system: MechanicalSystem, harmonics: int):
-    """A C driver of :func:`_product_fold_functions`' library with its own buffers, or None."""
-    key = (id(system.rhs_jacobian), system.n_state, system.layout.size, harmonics)
-    hit = _FOLD_DRIVERS.get(key)
-    if hit is None or hit[0] is not system.rhs_jacobian or hit[1] is None:
-        return None
-    return _ProductDriver(*hit[1])
-
-
-class _FoldBatch:
-    """The compiled product over K steps: per-step inputs in one buffer, chunks chained.
-
-    ``u`` is CasADi's 4 x K input, a (K, 4) C array: per step the phases of its three Gauss
-    nodes and its length in time.  ``run(s)`` chains the chunk folds (64, 8, 1 steps) for s
-    squarings and returns the final accumulator [vec(M), max ||A_mid^2||_inf, max ||Omega||_inf].
-    """
-
-    def __init__(self, functions: dict, K: int, n_state: int, n_theta: int, n_coefficients: int):
-        n = n_state
-        self.K, self.n = K, n
-        self.u = np.zeros((K, 4))
-        self.nodes = self.u[:, :3]  # a view: node phases
-        self.h = self.u[:, 3]
-        self.c = np.zeros(n_coefficients)
-        self.omega = np.zeros(1)
-        self.lam = np.zeros(1)
-        self.theta = np.zeros(max(n_theta, 1))
-        chunks = []
-        rest = K
-        for c in _CHUNKS:
-            q, rest = divmod(rest, c)
-            chunks += [c] * q
-        self.acc = [np.zeros(n * n + 2) for _ in range(len(chunks) + 1)]
-        self.acc[0][: n * n] = np.eye(n).reshape(-1)
-        self.functions, self.chunks = functions, chunks
-        self._calls: dict[int, list] = {}
-        self._placed = None
-        self._layouts: dict = {}
-
-    def _bind(self, s: int) -> list:
-        calls = self._calls.get(s)
-        if calls is None:
-            calls, done = [], 0
-            for j, c in enumerate(self.chunks):
-                fn = self.functions[(c, s)]
-                buf, trigger = fn.buffer()
-                for i, arr in enumerate((self.acc[j], self.u[done:done + c].reshape(-1), self.c, self.omega,
-                                         self.lam, self.theta)):
-                    if fn.nnz_in(i):
-                        buf.set_arg(i, memoryview(arr))
-                buf.set_res(0, memoryview(self.acc[j + 1]))
-                calls.append((buf, trigger))
-                done += c
-            self._calls[s] = calls
-        return calls
-
-    def place(self, edges: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """Gauss nodes (step-major) and step lengths in phase, as :meth:`_JacobianBatch.place`."""
-        K = self.K
-        if len(lengths) == 1:
-            if self._placed is None:
-                hph = np.full(K, lengths[0] / K)
-                start = np.arange(K) * hph
-                self._placed = hph, start[:, None] + hph[:, None] * _GAUSS
-            hph, nodes = self._placed
-            self.nodes[...] = nodes
-            return hph
-        ks = _allocate(lengths, K)
-        key = ks.tobytes()
-        idx = self._layouts.get(key)
-        if idx is None:
-            seg = np.repeat(np.arange(len(ks)), ks)
-            idx = seg, (np.arange(K) - np.repeat(np.cumsum(ks) - ks, ks)).astype(float)
-            if len(self._layouts) > 256:
-                self._layouts.clear()
-            self._layouts[key] = idx
-        seg, local = idx
-        hph = (lengths / ks)[seg]
-        start = edges[seg] + local * hph
-        np.add(start[:, None], hph[:, None] * _GAUSS, out=self.nodes)
-        return hph
-
-    def run(self, s: int) -> np.ndarray:
-        for buf, trigger in self._bind(s):
-            trigger()
-            if buf.ret() != 0:
-                raise RuntimeError("evaluation of the compiled Floquet product failed")
-        return self.acc[-1]
-
-
-class _JacobianBatch:
-    """``rhs_jacobian`` at 3K nodes (K Magnus steps), evaluated through CasADi buffers.
-
-    The nodes are split into chunks of 64, 8 and 1 steps (compiled) or 64, 32, 16, 8 and 1
-    (a flat SX algorithm each for the virtual machine), one Function each; arguments and results
-    are bound to slices of numpy arrays, so an evaluation converts nothing.  The batch also holds
-    the work stacks of :func:`_magnus6_t` and :func:`_expm_batch` for its K, and the powers
-    z^r at its nodes (those of the unswitched layout, which never change, computed once).
-    """
-
-    def __init__(self, functions: dict, K: int, n_state: int, n_theta: int):
-        n_nodes = 3 * K
-        self.n_nodes = n_nodes
-        self.n = n_state
-        self.x = np.zeros((n_nodes, n_state))  # C order (nodes, n) == CasADi's column-major n x nodes
-        self.t = np.zeros(n_nodes)
-        self.lam = np.zeros(1)
-        self.theta = np.zeros(max(n_theta, 1))
-        self.out = np.zeros((n_nodes * n_state, n_state))
-        self.calls = []
-        done = 0
-        for c in sorted(functions, reverse=True):  # _CHUNKS, or _VM_CHUNKS: any K is a sum of these
-            q, K = divmod(K, c)
-            for _ in range(q):
-                fn = functions[c]
-                a, b = 3 * done, 3 * (done + c)
-                buf, trigger = fn.buffer()
-                for i, arr in enumerate((self.x[a:b], self.t[a:b], self.lam, self.theta)):
-                    if fn.nnz_in(i):
-                        buf.set_arg(i, memoryview(arr.reshape(-1)))
-                buf.set_res(0, memoryview(self.out[a * n_state:b * n_state].reshape(-1)))
-                self.calls.append((buf, trigger))
-                done += c
-
-        self.K = self.n_nodes // 3
-        self.nodes = np.zeros(n_nodes)  # phases omega t of the nodes
-        self._placed = None
-        self._layouts: dict = {}
-        self.fixed = False  # nodes of the last place(): the unswitched layout (the same every time)
-        self.powers = None  # z^r at the nodes (FloquetSolver._powers), and those of the unswitched layout
-        self.fixed_powers = None
-        K, n = self.K, n_state
-        self.magnus_work = np.empty((10, K, n, n))
-        self.omega = np.empty((K, n, n))
-        self.expm_work = _expm_work(K, n)
-        self.square = np.empty((K, n, n))
-
-    def place(self, edges: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """Gauss nodes of K steps spread over the smooth pieces into ``nodes``; returns the step lengths in phase."""
-        K = self.K
-        self.fixed = len(lengths) == 1
-        if self.fixed:  # no switching: the same nodes every time
-            if self._placed is None:
-                hph = np.full(K, lengths[0] / K)
-                start = np.arange(K) * hph
-                self._placed = hph, (start + _GAUSS[:, None] * hph).ravel()  # node i of step k at [i K + k]
-            hph, nodes = self._placed
-            self.nodes[:] = nodes
-            return hph
-        ks = _allocate(lengths, K)
-        key = ks.tobytes()
-        idx = self._layouts.get(key)
-        if idx is None:  # piece of every step and its position inside the piece
-            seg = np.repeat(np.arange(len(ks)), ks)
-            idx = seg, (np.arange(K) - np.repeat(np.cumsum(ks) - ks, ks)).astype(float)
-            if len(self._layouts) > 256:
-                self._layouts.clear()
-            self._layouts[key] = idx
-        seg, local = idx
-        hph = (lengths / ks)[seg]  # step lengths in phase
-        start = edges[seg] + local * hph
-        np.add(start, _GAUSS[:, None] * hph, out=self.nodes.reshape(3, K))
-        return hph
-
-    def __call__(self) -> np.ndarray:
-        """The transposed Jacobians, (3, K, n, n) contiguous: ``[i, k]`` is A^T at node i of step k."""
-        for buf, trigger in self.calls:
-            trigger()
-            if buf.ret() != 0:
-                raise RuntimeError("evaluation of rhs_jacobian failed")
-        # out[m*n + j, i] = A_m[i, j] at node m = i K + k
-        return self.out.reshape(3, self.K, self.n, self.n)
-
-
-@functools.lru_cache(maxsize=16)
-def _root_functions(R: int) -> dict:
-    """Safeguarded Newton on one trigonometric polynomial per root, as a CasADi SX Function.
-
-    Input per root (column): [a, b, f(a), f(b), c0, a_1, b_1, ..., a_R, b_R], the grid bracket
-    and the series f(x) = c0 + sum a_r cos(r x) + b_r sin(r x); output the root.  The same
-    iteration as :meth:`_SwitchingRoots._refine_affine_numpy` (start at the secant of the
-    bracket, keep the bracket, bisect when a Newton step leaves it), run for the full
-    ``_MAX_NEWTON`` iterations: after convergence a step changes x by rounding only.  cos(r x)
-    and sin(r x) come from the rotation recurrence.  Mapped over chunks of 8 and 1 roots;
-    small enough for the virtual machine (about 1e3 instructions a root).
-    """
-    nc = 2 * R + 1
-    v = ca.SX.sym("v", nc + 4)
-    a, b, fa, fb = v[0], v[1], v[2], v[3]
-    c0 = v[4]
-    ca_, cb_ = [v[4 + 2 * r - 1] for r in range(1, R + 1)], [v[4 + 2 * r] for r in range(1, R + 1)]
-    x = a - fa * (b - a) / (fb - fa)
-    for _ in range(_SwitchingRoots._MAX_NEWTON):
-        c1, s1 = ca.cos(x), ca.sin(x)
-        cr, sr = c1, s1
-        f, df = c0, 0.0
-        for r in range(1, R + 1):
-            f = f + ca_[r - 1] * cr + cb_[r - 1] * sr
-            df = df + r * (cb_[r - 1] * cr - ca_[r - 1] * sr)
-            cr, sr = cr * c1 - sr * s1, sr * c1 + cr * s1
-        left = (f > 0.0) == (fa > 0.0)  # same sign as the left end
-        a = ca.if_else(left, x, a)
-        fa = ca.if_else(left, f, fa)
-        b = ca.if_else(left, b, x)
-        xn = x - f / df
-        inside = ca.logic_and(xn >= a, xn <= b)  # false also for df = 0 (inf, nan)
-        x = ca.if_else(inside, xn, 0.5 * (a + b))
-    one = ca.Function("switching_root", [v], [x])
-    out = {}
-    for c in (8, 1):
-        V = ca.SX.sym("v", nc + 4, c)
-        out[c] = ca.Function(f"switching_roots_{c}", [V], ca.cse([one.map(c)(V)]))  # one flat SX algorithm
-    return out
-
-
-@functools.lru_cache(maxsize=16)
-def _compiled_root_functions(R: int) -> dict:
-    """:func:`_root_functions` compiled to C (cached library); the virtual-machine ones if that fails."""
-    from ..native import CompilerError, compile_functions
-
-    fns = _root_functions(R)
-    try:
-        loaded, _ = compile_functions({str(c): f for c, f in fns.items()}, stem="floquet_roots")
-    except (CompilerError, RuntimeError):
-        return fns
-    return {c: loaded[str(c)] for c in fns}
-
-
-#: C of the affine switching roots and the smooth pieces in one call: the arithmetic of
-#: _SwitchingRoots.phases (grid signs, the iteration of _root_functions per bracket, roots taken
-#: mod 2 pi and sorted) and FloquetSolver._pieces, written out so that one call replaces about
-#: twenty numpy and CasADi calls per orbit.
-_PIECES_SOURCE = r"""
-#include <math.h>
-/* D: n_switch x nc rows of the switching series (S C with s0 added to the mean), G: n_switch x grid
-   their values on the grid (D E_T, from BLAS as in the numpy path).  Writes the sorted roots (phases in [0, 2 pi)),
-   their number, the piece edges and lengths; returns the number of pieces, or -1 if there are
-   more than cap roots. */
-CASADI_SYMBOL_EXPORT casadi_int gear_casadi_switching_pieces(
-    casadi_int n_switch, casadi_int nc, casadi_int grid, casadi_int max_newton, casadi_int cap,
-    const casadi_real* D, const casadi_real* G, casadi_real* roots, casadi_real* edges,
-    casadi_real* lengths, casadi_int* n_roots) {
-  const casadi_real two_pi = 2.0 * 3.14159265358979323846, h = two_pi / (casadi_real) grid;
-  const casadi_int R = (nc - 1) / 2;
-  casadi_int i, q, k, r, it, count = 0, m, kept;
-  for (i = 0; i < n_switch; ++i) {
-    const casadi_real *g = G + i * grid, *d = D + i * nc;
-    for (q = 0; q < grid; ++q) {
-      const casadi_int next = (q + 1) % grid;
-      casadi_real a, b, fa, fb, x;
-      if ((g[q] >= 0.0) == (g[next] >= 0.0)) continue;
-      if (count == cap) return -1;
-      a = q * h;
-      b = a + h;
-      fa = g[q];
-      fb = g[next];
-      /* safeguarded Newton from the secant of the bracket (_root_functions) */
-      x = a - fa * (b - a) / (fb - fa);
-      for (it = 0; it < max_newton; ++it) {
-        const casadi_real c1 = cos(x), s1 = sin(x);
-        casadi_real cr = c1, sr = s1, f = d[0], df = 0.0, xn, t;
-        int left;
-        for (r = 1; r <= R; ++r) {
-          f = f + d[2 * r - 1] * cr + d[2 * r] * sr;
-          df = df + r * (d[2 * r] * cr - d[2 * r - 1] * sr);
-          t = cr * c1 - sr * s1;
-          sr = sr * c1 + cr * s1;
-          cr = t;
-        }
-        left = (f > 0.0) == (fa > 0.0);
-        if (left) { a = x; fa = f; } else { b = x; }
-        xn = x - f / df;
-        x = (xn >= a && xn <= b) ? xn : 0.5 * (a + b);
-      }
-      /* np.mod: the remainder with the divisor's sign */
-      x = fmod(x, two_pi);
-      if (x != 0.0 && x < 0.0) x += two_pi;
-      roots[count++] = x;
-    }
-  }
-  *n_roots = count;
-  for (i = 1; i < count; ++i) { /* insertion sort: a few roots */
-    const casadi_real v = roots[i];
-    for (k = i - 1; k >= 0 && roots[k] > v; --k) roots[k + 1] = roots[k];
-    roots[k + 1] = v;
-  }
-  /* FloquetSolver._pieces: [0, roots, 2 pi], pieces shorter than 1e-12 dropped */
-  if (count == 0) {
-    edges[0] = 0.0; edges[1] = two_pi; lengths[0] = two_pi;
-    return 1;
-  }
-  edges[0] = 0.0;
-  for (i = 0; i < count; ++i) edges[i + 1] = roots[i];
-  edges[count + 1] = two_pi;
-  m = count + 1;
-  for (i = 0; i < m; ++i) lengths[i] = edges[i + 1] - edges[i];
-  for (i = 0, kept = 0; i < m; ++i) kept += lengths[i] > 1e-12;
-  if (kept != m) {
-    casadi_int j = 0;
-    for (i = 0; i < m; ++i)
-      if (lengths[i] > 1e-12) edges[j++] = edges[i];
-    edges[j] = two_pi;
-    edges[0] = 0.0;
-    m = j;
-    for (i = 0; i < m; ++i) lengths[i] = edges[i + 1] - edges[i];
-  }
-  return m;
-}
-"""
-
-
-@functools.lru_cache(maxsize=1)
-def _pieces_kernel():
-    """The ctypes function of :data:`_PIECES_SOURCE` (compiled once), or None without a compiler."""
-    import ctypes
-
-    from ..native import CompilerError, c_function, compile_functions
-
-    try:
-        _, library = compile_functions({}, stem="floquet_pieces", extra_source=_PIECES_SOURCE)
-        return c_function(library, "gear_casadi_switching_pieces", ctypes.c_longlong,
-                          [ctypes.c_longlong] * 5 + [ctypes.c_void_p] * 6)
-    except (CompilerError, OSError, AttributeError, RuntimeError):
-        return None
-
-
-class _SwitchingRoots:
-    """Times where a switching function changes sign along a Fourier-series orbit.
-
-    Affine switching functions s = S(theta) p + s0(theta) (the dead zone's
-    p_i -+ b_i) give trigonometric polynomials whose roots are found in numpy;
-    any other switching function is evaluated through CasADi with
-    Illinois-regula-falsi refinement.  A system with ``switching_offset`` (the
-    transmission errors that closed loops carry) switches where
-    ``switching(p) + switching_offset(t)`` changes sign: the offset along the orbit,
-    t = phase / omega, enters as its Fourier series in the phase (R harmonics, from
-    its values on the grid), added to the series of the switching functions.
-    """
-
-    _MAX_NEWTON = 12
-
-    def __init__(self, system: MechanicalSystem, harmonics: int, grid: int, compiled: bool = False):
-        N = system.n_dof
-        self.R = harmonics
-        self.grid = grid
-        self.compiled = compiled
-        sw = system.switching
-        self.fn = sw
-        self._time_offset = getattr(system, "switching_offset", None)
-        self.n_switch = int(sw.size1_out(0) * sw.size2_out(0))
-        ph = 2.0 * math.pi * np.arange(grid) / grid
-        r = np.arange(1, harmonics + 1)
-        E = np.empty((grid, 2 * harmonics + 1))
-        E[:, 0] = 1.0
-        E[:, 1::2] = np.cos(np.outer(ph, r))
-        E[:, 2::2] = np.sin(np.outer(ph, r))
-        self.E_T = np.ascontiguousarray(E.T)
-        self.r = r.astype(float)
-        self._next = (np.arange(grid) + 1) % grid
-        # the discrete analysis on the grid: coefficients = values @ analysis (R < grid / 2)
-        self._analysis = E * np.where(np.arange(2 * harmonics + 1) == 0, 1.0, 2.0) / grid
-        self._grid_phases = ph
-        self._offset_map = self._time_offset.map(grid) if self._time_offset is not None else None
-        self._offset_key = None
-        self._change = None  # sign changes between grid neighbours (_brackets)
-        self.affine = None
-        if self.n_switch == 0:
-            return
-        sym = ca.SX if sw.is_a("SXFunction") else ca.MX
-        p = sym.sym("p", N)
-        th = sym.sym("theta", system.layout.size)
-        s = sw(p, th)
-        J = ca.jacobian(s, p)
-        if not ca.depends_on(J, p):
-            s0 = ca.substitute(s, p, ca.DM.zeros(N)) if sym is ca.SX else ca.substitute(s, p, ca.MX.zeros(N))
-            self.affine = ca.Function("switching_affine", [th], [ca.densify(J), ca.densify(s0)])
-        self._theta_key = None
-        self._S = None
-        self._s0 = None
-        self._cap = 0
-
-    def _affine_parts(self, theta: np.ndarray):
-        key = theta.tobytes()
-        if key != self._theta_key:
-            S, s0 = self.affine(theta)
-            self._S, self._s0 = np.array(S, dtype=float), np.array(s0, dtype=float).ravel()
-            self._theta_key = key
-        return self._S, self._s0
-
-    def _offset_series(self, theta: np.ndarray, mesh_frequency, omega) -> np.ndarray | None:
-        """(n_switch, 2R+1) series in the phase of ``switching_offset`` along t = phase / omega, or None."""
-        if self._offset_map is None:
-            return None
-        if mesh_frequency is None or omega is None:
-            raise ParameterError("a system with switching offsets needs the mesh frequency and omega for its roots")
-        key = (theta.tobytes(), float(mesh_frequency), float(omega))
-        if key != self._offset_key:
-            t = (self._grid_phases / float(omega))[None, :]
-            values = np.array(self._offset_map(t, float(mesh_frequency), theta), dtype=float)
-            self._offset_coefficients = values.reshape(self.n_switch, self.grid) @ self._analysis
-            self._offset_key = key
-        return self._offset_coefficients
-
-    def pieces(self, C: np.ndarray, theta: np.ndarray, mesh_frequency=None, omega=None):
-        """``(edges, lengths, phases)``: the smooth pieces of [0, 2 pi] and the sorted switching phases.
-
-        :meth:`phases` and :meth:`FloquetSolver._pieces` in one C call (:data:`_PIECES_SOURCE`) for
-        compiled solvers with affine switching functions; the numpy path otherwise.
-        """
-        kernel = self._kernel() if self.compiled and self.affine is not None and self.n_switch else None
-        if kernel is None:
-            ph = self.phases(C, theta, mesh_frequency, omega)
-            return FloquetSolver._pieces(ph) + (ph,)
-        S, s0 = self._affine_parts(theta)
-        D = self._D
-        np.matmul(S, C, out=D)
-        D[:, 0] += s0
-        offset = self._offset_series(theta, mesh_frequency, omega)
-        if offset is not None:
-            D += offset
-        np.matmul(D, self.E_T, out=self._G)
-        while True:
-            m = kernel(self.n_switch, D.shape[1], self.grid, self._MAX_NEWTON, self._roots_out.size,
-                       *self._kernel_args)
-            if m >= 0:
-                break
-            self._kernel_buffers(2 * self._roots_out.size)
-        count = int(self._n_roots[0])
-        return self._edges[: m + 1].copy(), self._lengths[:m].copy(), self._roots_out[:count].copy()
-
-    def _kernel(self):
-        if getattr(self, "_kernel_fn", False) is False:
-            self._kernel_fn = _pieces_kernel()
-            if self._kernel_fn is not None:
-                self._D = np.zeros((self.n_switch, self.E_T.shape[0]))  # n_switch x (2R + 1)
-                self._kernel_buffers(64)
-        return self._kernel_fn
-
-    def _kernel_buffers(self, cap: int) -> None:
-        self._G = np.zeros((self.n_switch, self.grid))
-        self._roots_out = np.zeros(cap)
-        self._edges = np.zeros(cap + 2)
-        self._lengths = np.zeros(cap + 1)
-        self._n_roots = np.zeros(1, np.int64)
-        self._kernel_args = (self._D.ctypes.data, self._G.ctypes.data,
-                             self._roots_out.ctypes.data, self._edges.ctypes.data, self._lengths.ctypes.data,
-                             self._n_roots.ctypes.data)
-
-    def phases(self, C: np.ndarray, theta: np.ndarray, mesh_frequency=None, omega=None) -> np.ndarray:
-        """Sorted phases omega*t in (0, 2 pi) of the sign changes (Lambda and omega: for switching offsets)."""
-        if self.n_switch == 0:
-            return np.zeros(0)
-        offset = self._offset_series(theta, mesh_frequency, omega)
-        if self.affine is not None:
-            S, s0 = self._affine_parts(theta)
-            D = S @ C
-            D[:, 0] += s0
-            if offset is not None:
-                D += offset
-            G = D @ self.E_T
-            return self._refine_affine(D, G)
-        P = C @ self.E_T
-        G = np.array(self.fn(P, theta), dtype=float).reshape(self.n_switch, self.grid)
-        if offset is not None:
-            G = G + offset @ self.E_T
-        return self._refine_general(C, G, theta, offset)
-
-    def _sign_changes(self, G: np.ndarray) -> np.ndarray:
-        """Flat indices, in the (n_switch, grid) array, of the cells where a function changes sign.
-
-        Cell (i, q) runs from grid point q to q + 1 of function i; the last one wraps around
-        the period.
-        """
-        pos = G >= 0.0
-        change = self._change
-        if change is None or change.shape != pos.shape:
-            change = self._change = np.empty(pos.shape, bool)
-        np.not_equal(pos[:, :-1], pos[:, 1:], out=change[:, :-1])
-        np.not_equal(pos[:, -1], pos[:, 0], out=change[:, -1])  # the period wraps around
-        return change.reshape(-1).nonzero()[0]
-
-    def _brackets(self, G: np.ndarray):
-        """(function, left end, right end, f(left), f(right)) of every grid cell where a sign changes.
-
-        Positions in the flattened (n_switch, grid) array: one 1-D nonzero and plain takes
-        instead of 2-D fancy indexing (the same cells, the same values).
-        """
-        grid = self.grid
-        k = self._sign_changes(G)
-        i, q = np.divmod(k, grid)
-        h = 2.0 * math.pi / grid
-        a = q * h
-        flat = G.reshape(-1)
-        k_next = k + 1
-        k_next[q == grid - 1] -= grid
-        return i, a, a + h, flat[k], flat[k_next]
-
-    def _refine_affine(self, D: np.ndarray, G: np.ndarray) -> np.ndarray:
-        """The roots of the affine switching functions by :func:`_root_functions` (CasADi).
-
-        The brackets of :meth:`_brackets`, laid into the CasADi input root by root in plain
-        Python when there are a few (the usual case: the same numbers, fewer numpy calls).
-        """
-        grid = self.grid
-        cells = self._sign_changes(G)
-        k = cells.size
-        if k == 0:
-            return np.zeros(0)
-        if k > self._cap:
-            self._grow(k)
-        V = self._V  # per root [a, b, f(a), f(b), row of D]: CasADi's (nc + 4) x k, column-major
-        if k <= 16:
-            h = 2.0 * math.pi / grid
-            flat = G.reshape(-1)
-            for j, cell in enumerate(cells.tolist()):
-                i, q = divmod(cell, grid)
-                a = q * h
-                V[j, :4] = (a, a + h, flat[cell], flat[cell + 1 if q != grid - 1 else cell + 1 - grid])
-                V[j, 4:] = D[i]
-        else:
-            i, a, b, fa, fb = self._brackets(G)
-            V[:k, 0], V[:k, 1], V[:k, 2], V[:k, 3] = a, b, fa, fb
-            V[:k, 4:] = D[i]
-        done = 0
-        for chunk in (8, 1):
-            for _ in range((k - done) // chunk):
-                buf, trigger = self._calls[(chunk, done)]
-                trigger()
-                done += chunk
-        if k <= 16:
-            x = self._x[:k].tolist()
-            if all(map(math.isfinite, x)):  # Python's float % is numpy's mod (fmod, then the sign of 2 pi)
-                two_pi = 2.0 * math.pi
-                return np.array(sorted(v % two_pi for v in x))
-        return np.sort(np.mod(self._x[:k], 2.0 * math.pi))
-
-    def _grow(self, k: int) -> None:
-        """Buffers for up to k roots (CasADi buffers bound to slices of _V and _x)."""
-        cap = max(8, 1 << (k - 1).bit_length())
-        self._cap = cap
-        self._V = np.zeros((cap, 2 * self.R + 5))
-        self._x = np.zeros(cap)
-        fns = _compiled_root_functions(self.R) if self.compiled else _root_functions(self.R)
-        self._calls = {}
-        for chunk in (8, 1):
-            for off in range(0, cap - chunk + 1):
-                buf, trigger = fns[chunk].buffer()
-                buf.set_arg(0, memoryview(self._V[off:off + chunk].reshape(-1)))
-                buf.set_res(0, memoryview(self._x[off:off + chunk]))
-                self._calls[(chunk, off)] = (buf, trigger)
-
-    def _refine_affine_numpy(self, D: np.ndarray, G: np.ndarray) -> np.ndarray:
-        """The iteration of :func:`_root_functions` in numpy (the reference the tests compare)."""
-        i, a, b, fa, fb = self._brackets(G)
-        if i.size == 0:
-            return np.zeros(0)
-        Di = D[i]
-        c0 = Di[:, 0]
-        d = Di[:, 1::2] - 1j * Di[:, 2::2]  # a cos + b sin = Re[(a - i b) e^{i r x}]
-        dr = (1j * self.r) * d
-        x = a - fa * (b - a) / (fb - fa)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for _ in range(self._MAX_NEWTON):
-                Z = np.exp(1j * np.multiply.outer(x, self.r))
-                f = c0 + np.einsum("kr,kr->k", Z, d).real
-                df = np.einsum("kr,kr->k", Z, dr).real
-                left = (f > 0.0) == (fa > 0.0)  # same sign as the left end
-                a = np.where(left, x, a)
-                fa = np.where(left, f, fa)
-                b = np.where(left, b, x)
-                step = f / df
-                xn = x - step
-                bad = ~((xn >= a) & (xn <= b))  # also catches df = 0 (inf, nan)
-                if bad.any():  # safeguard: bisect the bracket
-                    xn = np.where(bad, 0.5 * (a + b), xn)
-                # Newton converges quadratically: after a step below 1e-7 the
-                # error is ~ |f''/2f'| * 1e-14, so no further evaluation is needed.
-                done = not bad.any() and np.max(np.abs(step)) < 1e-7
-                x = xn
-                if done:
-                    break
-        return np.sort(np.mod(x, 2.0 * math.pi))
-
-    def _refine_general(self, C: np.ndarray, G: np.ndarray, theta: np.ndarray, offset=None) -> np.ndarray:
-        i, a, b, fa, fb = self._brackets(G)
-        if i.size == 0:
-            return np.zeros(0)
-        r = self.r
-        cols = np.arange(i.size)
-        x = b
-        for _ in range(60):  # Illinois: superlinear, bracket kept
-            x_old = x
-            x = b - fb * (b - a) / (fb - fa)
-            ph = x[:, None] * r
-            p = C[:, :1] + C[:, 1::2] @ np.cos(ph).T + C[:, 2::2] @ np.sin(ph).T
-            f = np.array(self.fn(p, theta), dtype=float).reshape(self.n_switch, i.size)[i, cols]
-            if offset is not None:  # the offset's series of switching function i at x
-                f = f + offset[i, 0] + np.einsum("kr,kr->k", offset[i, 1::2], np.cos(ph)) \
-                    + np.einsum("kr,kr->k", offset[i, 2::2], np.sin(ph))
-            same = np.sign(f) == np.sign(fb)
-            fa = np.where(same, 0.5 * fa, fb)
-            a = np.where(same, a, b)
-            b, fb = x, f
-            if np.max(np.abs(x - x_old)) < 1e-14 or np.all(f == 0.0):
-                break
-        return np.sort(np.mod(x, 2.0 * math.pi))
-
-
-# ---------------------------------------------------------------------------
-# FloquetSolver
-# ---------------------------------------------------------------------------
-
-@functools.lru_cache(maxsize=32)
-def _dense_jacobian(jac: ca.Function, n_state: int, n_theta: int) -> ca.Function:
-    sym = ca.SX if jac.is_a("SXFunction") else ca.MX
-    x = sym.sym("x", n_state)
-    t = sym.sym("t")
-    lam = sym.sym("mesh_frequency")
-    th = sym.sym("theta", n_theta)
-    return ca.Function("rhs_jacobian_dense", [x, t, lam, th], [ca.densify(jac(x, t, lam, th))])
+    system, x, lam, eta, th = check_orbit_start(system, initial_state, mesh_frequency, period_multiple, theta)
+    return cvodes_monodromy(system, x, lam, eta, th, check_positive(tol, "tol"), check_cvodes_method(method, "method"))
 
 
 class FloquetSolver:
@@ -1846,17 +165,17 @@ class FloquetSolver:
     def __init__(self, system: MechanicalSystem, *, period_multiple: int, harmonics: int,
                  method: str = "product", steps: int | None = None, grid: int | None = None,
                  tol: float = CVODES_TOL, integrator: str = CVODES_METHOD, compiled="auto"):
-        self.system = _check_system(system)
-        self.period_multiple = _check_int("period_multiple", period_multiple, 1)
-        self.harmonics = _check_int("harmonics", harmonics, 0)
+        self.system = check_system(system)
+        self.period_multiple = check_int(period_multiple, "period_multiple", minimum=1)
+        self.harmonics = check_int(harmonics, "harmonics", minimum=0)
         self.method = _check_method(method)
-        self.steps = None if steps is None else _check_int("steps", steps, 1)
-        self.grid = max(64, 16 * self.harmonics) if grid is None else _check_int("grid", grid, 8)
-        self.tol = _check_tol("tol", tol)
-        self.integrator = _check_cvodes_method(integrator)
+        self.steps = None if steps is None else check_int(steps, "steps", minimum=1)
+        self.grid = max(64, 16 * self.harmonics) if grid is None else check_int(grid, "grid", minimum=8)
+        self.tol = check_positive(tol, "tol")
+        self.integrator = check_cvodes_method(integrator)
         self._lock = threading.Lock()
-        self._batches: dict[int, _JacobianBatch] = {}
-        self._auto_steps = _MIN_STEPS
+        self._batches: dict[int, JacobianBatch] = {}
+        self._auto_steps = MIN_STEPS
         self._r = np.arange(1, self.harmonics + 1, dtype=float)
         # the factors (r, -r) of p' = omega r (b_r cos - a_r sin), and the coefficients of _state_at
         self._rsign = (self._r[:, None] * np.array([1.0, -1.0])).reshape(self.harmonics, 2)
@@ -1867,13 +186,13 @@ class FloquetSolver:
         self._last = None  # (key, monodromy) of the last multipliers() call
         self._folds = None
         if self.method == "product":
-            self._node_functions, self.compiled = _node_jacobian_functions(system, resolve_compiled(compiled))
-            self._roots = _SwitchingRoots(system, self.harmonics, self.grid, compiled=self.compiled)
+            self._node_functions, self.compiled = node_jacobian_functions(system, resolve_compiled(compiled))
+            self._roots = SwitchingRoots(system, self.harmonics, self.grid, compiled=self.compiled)
             self._driver = None
             if self.compiled:
-                self._folds = _product_fold_functions(system, self.harmonics)
-                self._driver = _product_driver(system, self.harmonics) if self._folds is not None else None
-            self._fold_batches: dict[int, _FoldBatch] = {}
+                self._folds = product_fold_functions(system, self.harmonics)
+                self._driver = product_driver(system, self.harmonics) if self._folds is not None else None
+            self._fold_batches: dict[int, FoldBatch] = {}
             self._squarings = 1
             self._last_K = 0
 
@@ -1893,10 +212,10 @@ class FloquetSolver:
             raise ParameterError("coefficients must be finite")
         return C
 
-    def _batch(self, K: int) -> _JacobianBatch:
+    def _batch(self, K: int) -> JacobianBatch:
         b = self._batches.get(K)
         if b is None:
-            b = _JacobianBatch(self._node_functions, K, self.system.n_state, self._n_theta)
+            b = JacobianBatch(self._node_functions, K, self.system.n_state, self._n_theta)
             self._batches[K] = b
         return b
 
@@ -1964,7 +283,7 @@ class FloquetSolver:
             ParameterError for invalid arguments.
         """
         C = self._coefficients(coefficients)
-        lam = _check_frequency(mesh_frequency)
+        lam = check_positive(mesh_frequency, "mesh_frequency")
         th = self._theta(theta)
         eta = self.period_multiple
         P = period_of(self.system, lam, eta)
@@ -1972,13 +291,13 @@ class FloquetSolver:
         info = dict(period=P, mesh_frequency=lam, period_multiple=eta)
         if self.method == "cvodes":
             x0 = np.concatenate([C[:, 0] + C[:, 1::2].sum(axis=1), omega * (C[:, 2::2] * self._r).sum(axis=1)])
-            return _cvodes_monodromy(self.system, x0, lam, eta, th, self.tol, self.integrator)
+            return cvodes_monodromy(self.system, x0, lam, eta, th, self.tol, self.integrator)
         with self._lock:
             try:
                 M, K, ph_roots = self._monodromy(C, lam, th, P, omega)
-            except _ProductFailure as exc:
-                return _failed(self.system.n_state, "product", exc.message, steps=exc.steps, **info)
-        return _from_monodromy(M, "product", steps=K, switching_times=ph_roots / omega, **info)
+            except ProductFailure as exc:
+                return failed_result(self.system.n_state, "product", exc.message, steps=exc.steps, **info)
+        return result_from_monodromy(M, "product", steps=K, switching_times=ph_roots / omega, **info)
 
     def multipliers(self, coefficients, mesh_frequency: float, theta, *, vectors: bool = True):
         """``(multipliers, eigenvectors)`` of :meth:`compute`, without building a result.
@@ -2000,13 +319,13 @@ class FloquetSolver:
             else:
                 try:
                     M, _, _ = self._monodromy(coefficients, lam, theta, P, 2.0 * math.pi / P)
-                except _ProductFailure:
+                except ProductFailure:
                     M = None
                 self._last = (key, M)
         n = self.system.n_state
         if M is None or not math.isfinite(float(M.sum())):  # NaN and inf propagate into the sum
             return np.full(n, np.nan + 0j), (np.full((n, n), np.nan + 0j) if vectors else None)
-        return _eigen(M, vectors)
+        return sorted_eigen(M, vectors)
 
     def _theta(self, theta) -> np.ndarray:
         if theta is None:
@@ -2022,11 +341,11 @@ class FloquetSolver:
         return th
 
     def _monodromy(self, C, lam, th, P, omega):
-        """(M, steps K, switching phases) of the product method; raises _ProductFailure."""
+        """(M, steps K, switching phases) of the product method; raises ProductFailure."""
         edges, lengths, ph_roots = self._roots.pieces(C, th, lam, omega)
         m = len(lengths)
         K = self.steps if self.steps is not None else self._auto_steps
-        K = max(K, m) if self.steps is not None else _bucket(max(K, 2 * m))
+        K = max(K, m) if self.steps is not None else bucket_steps(max(K, 2 * m))
         if self._folds is not None:
             out = self._monodromy_compiled(C, lam, th, P, omega, edges, lengths, K)
             if out is not None:
@@ -2034,24 +353,7 @@ class FloquetSolver:
         M = self._monodromy_numpy(C, lam, th, P, omega, edges, lengths, K)
         return M, self._last_K, ph_roots
 
-    @staticmethod
-    def _pieces(ph_roots):
-        """Edges and lengths (in phase) of the smooth pieces of [0, 2 pi]."""
-        if ph_roots.size == 0:
-            return _WHOLE_PERIOD
-        if ph_roots.size <= 16:  # the usual few roots: the same differences in plain Python
-            edges = [0.0] + ph_roots.tolist() + [2.0 * math.pi]
-            lengths = [b - a for a, b in zip(edges, edges[1:])]
-            if min(lengths) > 1e-12:
-                return np.array(edges), np.array(lengths)
-        edges = np.concatenate([[0.0], ph_roots, [2.0 * math.pi]])
-        lengths = np.diff(edges)
-        keep = lengths > 1e-12
-        if not np.all(keep):  # a root at phase 0 or 2 pi, or two coincident roots
-            edges = np.concatenate([edges[:-1][keep], [2.0 * math.pi]])
-            edges[0] = 0.0
-            lengths = np.diff(edges)
-        return edges, lengths
+    _pieces = staticmethod(smooth_pieces)  # the smooth pieces of switching.py
 
     def _monodromy_compiled(self, C, lam, th, P, omega, edges, lengths, K):
         """The compiled product (one C loop over the steps); None where the numpy kernels must do it.
@@ -2066,7 +368,7 @@ class FloquetSolver:
                 M, K_out, s_out, status = self._driver(edges, lengths, K, self.steps is None, self._squarings, P,
                                                         omega, lam, C.reshape(-1), th)
             except RuntimeError as exc:
-                raise _ProductFailure(str(exc), K) from None
+                raise ProductFailure(str(exc), K) from None
             if status == 0:
                 self._squarings = s_out
                 if self.steps is None:
@@ -2081,7 +383,7 @@ class FloquetSolver:
         while True:
             batch = self._fold_batches.get(K)
             if batch is None:
-                batch = self._fold_batches[K] = _FoldBatch(self._folds, K, n, self._n_theta, C.size)
+                batch = self._fold_batches[K] = FoldBatch(self._folds, K, n, self._n_theta, C.size)
             hph = batch.place(edges, lengths)
             np.divide(hph, omega, out=batch.h)
             batch.c[:] = C.reshape(-1)
@@ -2091,10 +393,10 @@ class FloquetSolver:
             try:
                 acc = batch.run(s)
             except RuntimeError as exc:
-                raise _ProductFailure(str(exc), K) from None
+                raise ProductFailure(str(exc), K) from None
             if self.steps is None and k_changes < 2:  # at most two changes, as in the numpy kernels
                 rho = math.sqrt(float(acc[n * n]))
-                need = _steps_needed(P, rho, lam, m)
+                need = steps_needed(P, rho, lam, m)
                 if need > K or 2 * need <= K:
                     K = need
                     k_changes += 1
@@ -2103,9 +405,9 @@ class FloquetSolver:
             if not math.isfinite(norm):
                 return None
             need_s = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
-            if need_s > _FOLD_SQUARINGS[-1] or s_changes > 2:
+            if need_s > FOLD_SQUARINGS[-1] or s_changes > 2:
                 return None
-            if need_s != s:  # the scaling of _expm_batch: ||Omega / 2^s||_inf <= 1/2
+            if need_s != s:  # the scaling of expm_batch: ||Omega / 2^s||_inf <= 1/2
                 s = self._squarings = need_s
                 s_changes += 1
                 continue
@@ -2138,12 +440,12 @@ class FloquetSolver:
             try:
                 A = batch()
             except RuntimeError as exc:
-                raise _ProductFailure(str(exc), K) from None
+                raise ProductFailure(str(exc), K) from None
             if self.steps is not None or attempt == 2:
                 break
             Am = A[1]  # the middle node of every step is enough for a rate estimate (A^T here)
-            rho = math.sqrt(_max_inf_norm_t(np.matmul(Am, Am, out=batch.square)))
-            need = _steps_needed(P, rho, lam, m)
+            rho = math.sqrt(max_inf_norm_t(np.matmul(Am, Am, out=batch.square)))
+            need = steps_needed(P, rho, lam, m)
             if need > K or 2 * need <= K:
                 K = need
                 continue
@@ -2151,80 +453,8 @@ class FloquetSolver:
         if self.steps is None:
             self._auto_steps = K
         self._last_K = K
-        Wt = _magnus6_t(A, hph / omega, batch.magnus_work, batch.omega)
-        return _ordered_product_t(_expm_batch(Wt, transposed=True, work=batch.expm_work)).T.copy()
-
-
-class _ProductFailure(Exception):
-    def __init__(self, message: str, steps: int):
-        super().__init__(message)
-        self.message, self.steps = message, steps
-
-
-def _too_many_steps(K: float, P: float) -> str:
-    return (f"the product method needs {K:.3g} Magnus steps over the period P = {P:.6g}, more than "
-            f"{_MAX_PRODUCT_STEPS}; use the 'cvodes' method for so long a period")
-
-
-def _steps_needed(P: float, rho: float, lam: float, m: int) -> int:
-    """The step rule ``h max(rho, Lambda) <= _STEP_RATE`` as a bucketed count; raises _ProductFailure."""
-    rate = max(rho, lam) if math.isfinite(rho) else math.nan
-    if not math.isfinite(rate):
-        raise _ProductFailure("the variational equation is not finite along the orbit", 0)
-    need = P * rate / _STEP_RATE
-    if need > _MAX_PRODUCT_STEPS:
-        raise _ProductFailure(_too_many_steps(need, P), 0)
-    return _bucket(max(2 * m, math.ceil(need)))
-
-
-_WHOLE_PERIOD = (np.array([0.0, 2.0 * math.pi]), np.array([2.0 * math.pi]))
-
-
-def _eigen(M: np.ndarray, vectors: bool = True):
-    """Eigenvalues of M sorted by decreasing modulus (stable), with unit eigenvectors or None."""
-    geev = _lapack_geev()
-    if geev is None:
-        if vectors:
-            w, V = np.linalg.eig(M)
-        else:
-            w, V = np.linalg.eigvals(M), None
-    else:
-        # the LAPACK routine numpy's eig calls, without its wrapper: complex pairs come as
-        # (re, im) column pairs, each eigenvector normalised to unit 2-norm
-        wr, wi, _, vr, info = geev(M, compute_vl=0, compute_vr=int(vectors))
-        if info != 0:
-            raise np.linalg.LinAlgError("eigenvalue computation did not converge")
-        if not vectors:  # a handful of values: sorted in Python (stable, by the same moduli)
-            wl = [complex(a, b) for a, b in zip(wr.tolist(), wi.tolist())]
-            wl.sort(key=abs, reverse=True)
-            return np.array(wl, dtype=complex), None
-        w = wr + 1j * wi
-        V = None
-        if vectors:
-            V = vr.astype(complex)
-            j = 0
-            while j < len(wr):
-                if wi[j] != 0.0:
-                    re, im = vr[:, j].copy(), vr[:, j + 1].copy()
-                    V[:, j], V[:, j + 1] = re + 1j * im, re - 1j * im
-                    j += 2
-                else:
-                    j += 1
-    order = np.argsort(-np.abs(w), kind="stable")
-    return np.asarray(w[order], dtype=complex), (None if V is None else np.asarray(V[:, order], dtype=complex))
-
-
-_GEEV: list = []
-
-
-def _lapack_geev():
-    if not _GEEV:
-        try:
-            from scipy.linalg.lapack import dgeev
-        except ImportError:  # scipy is optional
-            dgeev = None
-        _GEEV.append(dgeev)
-    return _GEEV[0]
+        Wt = magnus6_t(A, hph / omega, batch.magnus_work, batch.omega)
+        return ordered_product(expm_batch(Wt, transposed=True, work=batch.expm_work), transposed=True).T.copy()
 
 
 _SOLVERS: dict = {}
@@ -2246,13 +476,13 @@ def floquet_multipliers(system: MechanicalSystem, coefficients, mesh_frequency: 
     Raises
         ParameterError for invalid arguments.
     """
-    system = _check_system(system)
+    system = check_system(system)
     C = np.asarray(coefficients, dtype=float)
     if C.ndim != 2 or C.shape[0] != system.n_dof or C.shape[1] % 2 != 1:
         raise ParameterError(
             f"coefficients must be an (N, 2R+1) array with N = {system.n_dof}, got shape {C.shape}")
     R = (C.shape[1] - 1) // 2
-    eta = _check_int("period_multiple", period_multiple, 1)
+    eta = check_int(period_multiple, "period_multiple", minimum=1)
     method = _check_method(method)
     key = (id(system.rhs), id(system.rhs_jacobian), id(system.switching), system.excitation_period, R, eta,
            method, steps)

@@ -6,7 +6,7 @@ solves this by damped Newton: the Jacobian
 ``d phi_P / d x0 - I`` comes from CVODES forward sensitivities, so Newton
 converges in a few iterations and does not care whether the orbit is stable.
 Its multipliers are then computed by
-:func:`~gear_casadi.floquet.monodromy_from_state`.
+:func:`~gear_casadi.stability.floquet.monodromy_from_state`.
 
 The residual tolerance must sit above the integration noise: with the default
 CVODES tolerance 1e-11 the flow map is reproducible to ~1e-10, so ``tol`` of
@@ -14,7 +14,7 @@ CVODES tolerance 1e-11 the flow map is reproducible to ~1e-10, so ``tol`` of
 orbits that lose contact the noise is larger (Adams at 1e-11: Newton stagnates
 at 1-4e-9 on the baseline's 1T orbit at Lambda = 0.788), and a step across a
 kink of the right-hand side can fail CVODES's error test.  Newton is therefore
-run on a ladder of flow maps (:func:`~gear_casadi.stability.floquet.fallback_settings`):
+run on a ladder of flow maps (:func:`~gear_casadi.stability.cvodes.fallback_settings`):
 when it stagnates at the noise above ``tol`` or CVODES fails, it carries on from its
 best iterate with the same method ten times tighter, then with the other method
 (not when it got nowhere near the orbit: another flow map would not help).
@@ -45,27 +45,25 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
-from .floquet import (
+from ..limits import check_int, check_positive, check_theta
+from ..deprecation import renamed_keywords
+from ..model.flow import flow_integrator, scaled_flow
+from .cvodes import (
     CVODES_METHOD,
     CVODES_TOL,
     CvodesFailure,
-    FloquetResult,
-    STABILITY_TOLERANCE,
-    _check_cvodes_method,
-    _check_frequency,
-    _check_int,
-    _check_state,
-    _check_system,
-    _check_theta,
-    _check_tol,
-    _parameters,
-    _period_integrator,
+    check_cvodes_method,
+    check_orbit_start,
+    check_system,
     cvodes_call,
     fallback_settings,
-    monodromy_from_state,
+    flow_parameters,
+    period_integrator,
     period_of,
     settings_name,
 )
+from .floquet import monodromy_from_state
+from .multipliers import FloquetResult, is_stable
 
 __all__ = ["FlowJacobian", "OrbitDistance", "ShootingResult", "flow_jacobian", "orbit_distance", "shoot"]
 
@@ -124,15 +122,14 @@ class ShootingResult(ValueEquality):
     @property
     def stable(self) -> bool:
         """All ``|mu| < 1 - STABILITY_TOLERANCE`` (False when unknown)."""
-        m = np.abs(self.multipliers)
-        return bool(self.success and np.all(np.isfinite(m)) and np.all(m < 1.0 - STABILITY_TOLERANCE))
+        return bool(self.success and is_stable(self.multipliers))
 
 
 @functools.lru_cache(maxsize=32)
 def _periodicity_function(rhs: ca.Function, n_state: int, n_theta: int, flow_tol: float,
                           integrator: str) -> ca.Function:
     """``(x0, p) -> (phi_P(x0) - x0, its Jacobian M - I)``, the Jacobian by CVODES forward sensitivities."""
-    F = _period_integrator(rhs, n_state, n_theta, flow_tol, integrator, 0)
+    F = period_integrator(rhs, n_state, n_theta, flow_tol, integrator, 0)
     x0 = ca.MX.sym("x0", n_state)
     par = ca.MX.sym("p", n_theta + 2)  # [Lambda; theta; P]
     g = F(x0=x0, p=par)["xf"] - x0
@@ -198,40 +195,37 @@ def _newton(fn: ca.Function, x: np.ndarray, par: np.ndarray, tol: float, max_ite
             best_x, best_r = x, r
 
 
-def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_multiple: int = 1, theta=None,
+@renamed_keywords(x0_guess="initial_state", integrator="method")
+def shoot(system: MechanicalSystem, initial_state, mesh_frequency: float, *, period_multiple: int = 1, theta=None,
           tol: float = SHOOTING_TOL, max_iter: int = 20, flow_tol: float = FLOW_TOL,
-          integrator: str = "adams", multipliers: bool = True) -> ShootingResult:
-    """Find the eta-T periodic orbit near ``x0_guess`` by Newton shooting.
+          method: str = "adams", multipliers: bool = True) -> ShootingResult:
+    """Find the eta-T periodic orbit near ``initial_state`` by Newton shooting.
 
     Takes
-        system: a MechanicalSystem; x0_guess: a state [p; p'] at t = 0 near
+        system: a MechanicalSystem; initial_state: a state [p; p'] at t = 0 near
         the orbit (e.g. from a long simulation or a harmonic-balance orbit);
         mesh_frequency: Lambda > 0; period_multiple: eta; theta: parameter
         vector (default ``system.theta``); tol: residual tolerance on
         ``max |phi_P(x0) - x0|``; max_iter: Newton iterations per flow map;
-        flow_tol: CVODES tolerance of the (first) flow map; integrator:
+        flow_tol: CVODES tolerance of the (first) flow map; method:
         ``"adams"`` or ``"bdf"`` for it (the fallbacks: the module docstring);
         multipliers: also compute the Floquet multipliers
-        (CVODES sensitivities, :data:`~gear_casadi.floquet.CVODES_METHOD` at
-        :data:`~gear_casadi.floquet.CVODES_TOL`).
+        (CVODES sensitivities, :data:`~gear_casadi.stability.cvodes.CVODES_METHOD` at
+        :data:`~gear_casadi.stability.cvodes.CVODES_TOL`).  Deprecated names: ``x0_guess``, ``integrator``.
     Returns
         a :class:`ShootingResult`; ``success`` is False (not an exception)
         when Newton did not reach ``tol`` or CVODES failed.
     Raises
         ParameterError for invalid arguments.
     """
-    system = _check_system(system)
-    x_guess = _check_state(system, x0_guess)
-    lam = _check_frequency(mesh_frequency)
-    eta = _check_int("period_multiple", period_multiple, 1)
-    th = _check_theta(system, theta)
-    tol = _check_tol("tol", tol)
-    flow_tol = _check_tol("flow_tol", flow_tol)
-    max_iter = _check_int("max_iter", max_iter, 1)
-    integrator = _check_cvodes_method(integrator)
+    system, x_guess, lam, eta, th = check_orbit_start(system, initial_state, mesh_frequency, period_multiple, theta)
+    tol = check_positive(tol, "tol")
+    flow_tol = check_positive(flow_tol, "flow_tol")
+    max_iter = check_int(max_iter, "max_iter", minimum=1)
+    method = check_cvodes_method(method, "method")
     n = system.n_state
     P = period_of(system, lam, eta)
-    par = _parameters(lam, th, P)
+    par = flow_parameters(lam, th, P)
     nan_mu = np.full(n, np.nan + 0j)
     nan_M = np.full((n, n), np.nan)
 
@@ -242,7 +236,7 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
 
     x, best_r, iterations, attempts = x_guess, math.inf, 0, []
     converged = False
-    for settings in fallback_settings(integrator, flow_tol):
+    for settings in fallback_settings(method, flow_tol):
         fn = _periodicity_function(system.rhs, n, system.layout.size, settings[1], settings[0])
         # each flow map starts from the best iterate so far (residuals of different maps agree
         # to their noise, far below the distances Newton moves)
@@ -262,8 +256,7 @@ def shoot(system: MechanicalSystem, x0_guess, mesh_frequency: float, *, period_m
     note = f" with {settings_name(*settings)} ({'; '.join(attempts)})" if attempts else ""
     if not multipliers:
         return result(x, True, r, iterations, f"converged{note}", settings)
-    fl: FloquetResult = monodromy_from_state(system, x, lam, eta, theta=th, tol=CVODES_TOL,
-                                             integrator=CVODES_METHOD)
+    fl: FloquetResult = monodromy_from_state(system, x, lam, eta, theta=th, tol=CVODES_TOL, method=CVODES_METHOD)
     if not fl.success:
         return result(x, False, r, iterations, f"converged{note}, but the monodromy failed: {fl.message}", settings)
     return result(x, True, r, iterations, f"converged{note}", settings, fl.multipliers, fl.monodromy)
@@ -314,7 +307,7 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
     Raises
         ParameterError for invalid arguments.
     """
-    system = _check_system(system)
+    system = check_system(system)
     N = system.n_dof
     try:
         C = np.asarray(coefficients, dtype=float)
@@ -324,10 +317,10 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
         raise ParameterError(f"coefficients must be an (N, 2R+1) array with N = {N}, got shape {C.shape}")
     if not np.all(np.isfinite(C)):
         raise ParameterError("coefficients must be finite")
-    lam = _check_frequency(mesh_frequency)
-    eta = _check_int("period_multiple", period_multiple, 1)
-    th = _check_theta(system, theta)
-    samples = _check_int("samples", samples, 8)
+    lam = check_positive(mesh_frequency, "mesh_frequency")
+    eta = check_int(period_multiple, "period_multiple", minimum=1)
+    th = check_theta(system, theta)
+    samples = check_int(samples, "samples", minimum=8)
     P = period_of(system, lam, eta)
     omega = 2.0 * math.pi / P
     R = (C.shape[1] - 1) // 2
@@ -339,9 +332,9 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
     # sampled on the flow map Newton converged on (or the next ones where that run fails)
     X, failures = None, []
     for m, t in fallback_settings(sh.integrator, sh.flow_tol):
-        F = _period_integrator(system.rhs, system.n_state, system.layout.size, t, m, samples)
+        F = period_integrator(system.rhs, system.n_state, system.layout.size, t, m, samples)
         try:
-            X = np.array(cvodes_call(F, x0=sh.x0, p=_parameters(lam, th, P))["xf"], dtype=float)
+            X = np.array(cvodes_call(F, x0=sh.x0, p=flow_parameters(lam, th, P))["xf"], dtype=float)
             break
         except CvodesFailure as exc:
             failures.append(f"{settings_name(m, t)}: {exc}")
@@ -398,22 +391,10 @@ def _flow_jacobian_function(rhs: ca.Function, n_state: int, n_theta: int, tol: f
     cheaper than ``casadi.jacobian`` of the integrator (CVODES forward sensitivities) at the same
     tolerance, with the same or better accuracy (monodromy within 1e-8 of a 1e-13 reference at 1e-11).
     """
-    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
-    x = sym.sym("x", n_state)
-    X = sym.sym("X", n_state, n_state + 1)
-    tau = sym.sym("tau")
-    lam = sym.sym("lam")
-    th = sym.sym("theta", n_theta)
-    etab = sym.sym("eta_b")
-    P = 2.0 * math.pi * etab / lam
-    g = P * rhs(x, P * tau, lam, th)
-    gx = ca.jacobian(g, x)
-    gq = ca.jacobian(g, lam if index < 0 else th[index])
-    dX = ca.horzcat(gx @ X[:, :n_state], gx @ X[:, n_state] + gq)
-    dae = {"x": ca.vertcat(x, ca.vec(X)), "t": tau, "p": ca.vertcat(lam, th, etab), "ode": ca.vertcat(g, ca.vec(dX))}
+    dae = scaled_flow(rhs, n_state, n_theta, time="period_multiple", variational="matrix",
+                      parameter_index=None if index < 0 else index)
     # a run that stalls (e.g. started exactly on a backlash edge) fails within about a second
-    opts = {"abstol": tol, "reltol": tol, "linear_multistep_method": integrator, "max_num_steps": 100_000}
-    F = ca.integrator("flow_jacobian", "cvodes", dae, 0.0, 1.0, opts)
+    F = flow_integrator("flow_jacobian", dae, 1.0, rtol=tol, atol=tol, method=integrator, max_num_steps=100_000)
     x0 = ca.MX.sym("x0", n_state)
     lam0 = ca.MX.sym("lam")
     th0 = ca.MX.sym("theta", n_theta)
@@ -424,41 +405,38 @@ def _flow_jacobian_function(rhs: ca.Function, n_state: int, n_theta: int, tol: f
     return ca.Function("flow_jacobian", [x0, lam0, th0, etab0], [out[:n_state], jac])
 
 
-def flow_jacobian(system: MechanicalSystem, x0, mesh_frequency: float, *, period_multiple: int = 1, theta=None,
-                  parameter_index: int | None = None, flow_tol: float = FLOW_TOL,
-                  integrator: str = "bdf") -> FlowJacobian:
-    """The flow over one eta-T period from x0 and its derivatives in x0 and in one parameter.
+@renamed_keywords(x0="initial_state", integrator="method")
+def flow_jacobian(system: MechanicalSystem, initial_state, mesh_frequency: float, *, period_multiple: int = 1,
+                  theta=None, parameter_index: int | None = None, flow_tol: float = FLOW_TOL,
+                  method: str = "bdf") -> FlowJacobian:
+    """The flow over one eta-T period from a state and its derivatives in that state and in one parameter.
 
     Takes
-        system; x0: state [p; p'] at t = 0; mesh_frequency: Lambda (it sets
+        system; initial_state: state [p; p'] at t = 0; mesh_frequency: Lambda (it sets
         the period ``P = 2 pi eta b / Lambda``); period_multiple: eta; theta:
         parameter vector (default ``system.theta``); parameter_index: None to
         differentiate with respect to Lambda (period included), or the flat
-        index of the entry of theta; flow_tol: CVODES tolerance; integrator:
+        index of the entry of theta; flow_tol: CVODES tolerance; method:
         ``"bdf"`` (default: on the baseline's orbits with contact loss its
         monodromy at 1e-11 is within ~1e-8 of a 1e-13 reference, Adams's within
-        ~1e-6) or ``"adams"``.
+        ~1e-6) or ``"adams"``.  Deprecated names: ``x0``, ``integrator``.
     Returns
         a :class:`FlowJacobian` (``success=False`` with NaN arrays when CVODES failed).
     Raises
         ParameterError for invalid arguments.
     """
-    system = _check_system(system)
-    x = _check_state(system, x0)
-    lam = _check_frequency(mesh_frequency)
-    eta = _check_int("period_multiple", period_multiple, 1)
-    th = _check_theta(system, theta)
-    flow_tol = _check_tol("flow_tol", flow_tol)
-    integrator = _check_cvodes_method(integrator)
+    system, x, lam, eta, th = check_orbit_start(system, initial_state, mesh_frequency, period_multiple, theta)
+    flow_tol = check_positive(flow_tol, "flow_tol")
+    method = check_cvodes_method(method, "method")
     n, n_theta = system.n_state, system.layout.size
     if parameter_index is None:
         index = -1
     else:
-        index = _check_int("parameter_index", parameter_index, 0)
+        index = check_int(parameter_index, "parameter_index", minimum=0)
         if index >= n_theta:
             raise ParameterError(f"parameter_index must be below {n_theta} (the size of theta), got {index}")
     failures = []
-    for m, t in fallback_settings(integrator, flow_tol):
+    for m, t in fallback_settings(method, flow_tol):
         fn = _flow_jacobian_function(system.rhs, n, n_theta, t, m, index)
         try:
             xf, J = cvodes_call(fn, x, lam, th, float(eta * system.excitation_period))
