@@ -7,29 +7,31 @@ gear_casadi) and cached per routine.
 
 from __future__ import annotations
 
+import ctypes
 import functools
+import importlib
 
 __all__ = ["blas_routine", "cython_address", "lapack_routine"]
+
+
+def _routine(kind: str, name: str):
+    try:
+        module = importlib.import_module(f"scipy.linalg.{kind}")
+    except ImportError:  # scipy is optional
+        return None
+    return getattr(module, name)
 
 
 @functools.lru_cache(maxsize=None)
 def lapack_routine(name: str):
     """``scipy.linalg.lapack.<name>`` (e.g. ``"dgeev"``, ``"dgesv"``), or None without scipy."""
-    try:
-        from scipy.linalg import lapack
-    except ImportError:  # scipy is optional
-        return None
-    return getattr(lapack, name)
+    return _routine("lapack", name)
 
 
 @functools.lru_cache(maxsize=None)
 def blas_routine(name: str):
     """``scipy.linalg.blas.<name>`` (e.g. ``"dgemm"``), or None without scipy."""
-    try:
-        from scipy.linalg import blas
-    except ImportError:  # scipy is optional
-        return None
-    return getattr(blas, name)
+    return _routine("blas", name)
 
 
 @functools.lru_cache(maxsize=None)
@@ -40,9 +42,6 @@ def cython_address(kind: str, name: str):
     routine is not exported.
     """
     try:
-        import ctypes
-        import importlib
-
         module = importlib.import_module(f"scipy.linalg.cython_{kind}")
         get_name = ctypes.pythonapi.PyCapsule_GetName
         get_name.restype, get_name.argtypes = ctypes.c_char_p, [ctypes.py_object]

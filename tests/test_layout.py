@@ -68,10 +68,14 @@ def _graph() -> dict[str, set[str]]:
     graph = {}
     for name, path in modules.items():
         deps = set()
+        # the packages that hold this module are running already when it imports (a subpackage's
+        # __init__ that re-exports its modules' public names is not a cycle)
+        own = {".".join(name.split(".")[:i]) for i in range(2, len(name.split(".")))}
         for target in _imports(path):
             # importing a.b.c also runs the packages a and a.b
             parts = target.split(".")
-            deps |= {".".join(parts[:i]) for i in range(2, len(parts) + 1)} & set(modules)
+            implied = {".".join(parts[:i]) for i in range(2, len(parts))} - own
+            deps |= ({target} | implied) & set(modules)
         graph[name] = deps - {name}
     return graph
 

@@ -13,7 +13,7 @@ exponent).  Runs that end on the same motion are grouped:
 
 For each motion: its type (``"2T"``, ``"chaotic"`` (positive exponent) or
 ``"aperiodic"`` (no period found, exponent <= 0: quasi-periodic, longer than
-``max_period`` or not settled)), the mean and the paper's r.m.s. of Eq. (14a)
+``max_period_multiple`` or not settled)), the mean and the paper's r.m.s. of Eq. (14a)
 (:func:`gear_casadi.fourier.rms_eq14`, sqrt(2) x the standard deviation) of every
 coordinate, its basin share among the initial states tried, a representative
 initial state, the number of switching-surface crossings per period (0 for a
@@ -35,7 +35,9 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..errors import ParameterError
+from ..limits import check_int, check_positive
 from ..progress import as_meter
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from ..fourier import coefficients_from_samples, rms_eq14
@@ -133,6 +135,7 @@ def random_initial_states(bounds, count: int, *, seed: int = 0) -> np.ndarray:
     return lo + (hi - lo) * rng.random((int(count), len(b)))
 
 
+@renamed_keywords(max_period="max_period_multiple")
 def coexisting_motions(
     system: MechanicalSystem,
     mesh_frequency: float,
@@ -141,7 +144,7 @@ def coexisting_motions(
     transient: int = 1000,
     record: int = 64,
     steps_per_period: int = DEFAULT_STEPS_PER_PERIOD,
-    max_period: int = 32,
+    max_period_multiple: int = 32,
     period_rtol: float = DEFAULT_PERIOD_RTOL,
     period_atol: float = DEFAULT_PERIOD_ATOL,
     same_tol: float = 1e-4,
@@ -154,7 +157,7 @@ def coexisting_motions(
     Takes the system, Lambda, a ``(K, n_state)`` array of initial states (see
     :func:`grid_initial_states`, :func:`random_initial_states`), the periods
     discarded and recorded, RK4 steps per mesh period, the periodicity test's
-    options, the grouping tolerances (``same_tol`` relative to
+    options (``max_period_multiple``: the largest m sought; deprecated name ``max_period``), the grouping tolerances (``same_tol`` relative to
     1 + max |state|) and the number R of harmonics of the Fourier coefficients
     (default ``6 * m * excitation_period``, i.e. up to six times Lambda), and
     ``progress``, a meter of :mod:`gear_casadi.progress` updated after every initial
@@ -164,21 +167,16 @@ def coexisting_motions(
     if not isinstance(system, MechanicalSystem):
         raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
     meter = as_meter(progress)
-    try:
-        lam = float(mesh_frequency)
-    except (TypeError, ValueError):
-        raise ParameterError(f"mesh_frequency must be a positive number, got {mesh_frequency!r}") from None
-    if not math.isfinite(lam) or lam <= 0:
-        raise ParameterError(f"mesh_frequency must be a positive finite number, got {mesh_frequency!r}")
+    lam = check_positive(mesh_frequency, "mesh_frequency", what="a positive finite number")
     X0 = np.asarray(initial_states, dtype=float)
     if X0.ndim == 1:
         X0 = X0[None, :]
     if X0.ndim != 2 or X0.shape[1] != system.n_state or X0.shape[0] < 1 or not np.all(np.isfinite(X0)):
         raise ParameterError(f"initial_states must be a (K, {system.n_state}) array of finite numbers, "
                              f"got shape {np.shape(initial_states)}")
-    for name, v, lo in (("transient", transient, 0), ("record", record, 2), ("max_period", max_period, 1)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo:
-            raise ParameterError(f"{name} must be an integer >= {lo}, got {v!r}")
+    for name, v, lo in (("transient", transient, 0), ("record", record, 2),
+                        ("max_period_multiple", max_period_multiple, 1)):
+        check_int(v, name, minimum=lo)
     if harmonics is not None and (isinstance(harmonics, bool) or int(harmonics) != harmonics or harmonics < 1):
         raise ParameterError(f"harmonics must be a positive integer or None, got {harmonics!r}")
     for name, v in (("same_tol", same_tol), ("aperiodic_rtol", aperiodic_rtol)):
@@ -195,7 +193,7 @@ def coexisting_motions(
         if not np.all(np.isfinite(samples)):
             runs.append((0, float("nan"), samples))
         else:
-            det = detect_period_multiple(samples, max_period=max_period, rtol=period_rtol, atol=period_atol)
+            det = detect_period_multiple(samples, max_period=max_period_multiple, rtol=period_rtol, atol=period_atol)
             runs.append((int(det.period_multiple or 0), float(np.mean(run.log_growth[-record:]) / P), samples))
         meter.update((k + 1) / len(X0), f"Lambda = {lam:g}: initial state {k + 1} of {len(X0)}")
 
@@ -273,7 +271,7 @@ def coexisting_motions(
         labels[groups[i]] = new
     diverged = sum(m.count for m in motions if m.kind == "diverged")
     options = {"transient": transient, "record": record, "steps_per_period": integ.steps_per_period,
-               "max_period": max_period, "period_rtol": period_rtol, "period_atol": period_atol,
+               "max_period": max_period_multiple, "period_rtol": period_rtol, "period_atol": period_atol,
                "same_tol": same_tol, "aperiodic_rtol": aperiodic_rtol, "harmonics": harmonics}
     return CoexistenceResult(
         mesh_frequency=lam, motions=tuple(motions), initial_states=X0.copy(), labels=labels, options=options,

@@ -40,7 +40,7 @@ from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..interrupt import guard
 from ..progress import as_meter
-from ..limits import MAX_PERIODS, check_integration_size, check_mesh_frequency, check_tolerance
+from ..limits import MAX_PERIODS, check_int, check_integration_size, check_mesh_frequency, check_tolerance
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodStatus, detect_period_multiple
 
 __all__ = [
@@ -116,15 +116,6 @@ def _check_nonnegative(name: str, value) -> float:
     return value
 
 
-def _check_int(name: str, value, *, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    value = int(value)
-    if value < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value}")
-    return value
-
-
 @functools.lru_cache(maxsize=64)
 def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
     """The ODE in mesh-period time tau = t/T, p = [Lambda; theta] (SX inlined for an SX right-hand side)."""
@@ -186,7 +177,7 @@ def flow_map(system_or_model, *, periods: int = 1, method: str = "adams",
         ParameterError for a bad system, period count, method or tolerance.
     """
     system = as_system(system_or_model)
-    periods = _check_int("periods", periods, minimum=1)
+    periods = check_int(periods, "periods", minimum=1)
     method = _check_method(method)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     return _wrapped(system.rhs, system.n_state, system.layout.size, periods, 1, method, rtol, atol,
@@ -212,8 +203,8 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
         ParameterError for bad arguments.
     """
     system = as_system(system_or_model)
-    periods = _check_int("periods", periods, minimum=1)
-    samples = _check_int("samples_per_period", samples_per_period, minimum=1)
+    periods = check_int(periods, "periods", minimum=1)
+    samples = check_int(samples_per_period, "samples_per_period", minimum=1)
     method = _check_method(method)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     return _wrapped(system.rhs, system.n_state, system.layout.size, periods, periods * samples, method,
@@ -492,16 +483,16 @@ def simulate(
     lam = check_mesh_frequency(mesh_frequency)
     E = int(system.excitation_period)
     default_periods, default_transient = default_record(E)
-    periods = _check_int("periods", default_periods if periods is None else periods, minimum=1)
+    periods = check_int(default_periods if periods is None else periods, "periods", minimum=1)
     transient = default_transient if transient is None else transient
-    transient = _check_int("transient", transient, minimum=0)
+    transient = check_int(transient, "transient", minimum=0)
     for name, value in (("periods", periods), ("transient", transient)):
         if value % E:
             raise ParameterError(
                 f"{name} must be a multiple of the excitation period ({E} mesh periods for this model), got {value}"
             )
-    samples = _check_int("samples_per_period", samples_per_period, minimum=4)
-    max_period = _check_int("max_period", max_period, minimum=1)
+    samples = check_int(samples_per_period, "samples_per_period", minimum=4)
+    max_period = check_int(max_period, "max_period", minimum=1)
     period_rtol = _check_nonnegative("period_rtol", period_rtol)
     if period_atol is not None:
         period_atol = _check_nonnegative("period_atol", period_atol)
@@ -510,7 +501,7 @@ def simulate(
     if max_transient is None:  # within the integration limit, a multiple of the excitation period
         max_transient = max(transient, min(SETTLE_FACTOR * transient, (MAX_PERIODS - periods) // E * E))
     else:
-        max_transient = _check_int("max_transient", max_transient, minimum=0)
+        max_transient = check_int(max_transient, "max_transient", minimum=0)
         if max_transient % E:
             raise ParameterError(f"max_transient must be a multiple of the excitation period ({E} mesh periods "
                                  f"for this model), got {max_transient}")

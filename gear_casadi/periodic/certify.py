@@ -46,7 +46,7 @@ Growing R (where shooting fails, e.g. orbits so unstable that Newton on the flow
 
 Failures are results, never exceptions or printed text: a CVODES run of the flow Jacobian that
 fails (its error test at a kink of the right-hand side, on a grazing orbit) is retried on other
-settings (:func:`~gear_casadi.stability.floquet.fallback_settings`); an orbit that still cannot
+settings (:func:`~gear_casadi.stability.cvodes.fallback_settings`); an orbit that still cannot
 be evaluated ends that Newton iteration, and a point shooting cannot certify falls back on
 growing R or is certified ``"failed"`` with the reason.
 

@@ -12,7 +12,7 @@ parameter near singular points -- is replaced by the standard bordered system
 with y = [U; lambda], which passes folds in both directions.
 
 Every point gets its Floquet multipliers (a pluggable stability method, by
-default the cheap product method of :mod:`gear_casadi.floquet`); changes of
+default the cheap product method of :mod:`gear_casadi.stability.floquet`); changes of
 stability and folds are located by regula falsi (Illinois) on the arclength to
 ``|Delta Lambda| <= locate_tol`` and stored as :class:`SpecialPoint`.
 

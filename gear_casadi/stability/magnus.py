@@ -23,7 +23,7 @@ from ..model.system import MechanicalSystem
 __all__ = [
     "CHUNKS", "GAUSS_NODES", "JacobianBatch", "MAX_PRODUCT_STEPS", "MIN_STEPS", "ProductFailure", "SQRT15_3",
     "STEP_RATE", "TAYLOR", "allocate_steps", "bucket_steps", "expm_batch", "expm_work", "magnus6", "magnus6_t",
-    "max_inf_norm_t", "node_jacobian_functions", "ordered_product", "steps_needed", "too_many_steps",
+    "max_inf_norm_t", "node_jacobian_functions", "ordered_product", "step_layout", "steps_needed", "too_many_steps",
 ]
 
 # Step rule of the automatic "product" step count: h * max(rho, Lambda) <= 0.3,
@@ -231,6 +231,23 @@ def allocate_steps(lengths: np.ndarray, total: int) -> np.ndarray:
     return ks
 
 
+def step_layout(layouts: dict, lengths: np.ndarray, K: int):
+    """``(piece of every step, its position inside the piece, steps per piece)`` of :func:`allocate_steps`.
+
+    The first two depend on the allocation only and are cached in ``layouts`` (cleared past 256).
+    """
+    ks = allocate_steps(lengths, K)
+    key = ks.tobytes()
+    idx = layouts.get(key)
+    if idx is None:
+        seg = np.repeat(np.arange(len(ks)), ks)
+        idx = seg, (np.arange(K) - np.repeat(np.cumsum(ks) - ks, ks)).astype(float)
+        if len(layouts) > 256:
+            layouts.clear()
+        layouts[key] = idx
+    return idx[0], idx[1], ks
+
+
 CHUNKS = (64, 8, 1)  # steps per call of the node Jacobians (3 nodes a step); any K is a sum of these
 # the virtual machine's chunks: the same per-node work, fewer calls for the usual K (2^j, 1.5 2^j)
 _VM_CHUNKS = (64, 32, 16, 8, 1)
@@ -350,16 +367,7 @@ class JacobianBatch:
             hph, nodes = self._placed
             self.nodes[:] = nodes
             return hph
-        ks = allocate_steps(lengths, K)
-        key = ks.tobytes()
-        idx = self._layouts.get(key)
-        if idx is None:  # piece of every step and its position inside the piece
-            seg = np.repeat(np.arange(len(ks)), ks)
-            idx = seg, (np.arange(K) - np.repeat(np.cumsum(ks) - ks, ks)).astype(float)
-            if len(self._layouts) > 256:
-                self._layouts.clear()
-            self._layouts[key] = idx
-        seg, local = idx
+        seg, local, ks = step_layout(self._layouts, lengths, K)
         hph = (lengths / ks)[seg]  # step lengths in phase
         start = edges[seg] + local * hph
         np.add(start, GAUSS_NODES[:, None] * hph, out=self.nodes.reshape(3, K))

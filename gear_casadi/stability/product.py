@@ -17,7 +17,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from .magnus import CHUNKS, GAUSS_NODES, MAX_PRODUCT_STEPS, MIN_STEPS, SQRT15_3, STEP_RATE, TAYLOR, \
-    allocate_steps, too_many_steps
+    step_layout, too_many_steps
 
 __all__ = ["FOLD_SQUARINGS", "FoldBatch", "product_driver", "product_fold_functions"]
 
@@ -383,16 +383,7 @@ class FoldBatch:
             hph, nodes = self._placed
             self.nodes[...] = nodes
             return hph
-        ks = allocate_steps(lengths, K)
-        key = ks.tobytes()
-        idx = self._layouts.get(key)
-        if idx is None:
-            seg = np.repeat(np.arange(len(ks)), ks)
-            idx = seg, (np.arange(K) - np.repeat(np.cumsum(ks) - ks, ks)).astype(float)
-            if len(self._layouts) > 256:
-                self._layouts.clear()
-            self._layouts[key] = idx
-        seg, local = idx
+        seg, local, ks = step_layout(self._layouts, lengths, K)
         hph = (lengths / ks)[seg]
         start = edges[seg] + local * hph
         np.add(start[:, None], hph[:, None] * GAUSS_NODES, out=self.nodes)
