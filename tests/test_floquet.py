@@ -564,3 +564,17 @@ def test_one_classification_of_multipliers():
     mu = 1.05 + 0.5 * BRACKET_REAL_TOLERANCE * 1j
     assert classify_crossing([0.9], [mu])[0] == BRANCH_POINT
     assert multiplier_kind(mu) == NEIMARK_SACKER and multiplier_kind(mu.real) == FOLD
+
+
+def test_the_c_of_the_compiled_product_ships_as_package_data():
+    import fnmatch
+    import tomllib
+
+    import gear_casadi.stability as stability
+
+    root = Path(stability.__file__).parent
+    sources = sorted(str(p.relative_to(root)) for p in (root / "_c").glob("*.c"))
+    assert sources == ["_c/floquet_product.c", "_c/switching_pieces.c"]
+    data = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())
+    patterns = data["tool"]["setuptools"]["package-data"]["gear_casadi.stability"]
+    assert all(any(fnmatch.fnmatch(s, pat) for pat in patterns) for s in sources)
