@@ -86,7 +86,7 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
 from ..deprecation import renamed_keywords
-from ..limits import check_int, check_positive
+from ..limits import check_int, check_positive, check_theta
 from ..native import resolve_compiled
 from .cvodes import CVODES_METHOD, CVODES_TOL, check_cvodes_method, check_orbit_start, check_system, cvodes_monodromy, \
     period_of
@@ -284,7 +284,7 @@ class FloquetSolver:
         """
         C = self._coefficients(coefficients)
         lam = check_positive(mesh_frequency, "mesh_frequency")
-        th = self._theta(theta)
+        th = check_theta(self.system, theta)
         eta = self.period_multiple
         P = period_of(self.system, lam, eta)
         omega = 2.0 * math.pi / P
@@ -326,19 +326,6 @@ class FloquetSolver:
         if M is None or not math.isfinite(float(M.sum())):  # NaN and inf propagate into the sum
             return np.full(n, np.nan + 0j), (np.full((n, n), np.nan + 0j) if vectors else None)
         return sorted_eigen(M, vectors)
-
-    def _theta(self, theta) -> np.ndarray:
-        if theta is None:
-            return np.ascontiguousarray(self.system.theta, dtype=float)
-        try:
-            th = np.asarray(theta, dtype=float).ravel()
-        except (TypeError, ValueError):
-            raise ParameterError(f"theta must be {self._n_theta} numbers, got {theta!r}") from None
-        if th.size != self._n_theta:
-            raise ParameterError(f"theta must have {self._n_theta} entries (the system's layout), got {th.size}")
-        if not np.all(np.isfinite(th)):
-            raise ParameterError("theta must be finite")
-        return th
 
     def _monodromy(self, C, lam, th, P, omega):
         """(M, steps K, switching phases) of the product method; raises ProductFailure."""
