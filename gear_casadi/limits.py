@@ -3,6 +3,10 @@
 Each limit is here because past it a run is meaningless, or would exhaust the machine before
 saying so: memory is estimated before anything is allocated.  Every check raises
 ParameterError naming the argument, the limit and why (docs/reliability.md lists them).
+
+It is also the one home of the generic argument checks every layer shares: a positive number
+(:func:`check_positive`), an integer with a minimum (:func:`check_int`), a state of a system
+(:func:`check_state`) and a parameter vector of its layout (:func:`check_theta`).
 """
 
 from __future__ import annotations
@@ -89,7 +93,7 @@ def check_state(system, value, name: str = "initial_state") -> np.ndarray:
 
 
 def check_theta(system, theta) -> np.ndarray:
-    """A parameter vector of a system's layout (default ``system.theta``), contiguous floats; ParameterError otherwise."""
+    """A parameter vector of a system's layout (default ``system.theta``), contiguous; ParameterError otherwise."""
     if theta is None:
         return np.ascontiguousarray(system.theta, dtype=float)
     try:

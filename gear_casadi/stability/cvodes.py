@@ -165,6 +165,7 @@ def settings_name(method: str, tol: float) -> str:
 
 def cvodes_monodromy(system: MechanicalSystem, x0: np.ndarray, lam: float, eta: int, theta: np.ndarray,
                       tol: float, method: str) -> FloquetResult:
+    """The CVODES monodromy of the orbit through x0 (checked arguments), climbing :func:`fallback_settings`."""
     P = period_of(system, lam, eta)
     info = dict(period=P, mesh_frequency=lam, period_multiple=eta)
     failures = []

@@ -394,12 +394,15 @@ def _dense_jacobian(jac: ca.Function, n_state: int, n_theta: int) -> ca.Function
 
 
 class ProductFailure(Exception):
+    """The product method could not form the monodromy (``message``; ``steps`` tried)."""
+
     def __init__(self, message: str, steps: int):
         super().__init__(message)
         self.message, self.steps = message, steps
 
 
 def too_many_steps(K: float, P: float) -> str:
+    """The message of an orbit whose period asks for more than MAX_PRODUCT_STEPS Magnus steps."""
     return (f"the product method needs {K:.3g} Magnus steps over the period P = {P:.6g}, more than "
             f"{MAX_PRODUCT_STEPS}; use the 'cvodes' method for so long a period")
 

@@ -28,11 +28,11 @@ from ..errors import ParameterError
 from ..lapack import lapack_routine
 
 __all__ = [
-    "BRANCH_POINT", "BRANCH_STABILITY_MARGIN", "BRACKET_REAL_TOLERANCE", "CriticalMultiplier", "FOLD", "FloquetResult", "KINDS",
-    "LOCATED_REAL_TOLERANCE", "NEIMARK_SACKER", "PERIOD_DOUBLING", "REAL_TOLERANCE", "STABILITY_TOLERANCE",
-    "StabilityChange", "classify_crossing", "critical_multiplier", "crossing_distance", "crossing_multiplier", "failed_result",
-    "is_stable", "multiplier_distance", "multiplier_kind", "n_unstable", "result_from_monodromy",
-    "sorted_eigen", "stability_change",
+    "BRACKET_REAL_TOLERANCE", "BRANCH_POINT", "BRANCH_STABILITY_MARGIN", "CriticalMultiplier", "FOLD",
+    "FloquetResult", "KINDS", "LOCATED_REAL_TOLERANCE", "NEIMARK_SACKER", "PERIOD_DOUBLING", "REAL_TOLERANCE",
+    "STABILITY_TOLERANCE", "StabilityChange", "classify_crossing", "critical_multiplier", "crossing_distance",
+    "crossing_multiplier", "failed_result", "is_stable", "multiplier_distance", "multiplier_kind", "n_unstable",
+    "result_from_monodromy", "sorted_eigen", "stability_change",
 ]
 
 FOLD = "fold"
@@ -163,6 +163,7 @@ class FloquetResult(ValueEquality):
 
 
 def failed_result(n: int, method: str, message: str, **kw) -> FloquetResult:
+    """A FloquetResult with ``success=False`` and NaN arrays of size n."""
     nan = np.full(n, np.nan + 0j)
     return FloquetResult(
         multipliers=nan, monodromy=np.full((n, n), np.nan), eigenvectors=np.full((n, n), np.nan + 0j),
@@ -171,6 +172,7 @@ def failed_result(n: int, method: str, message: str, **kw) -> FloquetResult:
 
 
 def result_from_monodromy(M: np.ndarray, method: str, **kw) -> FloquetResult:
+    """The FloquetResult of a monodromy matrix (a failed one when M is not finite)."""
     n = M.shape[0]
     if not np.isfinite(M).all():
         return failed_result(n, method, "the monodromy matrix is not finite", **kw)
@@ -213,7 +215,7 @@ def is_stable(multipliers, *, margin: float = STABILITY_TOLERANCE, axis=None):
 
 
 def multiplier_kind(mu: complex, *, real_tol: float = REAL_TOLERANCE, plus_one: str = FOLD) -> str:
-    """Crossing type of a multiplier: ``plus_one`` (:data:`FOLD` by default), :data:`PERIOD_DOUBLING` or :data:`NEIMARK_SACKER`.
+    """Crossing type of a multiplier: ``plus_one`` (:data:`FOLD`), :data:`PERIOD_DOUBLING` or :data:`NEIMARK_SACKER`.
 
     Takes a multiplier; returns the kind it would have if it crossed the unit
     circle where it is (real positive: +1, real negative: -1, complex: a pair).
