@@ -170,7 +170,7 @@ def test_cvodes_failures_are_results_and_print_nothing(baseline, capfd):
     assert out == "" and err == ""
     # the same calls at sane settings succeed on the first flow map
     sh = shoot(baseline, x0, 3.0)
-    assert sh.success and (sh.integrator, sh.flow_tol) == ("adams", 1e-11) and sh.message == "converged"
+    assert sh.success and (sh.method, sh.flow_tol) == ("adams", 1e-11) and sh.message == "converged"
 
 
 def test_old_keywords_warn_and_agree(baseline):
@@ -184,6 +184,8 @@ def test_old_keywords_warn_and_agree(baseline):
     with pytest.warns(DeprecationWarning, match="'integrator' is deprecated, use 'method'"):
         old = shoot(baseline, x0, 3.0, integrator="adams", multipliers=False)
     assert np.array_equal(old.x0, new.x0)
+    with pytest.warns(DeprecationWarning, match="'integrator' is deprecated, use 'method'"):
+        assert new.integrator == new.method == "adams"
     fj = flow_jacobian(baseline, initial_state=new.x0, mesh_frequency=3.0, method="bdf")
     with pytest.warns(DeprecationWarning, match="'x0' is deprecated, use 'initial_state'"):
         old = flow_jacobian(baseline, x0=new.x0, mesh_frequency=3.0)

@@ -46,7 +46,7 @@ from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
 from ..limits import check_int, check_positive, check_theta
-from ..deprecation import renamed_keywords
+from ..deprecation import renamed_attribute, renamed_keywords
 from ..model.flow import flow_integrator, scaled_flow
 from .cvodes import (
     CVODES_METHOD,
@@ -96,9 +96,10 @@ class ShootingResult(ValueEquality):
     iterations : int
         Newton iterations (over every flow map tried).
     message : str
-    integrator, flow_tol : str, float
+    method, flow_tol : str, float
         The CVODES method and tolerance of the flow map on which the residual
-        was measured last (the one Newton converged on after a success).
+        was measured last (the one Newton converged on after a success);
+        ``integrator`` is the deprecated name of ``method``.
     """
 
     x0: np.ndarray
@@ -111,8 +112,10 @@ class ShootingResult(ValueEquality):
     residual: float
     iterations: int
     message: str
-    integrator: str = ""
+    method: str = ""
     flow_tol: float = math.nan
+
+    integrator = renamed_attribute("method", "integrator")
 
     @property
     def max_multiplier(self) -> float:
@@ -232,7 +235,7 @@ def shoot(system: MechanicalSystem, initial_state, mesh_frequency: float, *, per
     def result(x, success, residual, iterations, message, settings, mu=nan_mu, M=nan_M):
         return ShootingResult(x0=x, period=P, mesh_frequency=lam, period_multiple=eta, multipliers=mu,
                               monodromy=M, success=success, residual=residual, iterations=iterations,
-                              message=message, integrator=settings[0], flow_tol=settings[1])
+                              message=message, method=settings[0], flow_tol=settings[1])
 
     x, best_r, iterations, attempts = x_guess, math.inf, 0, []
     converged = False
@@ -331,7 +334,7 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
         return OrbitDistance(math.nan, math.nan, math.nan, sh, False, f"shooting failed: {sh.message}", samples)
     # sampled on the flow map Newton converged on (or the next ones where that run fails)
     X, failures = None, []
-    for m, t in fallback_settings(sh.integrator, sh.flow_tol):
+    for m, t in fallback_settings(sh.method, sh.flow_tol):
         F = period_integrator(system.rhs, system.n_state, system.layout.size, t, m, samples)
         try:
             X = np.array(cvodes_call(F, x0=sh.x0, p=flow_parameters(lam, th, P))["xf"], dtype=float)
