@@ -60,7 +60,11 @@ REAL_TOLERANCE = 1e-7
 #: The same test on the multiplier that crossed between two neighbouring branch points (the
 #: continuation's classification, :func:`classify_crossing`): it is sampled up to a step away from
 #: the circle, where a pair about to merge on the real axis still has an imaginary part, and the
-#: continuation's special points were classified with this value.
+#: continuation's special points were classified with this value.  It cannot be REAL_TOLERANCE:
+#: measured over tests/test_continuation.py, test_certify.py and test_floquet.py (slow ones
+#: included), one crossing multiplier has |Im mu| / |mu| = 4.8e-4, real here and complex for a
+#: FloquetResult; one tolerance would reclassify that special point.  (LOCATED_REAL_TOLERANCE saw
+#: only exactly real multipliers and pairs with |Im mu| / |mu| > 0.4 there.)
 BRACKET_REAL_TOLERANCE = 1e-3
 #: The same test on the critical multiplier of a located special point of the exact orbit
 #: (:mod:`gear_casadi.periodic.certify`), as certified so far.
