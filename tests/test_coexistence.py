@@ -111,3 +111,11 @@ def test_grid_search_at_1_35(gear):
     kinds = [(m.kind, m.switching_crossings > 0) for m in res.motions]
     assert ("1T", False) in kinds and ("1T", True) in kinds and ("2T", True) in kinds
     assert any(m.kind == "chaotic" for m in res.motions)
+
+
+def test_max_period_is_the_deprecated_name_of_max_period_multiple(gear):
+    X0 = np.array([[1.0, 1.0, 0.0, 0.0]])
+    new = coexisting_motions(gear, 3.8, X0, transient=40, record=16, max_period_multiple=2)
+    with pytest.warns(DeprecationWarning, match="'max_period' is deprecated, use 'max_period_multiple'"):
+        old = coexisting_motions(gear, 3.8, X0, transient=40, record=16, max_period=2)
+    assert old.summary() == new.summary() and old.options == new.options
