@@ -34,6 +34,7 @@ import casadi as ca
 import numpy as np
 
 from .. import fourier
+from ..model.flow import flow_integrator, scaled_flow
 from ..model.system import MechanicalSystem, as_system
 from .._equality import ValueEquality
 from ..deprecation import renamed_attribute, renamed_keywords
@@ -41,7 +42,7 @@ from ..errors import ParameterError
 from ..interrupt import guard
 from ..progress import as_meter
 from ..storage import jsonable
-from ..limits import MAX_PERIODS, check_integration_size, check_mesh_frequency, check_tolerance
+from ..limits import MAX_PERIODS, check_int, check_integration_size, check_mesh_frequency, check_tolerance
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodStatus, detect_period_multiple
 
 __all__ = [
@@ -117,28 +118,12 @@ def _check_nonnegative(name: str, value) -> float:
     return value
 
 
-def _check_int(name: str, value, *, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    value = int(value)
-    if value < minimum:
-        raise ParameterError(f"{name} must be an integer >= {minimum}, got {value}")
-    return value
-
-
 @functools.lru_cache(maxsize=64)
 def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
-    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta]."""
+    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta] (SX inlined for an SX right-hand side)."""
     # Inlining an SX right-hand side into an SX DAE avoids a function call per
     # evaluation (measured ~25% faster than the MX form on the baseline model).
-    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
-    x = sym.sym("x", n_state)
-    tau = sym.sym("tau")
-    lam = sym.sym("mesh_frequency")
-    theta = sym.sym("theta", n_theta)
-    T = 2 * ca.pi / lam
-    ode = T * rhs(x, T * tau, lam, theta)
-    return {"x": x, "t": tau, "p": ca.vertcat(lam, theta), "ode": ode}
+    return scaled_flow(rhs, n_state, n_theta, time="mesh")
 
 
 @functools.lru_cache(maxsize=128)
@@ -151,13 +136,8 @@ def _integrator(rhs: ca.Function, n_state: int, n_theta: int, span: int, n_out: 
     (CasADi Functions hash by identity of the underlying object).
     """
     grid = np.arange(1, n_out + 1) * (span / n_out)
-    opts = {
-        "linear_multistep_method": method,
-        "reltol": rtol,
-        "abstol": atol,
-        "max_num_steps": _MAX_NUM_STEPS,
-    }
-    return ca.integrator("mesh_period_flow", "cvodes", _scaled_dae(rhs, n_state, n_theta), 0.0, grid, opts)
+    return flow_integrator("mesh_period_flow", _scaled_dae(rhs, n_state, n_theta), grid, rtol=rtol, atol=atol,
+                           method=method, max_num_steps=_MAX_NUM_STEPS)
 
 
 def _integrator_for(system: MechanicalSystem, span: int, n_out: int, method: str, rtol: float, atol: float):
@@ -199,7 +179,7 @@ def flow_map(system_or_model, *, periods: int = 1, method: str = "adams",
         ParameterError for a bad system, period count, method or tolerance.
     """
     system = as_system(system_or_model, name="system_or_model")
-    periods = _check_int("periods", periods, minimum=1)
+    periods = check_int(periods, "periods", minimum=1)
     method = _check_method(method)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     return _wrapped(system.rhs, system.n_state, system.layout.size, periods, 1, method, rtol, atol,
@@ -225,8 +205,8 @@ def trajectory_map(system_or_model, *, periods: int, samples_per_period: int = D
         ParameterError for bad arguments.
     """
     system = as_system(system_or_model, name="system_or_model")
-    periods = _check_int("periods", periods, minimum=1)
-    samples = _check_int("samples_per_period", samples_per_period, minimum=1)
+    periods = check_int(periods, "periods", minimum=1)
+    samples = check_int(samples_per_period, "samples_per_period", minimum=1)
     method = _check_method(method)
     rtol, atol = check_tolerance(rtol, "rtol"), check_tolerance(atol, "atol")
     return _wrapped(system.rhs, system.n_state, system.layout.size, periods, periods * samples, method,
@@ -502,16 +482,16 @@ def simulate(
     lam = check_mesh_frequency(mesh_frequency)
     E = int(system.excitation_period)
     default_periods, default_transient = default_record(E)
-    periods = _check_int("periods", default_periods if periods is None else periods, minimum=1)
+    periods = check_int(default_periods if periods is None else periods, "periods", minimum=1)
     transient = default_transient if transient is None else transient
-    transient = _check_int("transient", transient, minimum=0)
+    transient = check_int(transient, "transient", minimum=0)
     for name, value in (("periods", periods), ("transient", transient)):
         if value % E:
             raise ParameterError(
                 f"{name} must be a multiple of the excitation period ({E} mesh periods for this model), got {value}"
             )
-    samples = _check_int("samples_per_period", samples_per_period, minimum=4)
-    max_period = _check_int("max_period_multiple", max_period_multiple, minimum=1)
+    samples = check_int(samples_per_period, "samples_per_period", minimum=4)
+    max_period = check_int(max_period_multiple, "max_period_multiple", minimum=1)
     period_rtol = _check_nonnegative("period_rtol", period_rtol)
     if period_atol is not None:
         period_atol = _check_nonnegative("period_atol", period_atol)
@@ -520,7 +500,7 @@ def simulate(
     if max_transient is None:  # within the integration limit, a multiple of the excitation period
         max_transient = max(transient, min(SETTLE_FACTOR * transient, (MAX_PERIODS - periods) // E * E))
     else:
-        max_transient = _check_int("max_transient", max_transient, minimum=0)
+        max_transient = check_int(max_transient, "max_transient", minimum=0)
         if max_transient % E:
             raise ParameterError(f"max_transient must be a multiple of the excitation period ({E} mesh periods "
                                  f"for this model), got {max_transient}")
