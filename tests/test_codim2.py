@@ -26,6 +26,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import gear_casadi as gc
+from gear_casadi.periodic import hb_functions
 from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
 from gear_casadi import charts
@@ -140,7 +141,7 @@ def test_parameter_map_is_exact_and_checks_the_structure():
 def test_resolved_jacobian_is_the_hb_jacobian_without_contact_loss():
     model = gc.load_model("models/al_shyyab_2005.toml")
     s = model.system()
-    fns = gc.hb_functions(s, harmonics=12)
+    fns = hb_functions(s, harmonics=12)
     o = gc.solve_orbit(s, 3.0, functions=fns)
     _, JU, _ = fns.evaluate(o.coefficients.ravel(), 3.0, s.theta)
     J = np.array(codim2.resolved_jacobian(s, 12, 1, fns.samples)(o.coefficients.ravel(), 3.0, s.theta))
@@ -156,7 +157,7 @@ def test_augmented_jacobian_matches_finite_differences(kind):
     fr = gc.frequency_response(system, start=4.5, stop=3.0 if kind == "period-doubling" else 1.0, harmonics=12)
     sp = [p for p in fr.special_points if p.kind == kind][0]
     pmap = codim2.ParameterMap(model, name)
-    fns = gc.hb_functions(system, harmonics=12)
+    fns = hb_functions(system, harmonics=12)
     aug = AugmentedSystem(CriticalMatrix(kind, system, fns), pmap, fns, 0.5, system.forcing_scale)
     y = np.concatenate([sp.coefficients.ravel(), [sp.mesh_frequency, value / 0.5]])
     aug.init_borders(y)

@@ -175,7 +175,7 @@ def test_cvodes_failures_are_results_and_print_nothing(baseline, capfd):
 
 def test_old_keywords_warn_and_agree(baseline):
     from gear_casadi.stability.shooting import flow_jacobian
-    from gear_casadi.periodic.harmonic_balance import solve_orbit
+    from gear_casadi.periodic.orbit import solve_orbit
     x0 = solve_orbit(baseline, 3.0, harmonics=6).state(0.0)
     new = shoot(baseline, initial_state=x0, mesh_frequency=3.0, method="adams", multipliers=False)
     with pytest.warns(DeprecationWarning, match="'x0_guess' is deprecated, use 'initial_state'"):

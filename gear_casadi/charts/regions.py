@@ -52,7 +52,7 @@ def _probe_stability(pmap, curve, j, lam, value):
     try:
         system = pmap.system(value)
         fns = hb_functions(system, harmonics=curve.harmonics, period_multiple=curve.period_multiple)
-        o = solve_orbit(system, lam, initial=curve.coefficients[j], functions=fns)
+        o = solve_orbit(system, lam, initial_coefficients=curve.coefficients[j], functions=fns)
         if not o.success:
             return None
         solver = FloquetSolver(system, period_multiple=curve.period_multiple, harmonics=curve.harmonics)
@@ -313,7 +313,7 @@ def _hb_motions(system: MechanicalSystem, branches, mesh_frequency: float) -> li
                                   FloquetSolver(system, period_multiple=br.period_multiple, harmonics=br.harmonics))
             fns, solver = fns_cache[key]
             try:
-                o = solve_orbit(system, lam, initial=guess, functions=fns)
+                o = solve_orbit(system, lam, initial_coefficients=guess, functions=fns)
             except (ConvergenceError, ParameterError):
                 continue
             if not o.success:

@@ -51,8 +51,8 @@ be evaluated ends that Newton iteration, and a point shooting cannot certify fal
 growing R or is certified ``"failed"`` with the reason.
 
 Each :class:`~gear_casadi.results.SpecialPoint` keeps its HB location and gets
-``certified_parameter``, ``certified_mesh_frequency``, ``exact_multiplier``,
-``exact_state``, ``distance = |parameter - certified_parameter|``,
+``certified_value``, ``certified_mesh_frequency``, ``exact_multiplier``,
+``exact_state``, ``distance = |parameter - certified_value|``,
 ``certification`` (``"shooting"``, ``"harmonics R=<R>"`` or ``"failed"``) and
 ``certification_message``.  docs/stability.md has the baseline's numbers.
 """
@@ -319,7 +319,7 @@ def _by_shooting(system, branch: Branch, point: SpecialPoint, index, theta, opts
     rank = 0 if kind == "fold" else _rank(branch, point)
     lam_fixed = float(point.mesh_frequency)
     curve = _Curve(system, branch.period_multiple, index, theta, lam_fixed, opts)
-    y_hb = np.concatenate([np.asarray(point.state, dtype=float), [float(point.parameter)]])
+    y_hb = np.concatenate([np.asarray(point.state, dtype=float), [float(point.value)]])
     start = curve.newton(y_hb)
     if start is None:
         return _failed(point, "shooting: no exact orbit near the HB orbit (Newton on the flow map did not "
@@ -468,7 +468,7 @@ def _by_shooting(system, branch: Branch, point: SpecialPoint, index, theta, opts
         message += f"; the critical multiplier is {off:.2g} from its critical value"
     q = float(y[-1])
     return Certification(
-        "shooting", exact_kind, q, float(lam), crit, _sorted(mu), x.copy(), abs(float(point.parameter) - q),
+        "shooting", exact_kind, q, float(lam), crit, _sorted(mu), x.copy(), abs(float(point.value) - q),
         f"exact {what}: {curve.orbits} orbits by Newton on the CVODES flow map{message}",
         curve.orbits, time.perf_counter() - t0)
 
@@ -491,7 +491,7 @@ def _by_harmonics(system, branch: Branch, point: SpecialPoint, theta, opts, t0, 
     ia, ib = max(i - 2, 0), min(i + 1, n - 1)
     lam_a, lam_b = float(branch.mesh_frequency[ia]), float(branch.mesh_frequency[ib])
     stability = {"cvodes": "cvodes", "none": None}.get(branch.stability_method, "product")
-    previous = float(point.parameter)
+    previous = float(point.value)
     R = branch.harmonics
     tried = []
     found, settled = None, False
@@ -524,10 +524,10 @@ def _by_harmonics(system, branch: Branch, point: SpecialPoint, theta, opts, t0, 
             tried.append(f"R={R}: not found")
             break
         same = [p for p in cands if p.kind == point.kind] or cands
-        p = min(same, key=lambda p: abs(p.parameter - previous))
-        tried.append(f"R={R}: {p.parameter:.7f}")
-        settled = abs(p.parameter - previous) < opts.settle
-        found, previous = (R, p), p.parameter
+        p = min(same, key=lambda p: abs(p.value - previous))
+        tried.append(f"R={R}: {p.value:.7f}")
+        settled = abs(p.value - previous) < opts.settle
+        found, previous = (R, p), p.value
         if settled:
             break
     if found is None:
@@ -536,9 +536,9 @@ def _by_harmonics(system, branch: Branch, point: SpecialPoint, theta, opts, t0, 
     note = "" if settled else f" (not settled to {opts.settle:g} up to R = {R})"
     mu = complex(p.multiplier)
     return Certification(
-        f"harmonics R={R}", p.kind, float(p.parameter), float(p.mesh_frequency), mu, np.array([mu]),
+        f"harmonics R={R}", p.kind, float(p.value), float(p.mesh_frequency), mu, np.array([mu]),
         np.asarray(p.state),
-        abs(float(point.parameter) - float(p.parameter)),
+        abs(float(point.value) - float(p.value)),
         f"{why}; located on the HB series at growing R: {', '.join(tried)}{note}; the multiplier is the "
         f"series' at R = {R}", 0, time.perf_counter() - t0)
 
@@ -573,10 +573,10 @@ def certify_special_point(system, branch: Branch, point: SpecialPoint, *, theta=
 
 def _certified_point(point: SpecialPoint, cert: Certification) -> SpecialPoint:
     if not cert.success:
-        return replace(point, certified_parameter=None, certified_mesh_frequency=None, certified_kind=None,
+        return replace(point, certified_value=None, certified_mesh_frequency=None, certified_kind=None,
                        exact_multiplier=None, exact_state=None, distance=None, certification="failed",
                        certification_message=cert.message)
-    return replace(point, certified_parameter=cert.parameter, certified_mesh_frequency=cert.mesh_frequency,
+    return replace(point, certified_value=cert.parameter, certified_mesh_frequency=cert.mesh_frequency,
                    certified_kind=cert.kind, exact_multiplier=complex(cert.multiplier), exact_state=cert.state,
                    distance=cert.distance, certification=cert.method, certification_message=cert.message)
 
@@ -594,10 +594,10 @@ def _note_coincident(points: list[SpecialPoint], tol: float = 1e-6) -> list[Spec
             continue
         for j, q in enumerate(points):
             if (j != i and q.certified and q.kind == "fold" and p.certified_kind in _PLUS_ONE
-                    and abs(q.certified_parameter - p.certified_parameter) <= tol):
+                    and abs(q.certified_value - p.certified_value) <= tol):
                 out[i] = replace(out[i], certified_kind="fold", certification_message=(
                     f"{p.certification_message}; the same exact point as the fold certified at "
-                    f"{q.certified_parameter:.7g} (HB fold at {q.parameter:.6g}): the HB {p.kind} is that fold seen "
+                    f"{q.certified_value:.7g} (HB fold at {q.value:.6g}): the HB {p.kind} is that fold seen "
                     "by the bulk multipliers off the HB fold"))
                 break
     return out

@@ -45,7 +45,7 @@ def period_doubling_criticality(system: MechanicalSystem, coefficients, mesh_fre
     th = system.theta
     fns2 = hb_functions(system, harmonics=2 * R, period_multiple=2 * eta, samples=2 * fns.samples)
     c2 = embed_coefficients(coeffs, 2 * R, factor=2)
-    sym = solve_orbit(system, lam, initial=c2, functions=fns2)
+    sym = solve_orbit(system, lam, initial_coefficients=c2, functions=fns2)
     if not sym.success:
         raise ConvergenceError(f"no {2 * eta}T representation at mesh_frequency = {lam:.6g}: {sym.message}")
     odd = odd_indices(system.n_dof, 2 * R)
@@ -59,7 +59,7 @@ def period_doubling_criticality(system: MechanicalSystem, coefficients, mesh_fre
     for d in (1e-4, 1e-3, 1e-2):
         mods = []
         for sgn in (+1, -1):
-            o = solve_orbit(system, lam + sgn * d, initial=coeffs, functions=fns)
+            o = solve_orbit(system, lam + sgn * d, initial_coefficients=coeffs, functions=fns)
             if not o.success:
                 mods.append(np.nan)
                 continue

@@ -179,7 +179,7 @@ def _continue_one_way(
     # the seed: Newton on [S; g] at fixed p (n + width equations in U, Lambda, extra)
     c0 = embed_coefficients(coeffs, R)
     lam0 = float(point.mesh_frequency)
-    orbit = solve_orbit(system, lam0, initial=c0, functions=fns, tol=opts.tol)
+    orbit = solve_orbit(system, lam0, initial_coefficients=c0, functions=fns, tol=opts.tol)
     if not orbit.success:
         raise ConvergenceError(f"the {eta}T orbit of the {kind} point at mesh_frequency = {lam0:.6g} did not "
                                f"converge: {orbit.message}")
