@@ -50,6 +50,22 @@ def test_models_folder_is_installed_as_gear_casadi_models():
     assert not left_out, f"models/ files no package-data pattern ships: {left_out}"
 
 
+def test_every_data_file_of_the_package_is_package_data():
+    # the C templates and loops read with importlib.resources must reach a non-editable install
+    data = [p for p in (ROOT / "gear_casadi").rglob("*") if p.is_file() and p.suffix not in (".py", ".pyc")
+            and "__pycache__" not in p.parts]
+    assert data, "expected the C files of gear_casadi/codegen/_c and gear_casadi/ni/_c"
+    patterns = SETUPTOOLS["package-data"]
+    left_out = []
+    for path in data:
+        owner = next(d for d in path.parents if (d / "__init__.py").is_file())
+        package = ".".join(owner.relative_to(ROOT).parts)
+        relative = path.relative_to(owner).as_posix()
+        if not any(fnmatch.fnmatch(relative, pat) for pat in patterns.get(package, ())):
+            left_out.append(f"{package}: {relative}")
+    assert not left_out, f"files no package-data pattern ships: {left_out}"
+
+
 def test_catalogue_lists_the_models_folder():
     shipped = catalogue.shipped_models()
     assert [m.name for m in shipped] == sorted(p.stem for p in (ROOT / "models").glob("*.toml"))
@@ -105,6 +121,11 @@ def test_installed_copy_runs_outside_the_checkout(tmp_path):
     baseline = next(m["path"] for m in models if m["name"] == "al_shyyab_2005")
     info = _run([gear, "info", baseline], cwd=work, env=env)
     assert "al-shyyab-kahraman-2005" in info.stdout + info.stderr
+
+    # the C export renders its driver and Makefile from the shipped templates
+    c_dir = work / "c"
+    _run([gear, "codegen", baseline, "--out", c_dir, "--harmonics", "3"], cwd=work, env=env)
+    assert "int main(" in (c_dir / "driver.c").read_text() and "all:" in (c_dir / "Makefile").read_text()
 
     out = work / "fig"
     _run([gear, "figure", "9", "--fast", "--out", out], cwd=work, env=env)
