@@ -67,23 +67,35 @@ CASADI_SYMBOL_EXPORT int gc_fs_tables(casadi_real lam, const casadi_real* theta,
   return flag;
 }
 
+/* one Poincare period from buffer `cur` of (z0, z1): GC_FS_M / GC_FS_U calls of the generated `step`,
+   the buffers swapped after each (`cur` then names the end state's); 1 when `step` fails, else 0 */
+static int gc_fs_period(gc_fs_mem* m, int (*step)(const casadi_real**, casadi_real**, casadi_int*, casadi_real*, int),
+                        casadi_real* z0, casadi_real* z1, const casadi_real* table, casadi_int* cur) {
+  casadi_real* z[2];
+  casadi_int j;
+  int flag = 0;
+  z[0] = z0; z[1] = z1;
+  for (j = 0; j < GC_FS_M && !flag; j += GC_FS_U) {
+    m->arg[0] = z[*cur]; m->arg[1] = table + j * GC_FS_P; m->res[0] = z[1 - *cur];
+    flag = step(m->arg, m->res, m->iw, m->w, 0) ? 1 : 0;
+    *cur = 1 - *cur;
+  }
+  return flag;
+}
+
 /* states[k * N ...] = the state after Poincare period k + 1 (k < periods) from x0 */
 CASADI_SYMBOL_EXPORT int gc_fs_advance(const casadi_real* x0, casadi_real lam, const casadi_real* theta,
                                        const casadi_real* table, const casadi_real* constants,
                                        casadi_int periods, casadi_real* states) {
   gc_fs_mem m;
   casadi_real x[2][GC_FS_N];
-  casadi_int k, j, i, cur = 0;
+  casadi_int k, i, cur = 0;
   int flag = 0;
   if (!gc_fs_open(&m, fs_steps_work)) return 2;
   for (i = 0; i < GC_FS_N; ++i) x[0][i] = x0[i];
   m.arg[2] = constants; m.arg[3] = &lam; m.arg[4] = theta;
   for (k = 0; k < periods && !flag; ++k) {
-    for (j = 0; j < GC_FS_M && !flag; j += GC_FS_U) {
-      m.arg[0] = x[cur]; m.arg[1] = table + j * GC_FS_P; m.res[0] = x[1 - cur];
-      flag = fs_steps(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
-      cur = 1 - cur;
-    }
+    flag = gc_fs_period(&m, fs_steps, x[0], x[1], table, &cur);
     for (i = 0; i < GC_FS_N; ++i) states[k * GC_FS_N + i] = x[cur][i];
   }
   gc_fs_free(&m);
@@ -98,7 +110,7 @@ CASADI_SYMBOL_EXPORT int gc_fs_advance_tangent(const casadi_real* x0, const casa
                                                casadi_real* states, casadi_real* growth, casadi_real* w_end) {
   gc_fs_mem m;
   casadi_real z[2][2 * GC_FS_N], r, g;
-  casadi_int k, j, i, cur = 0;
+  casadi_int k, i, cur = 0;
   int flag = 0;
   if (!gc_fs_open(&m, fs_stepsw_work)) return 2;
   for (i = 0; i < GC_FS_N; ++i) {
@@ -107,11 +119,7 @@ CASADI_SYMBOL_EXPORT int gc_fs_advance_tangent(const casadi_real* x0, const casa
   }
   m.arg[2] = constants; m.arg[3] = &lam; m.arg[4] = theta;
   for (k = 0; k < periods && !flag; ++k) {
-    for (j = 0; j < GC_FS_M && !flag; j += GC_FS_U) {
-      m.arg[0] = z[cur]; m.arg[1] = table + j * GC_FS_P; m.res[0] = z[1 - cur];
-      flag = fs_stepsw(m.arg, m.res, m.iw, m.w, 0) ? 1 : 0;
-      cur = 1 - cur;
-    }
+    flag = gc_fs_period(&m, fs_stepsw, z[0], z[1], table, &cur);
     r = 0;
     for (i = 0; i < GC_FS_N; ++i) r += z[cur][GC_FS_N + i] * z[cur][GC_FS_N + i];
     g = sqrt(r);
