@@ -12,7 +12,7 @@ Run:  python examples/figure_24.py [--fast] [--out DIR] [--model FILE] [--execut
 
 import sys
 
-from gear_casadi.paper.figures import example_main
+from gear_casadi.cli.figure import example_main
 
 if __name__ == "__main__":
     sys.exit(example_main(24))

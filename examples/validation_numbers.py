@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gear_casadi.paper import figures
+from gear_casadi import paper as paper_api
+from gear_casadi.storage import jsonable
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.ni.coexistence import coexisting_motions, grid_initial_states
 from gear_casadi.fourier import evaluate
@@ -43,7 +44,7 @@ from gear_casadi.ni.lyapunov import largest_lyapunov_exponent
 from gear_casadi.stability.shooting import shoot
 from gear_casadi.ni.sweep import motion_label, sweep
 
-BASELINE = figures.BASELINE
+BASELINE = paper_api.BASELINE
 GRID_BOUNDS = ((-2.0, 3.0), (-1.0, 3.0), (-1.5, 1.5), (-1.5, 1.5))
 
 
@@ -185,8 +186,8 @@ def long_checks(sweep_name, lams, fast, *, transient=4000):
     Near a period-doubling the critical multiplier is close to -1 and the sweep's 300 transient
     periods do not settle the motion; 4000 do.
     """
-    _, system = figures.model_and_system(BASELINE)
-    sw = figures.bifurcation_sweep(sweep_name, BASELINE, fast=fast).result
+    _, system = paper_api.model_and_system(BASELINE)
+    sw = paper_api.bifurcation_sweep(sweep_name, BASELINE, fast=fast).result
     out = []
     for lam in lams:
         sim = simulate(system, lam, transient=transient, periods=256, initial=sw.final_state[sw.at(lam)],
@@ -216,14 +217,14 @@ def readings(fast):
     """1T and 2T period-doublings and 1T folds under each reading of the paper (docs/model.md)."""
     from gear_casadi import load_model
 
-    res = figures.resolution(fast)
+    res = paper_api.resolution(fast)
     base = load_model(BASELINE)
     cases = {
         f"baseline, R = {res.harmonics}": (base, res.harmonics),
         "baseline, R = 6 (the paper's R)": (base, 6),
         "omega_c = omega_bar_11 = 9862 rad/s (Table 1 inertias)": (base.with_overrides({"scales.frequency": None}),
                                                                    res.harmonics),
-        "disk inertias I = m r^2/2, omega_c = 9877 rad/s": (load_model(figures.DISK_INERTIA), res.harmonics),
+        "disk inertias I = m r^2/2, omega_c = 9877 rad/s": (load_model(paper_api.DISK_INERTIA), res.harmonics),
         "f2 < 0 (sign of Eq. 2)": (base.with_overrides({"load.output_torque_sign": "equation-2"}), res.harmonics),
         "all zeta_ij = 0.05": (load_model(BASELINE.parent / "al_shyyab_2005_dimensionless.toml").with_overrides(
             {"dimensionless.zeta": 0.05}), res.harmonics),
@@ -245,8 +246,8 @@ def readings(fast):
 
 
 def orbit_row(n, fast):
-    sweep_name, lam, paper = figures.ORBIT_FIGURES[n]
-    o = figures.orbit_study(sweep_name, lam, fast=fast, cvodes_check=True)
+    sweep_name, lam, paper = paper_api.ORBIT_FIGURES[n]
+    o = paper_api.orbit_study(sweep_name, lam, fast=fast, cvodes_check=True)
     sim = o.simulation
     d = {"figure": n, "lambda": lam, "paper": paper, "ours": o.kind, "period_multiple": sim.period_multiple,
          "lyapunov_fixed_step": o.lyapunov.exponent,
@@ -255,7 +256,7 @@ def orbit_row(n, fast):
          # the largest line of each coordinate's NI spectrum, as an order of the mesh frequency
          "dominant_order": [float(sim.orders[int(np.argmax(sim.amplitudes[j]))]) for j in range(sim.n_dof)]}
     if sim.period_multiple:
-        _, system = figures.model_and_system(BASELINE)
+        _, system = paper_api.model_and_system(BASELINE)
         # the flow map's noise grows with the period: 1e-8 per 4 mesh periods
         r = shoot(system, sim.final_state, lam, period_multiple=sim.period_multiple,
                   tol=1e-8 * max(1.0, sim.period_multiple / 4))
@@ -280,8 +281,8 @@ def fmt(x, nd=3):
 
 def compute(fast: bool) -> dict:
     t0 = time.perf_counter()
-    model, system = figures.model_and_system(BASELINE)
-    res = figures.resolution(fast)
+    model, system = paper_api.model_and_system(BASELINE)
+    res = paper_api.resolution(fast)
     out: dict = {"resolution": res.name}
 
     # S1: natural frequencies, two ways
@@ -296,7 +297,7 @@ def compute(fast: bool) -> dict:
     out["natural_frequencies"] = {"reduced_eq5": wn.tolist(), "three_inertia_torsional": w3.tolist()}
 
     # HB: the gallery's branches (1T, 2T, 3T island) and a deeper switch for 4T, 8T
-    hb = figures.harmonic_balance_study(BASELINE, fast=fast)
+    hb = paper_api.harmonic_balance_study(BASELINE, fast=fast)
     deep = frequency_response(system, start=4.5, stop=1.5, harmonics=res.harmonics, switch=True,
                               max_period_multiple=8, max_harmonics=48)
     b1 = hb.of_period(1)[0]
@@ -328,9 +329,9 @@ def compute(fast: bool) -> dict:
     out["shooting"] = shots
 
     # NI sweeps of the gallery
-    s8 = figures.bifurcation_sweep("fig8", BASELINE, fast=fast).result
-    s12 = figures.bifurcation_sweep("fig12", BASELINE, fast=fast).result
-    s17 = figures.bifurcation_sweep("fig17", BASELINE, fast=fast).result
+    s8 = paper_api.bifurcation_sweep("fig8", BASELINE, fast=fast).result
+    s12 = paper_api.bifurcation_sweep("fig12", BASELINE, fast=fast).result
+    s17 = paper_api.bifurcation_sweep("fig17", BASELINE, fast=fast).result
     out["sweep_runs"] = {"fig8": runs(s8, min_steps=2), "fig12": runs(s12, min_steps=2),
                          "fig17": runs(s17, min_steps=2)}
     out["sweep_runs_all"] = {"fig8": runs(s8), "fig12": runs(s12), "fig17": runs(s17)}
@@ -365,8 +366,8 @@ def compute(fast: bool) -> dict:
     out["jump_up_near_1.5"] = {"hb_folds_1T": [p.mesh_frequency for p in b1.folds()], "sweep": jump}
 
     # the 3T island: sweep up from 2.2605 on the 3T (its fold), and the coexistence search
-    x3 = figures.bifurcation_sweep("fig17", BASELINE, fast=fast).initial_state
-    up3 = sweep(system, start=figures.ISLAND_MESH_FREQUENCY, stop=2.6, step=step, initial_state=x3,
+    x3 = paper_api.bifurcation_sweep("fig17", BASELINE, fast=fast).initial_state
+    up3 = sweep(system, start=paper_api.ISLAND_MESH_FREQUENCY, stop=2.6, step=step, initial_state=x3,
                 transient=res.sweep_transient, record=res.sweep_record, prerun=res.prerun_3t)
     isl = hb.island_search
     out["island"] = {
@@ -388,9 +389,9 @@ def compute(fast: bool) -> dict:
                                 for lam in (3.9, 3.7, 3.55, 3.0, 2.6, 1.35)}
 
     # orbits of the orbit figures, and the disk-inertia reading at 2.35
-    out["orbits"] = [orbit_row(n, fast) for n in sorted(figures.ORBIT_FIGURES)]
-    di = figures.orbit_study("fig8", 2.35, figures.DISK_INERTIA, fast=fast, cvodes_check=True)
-    sdi = figures.bifurcation_sweep("fig8", figures.DISK_INERTIA, fast=fast).result
+    out["orbits"] = [orbit_row(n, fast) for n in sorted(paper_api.ORBIT_FIGURES)]
+    di = paper_api.orbit_study("fig8", 2.35, paper_api.DISK_INERTIA, fast=fast, cvodes_check=True)
+    sdi = paper_api.bifurcation_sweep("fig8", paper_api.DISK_INERTIA, fast=fast).result
     win = [r for r in runs(sdi) if r[0] == "20T"]
     out["disk_inertia_2.35"] = {"type": di.kind, "lyapunov_fixed_step": di.lyapunov.exponent,
                                 "lyapunov_cvodes": None if di.lyapunov_cvodes is None else di.lyapunov_cvodes.exponent,
@@ -423,7 +424,7 @@ def compute(fast: bool) -> dict:
              and lab8[k + 1][2] > 0.005 and l < 2.5]
     out["fig8_clear_chaos_from"] = clear[0] if clear else None
     out["readings"] = readings(fast)
-    ni = figures.ni_points(BASELINE, fast=fast)
+    ni = paper_api.ni_points(BASELINE, fast=fast)
     out["hb_vs_ni"] = ni.agreement()
     out["seconds"] = time.perf_counter() - t0
     return out
@@ -609,8 +610,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     v = compute(args.fast)
-    (out / "validation_numbers.json").write_text(json.dumps(figures.to_jsonable(v), indent=1))
-    plain = figures.to_jsonable(v)
+    (out / "validation_numbers.json").write_text(json.dumps(jsonable(v), indent=1))
+    plain = jsonable(v)
     text = table(plain) + "\n\n" + readings_table(plain)
     (out / "validation_numbers.md").write_text(text + "\n")
     print(text)

@@ -1,4 +1,4 @@
-"""The figure gallery (gear_casadi.paper.figures) in fast mode: every figure 3-21 is drawn and sane.
+"""The figure gallery (gear_casadi.paper) in fast mode: every figure 3-21 is drawn and sane.
 
 Computations shared between figures (HB branches, sweeps) are cached per process, so the whole
 module draws 19 figures in about 25 s on 2 cores.  Figs. 22-24 (parameter studies) are drawn in
@@ -17,12 +17,14 @@ matplotlib.use("Agg")
 import numpy as np
 import pytest
 
-from gear_casadi.paper import figures, study_figures
+from gear_casadi import paper
+from gear_casadi.cli.figure import example_main
+from gear_casadi.paper import computations, registry, study_figures
 from gear_casadi.paper.base import FigureResult
 from gear_casadi.cli import main
 from gear_casadi.errors import ParameterError
 
-ALL = sorted(set(figures.FIGURES) - set(figures.STUDY_FIGURES))
+ALL = sorted(set(paper.FIGURES) - set(paper.STUDY_FIGURES))
 ORBITS = [9, 10, 11, 13, 14, 15, 16, 18, 19, 20, 21]
 
 
@@ -33,7 +35,7 @@ def drawn(tmp_path_factory):
 
     def get(n):
         if n not in done:
-            done[n] = figures.figure(n, fast=True, out_dir=out)
+            done[n] = paper.figure(n, fast=True, out_dir=out)
         return done[n]
 
     get.out = out
@@ -41,25 +43,25 @@ def drawn(tmp_path_factory):
 
 
 def test_registry_covers_figures_3_to_24():
-    assert sorted(figures.FIGURES) == list(range(3, 25))
+    assert sorted(paper.FIGURES) == list(range(3, 25))
     assert ALL == list(range(3, 22))
-    assert figures.available_figures() == list(range(3, 25))
-    for n, fn in figures.FIGURES.items():
+    assert paper.available_figures() == list(range(3, 25))
+    for n, fn in paper.FIGURES.items():
         assert fn.__name__ == f"figure_{n}"
         assert fn.__doc__.startswith(f"Fig. {n}")
-        assert getattr(figures, f"figure_{n}") is fn
+        assert getattr(registry, f"figure_{n}") is fn
 
 
 def test_figures_22_to_24_are_the_package_study_figures():
-    assert sorted(figures.STUDY_FIGURES) == [22, 23, 24]
+    assert sorted(paper.STUDY_FIGURES) == [22, 23, 24]
     for n in (22, 23, 24):
-        fn = figures.FIGURES[n]
+        fn = paper.FIGURES[n]
         assert fn is getattr(study_figures, f"figure_{n}")
         assert fn.__module__ == "gear_casadi.paper.study_figures"
     # nothing is looked up in a source checkout any more
     for gone in ("_REPO", "_external", "_script_figure", "FigureNotAvailable", "EXTERNAL_FIGURES"):
-        assert not hasattr(figures, gone), gone
-    assert figures.FigureResult is FigureResult is study_figures.FigureResult
+        assert not hasattr(paper, gone) and not hasattr(registry, gone), gone
+    assert paper.FigureResult is FigureResult is study_figures.FigureResult
 
 
 @pytest.mark.parametrize("n", ALL)
@@ -141,8 +143,8 @@ def test_fig12_starts_on_2t_and_fig17_on_3t(drawn):
 @pytest.mark.parametrize("n", ORBITS)
 def test_orbit_summary_consistent(drawn, n):
     s = drawn(n).summary
-    sweep_name, lam, paper = figures.ORBIT_FIGURES[n]
-    assert s["mesh_frequency"] == lam and s["paper"] == paper and s["sweep"] == sweep_name
+    sweep_name, lam, named = paper.ORBIT_FIGURES[n]
+    assert s["mesh_frequency"] == lam and s["paper"] == named and s["sweep"] == sweep_name
     assert s["simulation_success"]
     assert abs(s["started_from_sweep_step"] - lam) <= 0.01
     if s["period_multiple"]:
@@ -190,7 +192,7 @@ def test_cli_rejects_bad_numbers(arg, capsys):
 def _fake_study_figure(calls, success=True):
     """A stand-in for a Fig. 22-24 function that records its arguments and writes a PNG."""
 
-    def fake(*, fast=False, out_dir=figures.DEFAULT_OUT, model=figures.BASELINE, executor="process", workers=2):
+    def fake(*, fast=False, out_dir=paper.DEFAULT_OUT, model=paper.BASELINE, executor="process", workers=2):
         calls.append({"fast": fast, "out_dir": str(out_dir), "model": str(model), "executor": executor,
                       "workers": workers})
         png = Path(out_dir) / "figure_23.png"
@@ -204,30 +206,30 @@ def _fake_study_figure(calls, success=True):
 
 def test_figure_dispatches_22_to_24_with_their_arguments(tmp_path, monkeypatch):
     calls = []
-    monkeypatch.setitem(figures.FIGURES, 23, _fake_study_figure(calls))
-    r = figures.figure(23, fast=True, out_dir=tmp_path)
-    assert r.number == 23 and calls == [{"fast": True, "out_dir": str(tmp_path), "model": str(figures.BASELINE),
+    monkeypatch.setitem(paper.FIGURES, 23, _fake_study_figure(calls))
+    r = paper.figure(23, fast=True, out_dir=tmp_path)
+    assert r.number == 23 and calls == [{"fast": True, "out_dir": str(tmp_path), "model": str(paper.BASELINE),
                                          "executor": "process", "workers": 2}]
 
 
 def test_example_main_passes_the_study_options(tmp_path, monkeypatch, capsys):
     calls = []
-    monkeypatch.setitem(figures.FIGURES, 23, _fake_study_figure(calls))
+    monkeypatch.setitem(paper.FIGURES, 23, _fake_study_figure(calls))
     argv = ["--fast", "--out", str(tmp_path), "--executor", "serial", "--workers", "3"]
-    assert figures.example_main(23, argv) == 0
+    assert example_main(23, argv) == 0
     assert calls[-1]["executor"] == "serial" and calls[-1]["workers"] == 3 and calls[-1]["fast"] is True
     assert json.loads(capsys.readouterr().out.split("\n", 1)[1])["figure"] == 23
     with pytest.raises(SystemExit):  # argparse: not an executor
-        figures.example_main(23, ["--executor", "threads"])
+        example_main(23, ["--executor", "threads"])
     with pytest.raises(SystemExit):  # only the study figures take the study's options
-        figures.example_main(9, ["--executor", "serial"])
+        example_main(9, ["--executor", "serial"])
     with pytest.raises(ParameterError, match="3-24"):
-        figures.example_main(25, [])
+        example_main(25, [])
 
 
 def test_an_incomplete_study_exits_1(tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(figures.FIGURES, 23, _fake_study_figure([], success=False))
-    assert figures.example_main(23, ["--out", str(tmp_path)]) == 1
+    monkeypatch.setitem(paper.FIGURES, 23, _fake_study_figure([], success=False))
+    assert example_main(23, ["--out", str(tmp_path)]) == 1
     capsys.readouterr()
     assert main(["figure", "23", "--out", str(tmp_path)]) == 1
     assert "did not complete: zeta = 0.02: failed" in capsys.readouterr().err
@@ -246,15 +248,15 @@ def test_study_figures_check_their_arguments_before_writing(tmp_path):
 
 def test_figure_rejects_bad_arguments(tmp_path):
     with pytest.raises(ParameterError, match="3-24"):
-        figures.figure(2)
+        paper.figure(2)
     with pytest.raises(ParameterError, match="3-24"):
-        figures.figure(25)
+        paper.figure(25)
     with pytest.raises(ParameterError, match="integer"):
-        figures.figure("3")
+        paper.figure("3")
     with pytest.raises(ParameterError, match="no such file"):
-        figures.figure_3(fast=True, out_dir=tmp_path, model=tmp_path / "missing.toml")
+        registry.figure_3(fast=True, out_dir=tmp_path, model=tmp_path / "missing.toml")
     with pytest.raises(ParameterError, match="name must be one of"):
-        figures.bifurcation_sweep("fig9")
+        paper.bifurcation_sweep("fig9")
 
 
 def test_distinct_branches_drops_a_retraced_branch():
@@ -263,10 +265,10 @@ def test_distinct_branches_drops_a_retraced_branch():
     from gear_casadi.periodic.analysis import frequency_response
     from gear_casadi import load_model
 
-    system = load_model(figures.BASELINE).system()
+    system = load_model(paper.BASELINE).system()
     b = frequency_response(system, start=4.5, stop=3.0, harmonics=6, stability=None).branches[0]
     back = b.reversed()
     other = replace(b, coefficients=b.coefficients * 1.5)
-    kept, dropped = figures._distinct_branches([b, back, other])
+    kept, dropped = computations._distinct_branches([b, back, other])
     assert len(kept) == 2 and kept[1] is other
     assert len(dropped) == 1 and "second tracing" in dropped[0]

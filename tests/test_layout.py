@@ -72,7 +72,10 @@ def _graph() -> dict[str, set[str]]:
             # importing a.b.c also runs the packages a and a.b
             parts = target.split(".")
             deps |= {".".join(parts[:i]) for i in range(2, len(parts) + 1)} & set(modules)
-        graph[name] = deps - {name}
+        # a module's own packages are initialised before it runs: importing a sibling adds no edge to
+        # them (a package's __init__ may re-export its modules' names)
+        own = {".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)}
+        graph[name] = deps - {name} - own
     return graph
 
 

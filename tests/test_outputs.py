@@ -105,7 +105,7 @@ TRIPWIRES = {  # what each subcommand computes: replaced so that reaching it fai
     "bifurcation": ("gear_casadi.cli.bifurcation", "sweep"),
     "study": ("gear_casadi.studies.study", "run_study"),
     "simulate": ("gear_casadi.cli.simulate", "simulate"),
-    "figure": ("gear_casadi.paper.figures", "figure"),
+    "figure": ("gear_casadi.paper", "figure"),
     "codegen": ("gear_casadi.codegen", "generate_code"),
 }
 COMMANDS = {

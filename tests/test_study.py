@@ -1,7 +1,7 @@
 """Parameter studies: executors, storage and resume, overrides, the CLI and Figs. 22-24.
 
 Figs. 22-24 (gear_casadi.paper.study_figures) are drawn once each, through a different entry
-point each: ``gear-casadi figure 22``, ``figures.figure(23)`` and the script examples/figure_24.py.
+point each: ``gear-casadi figure 22``, ``paper.figure(23)`` and the script examples/figure_24.py.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from gear_casadi import load_model  # noqa: E402
 from gear_casadi.cli import main  # noqa: E402
 from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.errors import ParameterError  # noqa: E402
-from gear_casadi.paper import figures  # noqa: E402
+from gear_casadi import paper  # noqa: E402
 from gear_casadi.model.overrides import apply_overrides  # noqa: E402
 from gear_casadi.studies.study import IslandSearch, load_study, run_study  # noqa: E402
 
@@ -264,7 +264,7 @@ def test_figure_22_fast(tmp_path, capsys):
 
 
 def test_figure_23_fast(tmp_path):
-    r = figures.figure(23, fast=True, out_dir=tmp_path)
+    r = paper.figure(23, fast=True, out_dir=tmp_path)
     s = _common_outputs(tmp_path, 23, r)
     by = {v["damping_ratio"]: v for v in s["per_damping_ratio"]}
     # zeta = 0.075: 1T stays stable near 2 omega_n2; the 2T motions form an island near (3.0, 3.72)

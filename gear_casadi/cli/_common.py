@@ -327,3 +327,13 @@ def check_outputs(*, out=None, plot=None, resume: bool = False, holds: tuple[str
         _probe_writable(plot_option, Path(plot), base, expected)
         if f.exists() and not os.access(f, os.W_OK):
             raise ParameterError(f"{plot_option}: {plot} exists and cannot be overwritten; expected {expected}")
+
+
+# ---------------------------------------------------------------------------
+# sub-commands
+
+def add_command(sub, name: str, *, help: str, description: str, run) -> argparse.ArgumentParser:
+    """Register the sub-command ``name`` (help line, description) that runs ``run(args)``; returns its parser."""
+    p = sub.add_parser(name, help=help, description=description)
+    p.set_defaults(run=run)
+    return p

@@ -9,14 +9,14 @@ from ..ni.fixed_step import DEFAULT_STEPS_PER_PERIOD
 from ..ni.sweep import motion_label, sweep
 from ..progress import TextProgress
 from ._common import (
-    STATE_HELP, STATE_METAVAR, add_model_argument, check_outputs, check_state, coordinate_index, finite_float,
-    float_list, nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
+    STATE_HELP, STATE_METAVAR, add_command, add_model_argument, check_outputs, check_state, coordinate_index,
+    finite_float, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
 )
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "bifurcation",
+    p = add_command(
+        sub, "bifurcation", run=run,
         help="sweep the mesh frequency by numerical integration: Poincaré samples, period, Lyapunov exponent",
         description="Step Lambda from --from to --to, each step starting from the previous final state; "
                     "discard --transient periods, record --record Poincaré samples, classify the period "
@@ -59,7 +59,6 @@ def register(sub) -> None:
     p.add_argument("--workers", type=positive_int, default=1, metavar="K",
                    help="processes over contiguous chunks of the range (default 1: one sequential sweep)")
     p.add_argument("--progress", action="store_true", help="report every step on stderr")
-    p.set_defaults(run=run)
 
 
 def start_on_branch(csv_path: str, mesh_frequency: float):

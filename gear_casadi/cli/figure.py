@@ -1,11 +1,13 @@
-"""``gear-casadi figure N|all``: the paper's Figs. 3-24, one command each."""
+"""``gear-casadi figure N|all``: the paper's Figs. 3-24, one command each; and the command line of the
+scripts ``examples/figure_NN.py`` (:func:`example_main`)."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 
-from ._common import check_outputs, print_json
+from ._common import add_command, check_outputs, print_json
 
 
 def _figure_number(text: str):
@@ -21,8 +23,8 @@ def _figure_number(text: str):
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "figure",
+    p = add_command(
+        sub, "figure", run=run,
         help="draw one of the paper's figures (3-24) with the data behind it",
         description="Compute and draw the paper's figure N (PNG) and write its data (CSV/NPZ + JSON) to "
                     "DIR/figure_NN/ (Figs. 22-24: DIR/figure_NN.json and the study in DIR/figure_NN_data/). "
@@ -36,20 +38,19 @@ def register(sub) -> None:
     p.add_argument("--model", metavar="FILE", default=None,
                    help="model file (default: the baseline models/al_shyyab_2005.toml)")
     p.add_argument("--json", action="store_true", help="print every figure's summary as JSON on stdout")
-    p.set_defaults(run=run)
 
 
 def run(args) -> int:
-    from ..paper import figures
+    from .. import paper
 
-    out = args.out or figures.DEFAULT_OUT
+    out = args.out or paper.DEFAULT_OUT
     check_outputs(out=out)  # an unwritable output directory fails before any figure is computed
-    model = args.model or figures.BASELINE
-    numbers = figures.available_figures() if args.number == "all" else [args.number]
+    model = args.model or paper.BASELINE
+    numbers = paper.available_figures() if args.number == "all" else [args.number]
     results = []
     incomplete = []
     for n in numbers:
-        r = figures.figure(n, fast=args.fast, out_dir=out, model=model)
+        r = paper.figure(n, fast=args.fast, out_dir=out, model=model)
         results.append(r)
         # the study figures draw what was computed even when a value failed; the status reports it
         if r.summary.get("success") is False:
@@ -89,3 +90,37 @@ def _one_line(s: dict) -> str:
             parts.append(f"{b['period_multiple']}T [{lo:.3f}, {hi:.3f}]{pd_text}")
         return "; ".join(parts)
     return ", ".join(f"{k}={v}" for k, v in list(s.items())[:4])
+
+
+def example_main(number: int, argv=None) -> int:
+    """Command line of the scripts ``examples/figure_NN.py``: ``[--fast] [--out DIR] [--model FILE]``.
+
+    Figs. 22-24 also take the study's ``[--executor process|serial|dask] [--workers K]``.  Draws
+    the figure, prints where it went and its summary (JSON) on stdout; returns the exit status: 0,
+    or 1 when the study of Figs. 22-24 did not complete every value (summary "success" false).
+    Raises ParameterError for a number not in :data:`gear_casadi.paper.FIGURES`.
+    """
+    from .. import paper
+    from ..errors import ParameterError
+
+    fn = paper.FIGURES.get(number)
+    if fn is None:
+        raise ParameterError(f"the paper's figures drawn here are {min(paper.FIGURES)}-{max(paper.FIGURES)}, got {number!r}")
+    ap = argparse.ArgumentParser(prog=f"figure_{number:02d}.py", description=fn.__doc__.strip().splitlines()[0])
+    ap.add_argument("--fast", action="store_true", help="reduced resolution (CI)")
+    ap.add_argument("--out", default=paper.DEFAULT_OUT, metavar="DIR", help=f"output directory (default {paper.DEFAULT_OUT})")
+    ap.add_argument("--model", default=str(paper.BASELINE), metavar="FILE", help="model file (default: the baseline)")
+    if number in paper.STUDY_FIGURES:
+        from ..studies.study import EXECUTORS
+
+        ap.add_argument("--executor", choices=EXECUTORS, default="process",
+                        help="where the study's values run (default process)")
+        ap.add_argument("--workers", type=int, default=2, metavar="K", help="worker processes (default 2)")
+    args = ap.parse_args(argv)
+    if number in paper.STUDY_FIGURES:
+        r = fn(fast=args.fast, out_dir=args.out, model=args.model, executor=args.executor, workers=args.workers)
+    else:
+        r = fn(fast=args.fast, out_dir=args.out, model=args.model)
+    print(f"wrote {r.path_png} and {len(r.data_paths)} data files in {r.seconds:.1f} s")
+    print(json.dumps(r.summary, indent=1))
+    return 1 if r.summary.get("success") is False else 0

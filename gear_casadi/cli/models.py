@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import sys
 
-from ._common import print_json
+from ._common import add_command, print_json
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "models",
+    p = add_command(
+        sub, "models", run=run,
         help="list the shipped model files (name, model name, description, path)",
         description="List the model files installed with gear_casadi, one line per file: its name (the "
                     "file name without .toml), the model's [model] name, its description and the absolute "
@@ -17,7 +17,6 @@ def register(sub) -> None:
     )
     p.add_argument("--json", action="store_true",
                    help="print a JSON list of {name, model_name, description, path} instead")
-    p.set_defaults(run=run)
 
 
 def _one_line(text: str) -> str:
