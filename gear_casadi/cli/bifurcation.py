@@ -15,13 +15,7 @@ from ._common import (
 
 
 def register(sub) -> None:
-    p = add_command(
-        sub, "bifurcation", run=run,
-        help="sweep the mesh frequency by numerical integration: Poincaré samples, period, Lyapunov exponent",
-        description="Step Lambda from --from to --to, each step starting from the previous final state; "
-                    "discard --transient periods, record --record Poincaré samples, classify the period "
-                    "multiple and the largest Lyapunov exponent (as the paper's Figs. 8, 12, 17).",
-    )
+    p = add_command(sub, "bifurcation", run=run, help=_HELP, description=_DESCRIPTION)
     add_model_argument(p)
     p.add_argument("--from", dest="start", type=positive_float, required=True, metavar="LAMBDA",
                    help="first mesh frequency")
@@ -158,3 +152,12 @@ def _plot(result, path, coordinate, title):
         plot_lyapunov(result, ax=ax2)
         ax2.set_ylabel("Lyapunov exp.")
     save_figure(fig, path)
+
+
+#: The sub-command's help line and description.
+_HELP = "sweep the mesh frequency by numerical integration: Poincaré samples, period, Lyapunov exponent"
+_DESCRIPTION = (
+    "Step Lambda from --from to --to, each step starting from the previous final state; "
+    "discard --transient periods, record --record Poincaré samples, classify the period "
+    "multiple and the largest Lyapunov exponent (as the paper's Figs. 8, 12, 17)."
+)

@@ -23,14 +23,7 @@ def _figure_number(text: str):
 
 
 def register(sub) -> None:
-    p = add_command(
-        sub, "figure", run=run,
-        help="draw one of the paper's figures (3-24) with the data behind it",
-        description="Compute and draw the paper's figure N (PNG) and write its data (CSV/NPZ + JSON) to "
-                    "DIR/figure_NN/ (Figs. 22-24: DIR/figure_NN.json and the study in DIR/figure_NN_data/). "
-                    "'all' draws every figure; computations shared by several figures run once. Exit "
-                    "status 1 when the study of Fig. 22-24 did not complete every value.",
-    )
+    p = add_command(sub, "figure", run=run, help=_HELP, description=_DESCRIPTION)
     p.add_argument("number", type=_figure_number, metavar="N", help="figure number (3-24) or 'all'")
     p.add_argument("--fast", action="store_true",
                    help="reduced resolution (fewer harmonics, coarser sweeps, shorter transients)")
@@ -124,3 +117,13 @@ def example_main(number: int, argv=None) -> int:
     print(f"wrote {r.path_png} and {len(r.data_paths)} data files in {r.seconds:.1f} s")
     print(json.dumps(r.summary, indent=1))
     return 1 if r.summary.get("success") is False else 0
+
+
+#: The sub-command's help line and description.
+_HELP = "draw one of the paper's figures (3-24) with the data behind it"
+_DESCRIPTION = (
+    "Compute and draw the paper's figure N (PNG) and write its data (CSV/NPZ + JSON) to "
+    "DIR/figure_NN/ (Figs. 22-24: DIR/figure_NN.json and the study in DIR/figure_NN_data/). "
+    "'all' draws every figure; computations shared by several figures run once. Exit "
+    "status 1 when the study of Fig. 22-24 did not complete every value."
+)

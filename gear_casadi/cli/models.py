@@ -8,13 +8,7 @@ from ._common import add_command, print_json
 
 
 def register(sub) -> None:
-    p = add_command(
-        sub, "models", run=run,
-        help="list the shipped model files (name, model name, description, path)",
-        description="List the model files installed with gear_casadi, one line per file: its name (the "
-                    "file name without .toml), the model's [model] name, its description and the absolute "
-                    "path. Exit status 1 when no model file is found (a broken installation).",
-    )
+    p = add_command(sub, "models", run=run, help=_HELP, description=_DESCRIPTION)
     p.add_argument("--json", action="store_true",
                    help="print a JSON list of {name, model_name, description, path} instead")
 
@@ -50,3 +44,12 @@ def run(args) -> int:
     for c in cells:
         print("  ".join([c[k].ljust(widths[k]) for k in range(3)] + [c[3]]))
     return 0
+
+
+#: The sub-command's help line and description.
+_HELP = "list the shipped model files (name, model name, description, path)"
+_DESCRIPTION = (
+    "List the model files installed with gear_casadi, one line per file: its name (the "
+    "file name without .toml), the model's [model] name, its description and the absolute "
+    "path. Exit status 1 when no model file is found (a broken installation)."
+)

@@ -97,6 +97,46 @@ def _two_panels(figsize):
     return fig, fig.subplots(2, 1, sharex=True)
 
 
+def _prepare(fast, model, out_dir) -> tuple[GearTrainModel | Path, GearTrainModel, Path]:
+    """:func:`_check` of ``fast`` and ``model``, and the output folder (created)."""
+    model, loaded = _check(fast, model)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return model, loaded, out
+
+
+def _panels(result: StudyResult, figsize, window, *, legend_panel: int = 0, **plot_options):
+    """The panels (a) p1 and (b) p2 of a study figure: the study's curves in the Lambda ``window``."""
+    from ..plotting.study import plot_study
+
+    fig, axes = _two_panels(figsize)
+    for i, ax in enumerate(axes):
+        plot_study(result, ax=ax, coordinate=i, legend=(i == legend_panel), legend_loc="upper right", **plot_options)
+        ax.set_xlim(*window)
+        ax.set_title(f"({'ab'[i]}) $p_{i + 1}$", loc="left", fontsize=10)
+    axes[0].set_xlabel("")
+    return fig, axes
+
+
+def _save(fig, out: Path, number: int) -> Path:
+    """Lay out ``fig`` and write it as ``figure_NN.png`` in ``out``."""
+    fig.tight_layout()
+    png = out / f"figure_{number}.png"
+    fig.savefig(png, dpi=130)
+    return png
+
+
+def _per_value(result: StudyResult, key: str, branches_key: str, select, describe) -> list[dict]:
+    """Per value of the study: the 1T period-doublings and ``describe`` of every branch ``select`` keeps."""
+    rows = []
+    for value, response in zip(result.values, result.responses):
+        rows.append({key: value,
+                     "period_doublings_1T": [p.mesh_frequency for b in response.branches
+                                             if b.period_multiple == 1 for p in b.period_doublings()],
+                     branches_key: [describe(b) for b in response.branches if select(value, b)]})
+    return rows
+
+
 def _study_files(data_dir: Path) -> list[Path]:
     """study.json and the files of every value that study.json records as done (in the order recorded)."""
     study = data_dir / "study.json"
@@ -186,9 +226,7 @@ def figure_22(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
     relative to T1 = 100 N m); returns the FigureResult.  Raises ParameterError for bad arguments.
     """
     t0 = time.perf_counter()
-    model, _ = _check(fast, model)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    model, _, out = _prepare(fast, model, out_dir)
     if fast:
         harmonics, opts = 8, ContinuationOptions(step=0.04, max_step=0.15, max_points=400, cross_check=False)
     else:
@@ -197,19 +235,10 @@ def figure_22(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
                        harmonics=harmonics, switch=True, max_period_multiple=2, options=opts,
                        executor=executor, workers=workers, out_dir=out / "figure_22_data")
 
-    from ..plotting.study import plot_study
-
-    fig, axes = _two_panels((7.5, 8.5))
-    for i, ax in enumerate(axes):
-        plot_study(result, ax=ax, coordinate=i, period_multiples=(2,), legend=(i == 0), legend_loc="upper right")
-        ax.set_xlim(1.0, 4.2)
-        ax.set_title(f"({'ab'[i]}) $p_{i + 1}$", loc="left", fontsize=10)
-    axes[0].set_xlabel("")
+    fig, axes = _panels(result, (7.5, 8.5), (1.0, 4.2), period_multiples=(2,))
     fig.suptitle(f"Fig. 22: 2T motions for several mean loads (HB, R = {2 * harmonics} for 2T"
                  + (", fast" if fast else "") + ")", fontsize=11)
-    fig.tight_layout()
-    png = out / "figure_22.png"
-    fig.savefig(png, dpi=130)
+    png = _save(fig, out, 22)
 
     summary = {"figure": 22, "fast": bool(fast), "harmonics_1T": harmonics, "study": str(out / "figure_22_data"),
                "success": result.success, "message": result.message, **_torque_measures(result)}
@@ -303,9 +332,7 @@ def figure_23(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
     ``figure_23.json``; returns the FigureResult.  Raises ParameterError for bad arguments.
     """
     t0 = time.perf_counter()
-    model, m = _check(fast, model)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    model, m, out = _prepare(fast, model, out_dir)
     spread = (1.0, 2.0, 1.0, 4.0)  # around the static configuration; b = 1/3
     if fast:
         harmonics, states, r3, transient, three_at, island_step = 8, 24, 18, 800, (2.3,), 0.06
@@ -321,29 +348,14 @@ def figure_23(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
                        max_rms=1.0, search=search, options=opts, executor=executor, workers=workers,
                        out_dir=out / "figure_23_data")
 
-    from ..plotting.study import plot_study
-
-    fig, axes = _two_panels((7.5, 9))
-    for i, ax in enumerate(axes):
-        plot_study(result, ax=ax, coordinate=i, select=_near_second_mode_23, legend=(i == 0),
-                   legend_loc="upper right")
-        ax.set_xlim(*_WINDOW_23)
-        ax.set_title(f"({'ab'[i]}) $p_{i + 1}$", loc="left", fontsize=10)
-    axes[0].set_xlabel("")
+    fig, axes = _panels(result, (7.5, 9), _WINDOW_23, select=_near_second_mode_23)
     axes[1].set_ylim(-0.02, 0.7)  # the double-sided 2T branches leave the panel towards their bound
     _annotate_islands(axes, result)
     fig.suptitle("Fig. 23: 2T and 3T motions, $b_1 = b_2 = 1/3$, several $\\zeta$ (HB"
                  + (", fast" if fast else "") + ")", fontsize=11)
-    fig.tight_layout()
-    png = out / "figure_23.png"
-    fig.savefig(png, dpi=130)
+    png = _save(fig, out, 23)
 
-    per_value = []
-    for value, response in zip(result.values, result.responses):
-        per_value.append({"damping_ratio": value,
-                          "period_doublings_1T": [p.mesh_frequency for b in response.branches
-                                                  if b.period_multiple == 1 for p in b.period_doublings()],
-                          "branches": [_describe_23(b) for b in response.branches if _near_second_mode_23(value, b)]})
+    per_value = _per_value(result, "damping_ratio", "branches", _near_second_mode_23, _describe_23)
     # Where does the stable 2T motion of zeta = 0.05 end?  Integrate on both sides of its first period-doubling.
     system = apply_overrides(m, {"damping_ratio": 0.05, "backlash": BACKLASH_23})
     zeta_05 = result.response(0.05)
@@ -414,9 +426,7 @@ def figure_24(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
     ``figure_24.json``; returns the FigureResult.  Raises ParameterError for bad arguments.
     """
     t0 = time.perf_counter()
-    model, m = _check(fast, model)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    model, m, out = _prepare(fast, model, out_dir)
     if fast:
         harmonics, states, transient = 8, 24, 600
         opts = ContinuationOptions(step=0.04, max_step=0.15, max_points=600, cross_check=False)
@@ -428,15 +438,7 @@ def figure_24(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
                        harmonics=harmonics, switch=True, max_period_multiple=2, search=search, options=opts,
                        executor=executor, workers=workers, out_dir=out / "figure_24_data")
 
-    from ..plotting.study import plot_study
-
-    fig, axes = _two_panels((7.5, 8.5))
-    for i, ax in enumerate(axes):
-        plot_study(result, ax=ax, coordinate=i, select=_near_second_mode_24, legend=(i == 1),
-                   legend_loc="upper right")
-        ax.set_xlim(*_WINDOW_24)
-        ax.set_title(f"({'ab'[i]}) $p_{i + 1}$", loc="left", fontsize=10)
-    axes[0].set_xlabel("")
+    fig, axes = _panels(result, (7.5, 8.5), _WINDOW_24, legend_panel=1, select=_near_second_mode_24)
     loops = [b for b in result.branches(0.2) if _near_second_mode_24(0.2, b) and "period-doubling" not in b.origin]
     if loops:
         b = loops[0]
@@ -447,16 +449,9 @@ def figure_24(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
                         arrowprops={"arrowstyle": "->", "color": "0.4", "lw": 0.8})
     fig.suptitle(f"Fig. 24: 2T motions for several mesh-stiffness amplitudes (HB, R = {2 * harmonics} for 2T"
                  + (", fast" if fast else "") + ")", fontsize=11)
-    fig.tight_layout()
-    png = out / "figure_24.png"
-    fig.savefig(png, dpi=130)
+    png = _save(fig, out, 24)
 
-    per_value = []
-    for value, response in zip(result.values, result.responses):
-        per_value.append({"stiffness_amplitude": value,
-                          "period_doublings_1T": [p.mesh_frequency for b in response.branches
-                                                  if b.period_multiple == 1 for p in b.period_doublings()],
-                          "branches_2T": [_describe_24(b) for b in response.branches if _near_second_mode_24(value, b)]})
+    per_value = _per_value(result, "stiffness_amplitude", "branches_2T", _near_second_mode_24, _describe_24)
     # Where does the stable 2T motion of kappa = 0.42 end?  Integrate on both sides of its period-doubling.
     system = apply_overrides(m, {"stiffness_amplitude": 0.42})
     kappa_42 = result.response(0.42)
