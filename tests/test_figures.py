@@ -272,3 +272,13 @@ def test_distinct_branches_drops_a_retraced_branch():
     kept, dropped = computations._distinct_branches([b, back, other])
     assert len(kept) == 2 and kept[1] is other
     assert len(dropped) == 1 and "second tracing" in dropped[0]
+
+
+def test_hb_study_of_period_takes_period_multiple_and_the_old_eta_with_a_warning():
+    from types import SimpleNamespace
+
+    branches = tuple(SimpleNamespace(period_multiple=m) for m in (1, 2, 2, 3))
+    hb = computations.HBStudy(branches, None, 6, 0.0, ())
+    assert hb.of_period(2) == hb.of_period(period_multiple=2) == branches[1:3]
+    with pytest.warns(DeprecationWarning, match="'eta' is deprecated, use 'period_multiple'"):
+        assert hb.of_period(eta=3) == branches[3:]

@@ -44,6 +44,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..periodic.analysis import branch_from_orbit, frequency_response
 from ..ni.coexistence import coexisting_motions, grid_initial_states
 from ..periodic.continuation import ContinuationOptions
@@ -164,8 +165,10 @@ class HBStudy(ValueEquality):
     seconds: float
     messages: tuple[str, ...]
 
-    def of_period(self, eta: int) -> tuple[Branch, ...]:
-        return tuple(b for b in self.branches if b.period_multiple == eta)
+    @renamed_keywords(eta="period_multiple")
+    def of_period(self, period_multiple: int) -> tuple[Branch, ...]:
+        """The branches of period ``period_multiple`` T (the keyword ``eta`` is deprecated)."""
+        return tuple(b for b in self.branches if b.period_multiple == period_multiple)
 
 
 def harmonic_balance_study(model=BASELINE, *, fast: bool = False) -> HBStudy:
