@@ -81,7 +81,7 @@ def main(argv=None) -> int:
             compiled_hb_functions(system, harmonics=R, period_multiple=1, cache_dir=Path(tmp) / "cache",
                                           cflags=cflags)
             t_warm = time.perf_counter() - t0
-            hb_lib = next((Path(tmp) / "cache").glob("hb-*/lib*.so"))
+            hb_lib = next((Path(tmp) / "cache").glob("hb_*.so"))
             hb_size = hb_lib.stat().st_size
 
             print(f"\nR = {R}, Q = {vm.samples}, {vm.n_unknowns} unknowns")
