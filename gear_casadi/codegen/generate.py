@@ -353,23 +353,12 @@ def generate(plan: CodegenPlan, out_dir) -> CodegenResult:
     )
 
 
-def generate_code(
-    model_or_system,
-    out_dir,
-    *,
-    harmonics: int | None = None,
-    period_multiple: int = 1,
-    samples: int | None = None,
-    name: str | None = None,
-    mesh_frequency: float = 1.0,
-) -> CodegenResult:
+def generate_code(model_or_system, out_dir, **options) -> CodegenResult:
     """Write C code for the equations of motion and the harmonic-balance equations.
 
-    :func:`describe` followed by :func:`generate`; see both for the arguments.
+    :func:`~gear_casadi.codegen.plan.describe` followed by :func:`generate`: takes the model or
+    system, the output folder and describe's keyword options (``harmonics``, ``period_multiple``,
+    ``samples``, ``name``, ``mesh_frequency``, ``functions``, ``hb``; the same defaults).
     Returns: a :class:`CodegenResult`.  Raises: ParameterError for bad arguments.
     """
-    plan = describe(model_or_system, harmonics=harmonics, period_multiple=period_multiple, samples=samples,
-                    name=name, mesh_frequency=mesh_frequency)
-    return generate(plan, out_dir)
-
-
+    return generate(describe(model_or_system, **options), out_dir)
