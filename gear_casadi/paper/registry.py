@@ -224,7 +224,9 @@ figure_24 = STUDY_FIGURES[24]
 
 #: Every figure, by the paper's number: 3-21 drawn here, 22-24 by study_figures.
 FIGURES: dict[int, Callable[..., FigureResult]] = {
-    n: globals()[f"figure_{n}"] for n in range(3, 25)
+    3: figure_3, 4: figure_4, 5: figure_5, 6: figure_6, 7: figure_7, 8: figure_8, 9: figure_9, 10: figure_10,
+    11: figure_11, 12: figure_12, 13: figure_13, 14: figure_14, 15: figure_15, 16: figure_16, 17: figure_17,
+    18: figure_18, 19: figure_19, 20: figure_20, 21: figure_21, 22: figure_22, 23: figure_23, 24: figure_24,
 }
 
 
