@@ -72,10 +72,7 @@ def _graph() -> dict[str, set[str]]:
             # importing a.b.c also runs the packages a and a.b
             parts = target.split(".")
             deps |= {".".join(parts[:i]) for i in range(2, len(parts) + 1)} & set(modules)
-        # a module's own packages are initialised before it runs: importing a sibling adds no edge to
-        # them (a package's __init__ may re-export its modules' names)
-        own = {".".join(name.split(".")[:i]) for i in range(1, name.count(".") + 1)}
-        graph[name] = deps - {name} - own
+        graph[name] = deps - {name}
     return graph
 
 
@@ -88,6 +85,10 @@ def test_no_import_cycles():
         state[n] = 1
         stack.append(n)
         for m in sorted(graph[n]):
+            if n.startswith(m + "."):
+                # a module's own package: Python has begun running its __init__ (which may re-export
+                # the module's names); a cycle between two submodules still shows, edge by edge
+                continue
             if state.get(m) == 1:
                 raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(m):] + [m]))
             if m not in state:
