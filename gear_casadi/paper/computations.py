@@ -35,7 +35,6 @@ Lyapunov exponent; both are in the figure's title and in its summary.
 
 from __future__ import annotations
 
-import csv
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,23 +276,6 @@ class NIPoints(ValueEquality):
         vals = self.rms if quantity == "rms" else self.mean
         keep = np.isin(self.period_multiple, periods)
         return [(float(a), float(b)) for a, b in zip(self.mesh_frequency[keep], vals[keep, coordinate])]
-
-    def write_csv(self, path: Path) -> Path:
-        with open(path, "w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["mesh_frequency", "source", "branch", "hb_period_multiple", "ni_period_multiple",
-                        "rms_p1", "rms_p2", "mean_p1", "mean_p2", "hb_rms_p1", "hb_rms_p2", "hb_mean_p1",
-                        "hb_mean_p2", "matched"])
-            def period(m):  # an empty cell where there is no period
-                return "" if np.isnan(m) else int(m)
-
-            for k in range(len(self.mesh_frequency)):
-                w.writerow([repr(float(self.mesh_frequency[k])), self.source[k], int(self.branch[k]),
-                            period(self.hb_period[k]), period(self.period_multiple[k]),
-                            *[repr(float(v)) for v in self.rms[k]], *[repr(float(v)) for v in self.mean[k]],
-                            *[repr(float(v)) for v in self.hb_rms[k]], *[repr(float(v)) for v in self.hb_mean[k]],
-                            int(self.matched[k])])
-        return path
 
     def agreement(self) -> dict:
         """Largest |NI - HB| of r.m.s. and mean over the matched rows."""

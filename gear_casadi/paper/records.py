@@ -6,6 +6,7 @@ settings, the versions and a summary; nothing is pickled).
 
 from __future__ import annotations
 
+import csv
 import json
 import time
 from pathlib import Path
@@ -18,6 +19,7 @@ from .computations import (
     ISLAND_MESH_FREQUENCY,
     FigureContext,
     HBStudy,
+    NIPoints,
     OrbitStudy,
     SweepStudy,
     branches_holding,
@@ -32,6 +34,7 @@ __all__ = [
     "orbit_summary",
     "transitions",
     "write_hb_data",
+    "write_ni_points",
     "write_orbit",
     "write_sweep",
 ]
@@ -141,6 +144,25 @@ def write_sweep(study: SweepStudy, data_dir: Path) -> list[Path]:
         "state_names": list(r.state_names), "options": dict(r.options), "initial_state": study.initial_state,
         "start": study.start_note, "prerun": study.prerun, "seconds": r.seconds}), indent=1))
     return [npz, js]
+
+
+def write_ni_points(ni: NIPoints, path: Path) -> Path:
+    """Write the NI points as CSV (empty cells where there is no period); returns the path."""
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["mesh_frequency", "source", "branch", "hb_period_multiple", "ni_period_multiple",
+                    "rms_p1", "rms_p2", "mean_p1", "mean_p2", "hb_rms_p1", "hb_rms_p2", "hb_mean_p1",
+                    "hb_mean_p2", "matched"])
+        def period(m):  # an empty cell where there is no period
+            return "" if np.isnan(m) else int(m)
+
+        for k in range(len(ni.mesh_frequency)):
+            w.writerow([repr(float(ni.mesh_frequency[k])), ni.source[k], int(ni.branch[k]),
+                        period(ni.hb_period[k]), period(ni.period_multiple[k]),
+                        *[repr(float(v)) for v in ni.rms[k]], *[repr(float(v)) for v in ni.mean[k]],
+                        *[repr(float(v)) for v in ni.hb_rms[k]], *[repr(float(v)) for v in ni.hb_mean[k]],
+                        int(ni.matched[k])])
+    return path
 
 
 def write_orbit(o: OrbitStudy, data_dir: Path, stem: str = "orbit") -> list[Path]:

@@ -45,6 +45,7 @@ from .records import (
     orbit_summary,
     transitions,
     write_hb_data,
+    write_ni_points,
     write_orbit,
     write_sweep,
 )
@@ -66,7 +67,7 @@ def _response_figure(number: int, quantity: str, *, fast, out_dir, model, xlim=N
     off_scale = draw_response(fig, hb, ni, number=number, quantity=quantity, xlim=xlim)
     save_png(fig, png)
     paths = write_hb_data(hb, data_dir, ctx, fast)
-    paths.append(ni.write_csv(data_dir / "ni_points.csv"))
+    paths.append(write_ni_points(ni, data_dir / "ni_points.csv"))
     xl = xlim or LAMBDA_RANGE
     summary = {**hb_summary(hb), "quantity": quantity, "mesh_frequency_range": list(xl),
                "ni": {**ni.agreement(), "points": len(ni.mesh_frequency), "seconds": ni.seconds,
