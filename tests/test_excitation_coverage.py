@@ -149,7 +149,8 @@ _PEAK = r"""
 import json, sys
 from pathlib import Path
 import gear_casadi as gc
-from gear_casadi.periodic.harmonic_balance import hb_functions, solve_orbit
+from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.orbit import solve_orbit
 
 def status(key):
     for line in Path("/proc/self/status").read_text().splitlines():

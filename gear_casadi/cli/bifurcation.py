@@ -9,19 +9,13 @@ from ..ni.fixed_step import DEFAULT_STEPS_PER_PERIOD
 from ..ni.sweep import motion_label, sweep
 from ..progress import TextProgress
 from ._common import (
-    STATE_HELP, STATE_METAVAR, add_model_argument, check_outputs, check_state, coordinate_index, finite_float,
-    float_list, nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
+    STATE_HELP, STATE_METAVAR, add_command, add_model_argument, check_outputs, check_state, coordinate_index,
+    finite_float, float_list, nonnegative_int, positive_float, positive_int, print_json, read_model, save_figure,
 )
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "bifurcation",
-        help="sweep the mesh frequency by numerical integration: Poincaré samples, period, Lyapunov exponent",
-        description="Step Lambda from --from to --to, each step starting from the previous final state; "
-                    "discard --transient periods, record --record Poincaré samples, classify the period "
-                    "multiple and the largest Lyapunov exponent (as the paper's Figs. 8, 12, 17).",
-    )
+    p = add_command(sub, "bifurcation", run=run, help=_HELP, description=_DESCRIPTION)
     add_model_argument(p)
     p.add_argument("--from", dest="start", type=positive_float, required=True, metavar="LAMBDA",
                    help="first mesh frequency")
@@ -59,7 +53,6 @@ def register(sub) -> None:
     p.add_argument("--workers", type=positive_int, default=1, metavar="K",
                    help="processes over contiguous chunks of the range (default 1: one sequential sweep)")
     p.add_argument("--progress", action="store_true", help="report every step on stderr")
-    p.set_defaults(run=run)
 
 
 def start_on_branch(csv_path: str, mesh_frequency: float):
@@ -159,3 +152,12 @@ def _plot(result, path, coordinate, title):
         plot_lyapunov(result, ax=ax2)
         ax2.set_ylabel("Lyapunov exp.")
     save_figure(fig, path)
+
+
+#: The sub-command's help line and description.
+_HELP = "sweep the mesh frequency by numerical integration: Poincaré samples, period, Lyapunov exponent"
+_DESCRIPTION = (
+    "Step Lambda from --from to --to, each step starting from the previous final state; "
+    "discard --transient periods, record --record Poincaré samples, classify the period "
+    "multiple and the largest Lyapunov exponent (as the paper's Figs. 8, 12, 17)."
+)
