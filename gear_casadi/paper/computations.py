@@ -325,7 +325,7 @@ def _ni_points(ctx: FigureContext, res: Resolution, hb: HBStudy) -> NIPoints:
                     continue
                 orbit = _interpolated_orbit(br, i, float(lam))
                 sim = simulate(system, float(lam), transient=res.ni_transient * eta,
-                               periods=res.ni_periods * eta, initial=orbit.state(0.0), max_period=12)
+                               periods=res.ni_periods * eta, initial_state=orbit.state(0.0), max_period_multiple=12)
                 m = sim.period_multiple
                 hb_rms, hb_mean = orbit.rms, orbit.mean
                 ok = bool(sim.success and m == eta)
@@ -407,7 +407,7 @@ def _two_t_start(ctx: FigureContext, fast: bool, lam: float) -> tuple[np.ndarray
         raise GearCasadiError(f"no HB 2T branch passes Lambda = {lam}: cannot start the Fig. 12 sweep")
     _, br, i = best
     fns = hb_functions(ctx.system, harmonics=br.harmonics, period_multiple=2)
-    orbit = solve_orbit(ctx.system, lam, initial=_interpolated_orbit(br, i, lam).coefficients, functions=fns)
+    orbit = solve_orbit(ctx.system, lam, initial_coefficients=_interpolated_orbit(br, i, lam).coefficients, functions=fns)
     if not orbit.success:
         orbit = _interpolated_orbit(br, i, lam)
     note = (f"HB 2T orbit at Lambda = {lam} ({br.origin}; R = {br.harmonics}); the paper starts at 2.1, "
@@ -489,11 +489,11 @@ def _orbit(ctx: FigureContext, name: str, lam: float, fast: bool, cvodes_check: 
     # CVODES at 1e-8 leaves ~1e-6 of noise on the Poincare samples, enough to hide a 20T motion
     # from the period detection; 1e-10 resolves every period up to 64 found here.
     sim = simulate(ctx.system, lam, transient=res.orbit_transient, periods=res.orbit_periods,
-                   initial=sw.final_state[i], max_period=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
+                   initial_state=sw.final_state[i], max_period_multiple=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
     if sim.period_multiple is None:
         # no period: a longer record fills the Poincare map of the attractor
-        sim = simulate(ctx.system, lam, transient=0, periods=4 * res.orbit_periods, initial=sim.final_state,
-                       max_period=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
+        sim = simulate(ctx.system, lam, transient=0, periods=4 * res.orbit_periods, initial_state=sim.final_state,
+                       max_period_multiple=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
     ly = largest_lyapunov_exponent(ctx.system, lam, initial_state=sim.final_state,
                                    transient=res.lyapunov_transient, periods=res.lyapunov_periods)
     lc = None
@@ -504,7 +504,7 @@ def _orbit(ctx: FigureContext, name: str, lam: float, fast: bool, cvodes_check: 
             try:
                 lc = largest_lyapunov_exponent(ctx.system, lam, initial_state=sim.final_state, transient=100,
                                                periods=min(res.lyapunov_periods, 1000), method="cvodes",
-                                               reltol=reltol, abstol=reltol * 1e-2)
+                                               rtol=reltol, atol=reltol * 1e-2)
                 break
             except ConvergenceError:
                 continue
