@@ -3,7 +3,7 @@
 A model file is TOML in one of two forms (docs/model.md describes every key):
 
 * **dimensional** -- the paper's Table 1: gears, meshes, load and scales in SI
-  units, reduced to Eq. (5) by :mod:`gear_casadi.reduction` exactly as Eq. (4)
+  units, reduced to Eq. (5) by :mod:`gear_casadi.model.reduction` exactly as Eq. (4)
   prescribes;
 * **dimensionless** -- the coefficients of Eq. (5) directly, as the paper's
   parameter studies are posed.

@@ -53,7 +53,7 @@ class Reduction:
 def reduce_dimensional(d: DimensionalParameters) -> Reduction:
     """Apply Eq. (4)-(5) to a dimensional model.
 
-    Takes validated dimensional parameters (see :mod:`gear_casadi.modelfile`;
+    Takes validated dimensional parameters (see :mod:`gear_casadi.model.modelfile`;
     every quantity positive where Eq. (4) divides by it) and returns the
     :class:`Reduction` with the dimensionless coefficients and every
     intermediate quantity.  Raises nothing for validated input.

@@ -1,7 +1,7 @@
 """Coexisting steady motions at one mesh frequency, found from many initial states.
 
 Every initial state (at t = 0, a Poincare section) is integrated with the
-fixed-step loop of :mod:`gear_casadi.fixed_step` for ``transient`` periods and
+fixed-step loop of :mod:`gear_casadi.ni.fixed_step` for ``transient`` periods and
 classified from ``record`` Poincare samples (period multiple, largest Lyapunov
 exponent).  Runs that end on the same motion are grouped:
 

@@ -1,4 +1,4 @@
-"""Numerical integration (NI) of a :class:`~gear_casadi.equations.MechanicalSystem` with CVODES.
+"""Numerical integration (NI) of a :class:`~gear_casadi.model.system.MechanicalSystem` with CVODES.
 
 Time is scaled by the mesh period: with ``T = 2*pi/Lambda`` and ``tau = t/T``
 the state obeys ``dx/dtau = T * rhs(x, T*tau, Lambda, theta)``, so one CasADi

@@ -15,7 +15,7 @@ Two implementations:
 
 * ``method="cvodes"``: the augmented system [x; w] integrated by CVODES (Adams,
   default rtol 1e-10), one call per period -- the accurate reference;
-* ``method="fixed_step"``: the compiled RK4 loop of :mod:`gear_casadi.fixed_step`
+* ``method="fixed_step"``: the compiled RK4 loop of :mod:`gear_casadi.ni.fixed_step`
   (the exact tangent of the discrete map), 10-50x faster; the one the sweeps use.
 
 The tangent runs through the transient too (so it is aligned with the most

@@ -5,11 +5,11 @@ starts from the previous step's final state (and tangent), runs ``transient``
 Poincare periods, then records ``record`` Poincare samples at t = k P,
 P = 2 pi excitation_period / Lambda.  Each step is classified by the smallest
 period multiple m <= ``max_period`` with which its samples repeat
-(:func:`gear_casadi.periodicity.detect_period_multiple`; None when none does:
+(:func:`gear_casadi.ni.periodicity.detect_period_multiple`; None when none does:
 chaotic, quasi-periodic, longer period or not settled) and by the largest
 Lyapunov exponent averaged over the recorded periods (the tangent runs through
 the transient as well).  Integration uses the compiled fixed-step loop of
-:mod:`gear_casadi.fixed_step`.
+:mod:`gear_casadi.ni.fixed_step`.
 
 Long runs
 ---------

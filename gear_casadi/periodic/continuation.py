@@ -67,7 +67,7 @@ class ContinuationOptions:
         y = [coefficients; parameter].
     max_points : stop after this many accepted points.
     tol : scaled residual norm every accepted point must reach (see
-        :func:`gear_casadi.harmonic_balance.residual_norm`).
+        :func:`gear_casadi.periodic.harmonic_balance.residual_norm`).
     max_iter : corrector iterations per step; more means the step is halved.
     fast_iterations : a step converging in at most this many iterations grows.
     growth, shrink : step factors.

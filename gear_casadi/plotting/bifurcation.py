@@ -21,7 +21,7 @@ def _axes(ax):
 def plot_bifurcation(result, *, ax=None, coordinate: int = 0, markersize: float = 1.0, color: str = "k"):
     """Poincare samples of one state component against Lambda, as small dots.
 
-    Takes a :class:`~gear_casadi.sweep.SweepResult`, an optional matplotlib
+    Takes a :class:`~gear_casadi.ni.sweep.SweepResult`, an optional matplotlib
     ``ax`` and the state component (index into ``state_names``: N coordinates
     then N velocities; default 0, the first coordinate).  Returns the axes.
     Raises ParameterError for a coordinate out of range.

@@ -32,7 +32,7 @@ def plot_orbit(result, *, fig=None, coordinate: int = 0, max_order: float = 3.0,
     """Draw a simulated motion as in the paper's Figs. 9-11.
 
     Takes
-        result: a :class:`~gear_casadi.integration.SimulationResult`.
+        result: a :class:`~gear_casadi.ni.integration.SimulationResult`.
         fig: a matplotlib Figure to draw into (cleared first); None creates one.
         coordinate: index of the coordinate shown (0 = the first, e.g. p1).
         max_order: right end of the spectrum axis, in orders of the mesh
