@@ -10,6 +10,11 @@ run on a few Lambda values in the same command, scaled to the 401 steps.
 
 from __future__ import annotations
 
+import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import time
 from pathlib import Path

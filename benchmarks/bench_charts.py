@@ -26,8 +26,12 @@ harmonic-balance test matrix).
 
 from __future__ import annotations
 
-import argparse
 import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
 import platform
 import time
 from pathlib import Path

@@ -17,6 +17,11 @@ Both variants run in the same process, alternating, best of ``--repeat``.
 
 from __future__ import annotations
 
+import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import tempfile
 import time

@@ -22,6 +22,11 @@ variational integration on a shot orbit with contact loss, and time per call.
 
 from __future__ import annotations
 
+import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import statistics
 import time

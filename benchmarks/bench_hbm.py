@@ -25,12 +25,16 @@ takes, and the unit cost of each (best of many calls at Lambda = 3.0, 1.0 and 0.
 
 from __future__ import annotations
 
+import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import math
 import time
 from pathlib import Path
 
-import gear_casadi  # noqa: F401  (first: it pins OpenBLAS to one thread before numpy loads)
 import numpy as np
 
 from gear_casadi import load_model

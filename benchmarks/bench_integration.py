@@ -14,6 +14,11 @@ the ratios are its time over CVODES' time, measured in this process.
 
 from __future__ import annotations
 
+import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import math
 import sys

@@ -54,12 +54,16 @@ gfortran); one that is missing is reported and skipped.
 
 from __future__ import annotations
 
+import os
+
+# before numpy: the solvers run single-threaded BLAS, as the gear-casadi command sets it (README#performance)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import datetime
 import importlib.metadata
 import logging
 import math
-import os
 import platform
 import shutil
 import subprocess
@@ -68,7 +72,6 @@ import time
 import traceback
 from pathlib import Path
 
-import gear_casadi  # noqa: F401  (first: it pins OpenBLAS to one thread before numpy loads)
 import numpy as np
 
 from gear_casadi import load_model
