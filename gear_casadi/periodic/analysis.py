@@ -21,7 +21,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .compiled import AUTO_COMPILE_MAX_SIZE, compiled_hb_functions
-from .continuation import ContinuationOptions, _Problem, _stability_method, continue_branch
+from .certify import CertifyOptions
+from .continuation import ContinuationOptions, _Problem, continue_branch
 from ..model.system import MechanicalSystem, as_system
 from ..fourier import odd_indices
 from ..errors import ConvergenceError, ParameterError
@@ -34,7 +35,9 @@ from .harmonic_balance import (
     hb_functions,
     solve_orbit,
 )
-from .starts import SEED_PERIOD_ATOL, _check_start_on, find_orbit
+from .options import (HarmonicBalanceOptions, StabilityOptions, refuse_unknown, stability_method, take_certify,
+                      take_harmonic_balance, take_range, take_renamed)
+from .starts import SEED_PERIOD_ATOL, check_start_on, find_orbit
 from .._equality import ValueEquality
 from ..progress import as_meter
 from .branch import Branch, BranchEnd, SpecialPoint
@@ -99,18 +102,6 @@ def _next_harmonics(R: int, distance: float, target: float, max_harmonics: int) 
         if r > R and r >= need:
             return min(r, max_harmonics)
     return max_harmonics
-
-
-def _check_harmonics(harmonics, target_distance):
-    if harmonics is None:
-        return
-    if harmonics == "auto":
-        if (isinstance(target_distance, bool) or not isinstance(target_distance, (int, float))
-                or not (math.isfinite(target_distance) and target_distance > 0)):
-            raise ParameterError(f"target_distance must be a positive number, got {target_distance!r}")
-        return
-    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
-        raise ParameterError(f"harmonics must be a positive integer, 'auto' or None, got {harmonics!r}")
 
 
 def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS,
@@ -276,29 +267,37 @@ def frequency_response(
     stop: float,
     harmonics: int | str | None = None,
     period_multiple: int = 1,
-    samples: int | None = None,
     switch: bool = False,
     max_period_multiple: int = 4,
-    max_harmonics: int = 48,
-    options: ContinuationOptions | None = None,
-    stability="product",
-    initial=None,
+    harmonic_balance: HarmonicBalanceOptions | None = None,
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
+    certify: CertifyOptions | None = None,
+    initial_coefficients=None,
     progress=None,
     callback=None,
-    compiled="auto",
     on_branch=None,
-    certify: bool = False,
-    certify_options=None,
-    target_distance: float = 1e-4,
-    start_on="auto",
+    **deprecated,
 ) -> FrequencyResponse:
     """The eta-T frequency-response branch from Lambda = ``start`` towards ``stop``.
+
+    The problem is the system, the range and ``period_multiple``; the options come apart, each
+    whole: ``harmonic_balance`` (:class:`~gear_casadi.periodic.options.HarmonicBalanceOptions`:
+    harmonics, samples, max_harmonics, target_distance, compiled, start_on), ``continuation``
+    (:class:`~gear_casadi.periodic.continuation.ContinuationOptions`), ``stability``
+    (:class:`~gear_casadi.periodic.options.StabilityOptions`, or its method: "product",
+    "cvodes", None or a callable) and ``certify``
+    (:class:`~gear_casadi.periodic.certify.CertifyOptions`, None: no certification).
+    ``harmonics`` is a shorthand for ``harmonic_balance.harmonics``.  The keywords of
+    earlier releases (``samples``, ``max_harmonics``, ``target_distance``, ``compiled``,
+    ``start_on``, ``options``, ``initial``, ``certify=True``, ``certify_options``) keep
+    working for one release with a DeprecationWarning.
 
     The first orbit is solved at ``start`` by the start ladder of
     :func:`~gear_casadi.periodic.starts.find_orbit` (Newton from the static configuration,
     the linear solution there, first; then damped Newton, continuation from a nearby mesh
     frequency, integration to the steady state, excitation homotopy), or by Newton from
-    ``initial`` coefficients.  ``start_on`` picks among coexisting orbits: "auto" (the first
+    ``initial_coefficients``.  ``start_on`` picks among coexisting orbits: "auto" (the first
     start that converges), "ni" (the orbit integration from rest reaches), "lowest" /
     "highest" (r.m.s.), or a state [p; p'] to integrate from; the main branch's
     ``start_method`` records the start that served.  With
@@ -314,9 +313,8 @@ def frequency_response(
     (so a caller can store each at once; what it raises propagates, KeyboardInterrupt
     ending the analysis like Ctrl-C).
 
-    ``certify=True`` relocates every special point of every branch on the exact orbit
-    (shooting on the CVODES flow map, see :mod:`gear_casadi.periodic.certify`;
-    ``certify_options`` a :class:`~gear_casadi.periodic.certify.CertifyOptions`) before the
+    ``certify=CertifyOptions()`` relocates every special point of every branch on the exact orbit
+    (shooting on the CVODES flow map, see :mod:`gear_casadi.periodic.certify`) before the
     branch is handed to ``on_branch``; the HB location is kept, the certified one, the exact
     multiplier and their distance are added to each :class:`SpecialPoint`.
 
@@ -344,13 +342,24 @@ def frequency_response(
     ParameterError
         For a bad argument (the message names it).
     """
+    where = "frequency_response"
+    hb = take_harmonic_balance(where, harmonic_balance, harmonics, deprecated)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    initial = take_renamed(where, deprecated, "initial", "initial_coefficients", initial_coefficients)
+    certify_options = take_certify(where, certify, deprecated)
+    refuse_unknown(where, deprecated)
+    stab = StabilityOptions.of(stability)
+    if options is not None and not isinstance(options, ContinuationOptions):
+        raise ParameterError(f"continuation must be a ContinuationOptions, got {type(options).__name__}")
+    harmonics, samples, max_harmonics = hb.harmonics, hb.samples, hb.max_harmonics
+    target_distance, compiled, start_on, stability = hb.target_distance, hb.compiled, hb.start_on, stab.method
+    certify = certify_options is not None
     system = as_system(model_or_system)
     as_meter(progress)  # a bad meter fails here, before any work
     start, stop = check_mesh_frequency(start, "start"), check_mesh_frequency(stop, "stop")
     check_period_multiple(period_multiple)
     check_period_multiple(max_period_multiple, "max_period_multiple")
     check_excited(system)
-    _check_harmonics(harmonics, target_distance)
     if start == stop:
         raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
     bounds = (min(start, stop), max(start, stop))
@@ -359,7 +368,7 @@ def frequency_response(
     R_default, note = resolve_harmonics(system, None if auto else harmonics, period_multiple)
     notes = (note,) if note else ()
     if initial is None:
-        _check_start_on(start_on, system)
+        check_start_on(start_on, system)
     found: dict = {}  # the first orbit the ladder found (a later R starts from it)
 
     def first_orbit(fns):
@@ -477,7 +486,8 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
             done.add(k)
 
             def trace(R, parent=parent, sp=sp, stop_plane=None, towards=None):
-                return switch_at_period_doubling(system, parent, sp, bounds=bounds, harmonics=R, options=options,
+                return switch_at_period_doubling(system, parent, sp, start=bounds[0], stop=bounds[1], harmonics=R,
+                                                 continuation=options,
                                                  max_harmonics=max_harmonics, compiled=compiled,
                                                  stability=stability, progress=progress, callback=callback,
                                                  stop_plane=stop_plane, towards=towards)
@@ -543,16 +553,18 @@ def switch_at_period_doubling(
     parent: Branch,
     point: SpecialPoint,
     *,
-    bounds: tuple[float, float] | None = None,
+    start: float | None = None,
+    stop: float | None = None,
     harmonics: int | None = None,
     max_harmonics: int = 48,
-    options: ContinuationOptions | None = None,
-    stability="product",
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
     progress=None,
     callback=None,
     compiled="auto",
     stop_plane=None,
     towards=None,
+    **deprecated,
 ) -> Branch:
     """The 2 eta-T branch born at a period-doubling point of an eta-T branch.
 
@@ -569,8 +581,15 @@ def switch_at_period_doubling(
     new branch leaves it along the null vector of the odd-harmonic block of
     the Jacobian.  The branch is followed away from the parent until it leaves
     ``bounds`` or returns to the parent (its odd harmonics vanish again, at
-    another period-doubling).
+    another period-doubling).  ``start`` and ``stop`` bound Lambda (default: the parent's range);
+    the old keywords ``bounds=(low, high)`` and ``options`` keep working for one release with a
+    DeprecationWarning.
     """
+    where = "switch_at_period_doubling"
+    bounds = take_range(where, start, stop, deprecated, required=False)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    refuse_unknown(where, deprecated)
+    stability = StabilityOptions.of(stability).method
     if point.kind != "period-doubling":
         raise ParameterError(f"point must be a period-doubling, got a {point.kind!r} point")
     eta = 2 * parent.period_multiple
@@ -708,7 +727,7 @@ def _end_on_parent(system, br: Branch, parent: Branch, birth: SpecialPoint, fns,
         return br
     mult = br.multipliers[-1]
     if stability is not None and np.all(np.isfinite(np.abs(br.multipliers))):
-        m, _ = _stability_method(system, fns, stability)(orbit.coefficients, orbit.mesh_frequency, system.theta)
+        m, _ = stability_method(system, fns, stability)(orbit.coefficients, orbit.mesh_frequency, system.theta)
         mult = np.asarray(m, dtype=complex)
     n = len(br) - 1
 
@@ -739,16 +758,17 @@ def branch_from_orbit(
     mesh_frequency: float,
     *,
     period_multiple: int,
-    bounds: tuple[float, float],
+    start: float | None = None,
+    stop: float | None = None,
     harmonics: int | None = None,
     samples: int | None = None,
-    options: ContinuationOptions | None = None,
-    stability="product",
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
     progress=None,
     callback=None,
     compiled="auto",
-    certify: bool = False,
-    certify_options=None,
+    certify: CertifyOptions | None = None,
+    **deprecated,
 ) -> Branch:
     """A branch through a given orbit, traced in both directions (closed loops detected).
 
@@ -757,9 +777,18 @@ def branch_from_orbit(
     from a numerically integrated steady state; it only starts Newton.  A closed
     loop is recognised when the branch passes through the starting orbit again,
     moving the way it started, or when its two halves stop at one point (a
-    non-smooth turning point the corrector cannot pass).  ``certify=True`` relocates its
-    special points on the exact orbit (see :func:`frequency_response`).
+    non-smooth turning point the corrector cannot pass).  ``start`` and ``stop`` are the range of
+    Lambda the branch is traced within.  ``certify=CertifyOptions()`` relocates its special points
+    on the exact orbit (see :func:`frequency_response`).  The old keywords ``bounds=(low, high)``,
+    ``options``, ``certify=True`` and ``certify_options`` keep working for one release with a
+    DeprecationWarning.
     """
+    where = "branch_from_orbit"
+    bounds = take_range(where, start, stop, deprecated)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    certify_options = take_certify(where, certify, deprecated)
+    refuse_unknown(where, deprecated)
+    certify, stability = certify_options is not None, StabilityOptions.of(stability).method
     c = coefficients.coefficients if isinstance(coefficients, PeriodicOrbit) else np.asarray(coefficients, float)
     R = harmonics or (c.shape[1] - 1) // 2
     opts = options or ContinuationOptions()
@@ -818,26 +847,33 @@ def branch_from_state(
     mesh_frequency: float,
     *,
     period_multiple: int,
-    bounds: tuple[float, float],
+    start: float | None = None,
+    stop: float | None = None,
     harmonics: int | None = None,
     transient: int = 1000,
-    options: ContinuationOptions | None = None,
-    stability="product",
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
     progress=None,
     compiled="auto",
-    certify: bool = False,
-    certify_options=None,
+    certify: CertifyOptions | None = None,
+    **deprecated,
 ) -> Branch:
     """Integrate from ``state`` at ``mesh_frequency``, then trace the branch through the steady motion.
 
     The steady motion must be of the requested period (checked on the Poincaré
-    section); its Fourier series starts :func:`branch_from_orbit`.
+    section); its Fourier series starts :func:`branch_from_orbit` (whose keywords these are;
+    ``state`` is an initial state [p; p'], ``start`` and ``stop`` the range of Lambda).
 
     Raises
     ------
     ConvergenceError
         If the integration does not settle on a ``period_multiple``-T motion.
     """
+    where = "branch_from_state"
+    bounds = take_range(where, start, stop, deprecated)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    certify = take_certify(where, certify, deprecated)
+    refuse_unknown(where, deprecated)
     harmonics, _ = resolve_harmonics(system, harmonics, period_multiple)
     E, span = system.excitation_period, period_multiple * system.excitation_period
     # the transient in whole excitation periods, the record in whole motion periods (two at least)
@@ -849,9 +885,9 @@ def branch_from_state(
             f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(state, dtype=float))}] at mesh_frequency = "
             f"{mesh_frequency:g} settled on {found}, not {period_multiple}T; choose another start state")
     coeffs = sim.coefficients[:, : 2 * harmonics + 1]
-    br = branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, bounds=bounds,
-                           harmonics=harmonics, options=options, stability=stability, progress=progress,
-                           compiled=compiled, certify=certify, certify_options=certify_options)
+    br = branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, start=bounds[0],
+                           stop=bounds[1], harmonics=harmonics, continuation=options, stability=stability,
+                           progress=progress, compiled=compiled, certify=certify)
     return replace(br, start_method="integration")
 
 

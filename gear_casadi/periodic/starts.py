@@ -64,6 +64,7 @@ __all__ = [
     "START_METHODS",
     "StartAttempt",
     "StartLadder",
+    "check_start_on",
     "damped_newton_solve",
     "find_orbit",
 ]
@@ -439,7 +440,8 @@ class AmplitudeHomotopy:
 DEFAULT_LADDER = (Newton(), DampedNewton(), NearbyContinuation(), AmplitudeHomotopy(), IntegrationSeed())
 
 
-def _check_start_on(start_on, system: MechanicalSystem):
+def check_start_on(start_on, system: MechanicalSystem):
+    """``start_on`` checked against ``system``: a choice of START_CHOICES, or a state as a tuple of floats."""
     if isinstance(start_on, str):
         if start_on not in START_CHOICES:
             raise ParameterError(f"start_on must be one of {', '.join(START_CHOICES)} or a state of "
@@ -489,7 +491,7 @@ def find_orbit(
     ParameterError
         For a bad ``start_on``.
     """
-    choice = _check_start_on(start_on, system)
+    choice = check_start_on(start_on, system)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
     problem = _Problem(system, functions, float(mesh_frequency), th, tol, max_iter, options)
     rungs = tuple(DEFAULT_LADDER if ladder is None else ladder)
