@@ -26,7 +26,7 @@ import pytest  # noqa: E402
 
 from gear_casadi.errors import ParameterError  # noqa: E402
 from gear_casadi.results import load_branch  # noqa: E402
-from gear_casadi.studies.study import IslandSearch  # noqa: E402
+from gear_casadi.studies.islands import IslandSearch  # noqa: E402
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 CHAIN = str(MODELS / "three_mesh_chain.toml")  # 3 meshes; mesh frequencies 1, 1/2, 1/2: excitation period 2

@@ -25,7 +25,8 @@ from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.errors import ParameterError  # noqa: E402
 from gear_casadi.paper import figures  # noqa: E402
 from gear_casadi.model.overrides import apply_overrides  # noqa: E402
-from gear_casadi.studies.study import IslandSearch, load_study, run_study  # noqa: E402
+from gear_casadi.studies.islands import IslandSearch  # noqa: E402
+from gear_casadi.studies.study import load_study, run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL = str(ROOT / "models" / "al_shyyab_2005.toml")

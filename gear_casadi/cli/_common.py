@@ -9,6 +9,7 @@ import math
 import os
 import sys
 import tempfile
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -327,3 +328,92 @@ def check_outputs(*, out=None, plot=None, resume: bool = False, holds: tuple[str
         _probe_writable(plot_option, Path(plot), base, expected)
         if f.exists() and not os.access(f, os.W_OK):
             raise ParameterError(f"{plot_option}: {plot} exists and cannot be overwritten; expected {expected}")
+
+
+# ---------------------------------------------------------------------------
+# Arguments shared by the analyses (hbm, study, chart) and the options built from them
+# ---------------------------------------------------------------------------
+
+def number(text: str) -> float:
+    """A finite number, also written as a fraction such as ``1/3``."""
+    try:
+        x = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise ValueError(text) from None
+    if not math.isfinite(x):
+        raise ValueError(text)
+    return x
+
+
+def value_list(text: str) -> list[float]:
+    """Comma-separated numbers (fractions such as 1/3 allowed)."""
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    try:
+        vals = [number(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers (fractions such as 1/3 allowed), "
+                                         f"got {text!r}") from None
+    if not vals:
+        raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
+    return vals
+
+
+def assignment(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` with VALUE a number (or fraction), a JSON array, or a string."""
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key or not raw:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. backlash=1/3), got {text!r}")
+    try:
+        return key, number(raw)
+    except ValueError:
+        pass
+    try:
+        return key, json.loads(raw)
+    except json.JSONDecodeError:
+        return key, raw
+
+
+HARMONICS_HELP = ("harmonics R of Lambda/eta per coordinate (default 12, raised to 4 times the highest "
+                  "excitation harmonic where the excitation sits higher in the series, and said so; a count "
+                  "below an excitation frequency is refused)")
+
+
+def add_series_arguments(parser: argparse.ArgumentParser, *, set_help: str, eta_help: str,
+                         start: float, stop: float, start_help: str, stop_help: str,
+                         harmonics_type=None, harmonics_help: str = HARMONICS_HELP) -> None:
+    """``--set``, ``--period-multiple``, ``--harmonics``, ``--from`` and ``--to`` (study and chart)."""
+    parser.add_argument("--set", dest="fixed", type=assignment, action="append", default=[], metavar="KEY=VALUE",
+                        help=set_help)
+    parser.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA", help=eta_help)
+    parser.add_argument("--harmonics", type=harmonics_type or positive_int, default=None, metavar="R",
+                        help=harmonics_help)
+    parser.add_argument("--from", dest="start", type=positive_float, default=start, metavar="LAMBDA",
+                        help=start_help)
+    parser.add_argument("--to", dest="stop", type=positive_float, default=stop, metavar="LAMBDA", help=stop_help)
+
+
+def add_continuation_arguments(parser: argparse.ArgumentParser, *, max_points: int, max_points_help: str,
+                               stability_help: str) -> None:
+    """``--step``, ``--max-step``, ``--max-points`` and ``--stability`` (hbm and study)."""
+    parser.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
+    parser.add_argument("--max-step", type=positive_float, default=0.15,
+                        help="largest arclength step (default 0.15)")
+    parser.add_argument("--max-points", type=positive_int, default=max_points, help=max_points_help)
+    parser.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
+                        help=stability_help)
+
+
+def continuation_options(args):
+    """The ContinuationOptions of ``--step``, ``--max-step`` and ``--max-points`` (the step at most the largest)."""
+    from ..periodic.continuation import ContinuationOptions
+
+    return ContinuationOptions(step=min(args.step, args.max_step), max_step=args.max_step,
+                               max_points=max(args.max_points, 2))
+
+
+def stability_options(args):
+    """The StabilityOptions of ``--stability`` (``none``: no stability)."""
+    from ..periodic.options import StabilityOptions
+
+    return StabilityOptions(method=None if args.stability == "none" else args.stability)

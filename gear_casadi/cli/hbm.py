@@ -8,9 +8,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._common import (STATE_HELP, STATE_METAVAR, add_model_argument, branch_dynamic_factors, check_outputs,
-                      check_state, float_list, positive_float, positive_int, print_json, read_model,
-                      save_coordinate_panels)
+from ._common import (STATE_HELP, STATE_METAVAR, add_continuation_arguments, add_model_argument,
+                      branch_dynamic_factors, check_outputs, check_state, continuation_options, float_list,
+                      positive_float, positive_int, print_json, read_model, save_coordinate_panels,
+                      stability_options)
 
 
 def harmonics_count(text: str):
@@ -68,11 +69,8 @@ def register(sub) -> None:
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
                    help="deepest period multiple followed with --switch (default 4)")
-    p.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
-    p.add_argument("--max-step", type=positive_float, default=0.15, help="largest arclength step (default 0.15)")
-    p.add_argument("--max-points", type=positive_int, default=20000, help="points per branch at most")
-    p.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
-                   help="Floquet method at every point (default: product over smooth segments)")
+    add_continuation_arguments(p, max_points=20000, max_points_help="points per branch at most",
+                               stability_help="Floquet method at every point (default: product over smooth segments)")
     p.add_argument("--vm", dest="compiled", action="store_const", const=False, default="auto",
                    help="evaluate the equations in CasADi's virtual machine (default: as generated C, gcc, cached, "
                         "where a compiler exists)")
@@ -96,9 +94,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..periodic.continuation import ContinuationOptions
     from ..progress import TextProgress
     from ..limits import resolve_harmonics
+    from ..periodic.branch import BranchEnd
     from ..results.store import BranchWriter
 
     # a path that cannot be written fails now, not after the computation
@@ -112,8 +110,8 @@ def run(args) -> int:
         args.harmonics, note = resolve_harmonics(system, args.harmonics, eta, "--harmonics")
         if note:
             notes.append(note)  # in the text and the JSON
-    step = min(args.step, args.max_step)
-    opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
+    opts = continuation_options(args)
+    step = opts.step
     if args.certify is None:
         args.certify = bool(args.out)
     meta = {"model": {"name": model.name, "source": model.source, "form": model.form},
@@ -157,7 +155,7 @@ def run(args) -> int:
     # a branch that ended anywhere but a bound it was asked for, its parent or its own start
     # (e.g. at max_points) is short of the request even when the library calls it a success
     short = [f"branch {k} ended short ({b.end}): {b.message}" for k, b in enumerate(fr.branches)
-             if b.success and b.end not in _COMPLETE]
+             if b.success and not BranchEnd(b.end).complete]
     if short:
         fr = replace(fr, success=False, message="; ".join(([] if fr.success else [fr.message]) + short))
     if writer is not None and not stopped:  # an interrupted run's manifest stays incomplete
@@ -206,24 +204,21 @@ def _interrupted_branch(fr) -> bool:
     return any(b.end == BranchEnd.INTERRUPTED or bool((b.accuracy or {}).get("interrupted")) for b in fr.branches)
 
 
-_COMPLETE = ("reached", "returned-to-parent", "symmetric-copy", "closed-loop")
-"""The ends of a branch that covered what was asked (``BranchEnd`` values; any other exits 1)."""
-
-
 def _analyse(model, system, args, opts, progress, on_branch=None):
     """The FrequencyResponse the options ask for, traced on ``system`` (the model's).
 
     ``on_branch(branch)`` is called with every branch of the result as soon as it is finished.
     """
     from ..periodic.analysis import FrequencyResponse, branch_from_state, frequency_response
+    from ..periodic.certify import CertifyOptions
+    from ..periodic.options import HarmonicBalanceOptions
     from ..errors import ParameterError
     from ..limits import check_period_multiple
 
-    stability = None if args.stability == "none" else args.stability
+    stability = stability_options(args)
     eta = check_period_multiple(args.period_multiple, "--period-multiple")
     check_period_multiple(args.max_period_multiple, "--max-period-multiple")
-    certify = bool(getattr(args, "certify", False))
-    auto = {"target_distance": args.target_distance} if args.harmonics == "auto" else {}
+    certify = CertifyOptions() if getattr(args, "certify", False) else None
     if args.start_state is not None:
         if args.start_on is not None:
             raise ParameterError("--start-on picks the orbit at --from; with --start-state the branch is reached "
@@ -237,8 +232,8 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
         lo, hi = min(args.start, args.stop), max(args.start, args.stop)
         if not lo <= args.at <= hi:
             raise ParameterError(f"--at {args.at:g} must lie within [--from, --to] = [{lo:g}, {hi:g}]")
-        br = branch_from_state(system, args.start_state, args.at, period_multiple=eta, bounds=(lo, hi),
-                               harmonics=args.harmonics, options=opts, stability=stability,
+        br = branch_from_state(system, args.start_state, args.at, period_multiple=eta, start=lo, stop=hi,
+                               harmonics=args.harmonics, continuation=opts, stability=stability,
                                progress=progress, compiled=args.compiled, certify=certify)
         if on_branch is not None:
             on_branch(br)
@@ -248,16 +243,17 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
     start_on = "ni" if args.start_on is None else args.start_on
     if not isinstance(start_on, str):
         check_state("--start-on", start_on, system)
+    hb = HarmonicBalanceOptions(harmonics=args.harmonics, samples=args.samples, compiled=args.compiled,
+                                start_on=start_on, target_distance=args.target_distance)
     if eta > 1 and args.start_on is None and eta & (eta - 1) == 0:
         # 2^k T branches are born at period-doublings of the 1T branch: follow them there
         def kept(branch):  # only the branches the result keeps are reported
             if on_branch is not None and (args.switch or branch.period_multiple == eta):
                 on_branch(branch)
 
-        fr = frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
-                                samples=args.samples, switch=True, max_period_multiple=eta, options=opts,
-                                stability=stability, progress=progress, compiled=args.compiled,
-                                on_branch=kept, certify=certify, start_on=start_on, **auto)
+        fr = frequency_response(system, start=args.start, stop=args.stop, switch=True, max_period_multiple=eta,
+                                harmonic_balance=hb, continuation=opts, stability=stability, certify=certify,
+                                progress=progress, on_branch=kept)
         if not args.switch:
             keep = tuple(b for b in fr.branches if b.period_multiple == eta)
             fr = FrequencyResponse(keep, fr.success, fr.message)
@@ -267,12 +263,9 @@ def _analyse(model, system, args, opts, progress, on_branch=None):
                              "configuration or by period-doubling; give --start-on (e.g. ni: the {eta}T motion "
                              "integration from rest reaches at --from) or --start-state and --at (an initial "
                              "state that integrates to a {eta}T motion)".replace("{eta}", str(eta)))
-    return frequency_response(system, start=args.start, stop=args.stop, harmonics=args.harmonics,
-                              period_multiple=eta,
-                              samples=args.samples, switch=args.switch,
-                              max_period_multiple=args.max_period_multiple, options=opts, stability=stability,
-                              progress=progress, compiled=args.compiled, on_branch=on_branch, certify=certify,
-                              start_on=start_on, **auto)
+    return frequency_response(system, start=args.start, stop=args.stop, period_multiple=eta, switch=args.switch,
+                              max_period_multiple=args.max_period_multiple, harmonic_balance=hb, continuation=opts,
+                              stability=stability, certify=certify, progress=progress, on_branch=on_branch)
 
 
 def _print_text(fr, model, factors, notes=()) -> None:

@@ -2,53 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
-import json
-import math
 import sys
-from fractions import Fraction
 
-from ._common import (add_model_argument, check_outputs, positive_float, positive_int, print_json, read_model,
-                      save_coordinate_panels)
-
-
-def _number(text: str) -> float:
-    """A finite number, also written as a fraction such as ``1/3``."""
-    try:
-        x = float(Fraction(text.strip()))
-    except (ValueError, ZeroDivisionError):
-        raise ValueError(text) from None
-    if not math.isfinite(x):
-        raise ValueError(text)
-    return x
-
-
-def value_list(text: str) -> list[float]:
-    parts = [p for p in text.replace(" ", "").split(",") if p]
-    try:
-        vals = [_number(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers (fractions such as 1/3 allowed), "
-                                         f"got {text!r}") from None
-    if not vals:
-        raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
-    return vals
-
-
-def assignment(text: str) -> tuple[str, object]:
-    """``KEY=VALUE`` with VALUE a number (or fraction), a JSON array, or a string."""
-    key, sep, raw = text.partition("=")
-    key, raw = key.strip(), raw.strip()
-    if not sep or not key or not raw:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. backlash=1/3), got {text!r}")
-    try:
-        return key, _number(raw)
-    except ValueError:
-        pass
-    try:
-        return key, json.loads(raw)
-    except json.JSONDecodeError:
-        return key, raw
+from ._common import (add_continuation_arguments, add_model_argument, add_series_arguments, check_outputs,
+                      continuation_options, positive_float, positive_int, print_json, read_model,
+                      save_coordinate_panels, stability_options, value_list)
+from ._common import assignment  # noqa: F401  (``gear-casadi chart`` reads --set with it)
 
 
 def register(sub) -> None:
@@ -62,29 +21,19 @@ def register(sub) -> None:
     p.add_argument("--parameter", required=True, metavar="NAME", help="the parameter to vary")
     p.add_argument("--values", required=True, type=value_list, metavar="V1,V2,...",
                    help="its values, comma-separated (fractions such as 1/3 allowed)")
-    p.add_argument("--set", dest="fixed", type=assignment, action="append", default=[], metavar="KEY=VALUE",
-                   help="a fixed change for every value, e.g. --set backlash=1/3 (repeatable)")
-    p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
-                   help="eta of the eta-T motion to start with (default 1)")
-    p.add_argument("--harmonics", type=positive_int, default=None, metavar="R",
-                   help="harmonics R of Lambda/eta per coordinate (default 12, raised to 4 times the highest "
-                        "excitation harmonic where the excitation sits higher in the series, and said so; a count "
-                        "below an excitation frequency is refused)")
-    p.add_argument("--from", dest="start", type=positive_float, default=4.5, metavar="LAMBDA",
-                   help="mesh frequency to start at (default 4.5: outside the resonances)")
-    p.add_argument("--to", dest="stop", type=positive_float, default=0.5, metavar="LAMBDA",
-                   help="mesh frequency to continue towards (default 0.5)")
+    add_series_arguments(
+        p, set_help="a fixed change for every value, e.g. --set backlash=1/3 (repeatable)",
+        eta_help="eta of the eta-T motion to start with (default 1)",
+        start=4.5, start_help="mesh frequency to start at (default 4.5: outside the resonances)",
+        stop=0.5, stop_help="mesh frequency to continue towards (default 0.5)")
     p.add_argument("--switch", action="store_true",
                    help="also follow every branch born at a period-doubling")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
                    help="deepest period multiple followed with --switch (default 4)")
     p.add_argument("--max-rms", type=positive_float, default=None, metavar="X",
                    help="end a branch where an Eq. (14a) r.m.s. exceeds X")
-    p.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
-    p.add_argument("--max-step", type=positive_float, default=0.15, help="largest arclength step (default 0.15)")
-    p.add_argument("--max-points", type=positive_int, default=3000, help="points per branch at most (default 3000)")
-    p.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
-                   help="Floquet method at every point (default: product)")
+    add_continuation_arguments(p, max_points=3000, max_points_help="points per branch at most (default 3000)",
+                               stability_help="Floquet method at every point (default: product)")
     p.add_argument("--executor", choices=("process", "serial", "dask"), default="process",
                    help="where the values run (default: process pool)")
     p.add_argument("--workers", type=positive_int, default=2, help="processes (or dask workers) (default 2)")
@@ -101,7 +50,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..periodic.continuation import ContinuationOptions
     from ..errors import ParameterError
     from ..limits import check_period_multiple, resolve_harmonics
     from ..progress import TextProgress
@@ -118,15 +66,13 @@ def run(args) -> int:
     args.harmonics, note = resolve_harmonics(model.system(), args.harmonics, eta, "--harmonics")
     if note:
         print(f"note: {note}", file=sys.stderr)
-    step = min(args.step, args.max_step)
-    opts = ContinuationOptions(step=step, max_step=args.max_step, max_points=max(args.max_points, 2))
     progress = TextProgress() if args.progress else None
     try:
         result = run_study(
             model, parameter=args.parameter, values=args.values, start=args.start, stop=args.stop,
             period_multiple=args.period_multiple, harmonics=args.harmonics, switch=args.switch,
-            max_period_multiple=args.max_period_multiple, overrides=dict(args.fixed), options=opts,
-            stability=None if args.stability == "none" else args.stability, max_rms=args.max_rms,
+            max_period_multiple=args.max_period_multiple, overrides=dict(args.fixed),
+            continuation=continuation_options(args), stability=stability_options(args), max_rms=args.max_rms,
             executor=args.executor, workers=args.workers, dask_address=args.dask_address,
             out_dir=args.out, resume=args.resume, progress=progress)
     finally:

@@ -75,6 +75,12 @@ class BranchEnd(StrEnum):
         other = BranchEnd(other)
         return other if order.index(other) > order.index(self) else self
 
+    @property
+    def complete(self) -> bool:
+        """Whether a branch that ended so covered what was asked: a bound, its parent, a symmetric copy, a closed loop."""
+        return self in (BranchEnd.REACHED, BranchEnd.RETURNED_TO_PARENT, BranchEnd.SYMMETRIC_COPY,
+                        BranchEnd.CLOSED_LOOP)
+
     @classmethod
     def parse(cls, value, name: str = "end") -> "BranchEnd":
         """A BranchEnd from its string value; ParameterError naming ``name`` for anything else."""
