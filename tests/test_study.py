@@ -34,7 +34,7 @@ MODEL_DIMENSIONLESS = str(ROOT / "models" / "al_shyyab_2005_dimensionless.toml")
 # Low resolution: the 1T branch over [3.5, 4.5] and the 2T branches born at its period-doublings.
 SMALL = dict(parameter="load.input_torque", values=[50.0, 150.0], start=4.5, stop=3.5, harmonics=4, switch=True,
              max_period_multiple=2,
-             options=ContinuationOptions(step=0.04, max_step=0.2, max_points=200, cross_check=False))
+             continuation=ContinuationOptions(step=0.04, max_step=0.2, max_points=200, cross_check=False))
 
 
 def assert_same_responses(a, b):

@@ -11,26 +11,13 @@ through every new orbit found (:mod:`gear_casadi.studies.islands`).
 
 Parameters
 ----------
-``parameter`` (and every key of the fixed ``overrides``) is one of
-
-* a field of the model file, as a dotted TOML path or an unambiguous bare key
-  (``"load.input_torque"``, ``"input_torque"``, ``"meshes.damping"``), applied
-  by :meth:`GearTrainModel.with_overrides` (the model is reduced again);
-* a dimensionless coefficient of Eq. (5) (:data:`DIMENSIONLESS_PARAMETERS`),
-  set on the reduced model: a scalar ``zeta`` sets all four zeta_ij, a scalar
-  ``backlash`` both b_i, a scalar ``frequency_ratio`` (or ``"p/q"``) is n; the
-  others take their full shape;
-* ``"damping_ratio"``: the paper's zeta of Sec. 4.1.  It scales the mesh
-  damping c1, c2 of a dimensional model by zeta / 0.05 (Table 1's c1, c2 are
-  the zeta = 0.05 values), and the zeta_ij of a dimensionless model likewise;
-* ``"stiffness_amplitude"``: kappa_2^(1) = kappa_2^(2) = value, the cos
-  coefficient of the first stiffness harmonic of both meshes.
-
-Model-file fields are applied first, then the others in the order given.
+``parameter`` (and every key of the fixed ``overrides``) is a model-file field, a
+dimensionless coefficient of Eq. (5), ``"damping_ratio"`` or ``"stiffness_amplitude"``,
+applied by :func:`gear_casadi.model.overrides.apply_overrides` (whose docstring lists them).
 
 Execution
 ---------
-Every value is an independent :class:`StudyTask` -- plain data (the model file
+Every value is an independent :class:`~gear_casadi.studies.task.StudyTask` -- plain data (the model file
 path or document, the overrides, the analysis options) that a worker turns
 into a model, a system and a :class:`~gear_casadi.periodic.analysis.FrequencyResponse`
 with :func:`~gear_casadi.studies.task.run_task`.  Tasks run in a ``concurrent.futures``
