@@ -15,8 +15,8 @@ from gear_casadi.periodic.analysis import (branch_from_orbit, branch_from_state,
 from gear_casadi.periodic.branch import BranchEnd
 from gear_casadi.periodic.certify import CertifyOptions
 from gear_casadi.periodic.continuation import ContinuationOptions
-from gear_casadi.periodic.options import (HarmonicBalanceOptions, StabilityOptions, take_certify,
-                                          take_harmonic_balance, take_range)
+from gear_casadi.periodic.keywords import take_certify, take_harmonic_balance, take_range
+from gear_casadi.periodic.options import HarmonicBalanceOptions, StabilityOptions
 from gear_casadi.studies.islands import IslandSearch, search_isolated_branches
 from gear_casadi.studies.study import run_study
 

@@ -35,8 +35,8 @@ from .harmonic_balance import (
     hb_functions,
     solve_orbit,
 )
-from .options import (HarmonicBalanceOptions, StabilityOptions, refuse_unknown, stability_method, take_certify,
-                      take_harmonic_balance, take_range, take_renamed)
+from .keywords import refuse_unknown, take_certify, take_harmonic_balance, take_range, take_renamed
+from .options import HarmonicBalanceOptions, StabilityOptions, stability_method
 from .starts import SEED_PERIOD_ATOL, check_start_on, find_orbit
 from .._equality import ValueEquality
 from ..progress import as_meter

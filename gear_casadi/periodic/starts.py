@@ -45,6 +45,7 @@ import numpy as np
 
 from ..errors import ConvergenceError, ParameterError
 from ..model.system import MechanicalSystem
+from .options import START_CHOICES
 from .harmonic_balance import (
     HarmonicBalanceFunctions,
     PeriodicOrbit,
@@ -60,7 +61,6 @@ __all__ = [
     "IntegrationSeed",
     "NearbyContinuation",
     "Newton",
-    "START_CHOICES",
     "START_METHODS",
     "StartAttempt",
     "StartLadder",
@@ -71,8 +71,6 @@ __all__ = [
 
 #: The values of ``PeriodicOrbit.start_method`` and ``Branch.start_method`` ("" where none applies).
 START_METHODS = ("initial", "newton", "damped-newton", "continuation", "integration", "homotopy")
-#: The named choices of ``start_on`` (besides a state vector).
-START_CHOICES = ("auto", "ni", "lowest", "highest")
 
 #: Period-detection floor of an integration that seeds Newton: above the ~1e-5 jitter that impacts leave in
 #: the Poincaré samples at CVODES's default tolerances (a seed only has to be close; Newton decides).

@@ -60,7 +60,8 @@ from ..model.overrides import apply_overrides, check_value, is_number, parameter
 from ..periodic.analysis import FrequencyResponse
 from ..periodic.certify import CertifyOptions
 from ..periodic.continuation import ContinuationOptions
-from ..periodic.options import StabilityOptions, refuse_unknown, take_certify, take_harmonic_balance, take_renamed
+from ..periodic.keywords import refuse_unknown, take_certify, take_harmonic_balance, take_renamed
+from ..periodic.options import StabilityOptions
 from ..progress import as_meter
 from ..results import Branch
 from ..storage import DamagedFileError, jsonable, remove_leftovers, report_damage, versions
