@@ -21,44 +21,31 @@ from ..results import jsonable as to_jsonable
 from ..storage import atomic_write_bytes
 
 
-def positive_float(text: str) -> float:
+def _argument(text: str, convert, ok, expected: str, unreadable: str | None = None):
+    """``convert(text)`` when ``ok`` of it, else argparse's error "expected <expected>, got <text>"."""
     try:
-        x = float(text)
+        x = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not math.isfinite(x) or x <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {unreadable or expected}, got {text!r}") from None
+    if not ok(x):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return x
+
+
+def positive_float(text: str) -> float:
+    return _argument(text, float, lambda x: math.isfinite(x) and x > 0, "a positive number")
 
 
 def finite_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return x
+    return _argument(text, float, math.isfinite, "a finite number", "a number")
 
 
 def positive_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if x <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return x
+    return _argument(text, int, lambda x: x > 0, "a positive integer")
 
 
 def nonnegative_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return x
+    return _argument(text, int, lambda x: x >= 0, "a non-negative integer")
 
 
 def float_list(n: int | None = None):

@@ -10,6 +10,7 @@ written last, atomically, so a value it lists is complete on disk; every read go
 from __future__ import annotations
 
 import json
+import os
 import re
 from dataclasses import asdict
 from pathlib import Path
@@ -18,11 +19,12 @@ from typing import Any, Mapping
 from ..periodic.analysis import FrequencyResponse
 from ..results import load_branches
 from ..results.store import BranchWriter
-from ..storage import DamagedFileError, atomic_write_json, jsonable, read_manifest
+from ..errors import ParameterError
+from ..storage import DamagedFileError, atomic_write_json, jsonable, read_manifest, report_damage
 from .task import StudyTask
 
-__all__ = ["FORMAT", "STUDY_FILE", "analysis_record", "is_value_directory", "read_study_file", "read_value",
-           "save_value", "signature", "write_study_file"]
+__all__ = ["FORMAT", "STUDY_FILE", "analysis_record", "is_value_directory", "open_study", "read_study_file",
+           "read_value", "save_value", "signature", "write_study_file"]
 
 #: The name of a study's manifest in its directory.
 STUDY_FILE = "study.json"
@@ -96,6 +98,34 @@ def read_study_file(path: Path) -> tuple[dict | None, str]:
     except (KeyError, TypeError):
         ok = False
     return (meta, "") if ok else (None, "lacks the fields of a study file (values, done, model, analysis)")
+
+
+def open_study(out: Path, meta: dict, *, resume: bool) -> dict[str, dict]:
+    """Make the study directory; with ``resume``, the records of the values stored there, by JSON value.
+
+    The stored study must be of this format and have the settings of ``meta`` (its
+    :func:`signature`), else ParameterError naming what differs; its finished values are
+    copied into ``meta["done"]``.  A damaged study.json makes the study start afresh (one line on
+    stderr): without its settings the stored values cannot be told to belong to this study.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / STUDY_FILE
+    if not (resume and os.path.lexists(path)):
+        return {}
+    old, problem = read_study_file(path)
+    if old is None:
+        report_damage(f"{path}: {problem}; its values cannot be checked against the settings, so the "
+                      "study starts afresh (every value is recomputed)")
+        return {}
+    if old.get("format") != FORMAT:
+        raise ParameterError(f"{path}: expected a study file of format {FORMAT!r}, got {old.get('format')!r}")
+    a, b = signature(old), signature(meta)
+    diff = [k for k in a if a[k] != b[k]]
+    if diff:
+        raise ParameterError(f"out_dir {str(out)!r} holds a study with different {', '.join(diff)}; "
+                             "resume needs the same settings (or use another out_dir, or resume=False)")
+    meta["done"] = [r for r in old["done"]]
+    return {json.dumps(r["value"]): r for r in old["done"]}
 
 
 def save_value(out: Path, directory: str, task: StudyTask, response: FrequencyResponse, elapsed: float,

@@ -67,8 +67,8 @@ from ..results import Branch
 from ..storage import DamagedFileError, jsonable, remove_leftovers, report_damage, versions
 from .executors import EXECUTORS, RUNNERS
 from .islands import IslandSearch
-from .store import (FORMAT, STUDY_FILE, analysis_record, is_value_directory, read_study_file, read_value,
-                    save_value, signature, write_study_file)
+from .store import (FORMAT, STUDY_FILE, analysis_record, is_value_directory, open_study, read_study_file,
+                    read_value, save_value, write_study_file)
 from .task import StudyTask
 
 __all__ = ["StudyResult", "load_study", "run_study", "value_label"]
@@ -387,27 +387,7 @@ def run_study(
         "overrides": fixed_plain, "analysis": analysis, "versions": versions(), "done": [],
     }
     out = Path(out_dir) if out_dir is not None else None
-    stored: dict[str, dict] = {}
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / STUDY_FILE
-        if resume and os.path.lexists(path):
-            old, problem = read_study_file(path)
-            if old is None:
-                # without the settings the stored values cannot be told to belong to this study
-                report_damage(f"{path}: {problem}; its values cannot be checked against the settings, so the "
-                              "study starts afresh (every value is recomputed)")
-            else:
-                if old.get("format") != FORMAT:
-                    raise ParameterError(f"{path}: expected a study file of format {FORMAT!r}, "
-                                         f"got {old.get('format')!r}")
-                a, b = signature(old), signature(meta)
-                diff = [k for k in a if a[k] != b[k]]
-                if diff:
-                    raise ParameterError(f"out_dir {str(out)!r} holds a study with different {', '.join(diff)}; "
-                                         "resume needs the same settings (or use another out_dir, or resume=False)")
-                stored = {json.dumps(r["value"]): r for r in old["done"]}
-                meta["done"] = [r for r in old["done"]]
+    stored = open_study(out, meta, resume=resume) if out is not None else {}
 
     responses: list[FrequencyResponse | None] = [None] * len(tasks)
     elapsed = [float("nan")] * len(tasks)
