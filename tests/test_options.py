@@ -174,6 +174,10 @@ def test_branch_from_state_and_switch_take_the_old_keywords(system, response):
             branch_from_state(system, [0.0] * 4, 4.0, period_multiple=1, bounds=(3.6, 4.2), options=FAST,
                               certify=True, bogus=1)
     assert "bounds" in _messages(record) and "'options'" in _messages(record) and "certify" in _messages(record)
+    with pytest.warns(DeprecationWarning, match="'state' is deprecated, use 'initial_state'"):
+        with pytest.raises(TypeError, match="bogus"):
+            branch_from_state(system, state=[0.0] * 4, mesh_frequency=4.0, period_multiple=1, start=3.6, stop=4.2,
+                              bogus=1)
 
 
 def test_search_isolated_branches_takes_bounds_and_options(system):

@@ -39,6 +39,7 @@ from .keywords import refuse_unknown, take_certify, take_harmonic_balance, take_
 from .options import HarmonicBalanceOptions, StabilityOptions, stability_method
 from .starts import SEED_PERIOD_ATOL, check_start_on, find_orbit
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..progress import as_meter
 from .branch import Branch, BranchEnd, SpecialPoint
 
@@ -841,9 +842,10 @@ def branch_from_orbit(
     return joined if joined.end == BranchEnd.INTERRUPTED else _certified(system, joined, certify, certify_options)
 
 
+@renamed_keywords(state="initial_state")
 def branch_from_state(
     system: MechanicalSystem,
-    state,
+    initial_state,
     mesh_frequency: float,
     *,
     period_multiple: int,
@@ -858,11 +860,12 @@ def branch_from_state(
     certify: CertifyOptions | None = None,
     **deprecated,
 ) -> Branch:
-    """Integrate from ``state`` at ``mesh_frequency``, then trace the branch through the steady motion.
+    """Integrate from ``initial_state`` at ``mesh_frequency``, then trace the branch through the steady motion.
 
     The steady motion must be of the requested period (checked on the Poincaré
     section); its Fourier series starts :func:`branch_from_orbit` (whose keywords these are;
-    ``state`` is an initial state [p; p'], ``start`` and ``stop`` the range of Lambda).
+    ``initial_state`` is a state [p; p'] (the old keyword ``state`` keeps working for one release
+    with a DeprecationWarning), ``start`` and ``stop`` the range of Lambda).
 
     Raises
     ------
@@ -877,12 +880,12 @@ def branch_from_state(
     harmonics, _ = resolve_harmonics(system, harmonics, period_multiple)
     E, span = system.excitation_period, period_multiple * system.excitation_period
     # the transient in whole excitation periods, the record in whole motion periods (two at least)
-    sim = simulate(system, mesh_frequency, initial=state, transient=E * -(-transient // E),
+    sim = simulate(system, mesh_frequency, initial=initial_state, transient=E * -(-transient // E),
                    periods=span * max(2, -(-16 // span)), period_atol=SEED_PERIOD_ATOL)
     if sim.period_multiple != period_multiple:
         found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"
         raise ConvergenceError(
-            f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(state, dtype=float))}] at mesh_frequency = "
+            f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(initial_state, dtype=float))}] at mesh_frequency = "
             f"{mesh_frequency:g} settled on {found}, not {period_multiple}T; choose another start state")
     coeffs = sim.coefficients[:, : 2 * harmonics + 1]
     br = branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, start=bounds[0],
