@@ -27,7 +27,8 @@ jump by the change of R.  The joins record whether the stability agrees on both 
 
 A branch born at a period-doubling starts its first segment with the switch itself; if its
 last segment returns onto the parent and needs more, it is traced again whole at one R
-(:func:`gear_casadi.periodic.analysis._by_segments`).
+(:func:`trace_by_segments`; :func:`trace_adapted` traces a whole branch at one R raised
+until it is within the target).
 
 The result is one :class:`~gear_casadi.results.Branch`: every series padded with zero
 harmonics up to the largest R, ``point_harmonics`` the R of each point, and
@@ -37,13 +38,15 @@ harmonics up to the largest R, ``point_harmonics`` the R of each point, and
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import replace
 from typing import Callable
 
 import numpy as np
 
 from .branch import Branch, BranchEnd
-from .harmonic_balance import embed_coefficients
+from .continuation import ContinuationOptions, _Problem, continue_branch
+from .harmonic_balance import PeriodicOrbit, embed_coefficients
 
 #: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance to cut
 #: a branch into segments (both ends included).
@@ -205,3 +208,172 @@ def joins(branch: Branch) -> list[dict]:
             out.append({"rows": [k - 1, k], "parameter": float(branch.parameter_values[k]),
                         "harmonics": [int(ph[k - 1]), int(ph[k])], "gap": gap, "stability_agrees": agrees})
     return out
+
+
+# ---------------------------------------------------------------------------
+# Tracing by segments
+# ---------------------------------------------------------------------------
+
+#: The harmonic counts ``harmonics="auto"`` chooses from.
+HARMONICS_LADDER = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
+#: The first R of ``harmonics="auto"`` (1T; a branch born at a period-doubling starts at twice its parent's).
+AUTO_START = 12
+#: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance.
+AUTO_POINTS = 8
+
+
+def _next_harmonics(R: int, distance: float, target: float, max_harmonics: int) -> int:
+    """The R expected to bring ``distance`` (measured at R) below ``target``.
+
+    With contact loss the HB orbit converges about like R^-2 (docs/stability.md, "HB accuracy
+    against R"); the estimate carries a 15 % margin and is rounded up to the ladder.
+    """
+    need = R * math.sqrt(distance / target) * 1.15
+    for r in HARMONICS_LADDER:
+        if r > R and r >= need:
+            return min(r, max_harmonics)
+    return max_harmonics
+
+
+def trace_adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS,
+             tried=None):
+    """Trace with ``trace(R)``, raising R until the HB orbits are within ``target`` of the shot ones.
+
+    Returns the last branch with its ``accuracy`` record.  Stops when the target is reached,
+    when R reaches ``max_harmonics``, when no orbit could be shot, or when a branch was
+    interrupted (Ctrl-C).  ``tried``: the [[R, distance], ...] measured before (kept first).
+    """
+    from .certify import branch_distance
+
+    tried = list(tried or [])
+    while True:
+        br = trace(R)
+        if br.end == BranchEnd.INTERRUPTED:
+            return br
+        try:
+            acc = branch_distance(system, br, points=points)
+        except KeyboardInterrupt:
+            # the branch is kept, at the R traced last, its accuracy unknown
+            return replace(br, accuracy={"target": target, "distance": None, "reached": False,
+                                         "harmonics": br.harmonics, "tried": tried, "interrupted": True})
+        d = acc["distance"]
+        tried.append([R, d])
+        reached = bool(math.isfinite(d) and d <= target)
+        if reached or not math.isfinite(d) or R >= max_harmonics:
+            break
+        R = _next_harmonics(R, d, target, max_harmonics)
+    return replace(br, accuracy={"target": target, "distance": d, "reached": reached, "harmonics": br.harmonics,
+                                 "tried": tried, "samples": acc["samples"], "measure": acc["measure"]})
+
+
+def trace_from_point(system, fns, b0: Branch, row: int, stop_plane, *, options, **kw) -> Branch | None:
+    """Trace at the R of ``fns`` from point ``row`` of ``b0`` (re-solved on the plane through it
+    normal to ``b0``'s secant) along ``b0``'s direction, until ``stop_plane`` or what
+    ``continue_branch`` ends on; None when the orbit at the new R does not converge."""
+    opts = options or ContinuationOptions()
+    N, R = system.n_dof, fns.harmonics
+    y0 = resized(point_y(b0, row), N, R)
+    t0 = resized(secant(b0, row), N, R)
+    t0 = t0 / float(np.linalg.norm(t0))
+    prob = _Problem(system, fns, "mesh_frequency", system.theta, None)
+    y, nrm, it, ok, _ = prob.correct(y0, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
+    if not ok:
+        return None
+    orbit = PeriodicOrbit(float(y[-1]), fns.period_multiple, fns.excitation_period, y[:-1].reshape(N, -1),
+                          float(nrm), int(it), True, "", fns.samples)
+    return continue_branch(system, orbit, options=opts, functions=fns, initial_tangent=t0,
+                           stop_plane=stop_plane, **kw)
+
+
+def trace_by_segments(trace, retrace, system, R: int, *, target: float, max_harmonics: int) -> Branch:
+    """``harmonics="auto"``: one R per branch segment (:mod:`gear_casadi.periodic.segments`).
+
+    ``trace(R)`` traces the whole branch at R; ``retrace(R, row, b0, stop_plane, last)``
+    traces from point ``row`` of the first branch ``b0`` at R up to ``stop_plane`` (None:
+    to where the branch ends), or returns None when it cannot (then the whole branch is
+    traced again at one R, :func:`trace_adapted`).
+    """
+    from .certify import branch_distance
+
+    t0 = time.perf_counter()
+    b0 = trace(R)
+    if b0.end == BranchEnd.INTERRUPTED:
+        return b0
+    try:
+        acc0 = branch_distance(system, b0, points=SEGMENT_POINTS)
+    except KeyboardInterrupt:
+        return replace(b0, accuracy={"target": target, "distance": None, "reached": False,
+                                     "harmonics": b0.harmonics, "tried": [], "interrupted": True})
+    d0 = acc0["distance"]
+    tried = [[R, d0]]
+    reached = bool(math.isfinite(d0) and d0 <= target)
+    if reached or not math.isfinite(d0) or R >= max_harmonics:
+        return replace(b0, accuracy={"target": target, "distance": d0, "reached": reached, "harmonics": R,
+                                     "tried": tried, "samples": acc0["samples"], "measure": acc0["measure"]})
+    raise_R = lambda r, d: _next_harmonics(r, d, target, max_harmonics)  # noqa: E731
+    cuts = plan(acc0["samples"], R, target, raise_R, len(b0))
+    whole = lambda: trace_adapted(trace, system, max(r for _, _, r in cuts), target=target,  # noqa: E731
+                                  max_harmonics=max_harmonics, tried=tried)
+    if len(cuts) <= 1:
+        if not cuts:  # a branch of one point
+            cuts = [(0, 0, raise_R(R, d0))]
+        return whole()
+    pieces, records, interrupted = [], [], False
+    for k, (i, j, Rk) in enumerate(cuts):
+        last = k == len(cuts) - 1
+        inside = [s for s in acc0["samples"] if i <= s[0] <= j]
+        if Rk == R:
+            piece = rows(b0, i, j)
+            ds = [s[2] for s in inside if s[2] is not None]
+            d = max(ds) if ds else math.nan
+            rec = {"harmonics": R, "distance": d, "reached": bool(math.isfinite(d) and d <= target),
+                   "tried": [[R, d]], "samples": [[s[0] - i, s[1], s[2]] for s in inside]}
+        else:
+            stop = None if last else plane(b0, j, Rk)
+            seg_tried = []
+            while True:
+                piece = retrace(Rk, i, b0, stop, last)
+                if piece is None:
+                    return whole()
+                if piece.end == BranchEnd.INTERRUPTED:
+                    interrupted = True
+                    m = {"distance": None, "samples": []}
+                    break
+                try:
+                    m = branch_distance(system, piece, points=max(3, len(inside)))
+                except KeyboardInterrupt:
+                    interrupted = True
+                    m = {"distance": None, "samples": []}
+                    break
+                d = m["distance"]
+                seg_tried.append([Rk, d])
+                done = math.isfinite(d) and d <= target
+                if done or not math.isfinite(d) or Rk >= max_harmonics or not (last or on_plane(piece)):
+                    break
+                Rk = raise_R(Rk, d)
+            d = m["distance"]
+            rec = {"harmonics": Rk, "distance": d, "reached": bool(d is not None and math.isfinite(d) and d <= target),
+                   "tried": seg_tried, "samples": m["samples"]}
+        pieces.append(piece)
+        records.append(rec)
+        if interrupted or not (last or on_plane(piece)):
+            # a segment that ended before its join (a bound, a failed step, Ctrl-C) ends the branch
+            break
+    br = assemble(pieces, {})
+    offset, samples = 0, []
+    for p, rec in zip(pieces, records):
+        rec["rows"] = [offset, offset + len(p) - 1]
+        rec["parameter"] = [float(p.parameter_values[0]), float(p.parameter_values[-1])]
+        samples += [[offset + s[0], s[1], s[2]] for s in rec.pop("samples")]
+        offset += len(p)
+    ds = [r["distance"] for r in records if r["distance"] is not None and math.isfinite(r["distance"])]
+    accuracy = {"target": target, "distance": max(ds) if ds else math.nan,
+                "reached": all(r["reached"] for r in records) and not interrupted, "harmonics": br.harmonics,
+                "tried": tried, "samples": samples, "measure": acc0["measure"], "segments": records,
+                "joins": joins(br)}
+    if interrupted:
+        accuracy["interrupted"] = True
+        br = replace(br, end=BranchEnd.INTERRUPTED, success=False,
+                     message=f"interrupted after {len(br)} points (segment {len(pieces)} of {len(cuts)})")
+    # the time of the whole: every trace and every distance measured
+    return replace(br, accuracy=accuracy, elapsed=time.perf_counter() - t0)

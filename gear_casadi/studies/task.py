@@ -19,10 +19,11 @@ from ..errors import ConvergenceError, GearCasadiError, ParameterError
 from ..fourier import rms_eq14
 from ..model.modelfile import GearTrainModel, load_model, parse_model
 from ..model.overrides import apply_overrides
-from ..periodic.analysis import AUTO_START, FrequencyResponse, frequency_response
+from ..periodic.analysis import FrequencyResponse, frequency_response
 from ..periodic.certify import CertifyOptions
 from ..periodic.continuation import ContinuationOptions
 from ..periodic.options import HarmonicBalanceOptions, StabilityOptions
+from ..periodic.segments import AUTO_START
 from ..results import BranchEnd
 from .islands import IslandSearch, search_isolated_branches
 
