@@ -6,6 +6,7 @@ point each: ``gear-casadi figure 22``, ``figures.figure(23)`` and the script exa
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import runpy
 import subprocess
@@ -25,7 +26,12 @@ from gear_casadi.periodic.continuation import ContinuationOptions  # noqa: E402
 from gear_casadi.errors import ParameterError  # noqa: E402
 from gear_casadi.paper import figures  # noqa: E402
 from gear_casadi.model.overrides import apply_overrides  # noqa: E402
+from gear_casadi.periodic.analysis import FrequencyResponse  # noqa: E402
+from gear_casadi.periodic.certify import CertifyOptions  # noqa: E402
+from gear_casadi.periodic.options import HarmonicBalanceOptions, StabilityOptions  # noqa: E402
+from gear_casadi.studies import executors  # noqa: E402
 from gear_casadi.studies.islands import IslandSearch  # noqa: E402
+from gear_casadi.studies.store import analysis_record  # noqa: E402
 from gear_casadi.studies.study import load_study, run_study  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -169,6 +175,51 @@ def test_bad_overrides_name_the_parameter(overrides, match):
 def test_run_study_validates_its_arguments(changes, match):
     with pytest.raises(ParameterError, match=match):
         run_study(MODEL, **{**SMALL, "executor": "serial", **changes})
+
+
+#: The keys of study.json's analysis record before the options came apart (a stored study resumes).
+OLD_ANALYSIS_KEYS = {"start", "stop", "period_multiple", "harmonics", "samples", "switch", "max_period_multiple",
+                     "max_harmonics", "stability", "max_rms", "options", "search"}
+
+
+def test_the_analysis_record_keeps_its_keys_and_adds_only_what_differs():
+    problem = {"start": 4.5, "stop": 3.5, "period_multiple": 1, "switch": False, "max_period_multiple": 4,
+               "max_rms": None, "search": []}
+    opts = ContinuationOptions(max_points=3000)
+    plain = analysis_record(problem, HarmonicBalanceOptions(harmonics=12), opts, StabilityOptions(), None)
+    assert set(plain) == OLD_ANALYSIS_KEYS
+    assert (plain["harmonics"], plain["samples"], plain["max_harmonics"], plain["stability"]) == (12, None, 48, "product")
+    assert plain["options"] == dataclasses.asdict(opts)
+    more = analysis_record(problem, HarmonicBalanceOptions(harmonics="auto", compiled=False, start_on="ni"), opts,
+                           StabilityOptions(method=None), CertifyOptions())
+    assert set(more) - OLD_ANALYSIS_KEYS == {"target_distance", "compiled", "start_on", "certify"}
+    assert more["stability"] is None and more["certify"] == dataclasses.asdict(CertifyOptions())
+
+
+def test_run_study_passes_the_options_whole(monkeypatch):
+    seen = []
+
+    def record(tasks, finished, *, workers, dask_address):
+        seen.extend(tasks)
+        for t in tasks:
+            finished(t, FrequencyResponse((), True, "recorded"), 0.0)
+
+    monkeypatch.setitem(executors.RUNNERS, "serial", record)
+    hb = HarmonicBalanceOptions(harmonics="auto", compiled=False, samples=64, max_harmonics=24)
+    cert = CertifyOptions(max_orbits=5)
+    res = run_study(MODEL, parameter="load.input_torque", values=[50.0, 100.0], start=4.0, stop=3.9,
+                    harmonic_balance=hb, stability="cvodes", certify=cert, executor="serial")
+    assert [t.harmonic_balance for t in seen] == [hb, hb]
+    assert all(t.certify is cert and t.stability == StabilityOptions(method="cvodes") for t in seen)
+    assert all(t.continuation == ContinuationOptions(max_points=3000) for t in seen)
+    assert res.analysis["harmonics"] == "auto" and res.analysis["compiled"] is False
+    # the default count is resolved once, and recorded as a number
+    seen.clear()
+    res = run_study(MODEL, parameter="load.input_torque", values=[50.0], start=4.0, stop=3.9, executor="serial")
+    assert seen[0].harmonic_balance.harmonics == 12 and res.analysis["harmonics"] == 12
+    with pytest.raises(ParameterError, match="callable"):
+        run_study(MODEL, parameter="load.input_torque", values=[50.0], start=4.0, stop=3.9, executor="serial",
+                  stability=StabilityOptions(method=lambda c, lam, th: None))
 
 
 def test_island_search_validates():
