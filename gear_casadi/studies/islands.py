@@ -39,7 +39,7 @@ class IslandSearch:
     ``initial_states`` random initial states (seeded by ``seed``) drawn in the
     box ``static configuration +- spread`` (see :meth:`state_spread`), discards
     ``transient`` excitation periods and classifies ``record`` Poincare samples
-    (:func:`gear_casadi.coexistence.coexisting_motions`).  Every
+    (:func:`gear_casadi.ni.coexistence.coexisting_motions`).  Every
     ``period_multiple``-T motion found that lies on no branch known so far is
     converged by harmonic balance with ``harmonics`` terms (default: the
     study's harmonics times ``period_multiple``) and followed both ways with
