@@ -286,7 +286,7 @@ def trace_from_point(system, fns, b0: Branch, row: int, stop_plane, *, options, 
 
 
 def trace_by_segments(trace, retrace, system, R: int, *, target: float, max_harmonics: int) -> Branch:
-    """``harmonics="auto"``: one R per branch segment (:mod:`gear_casadi.periodic.segments`).
+    """``harmonics="auto"``: one R per branch segment (the algorithm of the module docstring).
 
     ``trace(R)`` traces the whole branch at R; ``retrace(R, row, b0, stop_plane, last)``
     traces from point ``row`` of the first branch ``b0`` at R up to ``stop_plane`` (None:
