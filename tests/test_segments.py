@@ -22,11 +22,13 @@ from gear_casadi.periodic import segments
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import continue_branch
 from gear_casadi.periodic.harmonic_balance import embed_coefficients, solve_orbit
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.results import BranchEnd, load_branch, save_branches
 from gear_casadi.stability.shooting import orbit_distance
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
 TARGET = 1e-4
+AUTO = HarmonicBalanceOptions(harmonics="auto", target_distance=TARGET)
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +38,7 @@ def system():
 
 @pytest.fixture(scope="module")
 def segmented(system):
-    fr = frequency_response(system, start=1.0, stop=2.6, harmonics="auto", target_distance=TARGET)
+    fr = frequency_response(system, start=1.0, stop=2.6, harmonic_balance=AUTO)
     assert fr.success, fr.message
     return fr.branches[0]
 
@@ -139,8 +141,7 @@ def test_interrupted_segment_keeps_the_finished_ones(system):
             if seen["n"] == 3:
                 raise KeyboardInterrupt
 
-    fr = frequency_response(system, start=1.0, stop=2.6, harmonics="auto", target_distance=TARGET,
-                            callback=callback)
+    fr = frequency_response(system, start=1.0, stop=2.6, harmonic_balance=AUTO, callback=callback)
     br = fr.branches[0]
     assert not fr.success and br.end == BranchEnd.INTERRUPTED and br.accuracy["interrupted"]
     first = br.accuracy["segments"][0]
@@ -192,8 +193,9 @@ def test_hbm_reports_the_segments(capsys):
 @pytest.mark.slow
 def test_period_doubled_branch_by_segments(system):
     """A 2T branch whose first segment needs more than twice its parent's R starts it with the switch."""
-    fr = frequency_response(system, start=2.2, stop=1.6, harmonics="auto", target_distance=4e-5, switch=True,
-                            max_period_multiple=2, max_harmonics=96, compiled=True)
+    fr = frequency_response(system, start=2.2, stop=1.6, switch=True, max_period_multiple=2,
+                            harmonic_balance=HarmonicBalanceOptions(harmonics="auto", target_distance=4e-5,
+                                                                    max_harmonics=96, compiled=True))
     assert fr.success, fr.message
     child = next(b for b in fr.branches if b.period_multiple == 2 and abs(b.mesh_frequency[0] - 2.0523) < 1e-3)
     acc = child.accuracy
@@ -206,8 +208,8 @@ def test_period_doubled_branch_by_segments(system):
     # its period-doubling, against the exact one (shooting) and against one R = 24 for the whole branch
     from gear_casadi.periodic.certify import certify_special_point
 
-    ref = frequency_response(system, start=2.2, stop=1.6, harmonics=12, switch=True, max_period_multiple=2,
-                             compiled=True)
+    ref = frequency_response(system, start=2.2, stop=1.6, switch=True, max_period_multiple=2,
+                             harmonic_balance=HarmonicBalanceOptions(harmonics=12, compiled=True))
     one = next(b for b in ref.branches if b.period_multiple == 2 and abs(b.mesh_frequency[0] - 2.0523) < 1e-3)
     (pd,) = child.period_doublings()
     (pd_one,) = one.period_doublings()

@@ -20,6 +20,7 @@ from gear_casadi.ni.integration import simulate
 from gear_casadi.periodic import starts
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.harmonic_balance import hb_functions, newton_solve, residual_norm, solve_orbit
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.results import load_branch, save_branches
 from gear_casadi.stability.shooting import shoot
 
@@ -279,6 +280,7 @@ def test_ni_picks_the_motion_integration_reaches():
     np.testing.assert_allclose(high.coefficients, ni.coefficients, atol=1e-9)
     sim = simulate(system, 0.8, transient=400, periods=16)
     assert sim.period_multiple == 1 and abs(ni.rms[0] - sim.rms[0]) < 1e-3 * sim.rms[0]
-    fr = frequency_response(system, start=0.8, stop=0.85, stability=None, start_on="ni")
+    fr = frequency_response(system, start=0.8, stop=0.85, stability=None,
+                            harmonic_balance=HarmonicBalanceOptions(start_on="ni"))
     assert fr.branches[0].start_method == "integration"
     np.testing.assert_allclose(fr.branches[0].coefficients[0], ni.coefficients, atol=1e-9)
