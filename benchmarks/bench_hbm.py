@@ -41,6 +41,7 @@ from gear_casadi import load_model
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
 from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
+from gear_casadi.periodic.options import stability_method
 from gear_casadi.periodic.orbit import solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,7 +122,7 @@ def cost_breakdown(system, compiled):
         counts["evaluations"] += inside[0]
         counts["solves"] += inside[1]
     ev = fns.bordered()
-    stability = continuation._stability_method(system, fns, "product")
+    stability = stability_method(system, fns, "product")
     th = system.theta
     unit = {"evaluations": [], "solves": [], "monodromies": []}
     for lam in (3.0, 1.0, 0.7):

@@ -55,13 +55,14 @@ _EXPORTS = {
     "frequency_response": "periodic.analysis", "FrequencyResponse": "periodic.analysis",
     "branch_from_orbit": "periodic.analysis", "switch_at_period_doubling": "periodic.analysis",
     "CertifyOptions": "periodic.certify", "certify_special_points": "periodic.certify",
+    "HarmonicBalanceOptions": "periodic.options", "StabilityOptions": "periodic.options",
     "Branch": "periodic.branch", "BranchEnd": "periodic.branch", "SpecialPoint": "periodic.branch",
     # results on disk
     "save_branches": "results.store", "load_branch": "results.store", "load_branches": "results.store",
     # studies, charts, code
     "run_study": "studies.study", "load_study": "studies.study", "StudyResult": "studies.study",
-    "stability_chart": "periodic.codim2", "load_chart": "periodic.codim2",
-    "generate_code": "codegen.export",
+    "stability_chart": "charts.chart", "load_chart": "charts.store",
+    "generate_code": "codegen.generate",
 }
 
 #: names that were exported here before and now live only in their subpackage

@@ -9,6 +9,7 @@ import math
 import os
 import sys
 import tempfile
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -20,44 +21,31 @@ from ..results import jsonable as to_jsonable
 from ..storage import atomic_write_bytes
 
 
-def positive_float(text: str) -> float:
+def _argument(text: str, convert, ok, expected: str, unreadable: str | None = None):
+    """``convert(text)`` when ``ok`` of it, else argparse's error "expected <expected>, got <text>"."""
     try:
-        x = float(text)
+        x = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not math.isfinite(x) or x <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected {unreadable or expected}, got {text!r}") from None
+    if not ok(x):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
     return x
+
+
+def positive_float(text: str) -> float:
+    return _argument(text, float, lambda x: math.isfinite(x) and x > 0, "a positive number")
 
 
 def finite_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(x):
-        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
-    return x
+    return _argument(text, float, math.isfinite, "a finite number", "a number")
 
 
 def positive_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if x <= 0:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return x
+    return _argument(text, int, lambda x: x > 0, "a positive integer")
 
 
 def nonnegative_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
-    return x
+    return _argument(text, int, lambda x: x >= 0, "a non-negative integer")
 
 
 def float_list(n: int | None = None):
@@ -327,6 +315,95 @@ def check_outputs(*, out=None, plot=None, resume: bool = False, holds: tuple[str
         _probe_writable(plot_option, Path(plot), base, expected)
         if f.exists() and not os.access(f, os.W_OK):
             raise ParameterError(f"{plot_option}: {plot} exists and cannot be overwritten; expected {expected}")
+
+
+# ---------------------------------------------------------------------------
+# Arguments shared by the analyses (hbm, study, chart) and the options built from them
+# ---------------------------------------------------------------------------
+
+def number(text: str) -> float:
+    """A finite number, also written as a fraction such as ``1/3``."""
+    try:
+        x = float(Fraction(text.strip()))
+    except (ValueError, ZeroDivisionError):
+        raise ValueError(text) from None
+    if not math.isfinite(x):
+        raise ValueError(text)
+    return x
+
+
+def value_list(text: str) -> list[float]:
+    """Comma-separated numbers (fractions such as 1/3 allowed)."""
+    parts = [p for p in text.replace(" ", "").split(",") if p]
+    try:
+        vals = [number(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers (fractions such as 1/3 allowed), "
+                                         f"got {text!r}") from None
+    if not vals:
+        raise argparse.ArgumentTypeError(f"expected at least one number, got {text!r}")
+    return vals
+
+
+def assignment(text: str) -> tuple[str, object]:
+    """``KEY=VALUE`` with VALUE a number (or fraction), a JSON array, or a string."""
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key or not raw:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. backlash=1/3), got {text!r}")
+    try:
+        return key, number(raw)
+    except ValueError:
+        pass
+    try:
+        return key, json.loads(raw)
+    except json.JSONDecodeError:
+        return key, raw
+
+
+HARMONICS_HELP = ("harmonics R of Lambda/eta per coordinate (default 12, raised to 4 times the highest "
+                  "excitation harmonic where the excitation sits higher in the series, and said so; a count "
+                  "below an excitation frequency is refused)")
+
+
+def add_series_arguments(parser: argparse.ArgumentParser, *, set_help: str, eta_help: str,
+                         start: float, stop: float, start_help: str, stop_help: str,
+                         harmonics_type=None, harmonics_help: str = HARMONICS_HELP) -> None:
+    """``--set``, ``--period-multiple``, ``--harmonics``, ``--from`` and ``--to`` (study and chart)."""
+    parser.add_argument("--set", dest="fixed", type=assignment, action="append", default=[], metavar="KEY=VALUE",
+                        help=set_help)
+    parser.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA", help=eta_help)
+    parser.add_argument("--harmonics", type=harmonics_type or positive_int, default=None, metavar="R",
+                        help=harmonics_help)
+    parser.add_argument("--from", dest="start", type=positive_float, default=start, metavar="LAMBDA",
+                        help=start_help)
+    parser.add_argument("--to", dest="stop", type=positive_float, default=stop, metavar="LAMBDA", help=stop_help)
+
+
+def add_continuation_arguments(parser: argparse.ArgumentParser, *, max_points: int, max_points_help: str,
+                               stability_help: str) -> None:
+    """``--step``, ``--max-step``, ``--max-points`` and ``--stability`` (hbm and study)."""
+    parser.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
+    parser.add_argument("--max-step", type=positive_float, default=0.15,
+                        help="largest arclength step (default 0.15)")
+    parser.add_argument("--max-points", type=positive_int, default=max_points, help=max_points_help)
+    parser.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
+                        help=stability_help)
+
+
+def continuation_options(args):
+    """The ContinuationOptions of ``--step``, ``--max-step`` and ``--max-points`` (the step at most the largest)."""
+    from ..periodic.continuation import ContinuationOptions
+
+    return ContinuationOptions(step=min(args.step, args.max_step), max_step=args.max_step,
+                               max_points=max(args.max_points, 2))
+
+
+def stability_options(args):
+    """The StabilityOptions of ``--stability`` (``none``: no stability)."""
+    from ..periodic.options import StabilityOptions
+
+    return StabilityOptions(method=None if args.stability == "none" else args.stability)
 
 
 # ---------------------------------------------------------------------------

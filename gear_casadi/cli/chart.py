@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import sys
 
-from ._common import (add_model_argument, check_outputs, finite_float, nonnegative_int, positive_float, positive_int,
+from ._common import (add_model_argument, add_series_arguments, check_outputs, finite_float, nonnegative_int,
+                      positive_float, positive_int,
                       print_json, read_model)
 
 # the choices as literals: importing gear_casadi.charts here would cost every subcommand ~0.15 s
@@ -24,8 +25,6 @@ def _kinds(text: str) -> list[str]:
 
 
 def register(sub) -> None:
-    from .study import assignment
-
     p = sub.add_parser(
         "chart", help="stability chart: special points continued in (Lambda, a model parameter)",
         description="Finds the special points (folds, period-doublings, Neimark-Sacker points) of the eta-T "
@@ -52,18 +51,10 @@ def register(sub) -> None:
     p.add_argument("--kinds", type=_kinds, default=["fold", "period-doubling"], metavar="KIND,...",
                    help="which special points to continue: fold, period-doubling, neimark-sacker "
                         "(default fold,period-doubling)")
-    p.add_argument("--set", dest="fixed", type=assignment, action="append", default=[], metavar="KEY=VALUE",
-                   help="a fixed change of the model for the whole chart (repeatable)")
-    p.add_argument("--period-multiple", type=positive_int, default=1, metavar="ETA",
-                   help="eta of the eta-T branch (default 1)")
-    p.add_argument("--harmonics", type=positive_int, default=None, metavar="R",
-                   help="harmonics R of Lambda/eta per coordinate (default 12, raised to 4 times the highest "
-                        "excitation harmonic where the excitation sits higher in the series, and said so; a count "
-                        "below an excitation frequency is refused)")
-    p.add_argument("--from", dest="start", type=positive_float, default=0.5, metavar="LAMBDA",
-                   help="low edge of the mesh-frequency range (default 0.5)")
-    p.add_argument("--to", dest="stop", type=positive_float, default=4.5, metavar="LAMBDA",
-                   help="high edge of the mesh-frequency range (default 4.5)")
+    add_series_arguments(p, set_help="a fixed change of the model for the whole chart (repeatable)",
+                         eta_help="eta of the eta-T branch (default 1)",
+                         start=0.5, start_help="low edge of the mesh-frequency range (default 0.5)",
+                         stop=4.5, stop_help="high edge of the mesh-frequency range (default 4.5)")
     p.add_argument("--switch", action="store_true",
                    help="also continue the special points of the branches born at period-doublings")
     p.add_argument("--switch-codim2", action="store_true",

@@ -14,14 +14,13 @@ The entry points a user scripts with:
 
 from __future__ import annotations
 
-import math
-import time
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .compiled import AUTO_COMPILE_MAX_SIZE, compiled_hb_functions
-from .continuation import ContinuationOptions, _Problem, _stability_method, continue_branch
+from .certify import CertifyOptions
+from .continuation import ContinuationOptions, continue_branch
 from ..model.system import MechanicalSystem, as_system
 from ..fourier import odd_indices
 from ..errors import ConvergenceError, ParameterError
@@ -30,8 +29,13 @@ from ..native import compiled_or_vm
 from ..ni.integration import simulate
 from .orbit import PeriodicOrbit, embed_coefficients, solve_orbit
 from .harmonic_balance import hb_functions
-from .starts import SEED_PERIOD_ATOL, _check_start_on, find_orbit
+from .keywords import refuse_unknown, take_certify, take_harmonic_balance, take_range, take_renamed
+from .options import HarmonicBalanceOptions, StabilityOptions, stability_method
+from . import segments
+from .segments import AUTO_START, trace_by_segments, trace_from_point
+from .starts import SEED_PERIOD_ATOL, check_start_on, find_orbit
 from .._equality import ValueEquality
+from ..deprecation import renamed_keywords
 from ..progress import as_meter
 from .branch import Branch, BranchEnd, SpecialPoint
 
@@ -76,186 +80,6 @@ def _hb(system, *, harmonics, period_multiple, samples=None, compiled="auto"):
                           what="the harmonic-balance functions")
 
 
-#: The harmonic counts ``harmonics="auto"`` chooses from.
-HARMONICS_LADDER = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
-#: The first R of ``harmonics="auto"`` (1T; a branch born at a period-doubling starts at twice its parent's).
-AUTO_START = 12
-#: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance.
-AUTO_POINTS = 8
-
-
-def _next_harmonics(R: int, distance: float, target: float, max_harmonics: int) -> int:
-    """The R expected to bring ``distance`` (measured at R) below ``target``.
-
-    With contact loss the HB orbit converges about like R^-2 (docs/stability.md, "HB accuracy
-    against R"); the estimate carries a 15 % margin and is rounded up to the ladder.
-    """
-    need = R * math.sqrt(distance / target) * 1.15
-    for r in HARMONICS_LADDER:
-        if r > R and r >= need:
-            return min(r, max_harmonics)
-    return max_harmonics
-
-
-def _check_harmonics(harmonics, target_distance):
-    if harmonics is None:
-        return
-    if harmonics == "auto":
-        if (isinstance(target_distance, bool) or not isinstance(target_distance, (int, float))
-                or not (math.isfinite(target_distance) and target_distance > 0)):
-            raise ParameterError(f"target_distance must be a positive number, got {target_distance!r}")
-        return
-    if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or harmonics < 1:
-        raise ParameterError(f"harmonics must be a positive integer, 'auto' or None, got {harmonics!r}")
-
-
-def _adapted(trace, system, R: int, *, target: float, max_harmonics: int, points: int = AUTO_POINTS,
-             tried=None):
-    """Trace with ``trace(R)``, raising R until the HB orbits are within ``target`` of the shot ones.
-
-    Returns the last branch with its ``accuracy`` record.  Stops when the target is reached,
-    when R reaches ``max_harmonics``, when no orbit could be shot, or when a branch was
-    interrupted (Ctrl-C).  ``tried``: the [[R, distance], ...] measured before (kept first).
-    """
-    from .certify import branch_distance
-
-    tried = list(tried or [])
-    while True:
-        br = trace(R)
-        if br.end == BranchEnd.INTERRUPTED:
-            return br
-        try:
-            acc = branch_distance(system, br, points=points)
-        except KeyboardInterrupt:
-            # the branch is kept, at the R traced last, its accuracy unknown
-            return replace(br, accuracy={"target": target, "distance": None, "reached": False,
-                                         "harmonics": br.harmonics, "tried": tried, "interrupted": True})
-        d = acc["distance"]
-        tried.append([R, d])
-        reached = bool(math.isfinite(d) and d <= target)
-        if reached or not math.isfinite(d) or R >= max_harmonics:
-            break
-        R = _next_harmonics(R, d, target, max_harmonics)
-    return replace(br, accuracy={"target": target, "distance": d, "reached": reached, "harmonics": br.harmonics,
-                                 "tried": tried, "samples": acc["samples"], "measure": acc["measure"]})
-
-
-def _trace_from_point(system, fns, b0: Branch, row: int, stop_plane, *, options, **kw) -> Branch | None:
-    """Trace at the R of ``fns`` from point ``row`` of ``b0`` (re-solved on the plane through it
-    normal to ``b0``'s secant) along ``b0``'s direction, until ``stop_plane`` or what
-    ``continue_branch`` ends on; None when the orbit at the new R does not converge."""
-    from . import segments
-
-    opts = options or ContinuationOptions()
-    N, R = system.n_dof, fns.harmonics
-    y0 = segments.resized(segments.point_y(b0, row), N, R)
-    t0 = segments.resized(segments.secant(b0, row), N, R)
-    t0 = t0 / float(np.linalg.norm(t0))
-    prob = _Problem(system, fns, "mesh_frequency", system.theta, None)
-    y, nrm, it, ok, _ = prob.correct(y0, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
-    if not ok:
-        return None
-    orbit = PeriodicOrbit(float(y[-1]), fns.period_multiple, fns.excitation_period, y[:-1].reshape(N, -1),
-                          float(nrm), int(it), True, "", fns.samples)
-    return continue_branch(system, orbit, options=opts, functions=fns, initial_tangent=t0,
-                           stop_plane=stop_plane, **kw)
-
-
-def _by_segments(trace, retrace, system, R: int, *, target: float, max_harmonics: int) -> Branch:
-    """``harmonics="auto"``: one R per branch segment (:mod:`gear_casadi.periodic.segments`).
-
-    ``trace(R)`` traces the whole branch at R; ``retrace(R, row, b0, stop_plane, last)``
-    traces from point ``row`` of the first branch ``b0`` at R up to ``stop_plane`` (None:
-    to where the branch ends), or returns None when it cannot (then the whole branch is
-    traced again at one R, :func:`_adapted`).
-    """
-    from . import segments
-    from .certify import branch_distance
-
-    t0 = time.perf_counter()
-    b0 = trace(R)
-    if b0.end == BranchEnd.INTERRUPTED:
-        return b0
-    try:
-        acc0 = branch_distance(system, b0, points=segments.SEGMENT_POINTS)
-    except KeyboardInterrupt:
-        return replace(b0, accuracy={"target": target, "distance": None, "reached": False,
-                                     "harmonics": b0.harmonics, "tried": [], "interrupted": True})
-    d0 = acc0["distance"]
-    tried = [[R, d0]]
-    reached = bool(math.isfinite(d0) and d0 <= target)
-    if reached or not math.isfinite(d0) or R >= max_harmonics:
-        return replace(b0, accuracy={"target": target, "distance": d0, "reached": reached, "harmonics": R,
-                                     "tried": tried, "samples": acc0["samples"], "measure": acc0["measure"]})
-    raise_R = lambda r, d: _next_harmonics(r, d, target, max_harmonics)  # noqa: E731
-    plan = segments.plan(acc0["samples"], R, target, raise_R, len(b0))
-    whole = lambda: _adapted(trace, system, max(r for _, _, r in plan), target=target,  # noqa: E731
-                             max_harmonics=max_harmonics, tried=tried)
-    if len(plan) <= 1:
-        if not plan:  # a branch of one point
-            plan = [(0, 0, raise_R(R, d0))]
-        return whole()
-    pieces, records, interrupted = [], [], False
-    for k, (i, j, Rk) in enumerate(plan):
-        last = k == len(plan) - 1
-        inside = [s for s in acc0["samples"] if i <= s[0] <= j]
-        if Rk == R:
-            piece = segments.rows(b0, i, j)
-            ds = [s[2] for s in inside if s[2] is not None]
-            d = max(ds) if ds else math.nan
-            rec = {"harmonics": R, "distance": d, "reached": bool(math.isfinite(d) and d <= target),
-                   "tried": [[R, d]], "samples": [[s[0] - i, s[1], s[2]] for s in inside]}
-        else:
-            stop = None if last else segments.plane(b0, j, Rk)
-            seg_tried = []
-            while True:
-                piece = retrace(Rk, i, b0, stop, last)
-                if piece is None:
-                    return whole()
-                if piece.end == BranchEnd.INTERRUPTED:
-                    interrupted = True
-                    m = {"distance": None, "samples": []}
-                    break
-                try:
-                    m = branch_distance(system, piece, points=max(3, len(inside)))
-                except KeyboardInterrupt:
-                    interrupted = True
-                    m = {"distance": None, "samples": []}
-                    break
-                d = m["distance"]
-                seg_tried.append([Rk, d])
-                done = math.isfinite(d) and d <= target
-                if done or not math.isfinite(d) or Rk >= max_harmonics or not (last or segments.on_plane(piece)):
-                    break
-                Rk = raise_R(Rk, d)
-            d = m["distance"]
-            rec = {"harmonics": Rk, "distance": d, "reached": bool(d is not None and math.isfinite(d) and d <= target),
-                   "tried": seg_tried, "samples": m["samples"]}
-        pieces.append(piece)
-        records.append(rec)
-        if interrupted or not (last or segments.on_plane(piece)):
-            # a segment that ended before its join (a bound, a failed step, Ctrl-C) ends the branch
-            break
-    br = segments.assemble(pieces, {})
-    offset, samples = 0, []
-    for p, rec in zip(pieces, records):
-        rec["rows"] = [offset, offset + len(p) - 1]
-        rec["parameter"] = [float(p.parameter_values[0]), float(p.parameter_values[-1])]
-        samples += [[offset + s[0], s[1], s[2]] for s in rec.pop("samples")]
-        offset += len(p)
-    ds = [r["distance"] for r in records if r["distance"] is not None and math.isfinite(r["distance"])]
-    accuracy = {"target": target, "distance": max(ds) if ds else math.nan,
-                "reached": all(r["reached"] for r in records) and not interrupted, "harmonics": br.harmonics,
-                "tried": tried, "samples": samples, "measure": acc0["measure"], "segments": records,
-                "joins": segments.joins(br)}
-    if interrupted:
-        accuracy["interrupted"] = True
-        br = replace(br, end=BranchEnd.INTERRUPTED, success=False,
-                     message=f"interrupted after {len(br)} points (segment {len(pieces)} of {len(plan)})")
-    # the time of the whole: every trace and every distance measured
-    return replace(br, accuracy=accuracy, elapsed=time.perf_counter() - t0)
-
-
 def _certified(system, branch: Branch, certify, certify_options) -> Branch:
     """The branch with its special points certified on the exact orbit (when asked to)."""
     if not certify or not branch.special_points:
@@ -272,29 +96,37 @@ def frequency_response(
     stop: float,
     harmonics: int | str | None = None,
     period_multiple: int = 1,
-    samples: int | None = None,
     switch: bool = False,
     max_period_multiple: int = 4,
-    max_harmonics: int = 48,
-    options: ContinuationOptions | None = None,
-    stability="product",
-    initial=None,
+    harmonic_balance: HarmonicBalanceOptions | None = None,
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
+    certify: CertifyOptions | None = None,
+    initial_coefficients=None,
     progress=None,
     callback=None,
-    compiled="auto",
     on_branch=None,
-    certify: bool = False,
-    certify_options=None,
-    target_distance: float = 1e-4,
-    start_on="auto",
+    **deprecated,
 ) -> FrequencyResponse:
     """The eta-T frequency-response branch from Lambda = ``start`` towards ``stop``.
+
+    The problem is the system, the range and ``period_multiple``; the options come apart, each
+    whole: ``harmonic_balance`` (:class:`~gear_casadi.periodic.options.HarmonicBalanceOptions`:
+    harmonics, samples, max_harmonics, target_distance, compiled, start_on), ``continuation``
+    (:class:`~gear_casadi.periodic.continuation.ContinuationOptions`), ``stability``
+    (:class:`~gear_casadi.periodic.options.StabilityOptions`, or its method: "product",
+    "cvodes", None or a callable) and ``certify``
+    (:class:`~gear_casadi.periodic.certify.CertifyOptions`, None: no certification).
+    ``harmonics`` is a shorthand for ``harmonic_balance.harmonics``.  The keywords of
+    earlier releases (``samples``, ``max_harmonics``, ``target_distance``, ``compiled``,
+    ``start_on``, ``options``, ``initial``, ``certify=True``, ``certify_options``) keep
+    working for one release with a DeprecationWarning.
 
     The first orbit is solved at ``start`` by the start ladder of
     :func:`~gear_casadi.periodic.starts.find_orbit` (Newton from the static configuration,
     the linear solution there, first; then damped Newton, continuation from a nearby mesh
     frequency, integration to the steady state, excitation homotopy), or by Newton from
-    ``initial`` coefficients.  ``start_on`` picks among coexisting orbits: "auto" (the first
+    ``initial_coefficients``.  ``start_on`` picks among coexisting orbits: "auto" (the first
     start that converges), "ni" (the orbit integration from rest reaches), "lowest" /
     "highest" (r.m.s.), or a state [p; p'] to integrate from; the main branch's
     ``start_method`` records the start that served.  With
@@ -310,9 +142,8 @@ def frequency_response(
     (so a caller can store each at once; what it raises propagates, KeyboardInterrupt
     ending the analysis like Ctrl-C).
 
-    ``certify=True`` relocates every special point of every branch on the exact orbit
-    (shooting on the CVODES flow map, see :mod:`gear_casadi.periodic.certify`;
-    ``certify_options`` a :class:`~gear_casadi.periodic.certify.CertifyOptions`) before the
+    ``certify=CertifyOptions()`` relocates every special point of every branch on the exact orbit
+    (shooting on the CVODES flow map, see :mod:`gear_casadi.periodic.certify`) before the
     branch is handed to ``on_branch``; the HB location is kept, the certified one, the exact
     multiplier and their distance are added to each :class:`SpecialPoint`.
 
@@ -321,12 +152,12 @@ def frequency_response(
     mesh period and more on one whose excitation sits higher in the series (then ``notes`` says
     so); a count below an excitation frequency is refused (the balance would not see it).
     ``harmonics="auto"`` chooses R per branch segment by error: the branch is traced at
-    :data:`AUTO_START` harmonics, or at the raised default (a branch born at a period-doubling
+    :data:`~gear_casadi.periodic.segments.AUTO_START` harmonics, or at the raised default (a branch born at a period-doubling
     at twice its parent's there), its HB orbits are compared with the orbits shot from them at
     :data:`~gear_casadi.periodic.segments.SEGMENT_POINTS` points spread along it
     (:func:`~gear_casadi.periodic.certify.branch_distance`), and every stretch whose ends
     exceed ``target_distance`` is traced again at the R that the R^-2 convergence of the
-    series predicts (from :data:`HARMONICS_LADDER`, at most ``max_harmonics``), measured
+    series predicts (from :data:`~gear_casadi.periodic.segments.HARMONICS_LADDER`, at most ``max_harmonics``), measured
     again and raised again while it still exceeds it (:mod:`gear_casadi.periodic.segments`).
     Each branch's ``harmonics`` is the largest R used, ``point_harmonics`` the R of every
     point (None when one R served the whole branch) and ``accuracy`` what was measured,
@@ -340,13 +171,24 @@ def frequency_response(
     ParameterError
         For a bad argument (the message names it).
     """
+    where = "frequency_response"
+    hb = take_harmonic_balance(where, harmonic_balance, harmonics, deprecated)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    initial = take_renamed(where, deprecated, "initial", "initial_coefficients", initial_coefficients)
+    certify_options = take_certify(where, certify, deprecated)
+    refuse_unknown(where, deprecated)
+    stab = StabilityOptions.of(stability)
+    if options is not None and not isinstance(options, ContinuationOptions):
+        raise ParameterError(f"continuation must be a ContinuationOptions, got {type(options).__name__}")
+    harmonics, samples, max_harmonics = hb.harmonics, hb.samples, hb.max_harmonics
+    target_distance, compiled, start_on, stability = hb.target_distance, hb.compiled, hb.start_on, stab.method
+    certify = certify_options is not None
     system = as_system(model_or_system)
     as_meter(progress)  # a bad meter fails here, before any work
     start, stop = check_mesh_frequency(start, "start"), check_mesh_frequency(stop, "stop")
     check_period_multiple(period_multiple)
     check_period_multiple(max_period_multiple, "max_period_multiple")
     check_excited(system)
-    _check_harmonics(harmonics, target_distance)
     if start == stop:
         raise ParameterError(f"start and stop must differ, got {start!r} and {stop!r}")
     bounds = (min(start, stop), max(start, stop))
@@ -355,7 +197,7 @@ def frequency_response(
     R_default, note = resolve_harmonics(system, None if auto else harmonics, period_multiple)
     notes = (note,) if note else ()
     if initial is None:
-        _check_start_on(start_on, system)
+        check_start_on(start_on, system)
     found: dict = {}  # the first orbit the ladder found (a later R starts from it)
 
     def first_orbit(fns):
@@ -394,7 +236,7 @@ def frequency_response(
         if row == 0:
             return trace(R, seed=embed_coefficients(b0.coefficients[0], R), stop_plane=stop_plane)
         fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
-        return _trace_from_point(system, fns, b0, row, stop_plane, options=options, bounds=bounds,
+        return trace_from_point(system, fns, b0, row, stop_plane, options=options, bounds=bounds,
                                  stability=stability, progress=progress, callback=callback,
                                  label=f"{period_multiple}T (R = {R}): ")
 
@@ -402,7 +244,7 @@ def frequency_response(
         first = min(AUTO_START, max_harmonics)
         if note:  # a raised default: every R tried represents the excitation
             first, max_harmonics = R_default, max(max_harmonics, R_default)
-        main = _by_segments(trace, retrace, system, first, target=target_distance,
+        main = trace_by_segments(trace, retrace, system, first, target=target_distance,
                             max_harmonics=max_harmonics)
     else:
         main = trace(R_default)
@@ -458,8 +300,6 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
 
     ``target_distance`` not None: each child's R is chosen by error (``harmonics="auto"``).
     """
-    from . import segments
-
     queue = [main]
     while queue:
         parent = queue.pop(0)
@@ -473,7 +313,8 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
             done.add(k)
 
             def trace(R, parent=parent, sp=sp, stop_plane=None, towards=None):
-                return switch_at_period_doubling(system, parent, sp, bounds=bounds, harmonics=R, options=options,
+                return switch_at_period_doubling(system, parent, sp, start=bounds[0], stop=bounds[1], harmonics=R,
+                                                 continuation=options,
                                                  max_harmonics=max_harmonics, compiled=compiled,
                                                  stability=stability, progress=progress, callback=callback,
                                                  stop_plane=stop_plane, towards=towards)
@@ -493,11 +334,11 @@ def _follow_period_doublings(system, main, branches, messages, *, bounds, option
                         if last and b0.end != BranchEnd.REACHED:
                             return None
                         fns = _hb(system, harmonics=R, period_multiple=b0.period_multiple, compiled=compiled)
-                        return _trace_from_point(system, fns, b0, row, stop_plane, options=options, bounds=bounds,
+                        return trace_from_point(system, fns, b0, row, stop_plane, options=options, bounds=bounds,
                                                  stability=stability, progress=progress, callback=callback,
                                                  label=f"{b0.period_multiple}T (R = {R}): ")
 
-                    child = _by_segments(trace, retrace, system, R0, target=target_distance,
+                    child = trace_by_segments(trace, retrace, system, R0, target=target_distance,
                                          max_harmonics=max(max_harmonics, R0))
             except ConvergenceError as exc:
                 messages.append(str(exc))
@@ -539,16 +380,18 @@ def switch_at_period_doubling(
     parent: Branch,
     point: SpecialPoint,
     *,
-    bounds: tuple[float, float] | None = None,
+    start: float | None = None,
+    stop: float | None = None,
     harmonics: int | None = None,
     max_harmonics: int = 48,
-    options: ContinuationOptions | None = None,
-    stability="product",
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
     progress=None,
     callback=None,
     compiled="auto",
     stop_plane=None,
     towards=None,
+    **deprecated,
 ) -> Branch:
     """The 2 eta-T branch born at a period-doubling point of an eta-T branch.
 
@@ -565,8 +408,15 @@ def switch_at_period_doubling(
     new branch leaves it along the null vector of the odd-harmonic block of
     the Jacobian.  The branch is followed away from the parent until it leaves
     ``bounds`` or returns to the parent (its odd harmonics vanish again, at
-    another period-doubling).
+    another period-doubling).  ``start`` and ``stop`` bound Lambda (default: the parent's range);
+    the old keywords ``bounds=(low, high)`` and ``options`` keep working for one release with a
+    DeprecationWarning.
     """
+    where = "switch_at_period_doubling"
+    bounds = take_range(where, start, stop, deprecated, required=False)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    refuse_unknown(where, deprecated)
+    stability = StabilityOptions.of(stability).method
     if point.kind != "period-doubling":
         raise ParameterError(f"point must be a period-doubling, got a {point.kind!r} point")
     eta = 2 * parent.period_multiple
@@ -704,7 +554,7 @@ def _end_on_parent(system, br: Branch, parent: Branch, birth: SpecialPoint, fns,
         return br
     mult = br.multipliers[-1]
     if stability is not None and np.all(np.isfinite(np.abs(br.multipliers))):
-        m, _ = _stability_method(system, fns, stability)(orbit.coefficients, orbit.mesh_frequency, system.theta)
+        m, _ = stability_method(system, fns, stability)(orbit.coefficients, orbit.mesh_frequency, system.theta)
         mult = np.asarray(m, dtype=complex)
     n = len(br) - 1
 
@@ -735,16 +585,17 @@ def branch_from_orbit(
     mesh_frequency: float,
     *,
     period_multiple: int,
-    bounds: tuple[float, float],
+    start: float | None = None,
+    stop: float | None = None,
     harmonics: int | None = None,
     samples: int | None = None,
-    options: ContinuationOptions | None = None,
-    stability="product",
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
     progress=None,
     callback=None,
     compiled="auto",
-    certify: bool = False,
-    certify_options=None,
+    certify: CertifyOptions | None = None,
+    **deprecated,
 ) -> Branch:
     """A branch through a given orbit, traced in both directions (closed loops detected).
 
@@ -753,9 +604,18 @@ def branch_from_orbit(
     from a numerically integrated steady state; it only starts Newton.  A closed
     loop is recognised when the branch passes through the starting orbit again,
     moving the way it started, or when its two halves stop at one point (a
-    non-smooth turning point the corrector cannot pass).  ``certify=True`` relocates its
-    special points on the exact orbit (see :func:`frequency_response`).
+    non-smooth turning point the corrector cannot pass).  ``start`` and ``stop`` are the range of
+    Lambda the branch is traced within.  ``certify=CertifyOptions()`` relocates its special points
+    on the exact orbit (see :func:`frequency_response`).  The old keywords ``bounds=(low, high)``,
+    ``options``, ``certify=True`` and ``certify_options`` keep working for one release with a
+    DeprecationWarning.
     """
+    where = "branch_from_orbit"
+    bounds = take_range(where, start, stop, deprecated)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    certify_options = take_certify(where, certify, deprecated)
+    refuse_unknown(where, deprecated)
+    certify, stability = certify_options is not None, StabilityOptions.of(stability).method
     c = coefficients.coefficients if isinstance(coefficients, PeriodicOrbit) else np.asarray(coefficients, float)
     R = harmonics or (c.shape[1] - 1) // 2
     opts = options or ContinuationOptions()
@@ -808,46 +668,55 @@ def branch_from_orbit(
     return joined if joined.end == BranchEnd.INTERRUPTED else _certified(system, joined, certify, certify_options)
 
 
+@renamed_keywords(state="initial_state")
 def branch_from_state(
     system: MechanicalSystem,
-    state,
+    initial_state,
     mesh_frequency: float,
     *,
     period_multiple: int,
-    bounds: tuple[float, float],
+    start: float | None = None,
+    stop: float | None = None,
     harmonics: int | None = None,
     transient: int = 1000,
-    options: ContinuationOptions | None = None,
-    stability="product",
+    continuation: ContinuationOptions | None = None,
+    stability: StabilityOptions | str | None = "product",
     progress=None,
     compiled="auto",
-    certify: bool = False,
-    certify_options=None,
+    certify: CertifyOptions | None = None,
+    **deprecated,
 ) -> Branch:
-    """Integrate from ``state`` at ``mesh_frequency``, then trace the branch through the steady motion.
+    """Integrate from ``initial_state`` at ``mesh_frequency``, then trace the branch through the steady motion.
 
     The steady motion must be of the requested period (checked on the Poincaré
-    section); its Fourier series starts :func:`branch_from_orbit`.
+    section); its Fourier series starts :func:`branch_from_orbit` (whose keywords these are;
+    ``initial_state`` is a state [p; p'] (the old keyword ``state`` keeps working for one release
+    with a DeprecationWarning), ``start`` and ``stop`` the range of Lambda).
 
     Raises
     ------
     ConvergenceError
         If the integration does not settle on a ``period_multiple``-T motion.
     """
+    where = "branch_from_state"
+    bounds = take_range(where, start, stop, deprecated)
+    options = take_renamed(where, deprecated, "options", "continuation", continuation)
+    certify = take_certify(where, certify, deprecated)
+    refuse_unknown(where, deprecated)
     harmonics, _ = resolve_harmonics(system, harmonics, period_multiple)
     E, span = system.excitation_period, period_multiple * system.excitation_period
     # the transient in whole excitation periods, the record in whole motion periods (two at least)
-    sim = simulate(system, mesh_frequency, initial=state, transient=E * -(-transient // E),
+    sim = simulate(system, mesh_frequency, initial=initial_state, transient=E * -(-transient // E),
                    periods=span * max(2, -(-16 // span)), period_atol=SEED_PERIOD_ATOL)
     if sim.period_multiple != period_multiple:
         found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"
         raise ConvergenceError(
-            f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(state, dtype=float))}] at mesh_frequency = "
+            f"integrating from [{', '.join(f'{x:g}' for x in np.asarray(initial_state, dtype=float))}] at mesh_frequency = "
             f"{mesh_frequency:g} settled on {found}, not {period_multiple}T; choose another start state")
     coeffs = sim.coefficients[:, : 2 * harmonics + 1]
-    br = branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, bounds=bounds,
-                           harmonics=harmonics, options=options, stability=stability, progress=progress,
-                           compiled=compiled, certify=certify, certify_options=certify_options)
+    br = branch_from_orbit(system, coeffs, mesh_frequency, period_multiple=period_multiple, start=bounds[0],
+                           stop=bounds[1], harmonics=harmonics, continuation=options, stability=stability,
+                           progress=progress, compiled=compiled, certify=certify)
     return replace(br, start_method="integration")
 
 

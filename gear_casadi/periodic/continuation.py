@@ -49,7 +49,7 @@ from .harmonic_balance import HarmonicBalanceFunctions, hb_functions, residual_n
 from .orbit import PeriodicOrbit
 from ..newton import newton_solve
 from ..lapack import lapack_routine
-from ..stability.floquet import FloquetSolver
+from .options import stability_method
 from ..stability.multipliers import BRACKET_REAL_TOLERANCE, BRANCH_POINT, BRANCH_STABILITY_MARGIN, classify_crossing, \
     is_stable, multiplier_distance, multiplier_kind, n_unstable
 from ..progress import as_meter
@@ -137,7 +137,7 @@ StabilityMethod = Callable[[np.ndarray, float, np.ndarray], tuple]
 """``(coefficients (N, 2R+1), mesh_frequency, theta) -> (multipliers, eigenvectors)``"""
 
 
-class _Problem:
+class ContinuationProblem:
     """The bordered system of one continuation run, in numpy."""
 
     def __init__(self, system: MechanicalSystem, fns: HarmonicBalanceFunctions, parameter: str,
@@ -392,8 +392,8 @@ def continue_branch(
     fns = functions or hb_functions(system, harmonics=start.harmonics,
                                     period_multiple=start.period_multiple, samples=start.samples or None)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
-    prob = _Problem(system, fns, parameter, th, start.mesh_frequency)
-    stab = _stability_method(system, fns, stability)
+    prob = ContinuationProblem(system, fns, parameter, th, start.mesh_frequency)
+    stab = stability_method(system, fns, stability)
     cvodes = _exact_multipliers(system, prob, fns) if (opts.cross_check and stab is not None) else None
 
     lam0 = start.mesh_frequency if prob.index is None else float(th[prob.index])
@@ -607,7 +607,7 @@ _RUNAWAY = 100.0
 _MAX_SAMPLE_FACTOR = 8
 
 
-def _finer(system, prob: _Problem, fns, opts, y_prev, t_prev):
+def _finer(system, prob: ContinuationProblem, fns, opts, y_prev, t_prev):
     """``((problem, functions, (y, t, norm, iterations, 0.0)), what)`` on twice the time samples, or
     ``(None, what)``: the last point re-solved there on the plane normal to its tangent.
 
@@ -620,7 +620,7 @@ def _finer(system, prob: _Problem, fns, opts, y_prev, t_prev):
         fine = hb_functions(system, harmonics=fns.harmonics, period_multiple=fns.period_multiple, samples=Q)
     except ParameterError as exc:  # e.g. the memory limit
         return None, f"Q = {Q} time samples: {exc}"
-    p2 = _Problem(system, fine, prob.parameter, prob.theta, prob.fixed_mesh_frequency)
+    p2 = ContinuationProblem(system, fine, prob.parameter, prob.theta, prob.fixed_mesh_frequency)
     y, nrm, it, ok, M = p2.correct(y_prev, t_prev, tol=opts.tol, max_iter=opts.max_iter + 4)
     if not ok:
         y, nrm, it, ok, M = p2.correct_damped(y_prev, t_prev, tol=opts.tol)
@@ -635,7 +635,7 @@ _RESCUE_STEPS = (1e-5, 1e-4, 1e-3)
 _LEAP_STEPS = (1e-3, 3e-3, 1e-2, 3e-2)
 
 
-def _rescue(prob: _Problem, opts, y_prev, t_prev, y_before):
+def _rescue(prob: ContinuationProblem, opts, y_prev, t_prev, y_before):
     """The next point after a step that failed down to ``min_step``: ``((y, t, norm, iterations,
     step), tried)``, or ``(None, tried)`` with ``tried`` saying what was attempted.
 
@@ -715,7 +715,7 @@ def _check_plane(stop_plane, size: int):
     return point, normal / length, radius
 
 
-def _correct_on_plane(prob: _Problem, plane, y_prev, y_new, opts):
+def _correct_on_plane(prob: ContinuationProblem, plane, y_prev, y_new, opts):
     """y_new corrected onto the stop plane when the step y_prev -> y_new crosses it near its point.
 
     None when the step does not cross it going the way the normal points, crosses it
@@ -732,7 +732,7 @@ def _correct_on_plane(prob: _Problem, plane, y_prev, y_new, opts):
     return y if ok else None
 
 
-def _correct_at_parameter(prob: _Problem, y_guess, value, opts):
+def _correct_at_parameter(prob: ContinuationProblem, y_guess, value, opts):
     """Natural-parameter Newton at a fixed parameter value (end points on the bounds)."""
     t = np.zeros(prob.n + 1)
     t[-1] = 1.0
@@ -884,24 +884,6 @@ def _exact_multipliers(system, prob, fns):
             sh = shoot(system, orbit.state(0.0), lam, period_multiple=fns.period_multiple, theta=th, tol=1e-8)
         return np.asarray(sh.multipliers) if sh.success else None
 
-    return method
-
-
-def _stability_method(system, fns, stability):
-    if stability is None:
-        return None
-    if callable(stability):
-        return stability
-    if stability not in ("product", "cvodes"):
-        raise ParameterError(f"stability must be 'product', 'cvodes', a callable or None, got {stability!r}")
-    solver = FloquetSolver(system, period_multiple=fns.period_multiple, harmonics=fns.harmonics, method=stability,
-                           compiled=fns.compiled)
-
-    def method(coeffs, lam, th, vectors=True):
-        return solver.multipliers(np.ascontiguousarray(coeffs, dtype=float), lam,
-                                  np.ascontiguousarray(th, dtype=float), vectors=vectors)
-
-    method.vectors = True  # takes vectors=False (multipliers only)
     return method
 
 

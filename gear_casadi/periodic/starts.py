@@ -45,6 +45,7 @@ import numpy as np
 
 from ..errors import ConvergenceError, ParameterError
 from ..model.system import MechanicalSystem
+from .options import START_CHOICES
 from .harmonic_balance import HarmonicBalanceFunctions, residual_norm
 from .orbit import PeriodicOrbit, embed_coefficients, initial_coefficients
 from ..newton import newton_solve
@@ -55,18 +56,16 @@ __all__ = [
     "IntegrationSeed",
     "NearbyContinuation",
     "Newton",
-    "START_CHOICES",
     "START_METHODS",
     "StartAttempt",
     "StartLadder",
+    "check_start_on",
     "damped_newton_solve",
     "find_orbit",
 ]
 
 #: The values of ``PeriodicOrbit.start_method`` and ``Branch.start_method`` ("" where none applies).
 START_METHODS = ("initial", "newton", "damped-newton", "continuation", "integration", "homotopy")
-#: The named choices of ``start_on`` (besides a state vector).
-START_CHOICES = ("auto", "ni", "lowest", "highest")
 
 #: Period-detection floor of an integration that seeds Newton: above the ~1e-5 jitter that impacts leave in
 #: the Poincaré samples at CVODES's default tolerances (a seed only has to be close; Newton decides).
@@ -434,7 +433,8 @@ class AmplitudeHomotopy:
 DEFAULT_LADDER = (Newton(), DampedNewton(), NearbyContinuation(), AmplitudeHomotopy(), IntegrationSeed())
 
 
-def _check_start_on(start_on, system: MechanicalSystem):
+def check_start_on(start_on, system: MechanicalSystem):
+    """``start_on`` checked against ``system``: a choice of START_CHOICES, or a state as a tuple of floats."""
     if isinstance(start_on, str):
         if start_on not in START_CHOICES:
             raise ParameterError(f"start_on must be one of {', '.join(START_CHOICES)} or a state of "
@@ -484,7 +484,7 @@ def find_orbit(
     ParameterError
         For a bad ``start_on``.
     """
-    choice = _check_start_on(start_on, system)
+    choice = check_start_on(start_on, system)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
     problem = _Problem(system, functions, float(mesh_frequency), th, tol, max_iter, options)
     rungs = tuple(DEFAULT_LADDER if ladder is None else ladder)

@@ -128,7 +128,7 @@ def plot_frequency_response(
         for i in range(len(x)):
             for p in sp_at.get(i, []):
                 if 0 < i and p.kind != "fold":
-                    xs.append(p.mesh_frequency if br.parameter == "mesh_frequency" else p.parameter)
+                    xs.append(p.mesh_frequency if br.parameter == "mesh_frequency" else p.value)
                     ys.append(_value_at(p, quantity, coordinate, y[i]))
                     st.append(None)  # a boundary: belongs to both neighbouring runs
             xs.append(x[i])
@@ -157,7 +157,7 @@ def plot_frequency_response(
                     continue
                 j = min(max(p.index, 0), len(x) - 1)
                 val = _value_at(p, quantity, coordinate, y[j])
-                xv = p.mesh_frequency if br.parameter == "mesh_frequency" else p.parameter
+                xv = p.mesh_frequency if br.parameter == "mesh_frequency" else p.value
                 m, text = _MARKERS[p.kind]
                 lab = text if text not in seen_labels else None
                 seen_labels.add(text)

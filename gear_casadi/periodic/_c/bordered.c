@@ -167,7 +167,7 @@ GC_VECTOR CASADI_SYMBOL_EXPORT int BORDERED(const casadi_int* dim, casadi_real* 
 
 /* The Newton corrector of the pseudo-arclength continuation on the bordered system
        [S(U, Lambda); t . (y - y_pred)] = 0,   y = [U; Lambda],
-   the iteration of continuation._Problem.correct step for step: the bordered matrix and
+   the iteration of continuation.ContinuationProblem.correct step for step: the bordered matrix and
    right-hand side from BORDERED plus the row t, LAPACK's dgesv and BLAS's ddot through the
    pointers scipy exports (the routines the numpy path calls), the same tests in the same order.
    out = [norm, iterations, converged, evaluations so far, solves so far] (the last two are
