@@ -22,7 +22,8 @@ from ..model.system import MechanicalSystem
 from ..ni.coexistence import coexisting_motions, random_initial_states
 from ..periodic.analysis import branch_from_orbit
 from ..periodic.continuation import ContinuationOptions
-from ..periodic.harmonic_balance import hb_functions, solve_orbit
+from ..periodic.harmonic_balance import hb_functions
+from ..periodic.orbit import solve_orbit
 from ..periodic.keywords import refuse_unknown, take_range, take_renamed
 from ..periodic.options import StabilityOptions
 from ..results import Branch
