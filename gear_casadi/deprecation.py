@@ -19,7 +19,7 @@ from typing import Callable, TypeVar
 
 from .errors import ParameterError
 
-__all__ = ["REMOVED_IN", "renamed_attribute", "renamed_keywords", "warn_renamed"]
+__all__ = ["REMOVED_IN", "moved_names", "renamed_attribute", "renamed_keywords", "warn_renamed"]
 
 #: The release that drops the names deprecated in this one.
 REMOVED_IN = "0.6"
@@ -68,3 +68,21 @@ def renamed_attribute(new: str, old: str) -> property:
 
     get.__doc__ = f"Deprecated name of :attr:`{new}` (goes in {REMOVED_IN})."
     return property(get)
+
+
+def moved_names(module: str, names: dict[str, str]):
+    """A module ``__getattr__`` that serves names which moved to other modules, with a DeprecationWarning.
+
+    ``names`` maps each old public name of ``module`` to the module that now defines it
+    (``{"solve_orbit": "gear_casadi.periodic.orbit"}``), so ``from module import name``
+    keeps working for one release.
+    """
+    import importlib
+
+    def __getattr__(name: str):
+        if name in names:
+            warn_renamed(module, f"{module}.{name}", f"{names[name]}.{name}")
+            return getattr(importlib.import_module(names[name]), name)
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+
+    return __getattr__

@@ -354,7 +354,7 @@ def _ni_motions(system: MechanicalSystem, mesh_frequency: float, hb: list[dict],
         X.extend(random_initial_states(np.column_stack([centre - 1.5 * half, centre + 1.5 * half]), n_random,
                                        seed=seed))
     res = coexisting_motions(system, mesh_frequency, np.array(X), transient=transient, record=record,
-                             max_period=max_period)
+                             max_period_multiple=max_period)
     out = []
     for m in res.motions:
         if m.kind == "diverged":
@@ -380,7 +380,7 @@ def _frequency_response_both_ways(system: MechanicalSystem, *, harmonics: int, p
         with contextlib.redirect_stderr(io.StringIO()):
             fr = frequency_response(system, start=start, stop=stop, harmonics=harmonics,
                                     period_multiple=period_multiple, switch=switch,
-                                    max_period_multiple=max_period_multiple, options=opts)
+                                    max_period_multiple=max_period_multiple, continuation=opts)
         branches.extend(fr.branches)
         main = fr.branches[0]
         if abs(main.mesh_frequency[-1] - stop) < 1e-9 and main.success:

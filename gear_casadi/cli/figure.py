@@ -104,7 +104,7 @@ def example_main(number: int, argv=None) -> int:
     ap.add_argument("--out", default=paper.DEFAULT_OUT, metavar="DIR", help=f"output directory (default {paper.DEFAULT_OUT})")
     ap.add_argument("--model", default=str(paper.BASELINE), metavar="FILE", help="model file (default: the baseline)")
     if number in paper.STUDY_FIGURES:
-        from ..studies.study import EXECUTORS
+        from ..studies.executors import EXECUTORS
 
         ap.add_argument("--executor", choices=EXECUTORS, default="process",
                         help="where the study's values run (default process)")

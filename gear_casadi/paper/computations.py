@@ -46,6 +46,7 @@ from .._equality import ValueEquality
 from ..deprecation import renamed_keywords
 from ..periodic.analysis import branch_from_orbit, frequency_response
 from ..ni.coexistence import coexisting_motions, grid_initial_states
+from ..periodic.certify import CertifyOptions
 from ..periodic.continuation import ContinuationOptions
 from ..errors import ConvergenceError, GearCasadiError, ParameterError
 from ..periodic.harmonic_balance import hb_functions
@@ -184,7 +185,8 @@ def _hb_study(ctx: FigureContext, res: Resolution) -> HBStudy:
     opts = ContinuationOptions(max_step=res.hb_max_step)
     # From 4.5 downwards: starting inside a resonance from the static guess can fail.
     fr = frequency_response(system, start=hi, stop=lo, harmonics=res.harmonics, switch=True,
-                            max_period_multiple=2, options=opts, certify=res.certify)
+                            max_period_multiple=2, continuation=opts,
+                            certify=CertifyOptions() if res.certify else None)
     branches, dropped = _distinct_branches(fr.branches)
     messages = ([] if fr.success else [fr.message]) + dropped
     R3 = 3 * res.harmonics
@@ -197,8 +199,9 @@ def _hb_study(ctx: FigureContext, res: Resolution) -> HBStudy:
         # unstable side of the fold at 2.466, which passes close to the starting orbit.
         isl_opts = ContinuationOptions(max_step=min(res.hb_max_step, 0.03))
         try:
-            br = branch_from_orbit(system, m.fourier, ISLAND_MESH_FREQUENCY, period_multiple=3, bounds=LAMBDA_RANGE,
-                                   harmonics=R3, options=isl_opts, certify=res.certify)
+            br = branch_from_orbit(system, m.fourier, ISLAND_MESH_FREQUENCY, period_multiple=3, start=LAMBDA_RANGE[0],
+                                   stop=LAMBDA_RANGE[1], harmonics=R3, continuation=isl_opts,
+                                   certify=CertifyOptions() if res.certify else None)
             branches.append(br)
         except Exception as exc:  # the island is one figure element; report and carry on
             messages.append(f"3T island: {exc}")

@@ -42,7 +42,8 @@ from ..ni.integration import simulate
 from ..periodic.continuation import ContinuationOptions
 from ..fourier import evaluate, rms_eq14
 from ..model.overrides import apply_overrides
-from ..studies.study import IslandSearch, StudyResult, run_study
+from ..studies.islands import IslandSearch
+from ..studies.study import StudyResult, run_study
 from .base import BASELINE, DEFAULT_OUT, FigureResult
 
 __all__ = [
@@ -232,7 +233,7 @@ def figure_22(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
     else:
         harmonics, opts = 12, ContinuationOptions(max_points=3000)
     result = run_study(model, parameter="load.input_torque", values=TORQUES, start=4.5, stop=1.0,
-                       harmonics=harmonics, switch=True, max_period_multiple=2, options=opts,
+                       harmonics=harmonics, switch=True, max_period_multiple=2, continuation=opts,
                        executor=executor, workers=workers, out_dir=out / "figure_22_data")
 
     fig, axes = _panels(result, (7.5, 8.5), (1.0, 4.2), period_multiples=(2,))
@@ -345,7 +346,7 @@ def figure_23(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
                            bounds=(1.0, 4.5), max_step=island_step)]
     result = run_study(model, parameter="damping_ratio", values=DAMPING_RATIOS, overrides={"backlash": BACKLASH_23},
                        start=4.5, stop=1.5, harmonics=harmonics, switch=True, max_period_multiple=2,
-                       max_rms=1.0, search=search, options=opts, executor=executor, workers=workers,
+                       max_rms=1.0, search=search, continuation=opts, executor=executor, workers=workers,
                        out_dir=out / "figure_23_data")
 
     fig, axes = _panels(result, (7.5, 9), _WINDOW_23, select=_near_second_mode_23)
@@ -435,7 +436,7 @@ def figure_24(*, fast: bool = False, out_dir=DEFAULT_OUT, model=BASELINE, execut
         opts = ContinuationOptions(max_points=3000)
     search = IslandSearch(2, (3.6,), initial_states=states, transient=transient)
     result = run_study(model, parameter="stiffness_amplitude", values=STIFFNESS_AMPLITUDES, start=4.5, stop=1.5,
-                       harmonics=harmonics, switch=True, max_period_multiple=2, search=search, options=opts,
+                       harmonics=harmonics, switch=True, max_period_multiple=2, search=search, continuation=opts,
                        executor=executor, workers=workers, out_dir=out / "figure_24_data")
 
     fig, axes = _panels(result, (7.5, 8.5), _WINDOW_24, legend_panel=1, select=_near_second_mode_24)

@@ -67,6 +67,7 @@ from ..errors import ParameterError
 from ..limits import check_hb_memory, check_period_multiple, resolve_harmonics
 from .collocation import build_graphs, sample_function
 from .evaluators import AFTEvaluator, BorderedFallback, BufferedJacobian
+from ..deprecation import moved_names
 
 __all__ = [
     "HarmonicBalanceFunctions",
@@ -212,3 +213,14 @@ def _build(acceleration: ca.Function, N: int, n_theta: int, b: int, R: int, eta:
 def residual_norm(residual: np.ndarray, scale: float) -> float:
     """The scaled norm used for every convergence test: RMS of the residual coefficients / scale."""
     return float(np.sqrt(np.mean(np.square(residual))) / scale)
+
+
+# names of the releases before this module was split, served from their new homes for one release
+__getattr__ = moved_names("gear_casadi.periodic.harmonic_balance", {
+    "PeriodicOrbit": "gear_casadi.periodic.orbit",
+    "solve_orbit": "gear_casadi.periodic.orbit",
+    "embed_coefficients": "gear_casadi.periodic.orbit",
+    "initial_coefficients": "gear_casadi.periodic.orbit",
+    "newton_solve": "gear_casadi.newton",
+    "galerkin_dm": "gear_casadi.periodic.collocation",
+})

@@ -85,7 +85,7 @@ import numpy as np
 
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
-from ..deprecation import renamed_keywords
+from ..deprecation import moved_names, renamed_keywords
 from ..limits import check_int, check_positive, check_theta
 from ..native import resolve_compiled
 from .cvodes import CVODES_METHOD, CVODES_TOL, check_cvodes_method, check_orbit_start, check_system, cvodes_monodromy, \
@@ -483,3 +483,21 @@ def floquet_multipliers(system: MechanicalSystem, coefficients, mesh_frequency: 
             entry = (funcs, FloquetSolver(system, period_multiple=eta, harmonics=R, method=method, steps=steps))
             _SOLVERS[key] = entry
     return entry[1].compute(C, mesh_frequency, theta=system.theta if theta is None else theta)
+
+
+# names of the releases before this module was split, served from their new homes for one release
+__getattr__ = moved_names("gear_casadi.stability.floquet", {
+    "CriticalMultiplier": "gear_casadi.stability.multipliers",
+    "FOLD": "gear_casadi.stability.multipliers",
+    "FloquetResult": "gear_casadi.stability.multipliers",
+    "NEIMARK_SACKER": "gear_casadi.stability.multipliers",
+    "PERIOD_DOUBLING": "gear_casadi.stability.multipliers",
+    "STABILITY_TOLERANCE": "gear_casadi.stability.multipliers",
+    "StabilityChange": "gear_casadi.stability.multipliers",
+    "critical_multiplier": "gear_casadi.stability.multipliers",
+    "crossing_distance": "gear_casadi.stability.multipliers",
+    "multiplier_distance": "gear_casadi.stability.multipliers",
+    "multiplier_kind": "gear_casadi.stability.multipliers",
+    "stability_change": "gear_casadi.stability.multipliers",
+    "period_of": "gear_casadi.stability.cvodes",
+})

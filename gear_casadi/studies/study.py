@@ -70,6 +70,7 @@ from .islands import IslandSearch
 from .store import (FORMAT, STUDY_FILE, analysis_record, is_value_directory, open_study, read_study_file,
                     read_value, save_value, write_study_file)
 from .task import StudyTask
+from ..deprecation import moved_names
 
 __all__ = ["StudyResult", "load_study", "run_study", "value_label"]
 
@@ -455,3 +456,14 @@ def run_study(
         parameter=parameter, values=tuple(values), responses=tuple(responses), overrides=fixed_plain,
         analysis=analysis, model={k: v for k, v in meta["model"].items()}, elapsed=tuple(elapsed),
         resumed=tuple(resumed), success=ok, message=message, out_dir=None if out is None else str(out))
+
+
+# names of the releases before this module was split, served from their new homes for one release
+__getattr__ = moved_names("gear_casadi.studies.study", {
+    "apply_overrides": "gear_casadi.model.overrides",
+    "CONVENIENCE_PARAMETERS": "gear_casadi.model.overrides",
+    "DIMENSIONLESS_PARAMETERS": "gear_casadi.model.overrides",
+    "StudyTask": "gear_casadi.studies.task",
+    "run_task": "gear_casadi.studies.task",
+    "search_isolated_branches": "gear_casadi.studies.islands",
+})
