@@ -183,7 +183,7 @@ def draw_bifurcation(fig, study: SweepStudy, *, marks, caption: str) -> None:
 def orbit_title(number: int, o: OrbitStudy, paper: str, model_name: str | None = None) -> str:
     """The title of an orbit figure: Lambda, the paper's motion and the one found, period, exponent, r.m.s."""
     sim, ly = o.simulation, o.lyapunov
-    found = f"{sim.period_multiple}T" if sim.period_multiple else f"no period ≤ {sim.max_period}"
+    found = f"{sim.period_multiple}T" if sim.period_multiple else f"no period ≤ {sim.max_period_multiple}"
     rms = ", ".join(f"{n} {v:.4g}" for n, v in zip(sim.state_names[: sim.n_dof], sim.rms))
     who = f" [{model_name}]" if model_name else ""
     return (f"Fig. {number}{who}: Λ = {o.mesh_frequency:g}; paper: {paper}; found: {o.kind}\n"
