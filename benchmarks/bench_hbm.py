@@ -41,7 +41,7 @@ from gear_casadi import load_model
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
 from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
-from gear_casadi.periodic.options import stability_method
+from gear_casadi.periodic.options import HarmonicBalanceOptions, stability_method
 from gear_casadi.periodic.orbit import solve_orbit
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,8 +57,8 @@ VARIANTS = (  # label, compiled, shooting cross-checks, stability
 
 def continuation_run(system, compiled=False, cross_check=True, stability="product"):
     t0 = time.perf_counter()
-    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, compiled=compiled, stability=stability,
-                            options=ContinuationOptions(cross_check=cross_check))
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonic_balance=HarmonicBalanceOptions(harmonics=12,
+                            compiled=compiled), stability=stability, continuation=ContinuationOptions(cross_check=cross_check))
     return time.perf_counter() - t0, fr.branches[0]
 
 
@@ -81,8 +81,8 @@ def cost_breakdown(system, compiled):
     opts = ContinuationOptions(cross_check=False)
 
     def run():
-        return frequency_response(system, start=4.5, stop=0.5, harmonics=12, compiled=compiled,
-                                  options=opts).branches[0]
+        return frequency_response(system, start=4.5, stop=0.5, continuation=opts,
+                                  harmonic_balance=HarmonicBalanceOptions(harmonics=12, compiled=compiled)).branches[0]
 
     run()
     fns = _hb(system, harmonics=12, period_multiple=1, compiled=compiled)

@@ -79,6 +79,7 @@ from gear_casadi.ni.sweep import mesh_frequency_grid, sweep
 from gear_casadi import fourier
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.periodic.harmonic_balance import hb_functions, residual_norm
 from gear_casadi.periodic.orbit import solve_orbit
 
@@ -162,8 +163,9 @@ def static_state(W, f, b):
 # gear_casadi: harmonic balance + continuation + Floquet
 
 def gc_branch(system, compiled, cross_check=True, stability="product"):
-    fr = frequency_response(system, start=START, stop=STOP, harmonics=HARMONICS, compiled=compiled,
-                            stability=stability, options=ContinuationOptions(cross_check=cross_check))
+    fr = frequency_response(system, start=START, stop=STOP, stability=stability,
+                            harmonic_balance=HarmonicBalanceOptions(harmonics=HARMONICS, compiled=compiled),
+                            continuation=ContinuationOptions(cross_check=cross_check))
     return fr.branches[0]
 
 

@@ -238,8 +238,9 @@ def main(argv=None) -> int:
           f"the backlash {np.round(squeeze * red.characteristic_length * 1e6, 3).tolist()} um")
 
     options = gc.ContinuationOptions(max_step=0.04 if args.fast else 0.02)
-    fr = gc.frequency_response(system, start=START, stop=STOP, harmonics=harmonics, options=options,
-                               samples=samples_for(harmonics))
+    fr = gc.frequency_response(system, start=START, stop=STOP, continuation=options,
+                               harmonic_balance=gc.HarmonicBalanceOptions(harmonics=harmonics,
+                                                                          samples=samples_for(harmonics)))
     branch = fr.branches[0]
     points, special = branch_measures(branch, measures)
     rms = np.array([p[0] for p in points])

@@ -37,6 +37,7 @@ import numpy as np
 from gear_casadi import paper as paper_api
 from gear_casadi.storage import jsonable
 from gear_casadi.periodic.analysis import frequency_response
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.ni.coexistence import coexisting_motions, grid_initial_states
 from gear_casadi.fourier import evaluate
 from gear_casadi.ni.integration import simulate
@@ -298,8 +299,8 @@ def compute(fast: bool) -> dict:
 
     # HB: the gallery's branches (1T, 2T, 3T island) and a deeper switch for 4T, 8T
     hb = paper_api.harmonic_balance_study(BASELINE, fast=fast)
-    deep = frequency_response(system, start=4.5, stop=1.5, harmonics=res.harmonics, switch=True,
-                              max_period_multiple=8, max_harmonics=48)
+    deep = frequency_response(system, start=4.5, stop=1.5, switch=True, max_period_multiple=8,
+                              harmonic_balance=HarmonicBalanceOptions(harmonics=res.harmonics, max_harmonics=48))
     b1 = hb.of_period(1)[0]
     two = hb.of_period(2)
     three = hb.of_period(3)
