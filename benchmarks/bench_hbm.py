@@ -74,7 +74,7 @@ def _best_us(fn, calls=200, repeat=15):
 
 def cost_breakdown(system, compiled):
     """Counts and unit costs (us) of the downward branch's evaluations, LU solves and monodromies."""
-    import gear_casadi.periodic.continuation as continuation
+    import gear_casadi.periodic.problem as problem
     from gear_casadi.periodic.analysis import _hb
     from gear_casadi.stability.floquet import FloquetSolver
 
@@ -87,7 +87,7 @@ def cost_breakdown(system, compiled):
     run()
     fns = _hb(system, harmonics=12, period_multiple=1, compiled=compiled)
     counts = {"evaluations": 0, "solves": 0, "monodromies": 0}
-    solve, monodromy, bordered = continuation._solve, FloquetSolver._monodromy, type(fns).bordered
+    solve, monodromy, bordered = problem.solve, FloquetSolver._monodromy, type(fns).bordered
 
     def counted_solve(M, b):
         counts["solves"] += 1
@@ -111,12 +111,12 @@ def cost_breakdown(system, compiled):
         ev.into = counted_into
         return ev
 
-    continuation._solve, FloquetSolver._monodromy, type(fns).bordered = (counted_solve, counted_monodromy,
+    problem.solve, FloquetSolver._monodromy, type(fns).bordered = (counted_solve, counted_monodromy,
                                                                          counted_bordered)
     try:
         br = run()
     finally:
-        continuation._solve, FloquetSolver._monodromy, type(fns).bordered = solve, monodromy, bordered
+        problem.solve, FloquetSolver._monodromy, type(fns).bordered = solve, monodromy, bordered
     for ev in evaluators:  # what the compiled corrector did without calling back into Python
         inside = getattr(ev, "corrector_counts", (0, 0))
         counts["evaluations"] += inside[0]

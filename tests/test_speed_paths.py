@@ -128,12 +128,12 @@ def test_the_1T_branch_is_the_same_on_every_path(system):
 def test_compiled_corrector_takes_the_steps_of_the_python_one(system):
     from gear_casadi.periodic.evaluators import AFTEvaluator
     from gear_casadi.periodic.analysis import _hb
-    from gear_casadi.periodic.continuation import _Problem
+    from gear_casadi.periodic.problem import ContinuationProblem
 
     fns = _hb(system, harmonics=12, period_multiple=1, compiled=True)
-    fast = _Problem(system, fns, "mesh_frequency", system.theta, None)
-    slow = _Problem(system, fns, "mesh_frequency", system.theta, None)
-    slow.ev.correct = lambda *a, **k: None  # the numpy iteration of _Problem.correct
+    fast = ContinuationProblem(system, fns, "mesh_frequency", system.theta, None)
+    slow = ContinuationProblem(system, fns, "mesh_frequency", system.theta, None)
+    slow.ev.correct = lambda *a, **k: None  # the numpy iteration of ContinuationProblem.correct
     assert fast.ev.correct.__func__ is AFTEvaluator.correct
     n = fns.n_unknowns
     for lam in (3.0, 1.0, 0.7):

@@ -3,7 +3,8 @@
 The public names of the layer; the modules hold the details: :mod:`.harmonic_balance` (the
 Functions of one structure), :mod:`.collocation` (their CasADi graphs), :mod:`.evaluators` (their
 numeric evaluation), :mod:`.compiled` and :mod:`.kernel` (the compiled path), :mod:`.orbit` (one
-orbit), :mod:`.starts` (the first orbit), :mod:`.continuation` (one branch), :mod:`.analysis`
+orbit), :mod:`.starts` (the first orbit), :mod:`.continuation` (one branch), :mod:`.problem` (its
+bordered system), :mod:`.special_points` (its folds and stability changes), :mod:`.analysis`
 (frequency responses, branch switching), :mod:`.branch` (the result types), :mod:`.certify`
 (special points checked by shooting), :mod:`.codim2` (curves of special points).
 """

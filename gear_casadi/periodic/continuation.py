@@ -14,13 +14,13 @@ with y = [U; lambda], which passes folds in both directions.
 Every point gets its Floquet multipliers (a pluggable stability method, by
 default the cheap product method of :mod:`gear_casadi.stability.floquet`); changes of
 stability and folds are located by regula falsi (Illinois) on the arclength to
-``|Delta Lambda| <= locate_tol`` and stored as :class:`SpecialPoint`.
+``|Delta Lambda| <= locate_tol`` and stored as :class:`SpecialPoint` (:mod:`gear_casadi.periodic.special_points`).
 
 The per-point work is arranged for speed without changing a single decision of the
 algorithm (the accepted points and special points are those of a plain Newton on
 ``HarmonicBalanceFunctions.evaluate``, to rounding): the corrector writes residual and
 Jacobian straight into one column-major bordered matrix and solves it in place with LAPACK
-(``_solve``), and with compiled functions the whole corrector is one call of their C library
+(:class:`~gear_casadi.periodic.problem.ContinuationProblem`), and with compiled functions the whole corrector is one call of their C library
 (the same iteration, evaluations and LAPACK solves; see ``evaluators.AFTEvaluator.correct``); a step that
 the drift test rejects gets no tangent; Floquet multipliers are computed without eigenvectors at
 ordinary points (those of a special point come from the solver's last monodromy); the regula
@@ -31,8 +31,6 @@ corrector, then a finer time grid) runs in numpy.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 import time
 from dataclasses import dataclass
@@ -40,18 +38,15 @@ from typing import Callable
 
 import numpy as np
 
-from ..model.system import MechanicalSystem, theta_index
+from ..model.system import MechanicalSystem
 from ..errors import ParameterError
-from .bracket import illinois_update
 from ..interrupt import guard
-from ..stability.shooting import shoot
 from .harmonic_balance import HarmonicBalanceFunctions, hb_functions, residual_norm
 from .orbit import PeriodicOrbit
-from ..newton import newton_solve
-from ..lapack import lapack_routine
 from .options import stability_method
-from ..stability.multipliers import BRACKET_REAL_TOLERANCE, BRANCH_POINT, BRANCH_STABILITY_MARGIN, classify_crossing, \
-    is_stable, multiplier_distance, multiplier_kind, n_unstable
+from .problem import ContinuationProblem
+from .special_points import call_stability, detect, exact_multipliers, merge_fold_clusters
+from ..stability.multipliers import BRANCH_STABILITY_MARGIN, is_stable
 from ..progress import as_meter
 from .._equality import ValueEquality
 from .branch import Branch, BranchEnd, SpecialPoint
@@ -137,181 +132,6 @@ StabilityMethod = Callable[[np.ndarray, float, np.ndarray], tuple]
 """``(coefficients (N, 2R+1), mesh_frequency, theta) -> (multipliers, eigenvectors)``"""
 
 
-class ContinuationProblem:
-    """The bordered system of one continuation run, in numpy."""
-
-    def __init__(self, system: MechanicalSystem, fns: HarmonicBalanceFunctions, parameter: str,
-                 theta: np.ndarray, mesh_frequency: float | None):
-        self.system = system
-        self.fns = fns
-        self.n = fns.n_unknowns
-        self.theta = np.array(theta, dtype=float)
-        self.scale = system.forcing_scale
-        if parameter == "mesh_frequency":
-            self.index = None
-        else:
-            self.index = theta_index(system, parameter)
-            if mesh_frequency is None:
-                raise ParameterError("mesh_frequency is required when continuing in a model parameter")
-        self.parameter = parameter
-        self.fixed_mesh_frequency = mesh_frequency
-        # continuation in Lambda: residual and Jacobian written straight into the bordered matrix
-        self.ev = fns.bordered() if self.index is None else None
-
-    def split(self, y):
-        u, lam = y[: self.n], float(y[self.n])
-        if self.index is None:
-            return u, lam, self.theta
-        th = self.theta.copy()
-        th[self.index] = lam
-        return u, self.fixed_mesh_frequency, th
-
-    def mesh_frequency(self, y) -> float:
-        return float(y[self.n]) if self.index is None else float(self.fixed_mesh_frequency)
-
-    def evaluate(self, y):
-        u, lam, th = self.split(y)
-        r, ju, jl = self.fns.evaluate(u, lam, th)
-        if self.index is not None:
-            e = np.zeros_like(th)
-            e[self.index] = 1.0
-            jl = np.array(self.fns.jacobian_theta(u, lam, th, e)).ravel()
-        return r, np.hstack([ju, jl[:, None]])
-
-    def tangent(self, y, t_prev, J=None):
-        """Unit tangent at y, oriented like t_prev.
-
-        ``J``: [J_U, J_lambda] at y if already known, or the bordered matrix that
-        :meth:`correct` returned (then it is overwritten).
-        """
-        n = self.n
-        if J is None:
-            _, J = self.evaluate(y)
-        if J.shape[0] == n + 1:
-            M = J
-            M[n] = t_prev
-        else:
-            M = np.vstack([J[:n], t_prev[None, :]])
-        rhs = np.zeros(n + 1)
-        rhs[-1] = 1.0
-        t = _solve(M, rhs)
-        if t is None:  # as np.linalg.solve would
-            raise np.linalg.LinAlgError("singular bordered matrix")
-        return t / math.sqrt(float(t @ t))
-
-    def correct(self, y_pred, t, *, tol, max_iter, step_tol=1e-13):
-        """Newton on the bordered system from y_pred; ``(y, norm, iterations, converged, M)``.
-
-        The iteration of :func:`~gear_casadi.newton.newton_solve` (same tests, same
-        iterates), with the Jacobian written into one preallocated column-major matrix and
-        solved in place by LAPACK.  M is the bordered matrix [J_U, J_lambda; t] at the returned
-        y (a copy, for :meth:`tangent`).
-        """
-        if self.ev is None:
-            def fun(y):
-                r, J = self.evaluate(y)
-                F = np.concatenate([r, [t @ (y - y_pred)]])
-                return F, np.vstack([J, t[None, :]]), residual_norm(r, self.scale)
-
-            return newton_solve(fun, y_pred, tol=tol, max_iter=max_iter, step_tol=step_tol)
-        ev, n, theta = self.ev, self.n, self.theta
-        M, F = ev.matrix, ev.rhs
-        native = getattr(ev, "correct", None)
-        if native is not None:
-            # the same iteration in one call of the compiled library (no Python per step)
-            got = native(y_pred, t, theta, tol=tol, max_iter=max_iter, step_tol=step_tol,
-                         norm_scale=math.sqrt(n) * self.scale)
-            if got is not None:
-                y, nrm, it, ok = got
-                return y, nrm, it, ok, (M.copy(order="F") if ok else None)
-        into = ev.into
-        norm_scale = math.sqrt(n) * self.scale
-        t_pred = float(t @ y_pred)
-
-        def evaluate(y):
-            r = into(y[:n], y[n], theta)
-            M[n] = t
-            F[n] = float(t @ y) - t_pred
-            return math.sqrt(float(r @ r)) / norm_scale
-
-        y = np.array(y_pred, dtype=float)
-        nrm = evaluate(y)
-        it = 0
-        root_n1 = math.sqrt(n + 1)
-        while nrm > tol and it < max_iter:
-            dy = _solve(M, F)  # M and F are overwritten; evaluate() fills them again
-            dd = float(dy @ dy) if dy is not None else math.nan
-            if not math.isfinite(dd):
-                return y, nrm, it, False, None
-            y = y - dy
-            dy = dy.copy()  # a view of F, which the next evaluation overwrites
-            it += 1
-            nrm_new = evaluate(y)
-            if not math.isfinite(nrm_new) or nrm_new > 1e3 * max(nrm, tol):
-                return y, nrm_new, it, False, None
-            nrm = nrm_new
-            # stagnation above the tolerance: max|dy| < step_tol (1 + max|y|); the 2-norms
-            # bound both sides (max|dy| >= |dy|/sqrt(n+1), max|y| <= |y|), so the exact test
-            # is needed only when that bound does not already rule it out
-            if nrm > tol and math.sqrt(dd) / root_n1 < step_tol * (1 + math.sqrt(float(y @ y))):
-                if np.max(np.abs(dy)) < step_tol * (1 + np.max(np.abs(y))):
-                    break
-        ok = bool(nrm <= tol)
-        return y, nrm, it, ok, (M.copy(order="F") if ok else None)
-
-    def correct_damped(self, y_pred, t, *, tol, max_iter=40):
-        """Newton on the bordered system from y_pred with a backtracking line search.
-
-        ``(y, norm, iterations, converged, M)`` as :meth:`correct`.  Where a time sample sits on a
-        backlash edge the residual is only piecewise smooth and the full Newton step can cycle
-        between two pieces without converging; halving the step until the merit
-        ``norm^2 + (t . (y - y_pred))^2`` decreases (Armijo) stops the cycling.  Always in
-        numpy, through :meth:`evaluate`: the rescue of a step that the plain corrector failed.
-        """
-        def fun(y):
-            r, J = self.evaluate(y)
-            nrm = residual_norm(r, self.scale)
-            g = float(t @ (y - y_pred))
-            return np.concatenate([r, [g]]), np.vstack([J, t[None, :]]), nrm, nrm * nrm + g * g
-
-        y = np.array(y_pred, dtype=float)
-        F, M, nrm, phi = fun(y)
-        it = 0
-        while nrm > tol and it < max_iter:
-            dy = _solve(M.copy(order="F"), F.copy())
-            if dy is None or not np.all(np.isfinite(dy)):
-                return y, nrm, it, False, None
-            it += 1
-            lam = 1.0
-            while True:
-                y_try = y - lam * dy
-                got = fun(y_try)
-                if math.isfinite(got[3]) and got[3] <= (1.0 - 1e-4 * lam) * phi:
-                    break
-                lam *= 0.5
-                if lam < 1.0 / 1024:
-                    return y, nrm, it, False, None
-            y, (F, M, nrm, phi) = y_try, got
-        ok = bool(nrm <= tol)
-        return y, nrm, it, ok, (np.asfortranarray(M) if ok else None)
-
-
-def _solve(M: np.ndarray, b: np.ndarray):
-    """x with M x = b by LU (LAPACK dgesv, in place when M is column-major); None if singular.
-
-    M and b may be overwritten.  scipy's LAPACK wrapper is used when scipy is installed (it
-    solves a column-major M without copying), else numpy's.
-    """
-    dgesv = lapack_routine("dgesv")
-    if dgesv is not None:
-        _, _, x, info = dgesv(M, b, overwrite_a=1, overwrite_b=1)
-        return x if info == 0 else None
-    try:
-        return np.linalg.solve(M, b)
-    except np.linalg.LinAlgError:
-        return None
-
-
 def continue_branch(
     system: MechanicalSystem,
     start: PeriodicOrbit,
@@ -394,7 +214,7 @@ def continue_branch(
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
     prob = ContinuationProblem(system, fns, parameter, th, start.mesh_frequency)
     stab = stability_method(system, fns, stability)
-    cvodes = _exact_multipliers(system, prob, fns) if (opts.cross_check and stab is not None) else None
+    cvodes = exact_multipliers(system, prob, fns) if (opts.cross_check and stab is not None) else None
 
     lam0 = start.mesh_frequency if prob.index is None else float(th[prob.index])
     y = np.concatenate([start.coefficients.ravel(), [lam0]])
@@ -433,7 +253,7 @@ def continue_branch(
         if stab is None:
             return None, None
         u, lam, thv = prob.split(yv)
-        return _call_stability(stab, u.reshape(N, -1), lam, thv, vectors=False)  # vectors: at special points
+        return call_stability(stab, u.reshape(N, -1), lam, thv, vectors=False)  # vectors: at special points
 
     def accept(yv, tv, res):
         m, vec = stability_at(yv)
@@ -543,7 +363,7 @@ def continue_branch(
                     break
                 accept(y_new, t_new, nrm)
                 if len(pts_y) > 1:
-                    _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
+                    detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N)
                 if callback is not None:
                     m = pts_mult[-1]
                     if callback(ContinuationPoint(len(pts_y) - 1, float(y_new[-1]), prob.mesh_frequency(y_new),
@@ -593,7 +413,7 @@ def continue_branch(
     if raised:
         message += (f" (time samples raised from Q = {samples0} at " + ", ".join(
             f"{prob.parameter} = {lam:.6g} to {q}" for lam, q in raised) + ")")
-    specials = _merge_fold_clusters(specials, arc, opts.fold_merge)
+    specials = merge_fold_clusters(specials, arc, opts.fold_merge)
     return _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials,
                         success, message, end, stability if isinstance(stability, str) else
                         ("custom" if stability is not None else "none"), elapsed)
@@ -683,22 +503,6 @@ def _stop_status(why) -> tuple[BranchEnd, str]:
     raise ParameterError(f"stop_condition: expected None, a message or an (end, message) pair, got {why!r}")
 
 
-def _merge_fold_clusters(specials, arc, distance):
-    """Replace each cluster of nearby folds by its middle one (odd count) or nothing (even)."""
-    folds = [p for p in specials if p.kind == "fold"]
-    others = [p for p in specials if p.kind != "fold"]
-    kept, cluster = [], []
-    for p in folds:
-        if cluster and arc[min(p.index, len(arc) - 1)] - arc[min(cluster[-1].index, len(arc) - 1)] > distance:
-            if len(cluster) % 2 == 1:
-                kept.append(cluster[len(cluster) // 2])
-            cluster = []
-        cluster.append(p)
-    if cluster and len(cluster) % 2 == 1:
-        kept.append(cluster[len(cluster) // 2])
-    return sorted(kept + others, key=lambda p: p.index)
-
-
 def _check_plane(stop_plane, size: int):
     """(point, unit normal, radius) of a ``stop_plane`` argument; ParameterError naming it."""
     try:
@@ -740,158 +544,6 @@ def _correct_at_parameter(prob: ContinuationProblem, y_guess, value, opts):
     y0[-1] = value
     y, nrm, it, ok, _ = prob.correct(y0, t, tol=opts.tol, max_iter=opts.max_iter + 4)
     return y if ok else None
-
-
-def _detect(prob, opts, pts_y, pts_t, pts_mult, pts_vec, stab, cvodes, specials, fns, N):
-    """Look for a fold and a stability change between the last two points; locate them."""
-    y0, y1 = pts_y[-2], pts_y[-1]
-    t0, t1 = pts_t[-2], pts_t[-1]
-    fold = t0[-1] * t1[-1] < 0
-    if fold:
-        sp = _locate(prob, opts, y0, t0, y1, lambda y, t, m: t[-1], stab, t0[-1], t1[-1],
-                     test_needs_stability=False, test_needs_tangent=True)
-        y_sp, t_sp, m_sp, vec_sp = sp
-        mu, v = _nearest(m_sp, vec_sp, 1.0)
-        specials.append(_special("fold", len(pts_y) - 1, prob, y_sp, mu, v, None, fns, N))
-    m0, m1 = pts_mult[-2], pts_mult[-1]
-    if m0 is None or m1 is None:
-        return
-    crossing = classify_crossing(m0, m1)
-    if crossing is None:
-        return
-    kind, mu_cross = crossing
-    if kind == BRANCH_POINT and fold:
-        return  # the +1 crossing is the fold already recorded
-    rank = max(n_unstable(m0), n_unstable(m1)) - 1
-
-    def test(y, t, m):
-        # the rank-th largest modulus minus one: continuous along the branch, and its
-        # sign changes exactly where the count of unstable multipliers does (also
-        # where a real pair turns complex inside the bracket)
-        return float(np.sort(np.abs(np.asarray(m)))[::-1][rank]) - 1.0
-
-    y_sp, t_sp, m_sp, vec_sp = _locate(prob, opts, y0, t0, y1, test, stab, test(y0, t0, m0), test(y1, t1, m1))
-    mu, v = _nearest(m_sp, vec_sp, mu_cross)
-    if abs(abs(mu) - 1.0) < 0.05:  # the located multiplier, with the tolerance of classify_crossing
-        kind = multiplier_kind(mu, real_tol=BRACKET_REAL_TOLERANCE, plus_one=BRANCH_POINT)
-    check = None
-    if cvodes is not None and m_sp is not None:
-        mc = cvodes(y_sp)
-        check = float(multiplier_distance(m_sp, mc)) if mc is not None else float("inf")
-    specials.append(_special(kind, len(pts_y) - 1, prob, y_sp, mu, v, check, fns, N))
-
-
-def _nearest(m, vec, target):
-    if m is None:
-        return complex("nan"), None
-    j = int(np.argmin(np.abs(np.asarray(m) - target)))
-    return complex(m[j]), (None if vec is None else np.asarray(vec)[:, j])
-
-
-def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=True, test_needs_tangent=False):
-    """Locate the sign change of a continuous ``test(y, t, m)`` between two accepted points.
-
-    Regula falsi with the Illinois modification in the arclength along the
-    previous tangent (superlinear, and it keeps a bracket), falling back to
-    bisection where the corrector fails; ``f0`` and ``f1`` are the test's values
-    at the two points.  Stops when the bracket is narrower than ``locate_tol``
-    in the parameter.  Returns ``(y, t, multipliers, eigenvectors)`` at the last
-    point evaluated (inside the final bracket); multipliers are computed at every
-    step only when the test needs them, otherwise once at the end.  The tangent is
-    computed only for a test that needs it (otherwise the returned one is t0).
-    """
-    N = prob.system.n_dof
-
-    def multipliers(y, vectors=True):
-        if stab is None:
-            return None, None
-        u, lam, th = prob.split(y)
-        return _call_stability(stab, u.reshape(N, -1), lam, th, vectors)
-
-    def at(s):
-        y, nrm, it, ok, J = prob.correct(y0 + s * t0, t0, tol=opts.tol, max_iter=opts.max_iter + 4)
-        if not ok:
-            return None
-        m, vec = multipliers(y, vectors=False) if test_needs_stability else (None, None)
-        return y, (prob.tangent(y, t0, J) if test_needs_tangent else t0), m, vec
-
-    a, b = 0.0, float(t0 @ (y1 - y0))
-    fa, fb = float(f0), float(f1)
-    lam_a, lam_b = y0[-1], y1[-1]
-    best, side = None, 0
-    for _ in range(40):
-        if best is not None and abs(lam_a - lam_b) <= opts.locate_tol:
-            break
-        s = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if not (min(a, b) < s < max(a, b)):
-            s = 0.5 * (a + b)
-        r = at(s)
-        if r is None:
-            s = 0.5 * (a + b)
-            r = at(s)
-            if r is None:
-                break
-        best = r
-        fs = float(test(r[0], r[1], r[2]))
-        if fs == 0.0:
-            break
-        a, fa, b, fb, side = illinois_update(a, fa, b, fb, s, fs, side)
-        if side == -1:
-            lam_b = r[0][-1]
-        else:
-            lam_a = r[0][-1]
-        if abs(b - a) < 1e-12:
-            break
-    if best is None:
-        best = at(b) or (y1, t0, None, None)
-    if not test_needs_stability or best[2] is None or best[3] is None:
-        # the eigenvectors at the located point (the same monodromy: the solver keeps the last one)
-        best = (best[0], best[1]) + tuple(multipliers(best[0]))
-    return best
-
-
-def _special(kind, index, prob, y, mu, vec, check, fns, N):
-    u, lam, th = prob.split(y)
-    coeffs = u.reshape(N, -1)
-    orbit = PeriodicOrbit(lam, fns.period_multiple, fns.excitation_period, coeffs, 0.0, 0, True, "", fns.samples)
-    return SpecialPoint(
-        kind=kind, index=index, value=float(y[-1]), mesh_frequency=float(lam),
-        coefficients=coeffs, state=orbit.state(0.0), multiplier=complex(mu),
-        eigenvector=None if vec is None else np.asarray(vec), cross_check=check,
-        period_multiple=fns.period_multiple,
-    )
-
-
-def _exact_multipliers(system, prob, fns):
-    """Multipliers of the exact periodic orbit near a harmonic-balance point, for cross-checks.
-
-    Shooting (Newton on the CVODES flow map, from x(0) of the series) removes the
-    truncation error of the series; the multipliers then come from the CVODES
-    monodromy of the exact orbit.  An unstable orbit integrated straight from the
-    series' x(0) would drift away from it over a long period, so the monodromy is
-    not taken along that drifting trajectory.  Returns None when shooting fails.
-    """
-    N = system.n_dof
-
-    def method(y):
-        u, lam, th = prob.split(y)
-        orbit = PeriodicOrbit(lam, fns.period_multiple, fns.excitation_period, u.reshape(N, -1), 0.0, 0, True, "")
-        # 1e-8 sits above the flow map's own noise on long periods; the multipliers
-        # of an orbit closed to 1e-8 are far more accurate than the difference checked
-        # a failing CVODES run makes CasADi dump the integrator's inputs on stderr; the
-        # failure is already reported as an infinite check, so that dump is held back
-        with contextlib.redirect_stderr(io.StringIO()):
-            sh = shoot(system, orbit.state(0.0), lam, period_multiple=fns.period_multiple, theta=th, tol=1e-8)
-        return np.asarray(sh.multipliers) if sh.success else None
-
-    return method
-
-
-def _call_stability(stab, coeffs, lam, th, vectors):
-    """(multipliers, eigenvectors or None) from a stability method (a user's callable takes three arguments)."""
-    if getattr(stab, "vectors", False):
-        return stab(coeffs, lam, th, vectors=vectors)
-    return stab(coeffs, lam, th)
 
 
 def _make_branch(system, fns, prob, pts_y, pts_res, pts_mult, arc, specials, success, message, end, method,

@@ -265,7 +265,7 @@ class AFTEvaluator:
                 norm_scale: float):
         """Newton on [S(U, Lambda); t . (y - y_pred)] = 0 from y_pred, in one call of the C corrector.
 
-        The iteration of ``continuation.ContinuationProblem.correct`` (same solves, same tests); returns
+        The iteration of ``problem.ContinuationProblem.correct`` (same solves, same tests); returns
         ``(y, norm, iterations, converged)`` with ``matrix`` holding [J_U, J_Lambda; t] at y, or
         None when this evaluator has no corrector (no compiled library or no scipy):
         :meth:`gear_casadi.periodic.kernel.KernelBinding.correct`.

@@ -40,7 +40,7 @@ model at the 128 samples.  With compiled functions
 kernel around the generated model (``periodic/_c/bordered.c``, :mod:`gear_casadi.periodic.kernel`:
 the products as vectorised loops, the Galerkin gathers by one block pattern): 15-18 us instead of
 35-45 us at R = 12, and the continuation's whole Newton corrector (``AFTEvaluator.correct``: evaluations, LAPACK
-solves through scipy's exported dgesv, the tests of ``continuation.ContinuationProblem.correct``) is one
+solves through scipy's exported dgesv, the tests of ``problem.ContinuationProblem.correct``) is one
 call of the same library.
 
 Samples: Q must exceed 2R for the DFT to invert; the dead zone makes g(p) a

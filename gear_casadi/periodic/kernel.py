@@ -8,7 +8,7 @@ dS/dLambda samples (Z^T A^T), the spectral sums W d of the varying Jacobian entr
 Galerkin gathers into the bordered matrix -- the loops of the numpy evaluation
 (:class:`~gear_casadi.periodic.evaluators.AFTEvaluator`), on the same plan (index arrays and
 constant matrices), without a Python call per step -- and the Newton corrector of the
-continuation around it (the iteration of ``continuation.ContinuationProblem.correct``, LAPACK's dgesv and
+continuation around it (the iteration of ``problem.ContinuationProblem.correct``, LAPACK's dgesv and
 BLAS's ddot called through the pointers scipy exports, :func:`lapack_pointers`).
 :class:`KernelBinding` hands one evaluator's buffers and plan to both.
 """
@@ -192,7 +192,7 @@ class KernelBinding:
                 norm_scale: float):
         """Newton on [S(U, Lambda); t . (y - y_pred)] = 0 from y_pred, in one call of the C corrector.
 
-        The iteration of ``continuation.ContinuationProblem.correct`` (same solves, same tests); returns
+        The iteration of ``problem.ContinuationProblem.correct`` (same solves, same tests); returns
         ``(y, norm, iterations, converged)`` with the evaluator's ``matrix`` holding [J_U, J_Lambda; t]
         at y.  Needs :attr:`has_corrector`.
         """

@@ -45,7 +45,8 @@ from typing import Callable
 import numpy as np
 
 from .branch import Branch, BranchEnd
-from .continuation import ContinuationOptions, ContinuationProblem, continue_branch
+from .continuation import ContinuationOptions, continue_branch
+from .problem import ContinuationProblem
 from .orbit import PeriodicOrbit, embed_coefficients
 
 #: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance to cut
