@@ -193,7 +193,7 @@ def coexisting_motions(
         if not np.all(np.isfinite(samples)):
             runs.append((0, float("nan"), samples))
         else:
-            det = detect_period_multiple(samples, max_period=max_period_multiple, rtol=period_rtol, atol=period_atol)
+            det = detect_period_multiple(samples, max_period_multiple=max_period_multiple, rtol=period_rtol, atol=period_atol)
             runs.append((int(det.period_multiple or 0), float(np.mean(run.log_growth[-record:]) / P), samples))
         meter.update((k + 1) / len(X0), f"Lambda = {lam:g}: initial state {k + 1} of {len(X0)}")
 

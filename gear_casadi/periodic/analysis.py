@@ -203,14 +203,14 @@ def frequency_response(
     def first_orbit(fns):
         tol = (options or ContinuationOptions()).tol
         if initial is not None:
-            return solve_orbit(system, start, initial=initial, functions=fns, tol=tol)
+            return solve_orbit(system, start, initial_coefficients=initial, functions=fns, tol=tol)
         if "orbit" in found:
             # another R: plain Newton from the static configuration again when that served (as it always
             # did), otherwise from the orbit the ladder found
             if found["orbit"].start_method == "newton":
                 o = solve_orbit(system, start, functions=fns, tol=tol)
             else:
-                o = solve_orbit(system, start, initial=found["orbit"], functions=fns, tol=tol)
+                o = solve_orbit(system, start, initial_coefficients=found["orbit"], functions=fns, tol=tol)
             if o.success:
                 return replace(o, start_method=found["orbit"].start_method)
         o = find_orbit(system, start, functions=fns, tol=tol, start_on=start_on, options=options)
@@ -222,7 +222,7 @@ def frequency_response(
         if seed is None:
             first = first_orbit(fns)
         else:
-            first = solve_orbit(system, start, initial=seed, functions=fns, tol=(options or ContinuationOptions()).tol)
+            first = solve_orbit(system, start, initial_coefficients=seed, functions=fns, tol=(options or ContinuationOptions()).tol)
         if not first.success:
             if seed is not None:
                 return None
@@ -429,7 +429,7 @@ def switch_at_period_doubling(
     fns = _hb(system, harmonics=R, period_multiple=eta, compiled=compiled)
     lam = point.mesh_frequency
     c2 = embed_coefficients(point.coefficients, R, factor=2)
-    sym = solve_orbit(system, lam, initial=c2, functions=fns, tol=opts.tol)
+    sym = solve_orbit(system, lam, initial_coefficients=c2, functions=fns, tol=opts.tol)
     if not sym.success:
         raise ConvergenceError(f"the {eta}T representation of the orbit at mesh_frequency = {lam:.6g} "
                                f"did not converge: {sym.message}")
@@ -548,7 +548,7 @@ def _end_on_parent(system, br: Branch, parent: Branch, birth: SpecialPoint, fns,
     pd = min(others, key=lambda p: abs(p.mesh_frequency - end))
     if abs(pd.mesh_frequency - end) > 0.25:
         return br
-    orbit = solve_orbit(system, pd.mesh_frequency, initial=embed_coefficients(pd.coefficients, fns.harmonics, 2),
+    orbit = solve_orbit(system, pd.mesh_frequency, initial_coefficients=embed_coefficients(pd.coefficients, fns.harmonics, 2),
                         functions=fns)
     if not orbit.success:
         return br
@@ -620,7 +620,7 @@ def branch_from_orbit(
     R = harmonics or (c.shape[1] - 1) // 2
     opts = options or ContinuationOptions()
     fns = _hb(system, harmonics=R, period_multiple=period_multiple, samples=samples, compiled=compiled)
-    orbit = solve_orbit(system, mesh_frequency, initial=c, functions=fns, tol=opts.tol)
+    orbit = solve_orbit(system, mesh_frequency, initial_coefficients=c, functions=fns, tol=opts.tol)
     if not orbit.success:
         raise ConvergenceError(f"no {period_multiple}T orbit near the given one at mesh_frequency = "
                                f"{mesh_frequency:g}: {orbit.message}")
@@ -706,7 +706,7 @@ def branch_from_state(
     harmonics, _ = resolve_harmonics(system, harmonics, period_multiple)
     E, span = system.excitation_period, period_multiple * system.excitation_period
     # the transient in whole excitation periods, the record in whole motion periods (two at least)
-    sim = simulate(system, mesh_frequency, initial=initial_state, transient=E * -(-transient // E),
+    sim = simulate(system, mesh_frequency, initial_state=initial_state, transient=E * -(-transient // E),
                    periods=span * max(2, -(-16 // span)), period_atol=SEED_PERIOD_ATOL)
     if sim.period_multiple != period_multiple:
         found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"

@@ -288,8 +288,8 @@ class IntegrationSeed:
         eta, E = problem.functions.period_multiple, s.excitation_period
         transient = max(E, (self.transient // E) * E)
         periods = E * max(16 // E + (16 % E > 0), 2 * eta)
-        return simulate(s, problem.mesh_frequency, initial=None if self.state is None else list(self.state),
-                        transient=transient, periods=periods, max_period=max(64, 2 * eta),
+        return simulate(s, problem.mesh_frequency, initial_state=None if self.state is None else list(self.state),
+                        transient=transient, periods=periods, max_period_multiple=max(64, 2 * eta),
                         period_atol=self.period_atol)
 
     def __call__(self, problem: _Problem, sim=None) -> StartAttempt:

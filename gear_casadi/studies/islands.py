@@ -224,7 +224,7 @@ def search_isolated_branches(
             same = [b for b in (*known, *found) if b.period_multiple == eta]
             if _on_branch(motion.fourier, lam, same):
                 continue
-            orbit = solve_orbit(system, lam, initial=motion.fourier, functions=fns, tol=opts.tol)
+            orbit = solve_orbit(system, lam, initial_coefficients=motion.fourier, functions=fns, tol=opts.tol)
             if not orbit.success:
                 notes.append(f"{eta}T orbit found by integration at mesh_frequency = {lam:g} did not converge "
                              f"with R = {R}: {orbit.message}")
