@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..model.rotations import natural_modes
-from ..model.topology import fraction_text
+from ..model.kinematics import fraction_text
 from ._common import add_model_argument, print_json, read_model
 
 

@@ -32,8 +32,9 @@ from .parameters import SystemParameters
 from .reduction import Reduction, reduce_dimensional
 from .system import MechanicalSystem, build_system, two_mesh_system
 from .planetary import MEMBER_KEYS, MESH_SUBKEYS
+from .kinematics import TopologyReduction, reduce_topology
 from .topology import KEYS as TOPOLOGY_KEYS
-from .topology import TopologyReduction, is_topology_document, reduce_topology
+from .topology import is_topology_document
 from .validation import Key, Validator, check_reduced, did_you_mean, is_number, plain, show
 
 #: Model files are a few kB; a larger one is a mistake (or hostile), refused before reading.

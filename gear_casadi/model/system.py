@@ -19,7 +19,7 @@ maps names to slices of it.
 
 which every model form reduces to: the paper's two-mesh train of Eq. (5a)-(6d)
 (W = omega_ij^2, D = 2 zeta_ij omega_ij; :func:`two_mesh_system`) and any train
-declared as a topology (:mod:`gear_casadi.model.topology`).  No equation is typed
+declared as a topology (:mod:`gear_casadi.model.topology`, :mod:`gear_casadi.model.kinematics`).  No equation is typed
 in per topology.
 """
 
