@@ -18,7 +18,7 @@ import numpy as np
 from ..stability.multipliers import BRACKET_REAL_TOLERANCE, BRANCH_POINT, classify_crossing, multiplier_distance, \
     multiplier_kind, n_unstable
 from ..stability.shooting import shoot
-from .bracket import illinois_update
+from .bracket import falsi_point, illinois_update, try_point
 from .branch import SpecialPoint
 from .orbit import PeriodicOrbit
 
@@ -112,15 +112,9 @@ def _locate(prob, opts, y0, t0, y1, test, stab, f0, f1, *, test_needs_stability=
     for _ in range(40):
         if best is not None and abs(lam_a - lam_b) <= opts.locate_tol:
             break
-        s = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
-        if not (min(a, b) < s < max(a, b)):
-            s = 0.5 * (a + b)
-        r = at(s)
+        s, r = try_point(at, falsi_point(a, fa, b, fb), a, b)
         if r is None:
-            s = 0.5 * (a + b)
-            r = at(s)
-            if r is None:
-                break
+            break
         best = r
         fs = float(test(r[0], r[1], r[2]))
         if fs == 0.0:

@@ -21,7 +21,7 @@ from ...deprecation import renamed_keywords
 from ...errors import ConvergenceError, ParameterError
 from ...progress import as_meter
 from ...stability.floquet import FloquetSolver
-from ..bracket import illinois_update
+from ..bracket import falsi_point, illinois_update, try_point
 from ..harmonic_balance import hb_functions
 from ..orbit import embed_coefficients, solve_orbit
 from .augmented import AugmentedSystem
@@ -486,15 +486,9 @@ class _Tracker:
             for _ in range(60):
                 if abs(b - a) <= opts.locate_tol:
                     break
-                s = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
-                if not (min(a, b) < s < max(a, b)):
-                    s = 0.5 * (a + b)
-                r = at(s)
+                s, r = try_point(at, falsi_point(a, fa, b, fb), a, b)
                 if r is None:
-                    s = 0.5 * (a + b)
-                    r = at(s)
-                    if r is None:
-                        break
+                    break
                 best = r
                 fs = f_at(*r)
                 if fs == 0.0:
