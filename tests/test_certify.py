@@ -29,6 +29,7 @@ from gear_casadi.errors import ParameterError
 from gear_casadi.periodic.analysis import FrequencyResponse, frequency_response
 from gear_casadi.periodic.certify import (CertifyOptions, branch_distance, certify_special_point,
                                           certify_special_points)
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.results import load_branch, save_branches
 from gear_casadi.stability.floquet import monodromy_from_state
 from gear_casadi.stability.shooting import flow_jacobian, orbit_distance, shoot
@@ -44,7 +45,7 @@ def system():
 @pytest.fixture(scope="module")
 def one_t(system):
     """The baseline's 1T branch at R = 12, its special points certified."""
-    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, certify=True)
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, certify=CertifyOptions())
     assert fr.success, fr.message
     return fr.branches[0]
 
@@ -209,7 +210,7 @@ def test_every_1T_special_point_is_certified_by_shooting(one_t):
         assert p.certified and p.certification == "shooting", p.certification_message
         assert p.certified_kind == p.kind
         assert p.distance == pytest.approx(abs(p.mesh_frequency - p.certified_mesh_frequency), abs=1e-15)
-        assert p.certified_parameter == p.certified_mesh_frequency
+        assert p.certified_value == p.certified_mesh_frequency
         target = 1.0 if p.kind == "fold" else -1.0
         assert abs(p.exact_multiplier - target) < 1e-4, (p.kind, p.mesh_frequency, p.exact_multiplier)
         assert np.max(np.abs(np.asarray(p.exact_state) - p.state)) < 0.05  # the same orbit as the HB one
@@ -327,7 +328,7 @@ def test_a_branch_in_a_model_parameter_is_certified_in_that_parameter(system):
         mu = np.asarray(monodromy_from_state(system, sh.x0, 3.7, 1, theta=th, tol=1e-12).multipliers)
         return abs(mu[np.argmin(np.abs(mu + 1))]) - 1
 
-    lo, hi = pd.parameter - 5e-3, pd.parameter + 5e-3
+    lo, hi = pd.value - 5e-3, pd.value + 5e-3
     flo = f(lo)
     assert np.sign(flo) != np.sign(f(hi))
     while hi - lo > 1e-9:
@@ -336,13 +337,14 @@ def test_a_branch_in_a_model_parameter_is_certified_in_that_parameter(system):
             lo = mid
         else:
             hi = mid
-    assert abs(pd.certified_parameter - 0.5 * (lo + hi)) < 1e-6
-    assert pd.distance == pytest.approx(abs(pd.parameter - pd.certified_parameter))
+    assert abs(pd.certified_value - 0.5 * (lo + hi)) < 1e-6
+    assert pd.distance == pytest.approx(abs(pd.value - pd.certified_value))
 
 
 def test_adaptive_harmonics_reach_the_requested_distance(system):
     target = 5e-5
-    fr = frequency_response(system, start=0.7, stop=0.95, harmonics="auto", target_distance=target)
+    fr = frequency_response(system, start=0.7, stop=0.95, harmonics="auto",
+                            harmonic_balance=HarmonicBalanceOptions(target_distance=target))
     br = fr.branches[0]
     acc = br.accuracy
     assert acc["reached"] and acc["distance"] <= target and acc["target"] == target
@@ -361,7 +363,8 @@ def test_adaptive_harmonics_reach_the_requested_distance(system):
     with pytest.raises(ParameterError, match="harmonics"):
         frequency_response(system, start=0.7, stop=0.95, harmonics="many")
     with pytest.raises(ParameterError, match="target_distance"):
-        frequency_response(system, start=0.7, stop=0.95, harmonics="auto", target_distance=-1)
+        frequency_response(system, start=0.7, stop=0.95, harmonics="auto",
+                           harmonic_balance=HarmonicBalanceOptions(target_distance=-1))
 
 
 def run_cli(capsys, *args):
@@ -412,7 +415,7 @@ def test_hbm_harmonics_auto(capsys):
 def baseline_response(system):
     """1T from 0.5 to 4.5 at R = 12 with the 2T and 4T branches born at its period-doublings, certified."""
     return frequency_response(system, start=0.5, stop=4.5, harmonics=12, switch=True, max_period_multiple=4,
-                              certify=True)
+                              certify=CertifyOptions())
 
 
 @pytest.mark.slow

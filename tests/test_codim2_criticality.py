@@ -56,11 +56,11 @@ def tongue():
 def integrate(system, fns, point, lam, *, initial=None):
     """CVODES from the 1T orbit at lam (solved from the flip's), slightly perturbed, or from ``initial``."""
     if initial is None:
-        o = solve_orbit(system, lam, initial=point.coefficients, functions=fns)
+        o = solve_orbit(system, lam, initial_coefficients=point.coefficients, functions=fns)
         assert o.success
         initial = o.state(0.0)
         initial[:system.n_dof] += 1e-3 * np.max(np.abs(initial[:system.n_dof]))
-    return simulate(system, lam, periods=64, transient=4000, initial=initial)
+    return simulate(system, lam, periods=64, transient=4000, initial_state=initial)
 
 
 def hb_amplitudes_at(branch, lam):
@@ -79,7 +79,7 @@ def test_supercritical_flip_gives_a_stable_2T_growing_from_the_flip(tongue):
     system, main, _, high, fns = tongue
     crit = codim2.period_doubling_criticality(system, high.coefficients, high.mesh_frequency, fns=fns)
     assert crit["criticality"] == "supercritical" and crit["unstable_side"] == -1 and crit["stable_2T"]
-    branch = switch_at_period_doubling(system, main, high, bounds=(3.0, 4.5))
+    branch = switch_at_period_doubling(system, main, high, start=3.0, stop=4.5)
     amps = []
     for d in DISTANCES:
         outside = integrate(system, fns, high, high.mesh_frequency + d)
@@ -108,7 +108,7 @@ def test_subcritical_flip_jumps_to_a_distant_2T_with_hysteresis(tongue):
     system, main, low, _, fns = tongue
     crit = codim2.period_doubling_criticality(system, low.coefficients, low.mesh_frequency, fns=fns)
     assert crit["criticality"] == "subcritical" and crit["unstable_side"] == +1 and crit["stable_2T"] is False
-    branch = switch_at_period_doubling(system, main, low, bounds=(3.0, 4.5))
+    branch = switch_at_period_doubling(system, main, low, start=3.0, stop=4.5)
     # the 2T branch born here lies on the stable side of the 1T (below the flip) and is unstable
     assert branch.mesh_frequency.max() <= low.mesh_frequency + 1e-6
     near = [a for d in (0.005, 0.02) for a in hb_amplitudes_at(branch, low.mesh_frequency - d)]

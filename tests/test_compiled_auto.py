@@ -10,6 +10,7 @@ from gear_casadi.errors import CompilerFallbackWarning, ParameterError
 from gear_casadi.native import CompilerError, compiled_or_vm, find_compiler, resolve_compiled
 from gear_casadi.periodic.analysis import _hb
 from gear_casadi.periodic.continuation import ContinuationOptions
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.stability.floquet import FloquetSolver
 
 needs_gcc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler on PATH")
@@ -69,7 +70,7 @@ def test_auto_without_a_compiler_builds_vm_functions(system, no_compiler):
 
 def _branch(system, **kw):
     opts = ContinuationOptions(cross_check=False)
-    return gc.frequency_response(system, start=4.2, stop=3.6, harmonics=6, options=opts, **kw).branches[0]
+    return gc.frequency_response(system, start=4.2, stop=3.6, harmonics=6, continuation=opts, **kw).branches[0]
 
 
 def _same(a, b):
@@ -82,18 +83,19 @@ def _same(a, b):
 
 @needs_gcc
 def test_the_default_branch_is_the_compiled_one(system):
-    _same(_branch(system), _branch(system, compiled=True))
+    _same(_branch(system), _branch(system, harmonic_balance=HarmonicBalanceOptions(compiled=True)))
 
 
 def test_the_default_branch_without_a_compiler_is_the_vm_one(system, monkeypatch):
-    vm = _branch(system, compiled=False)
+    vm = _branch(system, harmonic_balance=HarmonicBalanceOptions(compiled=False))
     monkeypatch.setattr(native, "find_compiler", lambda compiler=None: None)
     _same(_branch(system), vm)
 
 
 def test_frequency_response_refuses_a_bad_compiled(system):
     with pytest.raises(ParameterError, match="compiled"):
-        gc.frequency_response(system, start=4.2, stop=3.6, harmonics=6, compiled="yes")
+        gc.frequency_response(system, start=4.2, stop=3.6, harmonics=6,
+                              harmonic_balance=HarmonicBalanceOptions(compiled="yes"))
 
 
 @pytest.mark.parametrize("argv, expected", [([], "auto"), (["--vm"], False), (["--compiled"], True)])

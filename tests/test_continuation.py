@@ -11,6 +11,7 @@ from gear_casadi.cli import main
 from gear_casadi.periodic.continuation import ContinuationOptions, continue_branch
 from gear_casadi.errors import ParameterError
 from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.ni.integration import simulate
 from gear_casadi.model.modelfile import load_model
@@ -70,7 +71,7 @@ def test_period_doublings_of_the_1t_branch_near_2_omega_n2(upper_1t):
 
 def test_switch_at_period_doubling_gives_a_2t_orbit_that_integration_confirms(system, upper_1t):
     pd = max(upper_1t.period_doublings(), key=lambda p: p.mesh_frequency)
-    two = switch_at_period_doubling(system, upper_1t, pd, bounds=(3.6, 4.5))
+    two = switch_at_period_doubling(system, upper_1t, pd, start=3.6, stop=4.5)
     assert two.period_multiple == 2
     assert two.harmonics == 2 * upper_1t.harmonics
     assert len(two) > 3
@@ -79,7 +80,7 @@ def test_switch_at_period_doubling_gives_a_2t_orbit_that_integration_confirms(sy
     k = int(np.argmin(np.abs(lam - 3.8) + 10 * (~two.stable)))
     assert two.stable[k] and abs(lam[k] - 3.8) < 0.1
     orbit = two.orbit(k)
-    sim = simulate(system, lam[k], initial=orbit.state(0.0), transient=40, periods=16)
+    sim = simulate(system, lam[k], initial_state=orbit.state(0.0), transient=40, periods=16)
     assert sim.period_multiple == 2
     np.testing.assert_allclose(sim.rms, orbit.rms, rtol=0.01)  # Eq. (14a) from HB and NI within 1 %
     np.testing.assert_allclose(sim.mean, orbit.mean, rtol=1e-3)
@@ -88,7 +89,7 @@ def test_switch_at_period_doubling_gives_a_2t_orbit_that_integration_confirms(sy
 @pytest.mark.parametrize("lam", [3.0, 4.2])
 def test_rms_of_stable_1t_points_agrees_with_integration(system, lam):
     orbit = solve_orbit(system, lam, harmonics=12)
-    sim = simulate(system, lam, initial=orbit.state(0.0), transient=40, periods=8)
+    sim = simulate(system, lam, initial_state=orbit.state(0.0), transient=40, periods=8)
     assert sim.period_multiple == 1
     np.testing.assert_allclose(sim.rms, orbit.rms, rtol=0.01)
 
@@ -132,7 +133,7 @@ def test_branch_from_integrated_orbit(system):
     sim = simulate(system, 3.8, transient=400, periods=8)
     assert sim.period_multiple == 2
     br = branch_from_orbit(system, sim.coefficients[:, : 2 * 16 + 1], 3.8, period_multiple=2,
-                           bounds=(3.6, 4.0), options=ContinuationOptions(step=0.02))
+                           start=3.6, stop=4.0, continuation=ContinuationOptions(step=0.02))
     assert br.period_multiple == 2 and len(br) > 5
     assert br.mesh_frequency.min() < 3.61 or br.mesh_frequency.max() > 3.99
 
@@ -179,8 +180,10 @@ def test_compiled_equations_trace_the_same_branch(system, tmp_path, monkeypatch)
     if shutil.which("gcc") is None:
         pytest.skip("gcc not available")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
-    vm = frequency_response(system, start=4.2, stop=3.6, harmonics=6, compiled=False).branches[0]
-    c = frequency_response(system, start=4.2, stop=3.6, harmonics=6, compiled=True).branches[0]
+    vm = frequency_response(system, start=4.2, stop=3.6, harmonics=6,
+                            harmonic_balance=HarmonicBalanceOptions(compiled=False)).branches[0]
+    c = frequency_response(system, start=4.2, stop=3.6, harmonics=6,
+                           harmonic_balance=HarmonicBalanceOptions(compiled=True)).branches[0]
     assert len(c) == len(vm)
     np.testing.assert_allclose(c.coefficients, vm.coefficients, atol=1e-10)
     assert [p.kind for p in c.special_points] == [p.kind for p in vm.special_points]

@@ -90,7 +90,7 @@ def test_the_reducer_at_its_default_count_matches_integration():
     ni = simulate(system, 0.6, transient=62 * 20, periods=62 * 2, rtol=1e-10, atol=1e-12)
     assert ni.success and ni.period_multiple == 1
     R = default_harmonics(system)
-    seeded = solve_orbit(system, 0.6, initial=ni.coefficients[:, : 2 * R + 1])
+    seeded = solve_orbit(system, 0.6, initial_coefficients=ni.coefficients[:, : 2 * R + 1])
     assert seeded.success and seeded.harmonics == R == 248
     np.testing.assert_allclose(seeded.rms, ni.rms, atol=1e-3)
     static = solve_orbit(system, 0.6, functions=hb_functions(system, harmonics=R))

@@ -330,7 +330,7 @@ def test_hb_orbit_methods_agree_to_truncation_error(baseline, contact_loss_orbit
     gaps = {}
     for R in (6, 24):
         C0 = orbit_coefficients(baseline, contact_loss_orbit.x0, lam, eta, R)
-        orb = solve_orbit(baseline, lam, harmonics=R, period_multiple=eta, initial=C0)
+        orb = solve_orbit(baseline, lam, harmonics=R, period_multiple=eta, initial_coefficients=C0)
         assert orb.success
         prod = floquet_multipliers(baseline, orb.coefficients, lam, eta)
         cv = floquet_multipliers(baseline, orb.coefficients, lam, eta, method="cvodes")

@@ -107,7 +107,7 @@ def test_rectangular_waveform_gear_pair_is_1t(tmp_path):
     r = gc.simulate(system, 0.9)
     assert r.period_status == "periodic" and r.period_multiple == 1
     # a 1T motion: at tighter CVODES tolerances the scatter falls with them
-    tight = gc.simulate(system, 0.9, transient=16, periods=16, initial=r.final_state, rtol=1e-11, atol=1e-13)
+    tight = gc.simulate(system, 0.9, transient=16, periods=16, initial_state=r.final_state, rtol=1e-11, atol=1e-13)
     assert tight.period_multiple == 1
     assert _mismatch(tight.poincare, 1) < 0.1 * _mismatch(r.poincare, 1)
 

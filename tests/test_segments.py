@@ -109,8 +109,8 @@ def test_joins_are_continuous(segmented):
 def test_special_points_match_one_large_R(system, segmented):
     R = segmented.harmonics
     ref = frequency_response(system, start=1.0, stop=2.6, harmonics=R).branches[0]
-    got = [(p.kind, p.parameter) for p in segmented.special_points]
-    want = [(p.kind, p.parameter) for p in ref.special_points]
+    got = [(p.kind, p.value) for p in segmented.special_points]
+    want = [(p.kind, p.value) for p in ref.special_points]
     assert [k for k, _ in got] == [k for k, _ in want] == ["fold", "fold", "period-doubling", "period-doubling"]
     for (_, a), (_, b) in zip(got, want):
         assert abs(a - b) < 1e-4
@@ -215,8 +215,8 @@ def test_period_doubled_branch_by_segments(system):
     (pd_one,) = one.period_doublings()
     exact = certify_special_point(system, child, pd)
     assert exact.success
-    print(f"period-doubling: exact {exact.parameter:.7f}, by segments {pd.parameter:.7f}, "
-          f"one R = 24 {pd_one.parameter:.7f}")
+    print(f"period-doubling: exact {exact.parameter:.7f}, by segments {pd.value:.7f}, "
+          f"one R = 24 {pd_one.value:.7f}")
     # measured: 6e-7 by segments against 1.1e-5 with one R = 24
-    assert abs(pd.parameter - exact.parameter) < 5e-6
-    assert 5 * abs(pd.parameter - exact.parameter) < abs(pd_one.parameter - exact.parameter)
+    assert abs(pd.value - exact.parameter) < 5e-6
+    assert 5 * abs(pd.value - exact.parameter) < abs(pd_one.value - exact.parameter)

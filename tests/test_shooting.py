@@ -112,7 +112,7 @@ def test_orbit_distance_of_harmonic_balance_orbits(baseline):
     sh = shoot(baseline, sim.poincare[-1], lam, period_multiple=2)
     d = {}
     for R in (6, 24):
-        orb = solve_orbit(baseline, lam, harmonics=R, period_multiple=2, initial=sim.coefficients)
+        orb = solve_orbit(baseline, lam, harmonics=R, period_multiple=2, initial_coefficients=sim.coefficients)
         assert orb.success
         d[R] = orbit_distance(baseline, orb.coefficients, lam, 2)
         assert d[R].success

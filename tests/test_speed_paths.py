@@ -18,6 +18,7 @@ from gear_casadi import load_model
 from gear_casadi.periodic.analysis import frequency_response
 from gear_casadi.periodic.continuation import ContinuationOptions
 from gear_casadi.periodic.harmonic_balance import hb_functions
+from gear_casadi.periodic.options import HarmonicBalanceOptions
 from gear_casadi.periodic.orbit import solve_orbit
 from gear_casadi.stability.floquet import FloquetSolver
 
@@ -112,8 +113,10 @@ BEFORE = [("period-doubling", 3.924341528), ("period-doubling", 3.508661213), ("
 
 def test_the_1T_branch_is_the_same_on_every_path(system):
     opts = ContinuationOptions(cross_check=False)
-    fast = frequency_response(system, start=4.5, stop=0.5, harmonics=12, compiled=True, options=opts).branches[0]
-    vm = frequency_response(system, start=4.5, stop=0.5, harmonics=12, compiled=False, options=opts).branches[0]
+    fast = frequency_response(system, start=4.5, stop=0.5, harmonics=12,
+                              harmonic_balance=HarmonicBalanceOptions(compiled=True), continuation=opts).branches[0]
+    vm = frequency_response(system, start=4.5, stop=0.5, harmonics=12,
+                            harmonic_balance=HarmonicBalanceOptions(compiled=False), continuation=opts).branches[0]
     assert len(fast) == len(vm) == 165
     np.testing.assert_allclose(fast.coefficients, vm.coefficients, rtol=0, atol=1e-9)
     # the compiled product and the numpy kernels may settle on different step counts

@@ -35,11 +35,11 @@ from gear_casadi.stability.shooting import shoot  # noqa: E402
 from gear_casadi.studies.study import run_study  # noqa: E402
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml"
-# At Lambda = 3.8 the motion settles on a 2T (paper Fig. 9); with max_period = 1 the period
+# At Lambda = 3.8 the motion settles on a 2T (paper Fig. 9); with max_period_multiple = 1 the period
 # detection cannot find it, so every NI entry point reports the same motion as aperiodic.
-APERIODIC = dict(max_period=1)
+APERIODIC = dict(max_period_multiple=1)
 STUDY = dict(parameter="load.input_torque", values=[50.0], start=4.0, stop=3.9, harmonics=4,
-             options=ContinuationOptions(step=0.04, max_step=0.1, max_points=40, cross_check=False),
+             continuation=ContinuationOptions(step=0.04, max_step=0.1, max_points=40, cross_check=False),
              executor="serial")
 
 
@@ -182,7 +182,7 @@ def test_frequency_response_reads_the_status_of_an_interrupted_child(system):
 
     fr = frequency_response(system, start=4.2, stop=3.4, harmonics=6, switch=True, max_period_multiple=2,
                             callback=interrupt_in_the_2t_branch,
-                            options=ContinuationOptions(cross_check=False))
+                            continuation=ContinuationOptions(cross_check=False))
     assert [b.end for b in fr.branches] == ["reached", "interrupted"] and not fr.success
 
 
@@ -256,7 +256,7 @@ def test_stability_not_computed_is_none_null_and_empty(system, start_orbit, tmp_
 @pytest.fixture(scope="module")
 def results(system, start_orbit):
     br = frequency_response(system, start=4.2, stop=3.6, harmonics=6,
-                            options=ContinuationOptions(cross_check=False))
+                            continuation=ContinuationOptions(cross_check=False))
     branch = br.branches[0]
     sw = sweep(system, start=3.8, stop=3.75, step=-0.05, transient=50, record=8, initial_state=[1, 1, 0, 0])
     co = coexisting_motions(system, 1.0, [[1, 1, 0, 0], [0, 0, 0, 0]], transient=50, record=16)
