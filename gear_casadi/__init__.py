@@ -45,7 +45,8 @@ _EXPORTS = {
     # integration
     "simulate": "ni.integration", "SimulationResult": "ni.integration",
     "sweep": "ni.sweep", "load_sweep": "ni.sweep", "SweepResult": "ni.sweep",
-    "coexisting_motions": "ni.coexistence", "largest_lyapunov_exponent": "ni.lyapunov",
+    "coexisting_motions": "ni.coexistence", "CoexistenceResult": "ni.coexistence",
+    "largest_lyapunov_exponent": "ni.lyapunov", "LyapunovResult": "ni.lyapunov",
     # stability
     "floquet_multipliers": "stability.floquet", "FloquetResult": "stability.floquet",
     "shoot": "stability.shooting", "ShootingResult": "stability.shooting",
@@ -61,8 +62,8 @@ _EXPORTS = {
     "save_branches": "results.store", "load_branch": "results.store", "load_branches": "results.store",
     # studies, charts, code
     "run_study": "studies.study", "load_study": "studies.study", "StudyResult": "studies.study",
-    "stability_chart": "charts.chart", "load_chart": "charts.store",
-    "generate_code": "codegen.generate",
+    "stability_chart": "charts.chart", "load_chart": "charts.store", "SpecialPointCurve": "periodic.codim2.curve",
+    "generate_code": "codegen.generate", "CodegenResult": "codegen.generate",
 }
 
 #: names that were exported here before and now live only in their subpackage
