@@ -101,8 +101,11 @@ def test_certify_true_and_certify_options_map_to_certify_options():
     with pytest.warns(DeprecationWarning, match="certify=None"):
         assert take_certify("f", False, {}) is None
     mine = CertifyOptions(max_orbits=5)
-    with pytest.warns(DeprecationWarning, match="certify_options"):
+    with warnings.catch_warnings(record=True) as caught:  # both old forms at once: two warnings
+        warnings.simplefilter("always")
         assert take_certify("f", True, {"certify_options": mine}) is mine
+    said = " ".join(str(w.message) for w in caught)
+    assert all(w.category is DeprecationWarning for w in caught) and "certify_options" in said and "certify=True" in said
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert take_certify("f", mine, {}) is mine and take_certify("f", None, {}) is None
