@@ -79,3 +79,34 @@ def test_parametric_stiffness_gives_the_first_order_sidebands():
     assert abs(torus.amplitude(0, 1, 1) - plus) < 10 * eps ** 2 * abs(X0)
     # the sideband at Wf - Wp: the pair (-1, 1), stored as its mirror (1, -1)
     assert abs(torus.amplitude(0, -1, 1) - minus) < 10 * eps ** 2 * abs(X0)
+
+
+def test_a_torus_with_contact_loss_matches_long_integration():
+    """A dead zone (backlash 2, exact, no smoothing) with stiffness varying at two incommensurate
+    frequencies: the HB torus's mean and Eq. (14a) r.m.s. against the time averages of a long
+    integration (scipy's DOP853, the test oracle), to 1e-3."""
+    from scipy.integrate import solve_ivp
+
+    zeta, F, k1, k2 = 0.05, 0.1, 0.2, 0.15
+    W1 = 1.55
+    W2 = W1 * (np.sqrt(5) - 1) / 2
+    p, v, t1, t2, par = (ca.SX.sym(n) for n in ("p", "v", "t1", "t2", "par"))
+    g = ca.if_else(p > 1, p - 1, ca.if_else(p < -1, p + 1, 0))
+    f = ca.Function("f", [p, v, t1, t2, par], [-2 * zeta * v - (1 + k1 * ca.cos(t1) + k2 * ca.cos(t2)) * g + par])
+    hset = HarmonicSet.box(8, 8)
+    qp = QuasiPeriodicBalance(f, 1, hset)
+    start = np.zeros((1, hset.size))
+    start[0, 0] = 1 + F                        # the static deflection
+    torus = qp.solve((W1, W2), [F], initial_coefficients=start)
+
+    def rhs(t, y):
+        x, xd = y
+        gg = x - 1 if x > 1 else (x + 1 if x < -1 else 0.0)
+        return [xd, -2 * zeta * xd - (1 + k1 * np.cos(W1 * t) + k2 * np.cos(W2 * t)) * gg + F]
+
+    T = 2 * np.pi / W2
+    sol = solve_ivp(rhs, (0, 160 * T), [1 + F, 0.0], method="DOP853", rtol=1e-10, atol=1e-12, dense_output=True)
+    x = sol.sol(np.linspace(60 * T, 160 * T, 200_000))[0]
+    assert x.min() < 1.0                      # the teeth separate: the dead zone is active
+    assert abs(torus.mean[0] - x.mean()) < 1e-3 * abs(x.mean())
+    assert abs(torus.rms[0] - np.sqrt(2) * x.std()) < 1e-3 * torus.rms[0]

@@ -10,7 +10,9 @@ coordinate) the Fourier-Galerkin residual is
 D the derivative matrix of the set at (w1, w2), E and A the synthesis and analysis matrices of a
 :class:`~gear_casadi.periodic.quasi.harmonics.HypertimeGrid` (the alternating frequency-time
 scheme in two dimensions: evaluate at the N1 x N2 phases, project back).  ``f`` is a CasADi
-Function, evaluated at every phase by ``map``; the Jacobian of R is CasADi's AD.  Newton solves
+Function, evaluated with its exact partial derivatives (CasADi's AD) at every phase in one mapped
+call; the Jacobian of R assembles them with the DFT maps,
+``dR_i/dC_j = delta_ij D^2 - A diag(df_i/dp_j) E - A diag(df_i/dv_j) E D``.  Newton solves
 R = 0 for given base frequencies.
 """
 
@@ -71,28 +73,47 @@ class QuasiPeriodicBalance:
         E = self.grid.synthesis(harmonic_set)
         A = self.grid.analysis(harmonic_set)
         n, S, Q = self.n_dof, harmonic_set.size, self.grid.samples
-        t1, t2 = self.grid.phases()
-
-        C = ca.SX.sym("C", n * S)
-        w = ca.SX.sym("w", 2)
-        par = ca.SX.sym("params", self.n_params)
-        Cm = ca.reshape(C, S, n)                  # column j: coordinate j's series (coordinate-major flat vector)
-        D = ca.SX.zeros(S, S)                     # the derivative matrix, symbolic in w
+        self._E, self._A = E, A
+        self._phases = self.grid.phases()
+        # the derivative matrix D(w) = w1 D1 + w2 D2, acting on a series: a' = w b, b' = -w a
+        self._D1, self._D2 = (np.zeros((S, S)) for _ in range(2))
         for m, (k1, k2) in enumerate(harmonic_set.pairs):
             i = 1 + 2 * m
-            wk = k1 * w[0] + k2 * w[1]
-            D[i, i + 1] = wk                      # acting on a column: a' = w b, b' = -w a
-            D[i + 1, i] = -wk
-        V = ca.mtimes(D, Cm)                       # velocity series, (S, n)
-        Acc = ca.mtimes(D, V)                      # acceleration series
-        P_t = ca.mtimes(ca.DM(E), Cm)              # (Q, n) samples
-        V_t = ca.mtimes(ca.DM(E), V)
-        f = acceleration.map(Q)
-        F_t = f(P_t.T, V_t.T, ca.DM(t1).T, ca.DM(t2).T, ca.repmat(par, 1, Q))   # (n, Q)
-        F = ca.mtimes(ca.DM(A), F_t.T)              # (S, n)
-        R = ca.reshape(Acc - F, n * S, 1)
-        self._residual = ca.Function("qp_residual", [C, w, par], [R])
-        self._jacobian = ca.Function("qp_jacobian", [C, w, par], [R, ca.jacobian(R, C)])
+            self._D1[i, i + 1], self._D1[i + 1, i] = k1, -k1
+            self._D2[i, i + 1], self._D2[i + 1, i] = k2, -k2
+        # the non-linearity and its exact partial derivatives (CasADi AD) at every grid phase in one call
+        p_ = ca.SX.sym("p", n)
+        v_ = ca.SX.sym("v", n)
+        t1_, t2_ = ca.SX.sym("theta1"), ca.SX.sym("theta2")
+        par_ = ca.SX.sym("params", self.n_params)
+        a_ = acceleration(p_, v_, t1_, t2_, par_)
+        point = ca.Function("qp_point", [p_, v_, t1_, t2_, par_], [a_, ca.jacobian(a_, p_), ca.jacobian(a_, v_)])
+        self._point = point.map(Q)
+
+    def _evaluate(self, C: np.ndarray, w: np.ndarray, par: np.ndarray, jacobian: bool):
+        n, S, Q = self.n_dof, self.harmonic_set.size, self.grid.samples
+        Dw = w[0] * self._D1 + w[1] * self._D2
+        Cm = C.reshape(n, S)                        # row i: coordinate i's series
+        V = Cm @ Dw.T                               # velocity series
+        t1, t2 = self._phases
+        F, Jp, Jv = self._point((self._E @ Cm.T).T, (self._E @ V.T).T, t1[None, :], t2[None, :],
+                                np.repeat(par[:, None], Q, axis=1))
+        F = np.asarray(F)                           # (n, Q)
+        R = (V @ Dw.T) - (self._A @ F.T).T          # (n, S): acceleration series minus the projected force
+        if not jacobian:
+            return R.ravel(), None
+        Jp = np.asarray(Jp).reshape(n, Q, n)       # [i, q, j] = d a_i / d p_j at sample q
+        Jv = np.asarray(Jv).reshape(n, Q, n)
+        ED = self._E @ Dw                           # samples of the velocity of each basis term
+        J = np.empty((n * S, n * S))
+        D2w = Dw @ Dw
+        for i in range(n):
+            for j in range(n):
+                block = -(self._A @ (Jp[i, :, j][:, None] * self._E + Jv[i, :, j][:, None] * ED))
+                if i == j:
+                    block += D2w
+                J[i * S:(i + 1) * S, j * S:(j + 1) * S] = block
+        return R.ravel(), J
 
     @property
     def size(self) -> int:
@@ -100,9 +121,9 @@ class QuasiPeriodicBalance:
 
     def residual(self, coefficients, base_frequencies, params=()) -> np.ndarray:
         """R (n_dof, size) at the coefficients (n_dof, size)."""
-        C = self._flat(coefficients)
-        r = self._residual(C, np.asarray(base_frequencies, float), self._params(params))
-        return np.asarray(r).reshape(self.n_dof, -1)
+        r, _ = self._evaluate(self._flat(coefficients), np.asarray(base_frequencies, float), self._params(params),
+                              jacobian=False)
+        return r.reshape(self.n_dof, -1)
 
     def solve(self, base_frequencies, params=(), *, initial_coefficients=None, tol: float = 1e-10,
               max_iter: int = 30) -> Torus:
@@ -118,15 +139,14 @@ class QuasiPeriodicBalance:
         C = np.zeros(self.size) if initial_coefficients is None else self._flat(initial_coefficients)
         norm = np.inf
         for it in range(max_iter + 1):
-            r, J = self._jacobian(C, w, par)
-            r = np.asarray(r).ravel()
+            r, J = self._evaluate(C, w, par, jacobian=True)
             norm = float(np.sqrt(np.mean(r ** 2)))
             if norm < tol:
                 return Torus((float(w[0]), float(w[1])), self.harmonic_set, C.reshape(self.n_dof, -1).copy(),
                              norm, it)
             if it == max_iter:
                 break
-            C = C - np.linalg.solve(np.asarray(ca.DM(J)), r)
+            C = C - np.linalg.solve(J, r)
         raise ConvergenceError(f"quasi-periodic harmonic balance at base frequencies {tuple(w)}: residual {norm:.3g} "
                                f"after {max_iter} Newton iterations (tol {tol:g})")
 
