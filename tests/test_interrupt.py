@@ -137,7 +137,10 @@ def test_hbm_switch_interrupted_keeps_its_finished_branches(tmp_path, child_proc
 
 def test_serial_study_interrupted_then_resumed(tmp_path, child_processes):
     out = tmp_path / "study"
-    argv = ["study", "models/al_shyyab_2005.toml", "--parameter", "load.input_torque", "--values", "50,100,150,200",
+    # twelve values: the eleven after the first take seconds, so the SIGINT sent once the first is on disk lands
+    # while the study runs even on a loaded machine (four values all finished within 0.7 s of the first one)
+    values = ",".join(str(v) for v in range(50, 650, 50))
+    argv = ["study", "models/al_shyyab_2005.toml", "--parameter", "load.input_torque", "--values", values,
             "--harmonics", "8", "--from", "4.5", "--to", "1.5", "--executor", "serial", "--out", str(out)]
     run = _interrupt_cli_when(child_processes, argv, lambda: (out / "value_000" / "branch.json").exists())
     assert run.returncode == 130 and "Traceback" not in run.stderr, run.stderr
