@@ -48,6 +48,7 @@ from .branch import Branch, BranchEnd
 from .continuation import ContinuationOptions, continue_branch
 from .problem import ContinuationProblem
 from .orbit import PeriodicOrbit, embed_coefficients
+from .certify import branch_distance
 
 #: Branch points at which ``harmonics="auto"`` measures the HB-vs-shooting distance to cut
 #: a branch into segments (both ends included).
@@ -244,19 +245,15 @@ def trace_adapted(trace, system, R: int, *, target: float, max_harmonics: int, p
     when R reaches ``max_harmonics``, when no orbit could be shot, or when a branch was
     interrupted (Ctrl-C).  ``tried``: the [[R, distance], ...] measured before (kept first).
     """
-    from .certify import branch_distance
 
     tried = list(tried or [])
     while True:
         br = trace(R)
         if br.end == BranchEnd.INTERRUPTED:
             return br
-        try:
-            acc = branch_distance(system, br, points=points)
-        except KeyboardInterrupt:
-            # the branch is kept, at the R traced last, its accuracy unknown
-            return replace(br, accuracy={"target": target, "distance": None, "reached": False,
-                                         "harmonics": br.harmonics, "tried": tried, "interrupted": True})
+        acc = _distance_or_none(system, br, points)
+        if acc is None:
+            return _interrupted_measure(br, target, tried)
         d = acc["distance"]
         tried.append([R, d])
         reached = bool(math.isfinite(d) and d <= target)
@@ -294,17 +291,13 @@ def trace_by_segments(trace, retrace, system, R: int, *, target: float, max_harm
     to where the branch ends), or returns None when it cannot (then the whole branch is
     traced again at one R, :func:`trace_adapted`).
     """
-    from .certify import branch_distance
-
     t0 = time.perf_counter()
     b0 = trace(R)
     if b0.end == BranchEnd.INTERRUPTED:
         return b0
-    try:
-        acc0 = branch_distance(system, b0, points=SEGMENT_POINTS)
-    except KeyboardInterrupt:
-        return replace(b0, accuracy={"target": target, "distance": None, "reached": False,
-                                     "harmonics": b0.harmonics, "tried": [], "interrupted": True})
+    acc0 = _distance_or_none(system, b0, SEGMENT_POINTS)
+    if acc0 is None:
+        return _interrupted_measure(b0, target, [])
     d0 = acc0["distance"]
     tried = [[R, d0]]
     reached = bool(math.isfinite(d0) and d0 <= target)
@@ -378,3 +371,17 @@ def trace_by_segments(trace, retrace, system, R: int, *, target: float, max_harm
                      message=f"interrupted after {len(br)} points (segment {len(pieces)} of {len(cuts)})")
     # the time of the whole: every trace and every distance measured
     return replace(br, accuracy=accuracy, elapsed=time.perf_counter() - t0)
+
+
+def _distance_or_none(system, branch: Branch, points: int):
+    """:func:`~gear_casadi.periodic.certify.branch_distance` of a branch, or None when Ctrl-C stopped it."""
+    try:
+        return branch_distance(system, branch, points=points)
+    except KeyboardInterrupt:
+        return None
+
+
+def _interrupted_measure(branch: Branch, target: float, tried) -> Branch:
+    """The branch kept at the R traced last, its accuracy unknown (the measurement was interrupted)."""
+    return replace(branch, accuracy={"target": target, "distance": None, "reached": False,
+                                     "harmonics": branch.harmonics, "tried": list(tried), "interrupted": True})
