@@ -50,6 +50,22 @@ class Torus:
     def mean(self) -> np.ndarray:
         return self.coefficients[:, 0].copy()
 
+    def state_at(self, theta1, theta2) -> tuple[np.ndarray, np.ndarray]:
+        """(p, v) at the torus phases (theta1, theta2) (arrays of one shape S): each (n_dof, *S).
+
+        v is the time derivative along the flow, (w . d/dtheta) P.
+        """
+        t1, t2 = np.broadcast_arrays(np.asarray(theta1, float), np.asarray(theta2, float))
+        k = np.array(self.harmonic_set.pairs, dtype=float)
+        arg = k[:, 0, None] * t1.ravel()[None, :] + k[:, 1, None] * t2.ravel()[None, :]
+        cos, sin = np.cos(arg), np.sin(arg)
+        a, b = self.coefficients[:, 1::2], self.coefficients[:, 2::2]
+        w = self.harmonic_set.frequencies(*self.base_frequencies)
+        p = self.coefficients[:, :1] + a @ cos + b @ sin
+        v = (b * w) @ cos - (a * w) @ sin
+        shape = (self.coefficients.shape[0],) + t1.shape
+        return p.reshape(shape), v.reshape(shape)
+
     @property
     def rms(self) -> np.ndarray:
         """Eq. (14a) generalised to the torus: sqrt(sum of the squared amplitudes of every pair), mean excluded."""
@@ -66,6 +82,7 @@ class QuasiPeriodicBalance:
                  grid: HypertimeGrid | None = None):
         if not isinstance(acceleration, ca.Function) or acceleration.n_in() != 5:
             raise ParameterError("acceleration: expected a casadi.Function (p, v, theta1, theta2, params) -> a")
+        self.acceleration = acceleration
         self.n_dof = int(n_dof)
         self.harmonic_set = harmonic_set
         self.grid = grid or HypertimeGrid.for_set(harmonic_set)
