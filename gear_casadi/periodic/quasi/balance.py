@@ -76,6 +76,9 @@ class QuasiPeriodicBalance:
     """The residual R(C; w1, w2, params) of a second-order system on a harmonic set, with its Jacobian.
 
     ``acceleration`` is a casadi.Function ``(p[n], v[n], theta1, theta2, params[m]) -> a[n]``.
+    The AFT runs by 2-D FFTs on the grid (its dense synthesis and analysis matrices are never
+    formed), and every Jacobian block ``A diag(j) E`` is the convolution matrix of the DFT of the
+    pointwise partial ``j``: exactly the Galerkin projection on the grid, assembled in O(size^2).
     """
 
     def __init__(self, acceleration: ca.Function, n_dof: int, harmonic_set: HarmonicSet,
@@ -86,51 +89,137 @@ class QuasiPeriodicBalance:
         self.n_dof = int(n_dof)
         self.harmonic_set = harmonic_set
         self.grid = grid or HypertimeGrid.for_set(harmonic_set)
+        self.grid.check(harmonic_set)
         self.n_params = int(acceleration.size1_in(4))
-        E = self.grid.synthesis(harmonic_set)
-        A = self.grid.analysis(harmonic_set)
-        n, S, Q = self.n_dof, harmonic_set.size, self.grid.samples
-        self._E, self._A = E, A
+        n1, n2 = self.grid.n1, self.grid.n2
+        Q = self.grid.samples
+        k = np.array(harmonic_set.pairs, dtype=int).reshape(-1, 2)
+        self._k = k
+        self._flat_k = (k[:, 0] % n1) * n2 + (k[:, 1] % n2)        # FFT index of each pair
+        self._flat_mk = (-k[:, 0] % n1) * n2 + (-k[:, 1] % n2)     # ... of its mirror
+        # indices of k - l and k + l on the grid, for the convolution matrices
+        d = k[:, None, :] - k[None, :, :]
+        s = k[:, None, :] + k[None, :, :]
+        self._minus = (d[..., 0] % n1) * n2 + (d[..., 1] % n2)
+        self._plus = (s[..., 0] % n1) * n2 + (s[..., 1] % n2)
         self._phases = self.grid.phases()
         # the derivative matrix D(w) = w1 D1 + w2 D2, acting on a series: a' = w b, b' = -w a
-        self._D1, self._D2 = (np.zeros((S, S)) for _ in range(2))
-        for m, (k1, k2) in enumerate(harmonic_set.pairs):
-            i = 1 + 2 * m
-            self._D1[i, i + 1], self._D1[i + 1, i] = k1, -k1
-            self._D2[i, i + 1], self._D2[i + 1, i] = k2, -k2
+        self._D1 = harmonic_set.derivative_matrix(1.0, 0.0)
+        self._D2 = harmonic_set.derivative_matrix(0.0, 1.0)
         # the non-linearity and its exact partial derivatives (CasADi AD) at every grid phase in one call
+        n = self.n_dof
         p_ = ca.SX.sym("p", n)
         v_ = ca.SX.sym("v", n)
         t1_, t2_ = ca.SX.sym("theta1"), ca.SX.sym("theta2")
         par_ = ca.SX.sym("params", self.n_params)
+        dpar_ = ca.SX.sym("dparams", self.n_params)
         a_ = acceleration(p_, v_, t1_, t2_, par_)
         point = ca.Function("qp_point", [p_, v_, t1_, t2_, par_], [a_, ca.jacobian(a_, p_), ca.jacobian(a_, v_)])
+        self._value = ca.Function("qp_value", [p_, v_, t1_, t2_, par_], [a_]).map(Q)
         self._point = point.map(Q)
+        self._directional = ca.Function("qp_dparams", [p_, v_, t1_, t2_, par_, dpar_],
+                                        [ca.jtimes(a_, par_, dpar_)]).map(Q)
+        self._Q = Q
+
+    # -- the AFT ------------------------------------------------------------------------------
+    def synthesize(self, C: np.ndarray) -> np.ndarray:
+        """Samples (rows, N1 N2) of series C (rows, size) on the grid (theta1-major)."""
+        C = np.atleast_2d(C)
+        Z = np.zeros((C.shape[0], self._Q), dtype=complex)
+        X = 0.5 * (C[:, 1::2] - 1j * C[:, 2::2])
+        Z[:, self._flat_k] = X
+        Z[:, self._flat_mk] += np.conj(X)
+        Z[:, 0] = C[:, 0]
+        shape = (C.shape[0], self.grid.n1, self.grid.n2)
+        return np.real(np.fft.ifft2(Z.reshape(shape)) * self._Q).reshape(C.shape[0], self._Q)
+
+    def analyze(self, samples: np.ndarray) -> np.ndarray:
+        """The projection (rows, size) of grid samples (rows, N1 N2) onto the set (exact on the set)."""
+        F = np.atleast_2d(samples)
+        Z = np.fft.fft2(F.reshape(F.shape[0], self.grid.n1, self.grid.n2)).reshape(F.shape[0], self._Q) / self._Q
+        out = np.empty((F.shape[0], self.harmonic_set.size))
+        out[:, 0] = Z[:, 0].real
+        X = Z[:, self._flat_k]
+        out[:, 1::2] = 2 * X.real
+        out[:, 2::2] = -2 * X.imag
+        return out
+
+    def _convolution(self, jhat: np.ndarray) -> np.ndarray:
+        """(..., size, size): the real matrix of y -> analysis(j * synthesis(y)) from the DFT jhat (..., N1 N2) of j."""
+        S = self.harmonic_set.size
+        M = np.empty(jhat.shape[:-1] + (S, S))
+        Dm, Dp, J0 = jhat[..., self._minus], jhat[..., self._plus], jhat[..., self._flat_k]
+        M[..., 0, 0] = jhat[..., 0].real
+        M[..., 0, 1::2] = J0.real
+        M[..., 0, 2::2] = -J0.imag
+        M[..., 1::2, 0] = 2 * J0.real
+        M[..., 2::2, 0] = -2 * J0.imag
+        M[..., 1::2, 1::2] = (Dm + Dp).real
+        M[..., 1::2, 2::2] = Dm.imag - Dp.imag
+        M[..., 2::2, 1::2] = -(Dm + Dp).imag
+        M[..., 2::2, 2::2] = Dm.real - Dp.real
+        return M
+
+    def derivative(self, base_frequencies) -> np.ndarray:
+        """D(w): the time derivative of a series at these base frequencies."""
+        return base_frequencies[0] * self._D1 + base_frequencies[1] * self._D2
 
     def _evaluate(self, C: np.ndarray, w: np.ndarray, par: np.ndarray, jacobian: bool):
-        n, S, Q = self.n_dof, self.harmonic_set.size, self.grid.samples
-        Dw = w[0] * self._D1 + w[1] * self._D2
+        n, S, Q = self.n_dof, self.harmonic_set.size, self._Q
+        Dw = self.derivative(w)
         Cm = C.reshape(n, S)                        # row i: coordinate i's series
         V = Cm @ Dw.T                               # velocity series
         t1, t2 = self._phases
-        F, Jp, Jv = self._point((self._E @ Cm.T).T, (self._E @ V.T).T, t1[None, :], t2[None, :],
-                                np.repeat(par[:, None], Q, axis=1))
-        F = np.asarray(F)                           # (n, Q)
-        R = (V @ Dw.T) - (self._A @ F.T).T          # (n, S): acceleration series minus the projected force
+        P_s, V_s = self.synthesize(Cm), self.synthesize(V)
+        pars = np.repeat(par[:, None], Q, axis=1)
         if not jacobian:
-            return R.ravel(), None
-        Jp = np.asarray(Jp).reshape(n, Q, n)       # [i, q, j] = d a_i / d p_j at sample q
-        Jv = np.asarray(Jv).reshape(n, Q, n)
-        ED = self._E @ Dw                           # samples of the velocity of each basis term
-        J = np.empty((n * S, n * S))
-        D2w = Dw @ Dw
-        for i in range(n):
-            for j in range(n):
-                block = -(self._A @ (Jp[i, :, j][:, None] * self._E + Jv[i, :, j][:, None] * ED))
-                if i == j:
-                    block += D2w
-                J[i * S:(i + 1) * S, j * S:(j + 1) * S] = block
+            F = np.asarray(self._value(P_s, V_s, t1[None, :], t2[None, :], pars))
+            return (V @ Dw.T - self.analyze(F)).ravel(), None
+        F, Jp, Jv = self._point(P_s, V_s, t1[None, :], t2[None, :], pars)
+        F = np.asarray(F)                           # (n, Q)
+        R = (V @ Dw.T) - self.analyze(F)            # (n, S): acceleration series minus the projected force
+        # [i, j, q] = d a_i / d p_j at sample q (CasADi stacks the mapped (n, n) blocks side by side)
+        Jp = np.asarray(Jp).reshape(n, Q, n).transpose(0, 2, 1)
+        Jv = np.asarray(Jv).reshape(n, Q, n).transpose(0, 2, 1)
+        hat = np.fft.fft2(np.concatenate([Jp, Jv]).reshape(2 * n * n, self.grid.n1, self.grid.n2))
+        hat = hat.reshape(2, n, n, Q) / Q
+        Mp, Mv = self._convolution(hat[0]), self._convolution(hat[1])  # (n, n, S, S)
+        blocks = -(Mp + Mv @ Dw)
+        blocks[np.arange(n), np.arange(n)] += Dw @ Dw
+        J = blocks.transpose(0, 2, 1, 3).reshape(n * S, n * S)
         return R.ravel(), J
+
+    def frequency_derivative(self, coefficients, base_frequencies, params, which: int) -> np.ndarray:
+        """dR/dw_which (n_dof * size,) at the coefficients (n_dof, size)."""
+        n, Q = self.n_dof, self._Q
+        Cm = self._flat(coefficients).reshape(n, -1)
+        w = np.asarray(base_frequencies, float)
+        Dw, Di = self.derivative(w), (self._D1 if which == 0 else self._D2)
+        t1, t2 = self._phases
+        par = self._params(params)
+        _, _, Jv = self._point(self.synthesize(Cm), self.synthesize(Cm @ Dw.T), t1[None, :], t2[None, :],
+                               np.repeat(par[:, None], Q, axis=1))
+        Jv = np.asarray(Jv).reshape(n, Q, n)
+        dV = self.synthesize(Cm @ Di.T)                            # (n, Q): the velocity's change
+        force = np.einsum("iqj,jq->iq", Jv, dV)
+        return (Cm @ (Dw @ Di + Di @ Dw).T - self.analyze(force)).ravel()
+
+    def parameter_derivative(self, coefficients, base_frequencies, params, direction) -> np.ndarray:
+        """dR/dparams . direction (n_dof * size,) at the coefficients (n_dof, size)."""
+        n, Q = self.n_dof, self._Q
+        Cm = self._flat(coefficients).reshape(n, -1)
+        w = np.asarray(base_frequencies, float)
+        Dw = self.derivative(w)
+        t1, t2 = self._phases
+        par, dpar = self._params(params), self._params(direction)
+        da = self._directional(self.synthesize(Cm), self.synthesize(Cm @ Dw.T), t1[None, :], t2[None, :],
+                               np.repeat(par[:, None], Q, axis=1), np.repeat(dpar[:, None], Q, axis=1))
+        return (-self.analyze(np.asarray(da))).ravel()
+
+    def evaluate(self, coefficients, base_frequencies, params=()) -> tuple[np.ndarray, np.ndarray]:
+        """(R, dR/dC) flat: R (n_dof * size,), dR/dC (n_dof * size, n_dof * size)."""
+        return self._evaluate(self._flat(coefficients), np.asarray(base_frequencies, float), self._params(params),
+                              jacobian=True)
 
     @property
     def size(self) -> int:
