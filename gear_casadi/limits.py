@@ -20,7 +20,8 @@ from .errors import ParameterError
 __all__ = [
     "DEFAULT_HARMONICS", "EXCITATION_MARGIN", "MAX_MEMORY_BYTES", "MAX_MESH_FREQUENCY", "MAX_PERIOD_MULTIPLE",
     "MAX_PERIODS", "MAX_TOLERANCE", "MIN_TOLERANCE", "check_excited", "check_harmonics", "check_hb_memory",
-    "check_int", "check_integration_size", "check_mesh_frequency", "check_period_multiple", "check_positive",
+    "check_int", "check_integration_size", "check_mesh_frequency", "check_period_multiple", "check_periodic",
+    "check_positive",
     "check_state", "check_theta", "check_tolerance",
     "default_harmonics", "excitation_harmonics", "hb_memory_bytes", "resolve_harmonics",
 ]
@@ -129,6 +130,25 @@ def check_period_multiple(value, name: str = "period_multiple") -> int:
     return int(value)
 
 
+def check_periodic(system, what: str) -> None:
+    """Refuse a periodic solver (``what``: "harmonic balance", "shooting", ...) on a quasi-periodic system.
+
+    A train whose mesh frequencies have no short common period (hunting-tooth counts) has
+    several base frequencies (``system.base_frequencies``): its excitation never repeats, its
+    steady motions are quasi-periodic, and a periodic solver would treat one stroboscopic period
+    as if it closed.  Raises ParameterError naming the model and its base frequencies; returns
+    None for a periodic system (or an object without base frequencies).
+    """
+    if not getattr(system, "is_quasi_periodic", False):
+        return
+    bases = ", ".join(str(f.numerator) if f.denominator == 1 else f"{f.numerator}/{f.denominator}"
+                      for f in system.base_frequencies)
+    raise ParameterError(
+        f"{what} finds periodic motions, but model {system.name!r} has base frequencies {bases} (multiples of the "
+        "reference mesh frequency): its mesh frequencies have no common period, so its steady motions are "
+        "quasi-periodic; expected a periodic train (integrate this one: gear_casadi.simulate or an NI sweep)")
+
+
 def check_tolerance(value, name: str) -> float:
     """An integrator tolerance in [MIN_TOLERANCE, MAX_TOLERANCE]; ParameterError otherwise."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -181,6 +201,7 @@ def excitation_harmonics(system, period_multiple: int = 1) -> tuple[tuple[str, i
     r in units of the harmonic-balance fundamental ``Lambda / (eta b)``, b the excitation period.
     A series of R harmonics sees none of the excitation of a source with r > R.
     """
+    check_periodic(system, "harmonic balance")
     names = dict(system.layout.entries)
     th = system.layout.unpack(np.asarray(system.theta, dtype=float))
     unit = int(period_multiple) * int(system.excitation_period)

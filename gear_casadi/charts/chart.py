@@ -13,6 +13,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 from ..deprecation import renamed_keywords
 from ..errors import ConvergenceError, ParameterError
+from ..limits import check_periodic
 from ..model.system import MechanicalSystem
 from ..periodic.analysis import frequency_response
 from ..periodic.codim2 import (CURVE_KINDS, CurveOptions, ParameterMap, SpecialPointCurve, codim2_switches,
@@ -90,6 +91,7 @@ def chart_seeds(system: MechanicalSystem, *, kinds=CURVE_KINDS, period_multiple:
     fold lies below the low end) it is traced again from the high end down, and the
     special points not already found are added.  Sorted by period multiple, then Lambda.
     """
+    check_periodic(system, "a stability chart (special points of periodic branches)")
     lo, hi = float(min(mesh_frequency_range)), float(max(mesh_frequency_range))
     found, births = [], []
     for start, stop in ((lo, hi), (hi, lo)):

@@ -22,7 +22,9 @@ def model_summary(model) -> dict:
     For every form: ``dof``, ``coordinates``, ``elements`` (name and kind), the general
     dimensionless form (``stiffness_matrix`` W and ``damping_matrix`` D of q'' + D q' +
     W diag(kappa) g(q) = f, ``force``, ``backlash``, harmonics), ``natural_frequencies`` and
-    ``mesh_frequency_ratios``; with units also ``static_mesh_force`` (N; N m for couplings)
+    ``mesh_frequency_ratios``, ``base_frequencies`` (the excitation's base frequencies as strings, multiples
+    of the reference mesh frequency: ["1"] or ["1/62"] for a periodic train, ["1", "19/67"] for a
+    quasi-periodic one) and ``mesh_bases`` (each mesh's base and integer multiple of it); with units also ``static_mesh_force`` (N; N m for couplings)
     and ``natural_frequencies_rad_s``.  The two-mesh forms add the Eq. (5) coefficients
     (``omega_squared``, ``zeta``, ``frequency_ratio``); the topology form its shafts,
     kinematics and torque balance.
@@ -42,6 +44,10 @@ def model_summary(model) -> dict:
     out["natural_frequencies"] = sp.natural_frequencies.tolist()
     out["mesh_frequency_ratios"] = {n: fraction_text(r) for n, r, k in
                                     zip(sp.element_names, sp.frequency_ratios, model.element_kinds) if k == "mesh"}
+    bases = sp.excitation
+    out["base_frequencies"] = list(bases.labels)
+    out["mesh_bases"] = {n: {"base": bases.labels[b], "multiple": m} for n, (b, m), k in
+                         zip(sp.element_names, bases.element_bases, model.element_kinds) if k == "mesh"}
     red = model.reduction
     if model.form == "dimensional":
         out.update({
@@ -124,6 +130,18 @@ def _stage_summary(red, st) -> dict:
     }
 
 
+def _bases_line(s: dict) -> str:
+    """Which meshes run on which base frequency, and whether the excitation is periodic."""
+    on = {b: [] for b in s["base_frequencies"]}
+    for name, d in s["mesh_bases"].items():
+        on[d["base"]].append(name if d["multiple"] == 1 else f"{name} x{d['multiple']}")
+    parts = "; ".join(f"{b}: {', '.join(names) or 'shaft torques only'}" for b, names in on.items())
+    if len(on) == 1:
+        return f"base frequency (x reference mesh frequency, periodic excitation): {parts}"
+    return (f"base frequencies (x reference mesh frequency, {len(on)} without a common period: the steady motions "
+            f"are quasi-periodic): {parts}")
+
+
 def _fmt(a) -> str:
     return np.array2string(np.asarray(a), precision=6, separator=", ", suppress_small=False)
 
@@ -193,6 +211,7 @@ def run(args) -> int:
             f"zeta_ij (Eq. 4j-m): {_fmt(s['zeta'])}",
             f"frequency ratio n: {s['frequency_ratio']}",
         ]
+    lines.append(_bases_line(s))
     lines += [
         f"stiffness matrix W (q'' + D q' + W diag(kappa) g(q) = f): {_fmt(s['stiffness_matrix'])}",
         f"damping matrix D: {_fmt(s['damping_matrix'])}",

@@ -52,7 +52,7 @@ import numpy as np
 from .parameters import SystemParameters
 from .planetary import Stage, stage_phases
 from .topology import ElementRecord, read_topology
-from .validation import MAX_RATIO_TERM, Validator, check_reduced
+from .validation import Validator, check_reduced
 
 __all__ = ["TopologyReduction", "fraction_text", "reduce_topology"]
 
@@ -400,21 +400,12 @@ def reduce_topology(doc: Mapping[str, Any], v: Validator) -> tuple[SystemParamet
     ratios = []
     for e in elements:
         if e.kind == "mesh":
-            ratio = e.driver_teeth * abs(_relative_speed(e, omega)) / (ref.driver_teeth * abs(_relative_speed(ref, omega)))
-            if ratio.numerator > MAX_RATIO_TERM or ratio.denominator > MAX_RATIO_TERM:
-                v.fail(f"{e.field}.gears" if e.field.startswith("mesh") else e.field,
-                       f"the tooth counts make this mesh's frequency {ratio} times the reference "
-                       f"mesh's; expected terms up to {MAX_RATIO_TERM} in lowest terms (the common "
-                       "excitation period is the denominator, in reference mesh periods)")
-            ratios.append(ratio)
+            ratios.append(e.driver_teeth * abs(_relative_speed(e, omega))
+                          / (ref.driver_teeth * abs(_relative_speed(ref, omega))))
         else:
             ratios.append(Fraction(0))
-    period = 1
-    for q in ratios:
-        period = math.lcm(period, q.denominator)
-    if period > MAX_RATIO_TERM:
-        v.fail("mesh", f"the mesh frequency ratios {', '.join(str(q) for q in ratios if q)} have a common period of "
-                       f"{period} reference mesh periods; expected at most {MAX_RATIO_TERM}")
+    # Ratios whose common period is too long to be one period are grouped onto several base
+    # frequencies (gear_casadi.model.excitation): the train is then quasi-periodic, not refused.
 
     free = [n for n in bodies if n not in shafts or not shafts[n].fixed]
     col = {n: i for i, n in enumerate(free)}

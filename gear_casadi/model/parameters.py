@@ -4,12 +4,13 @@ the two-mesh train, and the general dimensionless form that every model reduces 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from fractions import Fraction
 from typing import Any
 
 import numpy as np
+
+from .excitation import ExcitationBases, excitation_bases
 
 __all__ = ["DimensionalParameters", "DimensionlessParameters", "SystemParameters"]
 
@@ -212,12 +213,18 @@ class SystemParameters:
         return np.sort(np.sqrt(np.real(eig)))
 
     @property
+    def excitation(self) -> ExcitationBases:
+        """The base frequencies of the excitation and each element's multiple of one (:mod:`.excitation`)."""
+        return excitation_bases(tuple(Fraction(r) for r in self.frequency_ratios))
+
+    @property
     def excitation_period(self) -> int:
-        """The common period of every excitation, in reference mesh periods 2 pi / Lambda."""
-        period = 1
-        for r in self.frequency_ratios:
-            period = math.lcm(period, Fraction(r).denominator)
-        return period
+        """The common period of every excitation, in reference mesh periods 2 pi / Lambda.
+
+        For a quasi-periodic train (several base frequencies) the period of the reference mesh's
+        group: the excitation of the other groups does not repeat with it.
+        """
+        return self.excitation.reference_multiple
 
     def static_deflection(self) -> np.ndarray:
         """The dead-zone outputs g (E,) of the static solution with kappa = 1 and every element in contact.

@@ -26,7 +26,6 @@ in per topology.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, replace
 from fractions import Fraction
 from typing import Mapping
@@ -35,7 +34,9 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ParameterError
+from .excitation import ExcitationBases, excitation_bases, fraction_label
 from .parameters import DimensionlessParameters, SystemParameters
+from .validation import MAX_RATIO_TERM
 
 __all__ = ["MechanicalSystem", "ParameterLayout", "as_system", "build_system", "dead_zone", "system_layout", "theta_index",
            "two_mesh_system"]
@@ -102,9 +103,19 @@ class MechanicalSystem:
     * ``switching``: ``(p[N], theta) -> (s[S])``; the right-hand side is smooth
       wherever no entry of s changes sign (dead-zone edges p_i = +-b_i).
 
+    * ``torus_acceleration``: ``(p[N], v[N], phases[B], mesh_frequency, theta) -> (a[N])``,
+      the same equations with the excitation on the torus of the B base phases: each
+      element's stiffness and transmission error at its integer multiple of its base's
+      phase (the error's time derivatives at its true frequency), the force harmonics at
+      the reference base.  At ``phases_b = base_frequencies[b] * Lambda * t`` it equals
+      ``acceleration(p, v, t, Lambda, theta)``; ``torus_element_force`` likewise
+      ``element_force``.
+
     ``excitation_period`` is the common period of every excitation in mesh
     periods 2*pi/Lambda (the denominator of the frequency ratio); an eta-T motion
-    has period ``eta * excitation_period * 2*pi/Lambda``.
+    has period ``eta * excitation_period * 2*pi/Lambda``.  For a quasi-periodic
+    system (``is_quasi_periodic``: several ``base_frequencies``) it is the period of
+    the reference mesh's group, the stroboscopic period of an integration.
     """
 
     name: str
@@ -129,10 +140,36 @@ class MechanicalSystem:
     # phases are multiples of 1/sample_multiple of a period (sequentially phased planets:
     # 1/N), and a sampled dead zone keeps the symmetry of their motions only on such a grid.
     sample_multiple: int = 1
+    # The base frequencies of the excitation (gear_casadi.model.excitation); None for a system
+    # built by hand, read as one base 1/excitation_period.
+    excitation: ExcitationBases | None = None
+    # (p, v, phases[B], mesh_frequency, theta) -> a: the equations on the torus of the base
+    # phases, each element at its multiple of its base's phase (see torus_acceleration below).
+    torus_acceleration: ca.Function | None = None
+    torus_element_force: ca.Function | None = None  # the same -> element forces / (k_e s_e)
+    # The sizes and element map the graphs were built for (for a rebuild of the torus graphs).
+    structure: tuple | None = None
 
     def __post_init__(self):
         if self.static_guess is None:
             object.__setattr__(self, "static_guess", np.zeros(self.n_dof))
+
+    @property
+    def base_frequencies(self) -> tuple[Fraction, ...]:
+        """The base frequencies of the excitation, multiples of the reference mesh frequency Lambda.
+
+        A periodic train has one, ``Fraction(1, excitation_period)``; a train whose mesh
+        frequencies have no short common period (hunting-tooth counts) has several, e.g.
+        (1, 19/67): every element's excitation is an integer multiple of exactly one of them.
+        """
+        if self.excitation is None:
+            return (Fraction(1, int(self.excitation_period)),)
+        return self.excitation.frequencies
+
+    @property
+    def is_quasi_periodic(self) -> bool:
+        """More than one base frequency: the excitation never repeats, steady motions are quasi-periodic."""
+        return len(self.base_frequencies) > 1
 
     @property
     def n_state(self) -> int:
@@ -156,14 +193,53 @@ class MechanicalSystem:
             d[k] = arr
         changes = {"theta": self.layout.pack(d)}
         if "frequency_ratio" in values:
-            period = 1
-            for x in np.atleast_1d(d["frequency_ratio"]):
-                ratio = Fraction(float(x)).limit_denominator(64)
-                if abs(float(ratio) - float(x)) > 1e-12:
-                    raise ParameterError(f"frequency_ratio must hold ratios of integers up to 64, got {float(x)!r}")
-                period = math.lcm(period, ratio.denominator)
-            changes["excitation_period"] = period
+            changes.update(self._regrouped(np.atleast_1d(d["frequency_ratio"])))
         return replace(self, **changes)
+
+    def _regrouped(self, values: np.ndarray) -> dict:
+        """The fields that follow the frequency ratios: excitation period, bases and torus graphs.
+
+        A ratio equal to the current one keeps its exact Fraction; a new one must be a ratio of
+        integers up to MAX_RATIO_TERM.  Raises ParameterError when the change would alter the
+        base frequencies of a quasi-periodic system (or make a periodic one quasi-periodic): its
+        grouping is part of its graphs.
+        """
+        old = (self.excitation.element_bases if self.excitation is not None else ())
+        current = self.layout.unpack(self.theta)["frequency_ratio"]
+        known = self._ratios()
+        ratios = []
+        for i, x in enumerate(values):
+            if known is not None and float(x) == float(current[i]):
+                ratios.append(known[i])
+                continue
+            ratio = Fraction(float(x)).limit_denominator(MAX_RATIO_TERM)
+            if abs(float(ratio) - float(x)) > 1e-12:
+                raise ParameterError(f"frequency_ratio must hold ratios of integers up to {MAX_RATIO_TERM}, "
+                                     f"got {float(x)!r}")
+            ratios.append(ratio)
+        bases = excitation_bases(ratios)
+        if self.is_quasi_periodic or bases.is_quasi_periodic:
+            if self.excitation is None or bases != self.excitation:
+                now = ", ".join(fraction_label(f) for f in self.base_frequencies)
+                new = ", ".join(bases.labels)
+                raise ParameterError(
+                    f"frequency_ratio: the new ratios {', '.join(fraction_label(r) for r in ratios)} would change the "
+                    f"base frequencies of {self.name!r} from ({now}) to ({new}) (multiples of the reference mesh "
+                    "frequency); a quasi-periodic system's grouping of its meshes onto base frequencies is part of "
+                    "its graphs: expected ratios that keep them, or build the system again from its model")
+        out = {"excitation_period": bases.reference_multiple}
+        if self.excitation is not None:
+            out["excitation"] = bases
+            if self.structure is not None and bases.element_bases != old:
+                out["torus_acceleration"], out["torus_element_force"] = _torus_functions(
+                    *self.structure, bases.element_bases, bases.reference_multiple, bases.count)
+        return out
+
+    def _ratios(self) -> tuple[Fraction, ...] | None:
+        """The exact frequency ratios of the elements (from the bases), or None for a hand-built system."""
+        if self.excitation is None:
+            return None
+        return tuple(self.excitation.element_frequency(i) for i in range(len(self.excitation.element_bases)))
 
 
 def dead_zone(p, b):
@@ -186,25 +262,27 @@ def system_layout(N: int, E: int, K: int, L: int, M: int) -> ParameterLayout:
     ))
 
 
-def _fourier_sum(coeffs, h_count: int, w, t):
-    """sum_h [c_h cos(h w t) + s_h sin(h w t)] for flat coefficients [c_1, s_1, c_2, ...]."""
+def _fourier_sum(coeffs, h_count: int, angle):
+    """sum_h [c_h cos(angle(h)) + s_h sin(angle(h))] for flat coefficients [c_1, s_1, c_2, ...]; h = 1..h_count."""
     total = 0
     for h in range(h_count):
-        wh = (h + 1) * w
-        total = total + coeffs[2 * h] * ca.cos(wh * t) + coeffs[2 * h + 1] * ca.sin(wh * t)
+        a = angle(h + 1)
+        total = total + coeffs[2 * h] * ca.cos(a) + coeffs[2 * h + 1] * ca.sin(a)
     return total
 
 
-@functools.lru_cache(maxsize=64)
-def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None,
-                      coordinate_elements: tuple | None = None):
-    """Build the CasADi Functions once per structure (sizes and element map)."""
+def _equations(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None, coordinate_elements: tuple | None,
+               p, v, lam, theta, element_angle, torque_angle) -> dict:
+    """The equations of motion as CasADi expressions, the excitation given by its angles.
+
+    ``element_angle(e, h)`` is the angle of harmonic h of element e's stiffness and error
+    (h times the element's phase), ``torque_angle(l)`` that of harmonic l of the forces (at l
+    Lambda); the errors' time derivatives are taken at each element's true frequency
+    ``frequency_ratio[e] Lambda``.  Returns a dict of expressions: ``a`` (accelerations),
+    ``force`` (element forces / (k_e s_e)), ``geometry`` (deflections less the errors' offset),
+    ``offset`` (None, or the errors' offset of a train with closed loops).
+    """
     layout = system_layout(N, E, K, L, M)
-    p = ca.SX.sym("p", N)
-    v = ca.SX.sym("v", N)
-    t = ca.SX.sym("t")
-    lam = ca.SX.sym("mesh_frequency")
-    theta = ca.SX.sym("theta", layout.size)
     th = layout.split(theta)
     W = ca.reshape(th["stiffness_matrix"], E, N).T  # row-major (N, E)
     D = ca.reshape(th["damping_matrix"], E, N).T
@@ -216,13 +294,15 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
     kappa, error, err, err_dot = [], [], [], []
     for e in range(E):
         w_e = th["frequency_ratio"][e] * lam  # the element's own (mesh) frequency
-        kappa.append(1 + _fourier_sum(th["stiffness_harmonics"][2 * K * e: 2 * K * (e + 1)], K, w_e, t))
+        kappa.append(1 + _fourier_sum(th["stiffness_harmonics"][2 * K * e: 2 * K * (e + 1)], K,
+                                      lambda h, e=e: element_angle(e, h)))
         # e'' of e(t) = sum_h [c cos(h w t) + s sin(h w t)] is -sum_h (h w)^2 [...]
         te = th["transmission_error_harmonics"][2 * M * e: 2 * M * (e + 1)]
         e0, e1, e_dd = 0, 0, 0
         for h in range(M):
             wh = (h + 1) * w_e
-            cs, sn = ca.cos(wh * t), ca.sin(wh * t)
+            angle = element_angle(e, h + 1)
+            cs, sn = ca.cos(angle), ca.sin(angle)
             e0 = e0 + te[2 * h] * cs + te[2 * h + 1] * sn
             e1 = e1 + wh * (te[2 * h + 1] * cs - te[2 * h] * sn)
             e_dd = e_dd - wh**2 * (te[2 * h] * cs + te[2 * h + 1] * sn)
@@ -245,13 +325,35 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
     kg = ca.vertcat(*[kappa[e] * g[e] for e in range(E)])
     force = []
     for i in range(N):
-        f = th["force"][i] + _fourier_sum(th["force_harmonics"][2 * L * i: 2 * L * (i + 1)], L, lam, t)
+        f = th["force"][i] + _fourier_sum(th["force_harmonics"][2 * L * i: 2 * L * (i + 1)], L, torque_angle)
         if G is None:
             f = f + error[i]  # in a tree train the coordinate is the deflection, error included
         elif coordinate_elements is not None:
             f = f + error[coordinate_elements[i]]  # the coordinate is its element's deflection
         force.append(f)
     a = ca.vertcat(*force) - ca.mtimes(D, delta_dot) - ca.mtimes(W, kg)
+    # The switching surfaces in p: delta_e(p, t) -+ b_e less the errors' offset (added back by
+    # switching_offset, which only a train with closed loops and transmission errors has).
+    geo = delta if offset is None else delta - offset
+    # Element forces relative to k_e s_e: kappa g + (c omega_c / k) delta' (the dynamic mesh force).
+    return {"a": a, "force": kg + th["element_damping"] * delta_dot, "geometry": geo, "offset": offset,
+            "backlash": b}
+
+
+@functools.lru_cache(maxsize=64)
+def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None,
+                      coordinate_elements: tuple | None = None):
+    """Build the CasADi Functions once per structure (sizes and element map)."""
+    layout = system_layout(N, E, K, L, M)
+    p = ca.SX.sym("p", N)
+    v = ca.SX.sym("v", N)
+    t = ca.SX.sym("t")
+    lam = ca.SX.sym("mesh_frequency")
+    theta = ca.SX.sym("theta", layout.size)
+    ratio = layout.split(theta)["frequency_ratio"]
+    eq = _equations(N, E, K, L, M, gamma, coordinate_elements, p, v, lam, theta,
+                    lambda e, h: (h * (ratio[e] * lam)) * t, lambda h: (h * lam) * t)
+    a, geo, offset, b = eq["a"], eq["geometry"], eq["offset"], eq["backlash"]
 
     acc = ca.Function("acceleration", [p, v, t, lam, theta], [a],
                       ["p", "v", "t", "mesh_frequency", "theta"], ["a"])
@@ -260,9 +362,6 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
     rhs = ca.Function("rhs", [x, t, lam, theta], [xdot], ["x", "t", "mesh_frequency", "theta"], ["xdot"])
     jac = ca.Function("rhs_jacobian", [x, t, lam, theta], [ca.jacobian(xdot, x)],
                       ["x", "t", "mesh_frequency", "theta"], ["A"])
-    # The switching surfaces in p: delta_e(p, t) -+ b_e less the errors' offset (added back by
-    # switching_offset, which only a train with closed loops and transmission errors has).
-    geo = delta if offset is None else delta - offset
     sw = ca.Function("switching", [p, theta],
                      [ca.vertcat(*[s for e in range(E) for s in (geo[e] - b[e], geo[e] + b[e])])],
                      ["p", "theta"], ["s"])
@@ -271,10 +370,33 @@ def _system_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | Non
         sw_offset = ca.Function("switching_offset", [t, lam, theta],
                                 [ca.vertcat(*[offset[e] for e in range(E) for _ in range(2)])],
                                 ["t", "mesh_frequency", "theta"], ["s0"])
-    # Element forces relative to k_e s_e: kappa g + (c omega_c / k) delta' (the dynamic mesh force).
     fe = ca.Function("element_force", [p, v, t, lam, theta],
-                     [kg + th["element_damping"] * delta_dot], ["p", "v", "t", "mesh_frequency", "theta"], ["force"])
+                     [eq["force"]], ["p", "v", "t", "mesh_frequency", "theta"], ["force"])
     return layout, acc, rhs, jac, sw, fe, sw_offset
+
+
+@functools.lru_cache(maxsize=64)
+def _torus_functions(N: int, E: int, K: int, L: int, M: int, gamma: tuple | None,
+                     coordinate_elements: tuple | None, element_bases: tuple, reference_multiple: int,
+                     n_bases: int):
+    """The equations on the torus of the base phases: each element at its multiple of its base's phase.
+
+    Returns ``(torus_acceleration, torus_element_force)``, both with inputs (p, v, phases[B],
+    mesh_frequency, theta); built once per structure and grouping.
+    """
+    layout = system_layout(N, E, K, L, M)
+    p = ca.SX.sym("p", N)
+    v = ca.SX.sym("v", N)
+    phases = ca.SX.sym("phases", n_bases)
+    lam = ca.SX.sym("mesh_frequency")
+    theta = ca.SX.sym("theta", layout.size)
+    eq = _equations(N, E, K, L, M, gamma, coordinate_elements, p, v, lam, theta,
+                    lambda e, h: (h * element_bases[e][1]) * phases[element_bases[e][0]],
+                    lambda h: (h * reference_multiple) * phases[0])
+    names = ["p", "v", "phases", "mesh_frequency", "theta"]
+    acc = ca.Function("torus_acceleration", [p, v, phases, lam, theta], [eq["a"]], names, ["a"])
+    fe = ca.Function("torus_element_force", [p, v, phases, lam, theta], [eq["force"]], names, ["force"])
+    return acc, fe
 
 
 def build_system(params: SystemParameters, *, name: str = "gear train") -> MechanicalSystem:
@@ -295,6 +417,11 @@ def build_system(params: SystemParameters, *, name: str = "gear train") -> Mecha
     ce = None if params.element_map is None or params.coordinate_elements is None else \
         tuple(int(i) for i in params.coordinate_elements)
     layout, acc, rhs, jac, sw, fe, sw_offset = _system_functions(N, E, K, L, M, gamma, ce)
+    bases = params.excitation
+    if len(bases.element_bases) != E:
+        raise ParameterError(f"frequency_ratios must have one ratio per element ({E}), got {len(bases.element_bases)}")
+    structure = (N, E, K, L, M, gamma, ce)
+    torus_acc, torus_fe = _torus_functions(*structure, bases.element_bases, bases.reference_multiple, bases.count)
     theta = layout.pack({
         "stiffness_matrix": params.stiffness_matrix,
         "damping_matrix": params.damping_matrix,
@@ -317,6 +444,7 @@ def build_system(params: SystemParameters, *, name: str = "gear train") -> Mecha
         excitation_period=params.excitation_period, acceleration=acc, rhs=rhs, rhs_jacobian=jac,
         switching=sw, forcing_scale=scale, static_guess=static,
         element_names=tuple(params.element_names), element_force=fe, switching_offset=sw_offset,
+        excitation=bases, torus_acceleration=torus_acc, torus_element_force=torus_fe, structure=structure,
     )
 
 

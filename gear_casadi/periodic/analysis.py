@@ -24,7 +24,7 @@ from .continuation import ContinuationOptions, continue_branch
 from ..model.system import MechanicalSystem, as_system
 from ..fourier import odd_indices
 from ..errors import ConvergenceError, ParameterError
-from ..limits import check_excited, check_mesh_frequency, check_period_multiple, resolve_harmonics
+from ..limits import check_excited, check_mesh_frequency, check_period_multiple, check_periodic, resolve_harmonics
 from ..native import compiled_or_vm
 from ..ni.integration import simulate
 from .orbit import PeriodicOrbit, embed_coefficients, solve_orbit
@@ -184,6 +184,7 @@ def frequency_response(
     target_distance, compiled, start_on, stability = hb.target_distance, hb.compiled, hb.start_on, stab.method
     certify = certify_options is not None
     system = as_system(model_or_system)
+    check_periodic(system, "a periodic frequency response (harmonic balance)")
     as_meter(progress)  # a bad meter fails here, before any work
     start, stop = check_mesh_frequency(start, "start"), check_mesh_frequency(stop, "stop")
     check_period_multiple(period_multiple)

@@ -41,6 +41,7 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
 from ..interrupt import guard
+from ..limits import check_periodic
 from .harmonic_balance import HarmonicBalanceFunctions, hb_functions, residual_norm
 from .orbit import PeriodicOrbit
 from .options import stability_method
@@ -200,6 +201,7 @@ def continue_branch(
         branch returned through its start bound ("returned-to-start") or the run was
         interrupted by KeyboardInterrupt ("interrupted").
     """
+    check_periodic(system, "continuation of periodic motions")
     opts = options or ContinuationOptions()
     meter = as_meter(progress)
     if direction not in (1, -1):

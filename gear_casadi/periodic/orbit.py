@@ -17,7 +17,7 @@ from .._equality import ValueEquality
 from ..deprecation import renamed_keywords
 from ..errors import ParameterError
 from ..interrupt import guard
-from ..limits import check_excited, check_mesh_frequency
+from ..limits import check_excited, check_mesh_frequency, check_periodic
 from ..model.system import MechanicalSystem
 from ..newton import newton_solve
 from .harmonic_balance import HarmonicBalanceFunctions, hb_functions, residual_norm
@@ -166,6 +166,7 @@ def solve_orbit(
         From a ``start_strategy`` that found no orbit (the message names every start tried).
     """
     mesh_frequency = check_mesh_frequency(mesh_frequency)
+    check_periodic(system, "harmonic balance")
     check_excited(system)
     fns = functions or hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)

@@ -25,7 +25,7 @@ from ..model.flow import flow_integrator, scaled_flow
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
 from ..interrupt import guard
-from ..limits import check_int, check_positive, check_state, check_theta
+from ..limits import check_int, check_periodic, check_positive, check_state, check_theta
 from .multipliers import FloquetResult, failed_result, result_from_monodromy
 
 __all__ = [
@@ -70,6 +70,7 @@ def check_cvodes_method(value, name: str = "integrator") -> str:
 def check_orbit_start(system, initial_state, mesh_frequency, period_multiple, theta):
     """``(system, state, Lambda, eta, theta)`` checked in turn: what every CVODES orbit entry point takes."""
     system = check_system(system)
+    check_periodic(system, "shooting (the flow over one period, its monodromy)")
     x = check_state(system, initial_state)
     lam = check_positive(mesh_frequency, "mesh_frequency")
     eta = check_int(period_multiple, "period_multiple", minimum=1)

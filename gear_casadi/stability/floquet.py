@@ -86,7 +86,7 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from ..errors import ParameterError
 from ..deprecation import moved_names, renamed_keywords
-from ..limits import check_int, check_positive, check_theta
+from ..limits import check_int, check_periodic, check_positive, check_theta
 from ..native import resolve_compiled
 from .cvodes import CVODES_METHOD, CVODES_TOL, check_cvodes_method, check_orbit_start, check_system, cvodes_monodromy, \
     period_of
@@ -166,6 +166,7 @@ class FloquetSolver:
                  method: str = "product", steps: int | None = None, grid: int | None = None,
                  tol: float = CVODES_TOL, integrator: str = CVODES_METHOD, compiled="auto"):
         self.system = check_system(system)
+        check_periodic(self.system, "Floquet analysis")
         self.period_multiple = check_int(period_multiple, "period_multiple", minimum=1)
         self.harmonics = check_int(harmonics, "harmonics", minimum=0)
         self.method = _check_method(method)
@@ -464,6 +465,7 @@ def floquet_multipliers(system: MechanicalSystem, coefficients, mesh_frequency: 
         ParameterError for invalid arguments.
     """
     system = check_system(system)
+    check_periodic(system, "Floquet analysis")
     C = np.asarray(coefficients, dtype=float)
     if C.ndim != 2 or C.shape[0] != system.n_dof or C.shape[1] % 2 != 1:
         raise ParameterError(

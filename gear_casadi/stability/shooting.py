@@ -45,7 +45,7 @@ import numpy as np
 from ..model.system import MechanicalSystem
 from .._equality import ValueEquality
 from ..errors import ParameterError
-from ..limits import check_int, check_positive, check_theta
+from ..limits import check_int, check_periodic, check_positive, check_theta
 from ..deprecation import renamed_attribute, renamed_keywords
 from ..model.flow import flow_integrator, scaled_flow
 from .cvodes import (
@@ -311,6 +311,7 @@ def orbit_distance(system: MechanicalSystem, coefficients, mesh_frequency: float
         ParameterError for invalid arguments.
     """
     system = check_system(system)
+    check_periodic(system, "shooting")
     N = system.n_dof
     try:
         C = np.asarray(coefficients, dtype=float)

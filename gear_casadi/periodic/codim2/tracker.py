@@ -19,6 +19,7 @@ import numpy as np
 
 from ...deprecation import renamed_keywords
 from ...errors import ConvergenceError, ParameterError
+from ...limits import check_periodic
 from ...progress import as_meter
 from ...stability.floquet import FloquetSolver
 from ..bracket import falsi_point, illinois_update, try_point
@@ -167,6 +168,7 @@ def _continue_one_way(
     llo, lhi = float(min(mesh_frequency_range)), float(max(mesh_frequency_range))
     value = float(value)
     system = pmap.system(value)
+    check_periodic(system, "continuation of special points (codimension 2)")
     coeffs = np.asarray(point.coefficients, dtype=float)
     R = harmonics or (coeffs.shape[1] - 1) // 2
     eta = int(point.period_multiple)
