@@ -201,7 +201,7 @@ def excitation_harmonics(system, period_multiple: int = 1) -> tuple[tuple[str, i
     r in units of the harmonic-balance fundamental ``Lambda / (eta b)``, b the excitation period.
     A series of R harmonics sees none of the excitation of a source with r > R.
     """
-    check_periodic(system, "harmonic balance")
+    check_periodic(system, "periodic harmonic balance")
     names = dict(system.layout.entries)
     th = system.layout.unpack(np.asarray(system.theta, dtype=float))
     unit = int(period_multiple) * int(system.excitation_period)

@@ -20,7 +20,8 @@ DISK = ROOT / "models" / "al_shyyab_2005_disk_inertia.toml"
 
 COMMON_KEYS = {"name", "form", "source", "omega_squared", "zeta", "force", "backlash", "stiffness_harmonics",
                "frequency_ratio", "force_harmonics", "transmission_error_harmonics", "natural_frequencies",
-               "dof", "coordinates", "elements", "stiffness_matrix", "damping_matrix", "mesh_frequency_ratios"}
+               "dof", "coordinates", "elements", "stiffness_matrix", "damping_matrix", "mesh_frequency_ratios",
+               "base_frequencies", "mesh_bases"}
 DIMENSIONAL_KEYS = {"characteristic_frequency", "characteristic_frequency_source", "characteristic_length",
                     "equivalent_masses", "omega_bar", "output_torque", "zeta_single_pair", "static_mesh_force",
                     "natural_frequencies_rad_s", "inertia", "inertia_source", "mode_types"}
@@ -130,7 +131,7 @@ def test_python_dash_m_bad_file_exit_2(tmp_path):
 
 TOPOLOGY_KEYS = {"name", "form", "source", "dof", "coordinates", "elements", "stiffness_matrix", "damping_matrix",
                  "force", "backlash", "stiffness_harmonics", "force_harmonics", "transmission_error_harmonics",
-                 "natural_frequencies", "mesh_frequency_ratios", "characteristic_frequency",
+                 "natural_frequencies", "mesh_frequency_ratios", "base_frequencies", "mesh_bases", "characteristic_frequency",
                  "characteristic_frequency_source", "characteristic_length", "coupling_twist_scale", "shafts",
                  "balance", "balanced", "net_power_per_unit_speed", "element_stiffness", "element_damping",
                  "static_mesh_force", "natural_frequencies_rad_s", "mesh_phases", "mesh_orders", "mode_types"}

@@ -166,7 +166,7 @@ def solve_orbit(
         From a ``start_strategy`` that found no orbit (the message names every start tried).
     """
     mesh_frequency = check_mesh_frequency(mesh_frequency)
-    check_periodic(system, "harmonic balance")
+    check_periodic(system, "periodic harmonic balance")
     check_excited(system)
     fns = functions or hb_functions(system, harmonics=harmonics, period_multiple=period_multiple, samples=samples)
     th = system.theta if theta is None else np.asarray(theta, dtype=float)
