@@ -50,12 +50,14 @@ import platform
 import queue as queue_module
 import time
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import casadi as ca
 import numpy as np
 
+from ..model.excitation import ExcitationBases
 from ..model.system import MechanicalSystem, ParameterLayout
 from ..errors import ConvergenceError, ParameterError
 from .._equality import ValueEquality
@@ -705,16 +707,25 @@ def _system_payload(system: MechanicalSystem) -> dict:
         "name": system.name, "n_dof": system.n_dof, "coordinate_names": list(system.coordinate_names),
         "layout": [[n, list(s)] for n, s in system.layout.entries], "theta": np.asarray(system.theta).tolist(),
         "excitation_period": system.excitation_period, "forcing_scale": system.forcing_scale,
+        "excitation": None if system.excitation is None else {
+            "frequencies": [str(f) for f in system.excitation.frequencies],
+            "element_bases": [list(x) for x in system.excitation.element_bases],
+            "reference_multiple": system.excitation.reference_multiple},
         "functions": {k: getattr(system, k).serialize() for k in ("acceleration", "rhs", "rhs_jacobian", "switching")},
     }
 
 
 def _system_from_payload(d: dict) -> MechanicalSystem:
     fns = {k: ca.Function.deserialize(v) for k, v in d["functions"].items()}
+    ex = d.get("excitation")
+    bases = None if ex is None else ExcitationBases(
+        frequencies=tuple(Fraction(f) for f in ex["frequencies"]),
+        element_bases=tuple((int(b), int(m)) for b, m in ex["element_bases"]),
+        reference_multiple=int(ex["reference_multiple"]))
     return MechanicalSystem(
         name=d["name"], n_dof=d["n_dof"], coordinate_names=tuple(d["coordinate_names"]),
         layout=ParameterLayout(tuple((n, tuple(s)) for n, s in d["layout"])), theta=np.asarray(d["theta"]),
-        excitation_period=d["excitation_period"], forcing_scale=d["forcing_scale"], **fns,
+        excitation_period=d["excitation_period"], forcing_scale=d["forcing_scale"], excitation=bases, **fns,
     )
 
 
