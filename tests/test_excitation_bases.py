@@ -12,15 +12,17 @@ import json
 from dataclasses import replace
 from fractions import Fraction
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from gear_casadi import ParameterError, frequency_response, load_model, simulate, solve_orbit
+from gear_casadi import ParameterError, frequency_response, load_model, simulate, solve_orbit, stability_chart
 from gear_casadi.cli import main
 from gear_casadi.model.excitation import ExcitationBases, excitation_bases
 from gear_casadi.model.system import two_mesh_system
+from gear_casadi.periodic.codim2.tracker import continue_special_point
 from gear_casadi.periodic.continuation import continue_branch
 from gear_casadi.periodic.harmonic_balance import hb_functions
 from gear_casadi.stability.floquet import FloquetSolver, floquet_multipliers, monodromy_from_state
@@ -175,7 +177,11 @@ def test_integration_runs_on_the_quasi_periodic_reducer_and_matches_an_independe
 def _refusals(s):
     x0 = np.zeros(s.n_state)
     C = np.zeros((s.n_dof, 25))
+    fold = SimpleNamespace(kind="fold", coefficients=C, period_multiple=1, mesh_frequency=0.6)  # a stand-in seed
     return {
+        "stability_chart": lambda: stability_chart(s, "force[0]", start_value=0.04, stop_value=0.05),
+        "continue_special_point": lambda: continue_special_point(s, fold, "force[0]", value=0.045,
+                                                                 value_range=(0.04, 0.05)),
         "solve_orbit": lambda: solve_orbit(s, 0.65),
         "frequency_response": lambda: frequency_response(s, start=0.5, stop=0.7, stability=None),
         "hb_functions": lambda: hb_functions(s, harmonics=12),

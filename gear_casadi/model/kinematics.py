@@ -12,7 +12,9 @@ Conventions
 * Kinematics from the tooth counts: across a mesh ``Z_a Omega_a = Z_b Omega_b`` (the mesh
   frequency), across a coupling ``Omega_a = Omega_b``; a fixed shaft is at rest.  Speeds
   are reported relative to the driver shaft of the reference (first) mesh, and each mesh
-  frequency relative to the reference mesh's, as exact fractions.
+  frequency relative to the reference mesh's, as exact fractions.  Ratios without a short
+  common period (hunting-tooth counts) are not refused: the meshes are grouped onto several
+  base frequencies (:mod:`gear_casadi.model.excitation`) and the train is quasi-periodic.
 * Coordinates are the deflections of the meshes and couplings.  For a train whose
   elements form a tree over its shafts (fixed shafts are one ground node) they are
   independent, and with inertias J and the deflection matrix R (delta = R theta)::

@@ -183,7 +183,12 @@ class MechanicalSystem:
         return self.layout.unpack(self.theta)[name]
 
     def with_parameters(self, **values) -> "MechanicalSystem":
-        """The same graphs with some entries of theta replaced (shapes must match)."""
+        """The same graphs with some entries of theta replaced (shapes must match).
+
+        A new ``frequency_ratio`` regroups the excitation (``excitation_period``, the bases and
+        the torus graphs follow); ParameterError when it would change the base frequencies of a
+        quasi-periodic system or make a periodic one quasi-periodic (build it again from its model).
+        """
         d = self.layout.unpack(self.theta)
         for k, v in values.items():
             shape = self.layout.shape(k)

@@ -28,7 +28,8 @@ MAX_HARMONICS = 100
 
 #: The largest numerator or denominator of a tooth ratio: n = Z2/Z3 sets the common excitation
 #: period (its denominator, in mesh periods); larger terms make every harmonic-balance system
-#: needlessly long.
+#: needlessly long.  A topology train is not refused for it: its meshes are grouped onto base
+#: frequencies whose groups each have a common period up to this (gear_casadi.model.excitation).
 MAX_RATIO_TERM = 64
 
 
