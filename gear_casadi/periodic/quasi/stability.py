@@ -1,0 +1,376 @@
+"""Stability of a quasi-periodic motion: Lyapunov exponents of the variational equation along its torus.
+
+There is no Floquet theorem for a torus; its stability is that of the variational equation
+``y' = A(t) y``, ``A = [[0, I], [da/dp, da/dv]]`` evaluated along the motion
+``x(t) = X(w1 t + phi1, w2 t + phi2)`` of the harmonic-balance torus X, decided by its largest
+Lyapunov exponents (the method of CoSTAR's ``ST_QPS_SHM``; Lyapunov exponents by Gram-Schmidt,
+Benettin et al. 1980, Meccanica 15).
+
+The flow is advanced step by step with the sixth-order Magnus method on three Gauss-Legendre nodes
+(:func:`gear_casadi.stability.magnus.magnus6`; the Jacobians from CasADi's AD of the balance's
+``acceleration``, every node of a block in one mapped call).  A dead zone makes ``da/dp`` jump where
+a mesh loses contact: a step whose Jacobian at its two ends disagrees with the quadratic through
+its three nodes (more than ``1e-3`` of the largest entry of A) holds a switching, and is split
+into 8 sub-steps, recursively, down to 8^-3 of a step.  The local error is O(h^7) on smooth
+stretches; a switching leaves a defect of order (h / 512) |jump| in the step that holds it (its
+sign depends on where the switching falls, so it averages out along a quasi-periodic motion).
+
+Every base period 2 pi / w1 the tangent vectors are re-orthonormalised (QR) and the logarithms of
+the diagonal of R collected.  The exponents are the weighted Birkhoff averages of these
+increments, with the bump weight exp(-1 / (s (1 - s))) over the record (Das, Sander & Yorke,
+"Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a function of the
+stroboscopic phase, so the weighted mean converges much faster than the plain mean's O(1 / T),
+and the transient of the tangent vectors' orientation carries no weight.  The error estimate is
+the largest difference between the whole record's estimate and those of its two halves (each
+converges more slowly than the whole, so this bounds the whole's error from above).
+
+``stable`` is True when the deciding exponent plus its error is below zero, False when minus its
+error it is above zero, and None ("neutral") when zero lies within its error: the exponents of
+an undamped (conservative) system, or of a motion at a stability boundary, are zero and the
+method says so rather than guessing.
+
+A torus born at a Neimark-Sacker point has a free second frequency (its phase theta2 is
+arbitrary): ``free_frequency=2`` seeds the first tangent vector with the torus tangent
+(dX/dtheta2, dV/dtheta2), whose exponent is zero (reported, a check of the integration); the
+stability is decided by the next exponent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import casadi as ca
+import numpy as np
+
+from ...errors import ParameterError
+from ...stability.magnus import GAUSS_NODES, expm_batch, magnus6, ordered_product
+from .balance import QuasiPeriodicBalance, Torus
+
+__all__ = ["STEP_RATE", "StabilityCrossing", "TorusStability", "stability_crossings", "torus_stability"]
+
+#: steps so that h * max(rho, w1, w2) <= STEP_RATE, rho = sqrt(max ||A^2||_inf) along the sampled torus
+STEP_RATE = 0.3
+MIN_STEPS = 16
+#: a step is refined when the Jacobian at an end departs from the quadratic through its nodes by more
+#: than this fraction of the largest entry of A along the torus
+SWITCH_TOLERANCE = 1e-3
+SUBSTEPS = 8
+REFINEMENTS = 3
+_CHUNK = 2048
+_PERIODS_PER_BLOCK = 16
+
+
+@dataclass(frozen=True)
+class TorusStability:
+    """The largest Lyapunov exponents of a torus's variational equation and the stability they decide.
+
+    exponents : the k largest exponents (1/time), in Gram-Schmidt order (with ``free_frequency``
+        the first is the torus tangent's, zero up to the integration error).
+    error : the error estimate of each exponent (same units).
+    stable : True (every deciding exponent below zero by more than its error), False (one above
+        zero by more than its error) or None (neutral: the largest deciding exponent is zero within
+        its error).
+    verdict : "stable", "unstable" or "neutral".
+    periods, steps_per_period : the record, in base periods 2 pi / w1, and the Magnus steps in each.
+    refined_steps : steps split because they hold a switching of the Jacobian (dead zone).
+    free_frequency : None, or 2 when the second frequency is free.
+    """
+
+    exponents: np.ndarray
+    error: np.ndarray
+    stable: bool | None
+    verdict: str
+    periods: int
+    steps_per_period: int
+    refined_steps: int
+    free_frequency: int | None
+
+    @property
+    def deciding(self) -> int:
+        """Index of the exponent that decides the stability (1 with a free frequency, else 0)."""
+        return 1 if self.free_frequency else 0
+
+    @property
+    def largest(self) -> float:
+        """The deciding exponent: the largest one, the tangent's excluded."""
+        return float(self.exponents[self.deciding])
+
+    @property
+    def largest_error(self) -> float:
+        return float(self.error[self.deciding])
+
+
+class _Jacobians:
+    """A(t) = [[0, I], [da/dp, da/dv]] of the torus at any times, in mapped CasADi calls of _CHUNK points."""
+
+    def __init__(self, balance: QuasiPeriodicBalance, torus: Torus, params: np.ndarray, phases):
+        acc = balance.acceleration
+        n, m = balance.n_dof, balance.n_params
+        try:
+            sym = ca.SX.sym
+            p, v, t1, t2, par = sym("p", n), sym("v", n), sym("t1"), sym("t2"), sym("par", m)
+            a = acc(p, v, t1, t2, par)
+        except (RuntimeError, NotImplementedError, TypeError):
+            sym = ca.MX.sym
+            p, v, t1, t2, par = sym("p", n), sym("v", n), sym("t1"), sym("t2"), sym("par", m)
+            a = acc(p, v, t1, t2, par)
+        jac = ca.Function("torus_jacobian", [p, v, t1, t2, par],
+                          [ca.densify(ca.jacobian(a, p)), ca.densify(ca.jacobian(a, v))])
+        self._map = jac.map(_CHUNK, [False, False, False, False, True], [False, False])
+        self.n = n
+        self.torus, self.params = torus, params
+        self.w = np.asarray(torus.base_frequencies, float)
+        self.phases = phases
+
+    def __call__(self, t: np.ndarray) -> np.ndarray:
+        """A at the times t (any shape S): (*S, 2n, 2n)."""
+        shape = t.shape
+        tt = t.ravel()
+        n = self.n
+        out = np.zeros((tt.size, 2 * n, 2 * n))
+        out[:, np.arange(n), n + np.arange(n)] = 1.0
+        for a in range(0, tt.size, _CHUNK):
+            seg = tt[a:a + _CHUNK]
+            k = seg.size
+            pad = np.zeros(_CHUNK)
+            pad[:k] = seg
+            th1 = self.w[0] * pad + self.phases[0]
+            th2 = self.w[1] * pad + self.phases[1]
+            P, V = self.torus.state_at(th1, th2)
+            Jp, Jv = self._map(P, V, th1[None, :], th2[None, :], self.params)
+            # CasADi stacks the mapped n x n results side by side: column block q is sample q
+            Jp = np.asarray(Jp).reshape(n, _CHUNK, n).transpose(1, 0, 2)[:k]
+            Jv = np.asarray(Jv).reshape(n, _CHUNK, n).transpose(1, 0, 2)[:k]
+            out[a:a + k, n:, :n] = Jp
+            out[a:a + k, n:, n:] = Jv
+        return out.reshape(shape + (2 * n, 2 * n))
+
+
+def _quadratic_misfit(A_nodes: np.ndarray, A_ends: np.ndarray) -> np.ndarray:
+    """max |A(end) - quadratic through the three Gauss nodes, extrapolated to the end| per step.
+
+    A_nodes (K, 3, n, n), A_ends (K, 2, n, n); returns (K,).
+    """
+    c = GAUSS_NODES
+    out = np.zeros(A_nodes.shape[0])
+    for j, x in enumerate((0.0, 1.0)):
+        # Lagrange weights of the nodes at x
+        L = [np.prod([(x - c[m]) / (c[i] - c[m]) for m in range(3) if m != i]) for i in range(3)]
+        pred = L[0] * A_nodes[:, 0] + L[1] * A_nodes[:, 1] + L[2] * A_nodes[:, 2]
+        out = np.maximum(out, np.max(np.abs(pred - A_ends[:, j]), axis=(1, 2)))
+    return out
+
+
+class _Propagator:
+    """Step propagators exp(Omega) of the variational flow, steps holding a switching refined."""
+
+    def __init__(self, jacobians: _Jacobians, threshold: float):
+        self.A = jacobians
+        self.threshold = threshold
+        self.refined = 0
+
+    def steps(self, t0: np.ndarray, h: float, depth: int = 0) -> np.ndarray:
+        """Propagators over [t0_k, t0_k + h], (K, 2n, 2n)."""
+        K = t0.size
+        nodes = t0[:, None] + h * GAUSS_NODES[None, :]
+        ends = np.concatenate([t0, t0[-1:] + h]) if K else t0
+        both = self.A(np.concatenate([nodes.ravel(), ends]))
+        A_nodes = both[:3 * K].reshape((K, 3) + both.shape[1:])
+        A_end = both[3 * K:]
+        E = expm_batch(magnus6(A_nodes, np.full(K, h))).copy()
+        if depth >= REFINEMENTS or K == 0:
+            return E
+        # consecutive steps share their ends only when they are contiguous: evaluate the right end apart
+        contiguous = np.isclose(np.diff(t0), h, rtol=0, atol=1e-12 * max(1.0, abs(float(t0[-1])))) \
+            if K > 1 else np.zeros(0, bool)
+        right = A_end[1:].copy()
+        if not np.all(contiguous):
+            far = np.flatnonzero(~contiguous)
+            right[far] = self.A(t0[far] + h)
+        misfit = _quadratic_misfit(A_nodes, np.stack([A_end[:-1], right], axis=1))
+        flagged = np.flatnonzero(misfit > self.threshold)
+        if flagged.size:
+            self.refined += flagged.size if depth == 0 else 0
+            hs = h / SUBSTEPS
+            sub_t0 = (t0[flagged, None] + hs * np.arange(SUBSTEPS)[None, :]).ravel()
+            sub = self.steps(sub_t0, hs, depth + 1).reshape((flagged.size, SUBSTEPS) + E.shape[1:])
+            for i, k in enumerate(flagged):
+                E[k] = ordered_product(sub[i])
+        return E
+
+
+def _bump_weights(N: int) -> np.ndarray:
+    s = (np.arange(N) + 0.5) / N
+    w = np.exp(-1.0 / (s * (1.0 - s)))
+    return w / w.sum()
+
+
+def _weighted_mean(x: np.ndarray) -> np.ndarray:
+    """Bump-weighted mean of the rows of x (N, k) -> (k,)."""
+    return _bump_weights(x.shape[0]) @ x
+
+
+def _tangent(torus: Torus, theta1: float, theta2: float) -> np.ndarray:
+    """(dP/dtheta2, dV/dtheta2) at the phases: the state's derivative along the free phase."""
+    D2 = torus.harmonic_set.derivative_matrix(0.0, 1.0)
+    C2 = torus.coefficients @ D2.T
+    P, V = replace(torus, coefficients=C2).state_at(np.array(theta1), np.array(theta2))
+    return np.concatenate([P.ravel(), V.ravel()])
+
+
+def _count(name: str, value, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ParameterError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, periods: int | None = None,
+                    steps_per_period: int | None = None, exponents: int = 2, free_frequency: int | None = None,
+                    phases=(0.0, 0.0)) -> TorusStability:
+    """The ``exponents`` largest Lyapunov exponents of the torus's variational equation (see the module doc).
+
+    balance : the :class:`QuasiPeriodicBalance` the torus solves (its ``acceleration`` and ``n_dof``);
+    torus : the :class:`Torus`; params : the parameters it was solved with.
+    periods : the record in base periods 2 pi / w1 (default: 400, and at least 40 periods of w2);
+    steps_per_period : Magnus steps per base period (default: h max(rho, w1, w2) <= :data:`STEP_RATE`,
+        rho = sqrt(max ||A^2||_inf) sampled along the torus, at least 16);
+    exponents : how many (1 .. 2 n_dof; at least 2 with a free frequency);
+    free_frequency : None, or 2 when the torus's second frequency is free (its phase arbitrary);
+    phases : the torus phases (theta1, theta2) at t = 0.
+
+    Returns a :class:`TorusStability`.  Raises ParameterError for bad options or a torus that
+    does not fit the balance.
+    """
+    if not isinstance(balance, QuasiPeriodicBalance):
+        raise ParameterError("balance: expected a QuasiPeriodicBalance")
+    if not isinstance(torus, Torus):
+        raise ParameterError("torus: expected a Torus")
+    n = balance.n_dof
+    if torus.coefficients.shape != (n, torus.harmonic_set.size):
+        raise ParameterError(f"torus: coefficients of shape {torus.coefficients.shape} do not fit a balance of "
+                             f"{n} coordinates")
+    par = np.asarray(params, dtype=float).ravel()
+    if par.size != balance.n_params:
+        raise ParameterError(f"params: expected {balance.n_params} numbers, got {par.size}")
+    if free_frequency not in (None, 2):
+        raise ParameterError(f"free_frequency: expected None or 2, got {free_frequency!r}")
+    k = _count("exponents", exponents, 2 if free_frequency else 1)
+    if k > 2 * n:
+        raise ParameterError(f"exponents: expected at most 2 n_dof = {2 * n}, got {k}")
+    ph = np.asarray(phases, dtype=float)
+    if ph.shape != (2,) or not np.all(np.isfinite(ph)):
+        raise ParameterError(f"phases: expected two finite numbers, got {phases!r}")
+    w1, w2 = (float(x) for x in torus.base_frequencies)
+    T1 = 2 * math.pi / w1
+    if periods is None:
+        periods = max(400, int(math.ceil(40 * w1 / w2)))
+    periods = _count("periods", periods, 8)
+    jac = _Jacobians(balance, torus, par, ph)
+    # the scale of A along the torus (the rate of the step rule and the switching threshold)
+    probe = jac(np.linspace(0.0, 50 * T1 * max(1.0, w1 / w2), 4001))
+    a_max = float(np.max(np.abs(probe)))
+    if steps_per_period is None:
+        rho = math.sqrt(float(np.max(np.sum(np.abs(probe @ probe), axis=-1))))
+        steps_per_period = max(MIN_STEPS, int(math.ceil(T1 * max(rho, w1, w2) / STEP_RATE)))
+    m = _count("steps_per_period", steps_per_period, 1)
+    h = T1 / m
+    prop = _Propagator(jac, SWITCH_TOLERANCE * max(a_max, 1e-300))
+
+    Y = np.linalg.qr(np.random.default_rng(20).normal(size=(2 * n, k)))[0]
+    if free_frequency:
+        tan = _tangent(torus, ph[0], ph[1])
+        if not np.linalg.norm(tan) > 0:
+            raise ParameterError("free_frequency: the torus does not depend on theta2 (no tangent along it)")
+        Y = np.linalg.qr(np.column_stack([tan, Y[:, : k - 1]]))[0]
+    logs = np.empty((periods, k))
+    step_index = np.arange(m)
+    for b in range(0, periods, _PERIODS_PER_BLOCK):
+        nb = min(_PERIODS_PER_BLOCK, periods - b)
+        t0 = ((b + np.arange(nb))[:, None] * T1 + step_index[None, :] * h).ravel()
+        E = prop.steps(t0, h).reshape((nb, m, 2 * n, 2 * n))
+        for i in range(nb):
+            Y, R = np.linalg.qr(ordered_product(E[i]) @ Y)
+            d = np.diag(R)
+            s = np.where(d < 0, -1.0, 1.0)
+            Y, d = Y * s, d * s
+            logs[b + i] = np.log(np.maximum(d, 1e-300))
+    rates = logs / T1
+    lam = _weighted_mean(rates)
+    half = periods // 2
+    err = np.maximum(np.abs(_weighted_mean(rates[:half]) - lam), np.abs(_weighted_mean(rates[half:]) - lam))
+    deciding = slice(1, None) if free_frequency else slice(0, None)
+    top = int(np.argmax(lam[deciding])) + (1 if free_frequency else 0)
+    if lam[top] - err[top] > 0:
+        stable, verdict = False, "unstable"
+    elif lam[top] + err[top] < 0:
+        stable, verdict = True, "stable"
+    else:
+        stable, verdict = None, "neutral"
+    return TorusStability(lam, err, stable, verdict, periods, m, prop.refined, free_frequency)
+
+
+@dataclass(frozen=True)
+class StabilityCrossing:
+    """Where the deciding exponent changes sign between two consecutive branch points.
+
+    index : the first of the two points; value : the interpolated parameter value of the crossing;
+    fraction : its position between them (0 at ``index``, 1 at ``index + 1``);
+    direction : "loses stability" (exponent going up through zero) or "gains stability".
+    """
+
+    index: int
+    value: float
+    fraction: float
+    direction: str
+
+
+def stability_crossings(values, exponents) -> tuple[StabilityCrossing, ...]:
+    """The sign changes of the deciding exponent along a branch, each located by interpolation.
+
+    values : the branch parameter at consecutive points (n,); exponents : the deciding exponent at
+    each point (n,) (e.g. :attr:`TorusStability.largest`).  Between points i and i+1 whose
+    exponents have strictly opposite signs, the crossing is the root of the quadratic through the
+    three points nearest the interval (points i-1 or i+2 added) when that root lies inside the
+    interval, else of the secant: the exponent of a tongue boundary behaves like a square root,
+    which the secant overshoots less than a parabola over a wide span, so the quadratic is used
+    only where it stays monotone on the interval.  Exact zeros count as a crossing at that point
+    when the neighbours have opposite signs.  Returns the crossings in branch order.
+    Raises ParameterError for arrays of different lengths or non-finite entries.
+    """
+    x = np.asarray(values, dtype=float).ravel()
+    y = np.asarray(exponents, dtype=float).ravel()
+    if x.size != y.size:
+        raise ParameterError(f"exponents: expected {x.size} numbers (one per value), got {y.size}")
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise ParameterError("values, exponents: expected finite numbers")
+    out = []
+    i = 0
+    while i < x.size - 1:
+        if y[i] == 0 and 0 < i and y[i - 1] * y[i + 1] < 0:
+            out.append(StabilityCrossing(i, float(x[i]), 0.0, _direction(y[i - 1], y[i + 1])))
+        elif y[i] * y[i + 1] < 0:
+            root = x[i] - y[i] * (x[i + 1] - x[i]) / (y[i + 1] - y[i])
+            idx = [j for j in (i - 1, i, i + 1, i + 2) if 0 <= j < x.size]
+            if len(idx) >= 3:
+                # the three points nearest the interval: the neighbour on the side of the smaller gap
+                if len(idx) == 4:
+                    left, right = x[i] - x[i - 1], x[i + 2] - x[i + 1]
+                    idx = idx[:3] if left <= right else idx[1:]
+                c = np.polyfit(x[idx], y[idx], 2)
+                roots = np.roots(c)
+                real = [float(r.real) for r in roots if abs(r.imag) < 1e-12 * max(1.0, abs(r.real))
+                        and min(x[i], x[i + 1]) <= r.real <= max(x[i], x[i + 1])]
+                lo, hi = sorted((x[i], x[i + 1]))
+                deriv = np.polyder(c)
+                monotone = np.polyval(deriv, lo) * np.polyval(deriv, hi) > 0
+                if len(real) == 1 and monotone:
+                    root = real[0]
+            frac = float((root - x[i]) / (x[i + 1] - x[i]))
+            out.append(StabilityCrossing(i, float(root), frac, _direction(y[i], y[i + 1])))
+        i += 1
+    return tuple(out)
+
+
+def _direction(before: float, after: float) -> str:
+    return "loses stability" if after > before else "gains stability"
