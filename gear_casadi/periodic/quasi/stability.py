@@ -38,7 +38,7 @@ stability is decided by the next exponent.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -57,7 +57,7 @@ MIN_STEPS = 16
 SWITCH_TOLERANCE = 1e-3
 SUBSTEPS = 8
 REFINEMENTS = 3
-_CHUNK = 2048
+_CHUNKS = (2048, 256, 32)  # points per mapped call of the Jacobian (the last one padded)
 _PERIODS_PER_BLOCK = 16
 
 
@@ -101,8 +101,52 @@ class TorusStability:
         return float(self.error[self.deciding])
 
 
+class _Series:
+    """The torus P(theta) and V(theta) = (w . d/dtheta) P at many phases, by separable complex exponentials.
+
+    Each pair's term a cos(k . theta) + b sin(k . theta) is Re(Z_k exp(i k1 theta1) exp(i k2 theta2)) with
+    Z_k = a - i b; the sum over k2 is one matrix product per k1, so the cost is (H1 + 1)(2 H2 + 1)
+    multiply-adds and (H1 + 1) + (2 H2 + 1) complex exponentials per phase, not a cosine per term.
+    """
+
+    def __init__(self, torus: Torus, coefficients: np.ndarray | None = None):
+        C = torus.coefficients if coefficients is None else coefficients
+        hs = torus.harmonic_set
+        n = C.shape[0]
+        pairs = np.array(hs.pairs, dtype=int).reshape(-1, 2)
+        self.h1 = int(max(pairs[:, 0].max(initial=0), 0))
+        self.h2 = int(np.abs(pairs[:, 1]).max(initial=0))
+        freq = hs.frequencies(*torus.base_frequencies)
+        Z = np.zeros((2, n, self.h1 + 1, 2 * self.h2 + 1), dtype=complex)   # [p or v, coordinate, k1, k2 + H2]
+        Z[0, :, 0, self.h2] = C[:, 0]
+        for m, (k1, k2) in enumerate(pairs):
+            z = C[:, 1 + 2 * m] - 1j * C[:, 2 + 2 * m]
+            Z[0, :, k1, k2 + self.h2] += z
+            Z[1, :, k1, k2 + self.h2] += 1j * freq[m] * z
+        self.n = n
+        self.Z = Z
+
+    def __call__(self, theta1: np.ndarray, theta2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P, V), each (n, N), at the phases theta1, theta2 (N,)."""
+        E1 = _powers(np.exp(1j * theta1), self.h1)                                     # (H1 + 1, N)
+        E2 = _powers(np.exp(1j * theta2), self.h2)
+        E2 = np.concatenate([E2[:0:-1].conj(), E2])                                   # (2 H2 + 1, N), k2 = -H2..H2
+        Y = (self.Z.reshape(-1, self.Z.shape[-1]) @ E2).reshape(2, self.n, self.h1 + 1, -1)
+        out = np.einsum("scjN,jN->scN", Y, E1).real
+        return out[0], out[1]
+
+
+def _powers(z: np.ndarray, h: int) -> np.ndarray:
+    """z^k for k = 0..h (h + 1, N) by repeated products (unit-modulus z: error ~ k x round-off)."""
+    out = np.empty((h + 1, z.size), dtype=complex)
+    out[0] = 1.0
+    for k in range(1, h + 1):
+        np.multiply(out[k - 1], z, out=out[k])
+    return out
+
+
 class _Jacobians:
-    """A(t) = [[0, I], [da/dp, da/dv]] of the torus at any times, in mapped CasADi calls of _CHUNK points."""
+    """A(t) = [[0, I], [da/dp, da/dv]] of the torus at any times, in mapped CasADi calls (:data:`_CHUNKS`)."""
 
     def __init__(self, balance: QuasiPeriodicBalance, torus: Torus, params: np.ndarray, phases):
         acc = balance.acceleration
@@ -117,9 +161,10 @@ class _Jacobians:
             a = acc(p, v, t1, t2, par)
         jac = ca.Function("torus_jacobian", [p, v, t1, t2, par],
                           [ca.densify(ca.jacobian(a, p)), ca.densify(ca.jacobian(a, v))])
-        self._map = jac.map(_CHUNK, [False, False, False, False, True], [False, False])
+        self._maps = {c: jac.map(c, [False, False, False, False, True], [False, False]) for c in _CHUNKS}
         self.n = n
-        self.torus, self.params = torus, params
+        self.series = _Series(torus)
+        self.params = ca.DM(params) if params.size else ca.DM(0, 1)
         self.w = np.asarray(torus.base_frequencies, float)
         self.phases = phases
 
@@ -130,20 +175,24 @@ class _Jacobians:
         n = self.n
         out = np.zeros((tt.size, 2 * n, 2 * n))
         out[:, np.arange(n), n + np.arange(n)] = 1.0
-        for a in range(0, tt.size, _CHUNK):
-            seg = tt[a:a + _CHUNK]
-            k = seg.size
-            pad = np.zeros(_CHUNK)
-            pad[:k] = seg
-            th1 = self.w[0] * pad + self.phases[0]
-            th2 = self.w[1] * pad + self.phases[1]
-            P, V = self.torus.state_at(th1, th2)
-            Jp, Jv = self._map(P, V, th1[None, :], th2[None, :], self.params)
+        th1 = self.w[0] * tt + self.phases[0]
+        th2 = self.w[1] * tt + self.phases[1]
+        P, V = self.series(th1, th2)
+        a = 0
+        while a < tt.size:
+            rest = tt.size - a
+            c = next((c for c in _CHUNKS if c <= rest), _CHUNKS[-1])
+            k = min(c, rest)
+            args = []
+            for x in (P, V, th1[None, :], th2[None, :]):
+                padded = np.zeros((x.shape[0], c))
+                padded[:, :k] = x[:, a:a + k]
+                args.append(padded)
+            Jp, Jv = self._maps[c](*args, self.params)
             # CasADi stacks the mapped n x n results side by side: column block q is sample q
-            Jp = np.asarray(Jp).reshape(n, _CHUNK, n).transpose(1, 0, 2)[:k]
-            Jv = np.asarray(Jv).reshape(n, _CHUNK, n).transpose(1, 0, 2)[:k]
-            out[a:a + k, n:, :n] = Jp
-            out[a:a + k, n:, n:] = Jv
+            out[a:a + k, n:, :n] = np.asarray(Jp).reshape(n, c, n).transpose(1, 0, 2)[:k]
+            out[a:a + k, n:, n:] = np.asarray(Jv).reshape(n, c, n).transpose(1, 0, 2)[:k]
+            a += k
         return out.reshape(shape + (2 * n, 2 * n))
 
 
@@ -214,8 +263,7 @@ def _weighted_mean(x: np.ndarray) -> np.ndarray:
 def _tangent(torus: Torus, theta1: float, theta2: float) -> np.ndarray:
     """(dP/dtheta2, dV/dtheta2) at the phases: the state's derivative along the free phase."""
     D2 = torus.harmonic_set.derivative_matrix(0.0, 1.0)
-    C2 = torus.coefficients @ D2.T
-    P, V = replace(torus, coefficients=C2).state_at(np.array(theta1), np.array(theta2))
+    P, V = _Series(torus, torus.coefficients @ D2.T)(np.array([theta1]), np.array([theta2]))
     return np.concatenate([P.ravel(), V.ravel()])
 
 
