@@ -161,12 +161,22 @@ class _Jacobians:
             a = acc(p, v, t1, t2, par)
         jac = ca.Function("torus_jacobian", [p, v, t1, t2, par],
                           [ca.densify(ca.jacobian(a, p)), ca.densify(ca.jacobian(a, v))])
+        self._theta2 = ca.Function("torus_theta2", [p, v, t1, t2, par], [a, ca.densify(ca.jacobian(a, t2))])
         self._maps = {c: jac.map(c, [False, False, False, False, True], [False, False]) for c in _CHUNKS}
         self.n = n
         self.series = _Series(torus)
         self.params = ca.DM(params) if params.size else ca.DM(0, 1)
         self.w = np.asarray(torus.base_frequencies, float)
         self.phases = phases
+
+    def theta2_dependence(self, t: np.ndarray) -> tuple[float, float]:
+        """(max |da/dtheta2|, max |a|) along the torus at the times t (N,)."""
+        th1 = self.w[0] * t + self.phases[0]
+        th2 = self.w[1] * t + self.phases[1]
+        P, V = self.series(th1, th2)
+        a, d = self._theta2.map(t.size)(P, V, th1[None, :], th2[None, :],
+                                       ca.repmat(self.params, 1, t.size))
+        return float(np.max(np.abs(np.asarray(d)))), float(np.max(np.abs(np.asarray(a))))
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """A at the times t (any shape S): (*S, 2n, 2n)."""
@@ -260,11 +270,12 @@ def _weighted_mean(x: np.ndarray) -> np.ndarray:
     return _bump_weights(x.shape[0]) @ x
 
 
-def _tangent(torus: Torus, theta1: float, theta2: float) -> np.ndarray:
-    """(dP/dtheta2, dV/dtheta2) at the phases: the state's derivative along the free phase."""
-    D2 = torus.harmonic_set.derivative_matrix(0.0, 1.0)
-    P, V = _Series(torus, torus.coefficients @ D2.T)(np.array([theta1]), np.array([theta2]))
-    return np.concatenate([P.ravel(), V.ravel()])
+def _state(series: _Series, theta1: float, theta2: float) -> np.ndarray:
+    """The (p, v) of a series at one phase pair, as one vector (2 n,), normalised when not zero."""
+    P, V = series(np.array([theta1]), np.array([theta2]))
+    x = np.concatenate([P.ravel(), V.ravel()])
+    norm = float(np.linalg.norm(x))
+    return x / norm if norm > 0 else x
 
 
 def _count(name: str, value, minimum: int) -> int:
@@ -326,9 +337,17 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     prop = _Propagator(jac, SWITCH_TOLERANCE * max(a_max, 1e-300))
 
     Y = np.linalg.qr(np.random.default_rng(20).normal(size=(2 * n, k)))[0]
+    tangent = None
     if free_frequency:
-        tan = _tangent(torus, ph[0], ph[1])
-        if not np.linalg.norm(tan) > 0:
+        probe_t = np.linspace(0.0, 50 * T1 * max(1.0, w1 / w2), 997)
+        d2, a_scale = jac.theta2_dependence(probe_t)
+        if d2 > 1e-9 * max(1.0, a_scale):
+            raise ParameterError(f"free_frequency: the acceleration depends on theta2 (|da/dtheta2| up to {d2:.3g}); "
+                                 "a free second frequency needs a flow that does not force it")
+        D2 = torus.harmonic_set.derivative_matrix(0.0, 1.0)
+        tangent = _Series(torus, torus.coefficients @ D2.T)
+        tan = _state(tangent, ph[0], ph[1])
+        if not np.linalg.norm(tan) > 1e-12 * max(1.0, float(np.max(np.abs(torus.coefficients)))):
             raise ParameterError("free_frequency: the torus does not depend on theta2 (no tangent along it)")
         Y = np.linalg.qr(np.column_stack([tan, Y[:, : k - 1]]))[0]
     logs = np.empty((periods, k))
@@ -338,11 +357,20 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
         t0 = ((b + np.arange(nb))[:, None] * T1 + step_index[None, :] * h).ravel()
         E = prop.steps(t0, h).reshape((nb, m, 2 * n, 2 * n))
         for i in range(nb):
-            Y, R = np.linalg.qr(ordered_product(E[i]) @ Y)
+            Z = ordered_product(E[i]) @ Y
+            if tangent is not None:
+                # the tangent's own growth over the period (a check: zero on average for an invariant torus),
+                # then the exact tangent at the period's end in its place, so the others span the complement
+                tan_log = math.log(max(float(np.linalg.norm(Z[:, 0])), 1e-300))
+                t_end = (b + i + 1) * T1
+                Z[:, 0] = _state(tangent, w1 * t_end + ph[0], w2 * t_end + ph[1])
+            Y, R = np.linalg.qr(Z)
             d = np.diag(R)
             s = np.where(d < 0, -1.0, 1.0)
             Y, d = Y * s, d * s
             logs[b + i] = np.log(np.maximum(d, 1e-300))
+            if tangent is not None:
+                logs[b + i, 0] = tan_log
     rates = logs / T1
     lam = _weighted_mean(rates)
     half = periods // 2
