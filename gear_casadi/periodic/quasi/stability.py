@@ -406,13 +406,15 @@ def stability_crossings(values, exponents) -> tuple[StabilityCrossing, ...]:
 
     values : the branch parameter at consecutive points (n,); exponents : the deciding exponent at
     each point (n,) (e.g. :attr:`TorusStability.largest`).  Between points i and i+1 whose
-    exponents have strictly opposite signs, the crossing is the root of the quadratic through the
-    three points nearest the interval (points i-1 or i+2 added) when that root lies inside the
-    interval, else of the secant: the exponent of a tongue boundary behaves like a square root,
-    which the secant overshoots less than a parabola over a wide span, so the quadratic is used
-    only where it stays monotone on the interval.  Exact zeros count as a crossing at that point
-    when the neighbours have opposite signs.  Returns the crossings in branch order.
-    Raises ParameterError for arrays of different lengths or non-finite entries.
+    exponents have strictly opposite signs, the crossing is the root inside the interval of the
+    quadratic through points (i-1, i, i+1) and of the one through (i, i+1, i+2) when both exist
+    and agree to 5 % of the interval (their mean: exact for a quadratic exponent); otherwise the
+    secant's root.  The exponent of a tongue's edge is not smooth (it turns from a constant, the
+    real part of a complex pair, into a square root), so there the two quadratics disagree and the
+    secant is used: its error is then up to about a quarter of the spacing (refine the branch
+    there for more).  An exact zero between neighbours of opposite signs is a crossing at that
+    point.  Returns the crossings in branch order.  Raises ParameterError for arrays of different
+    lengths or non-finite entries.
     """
     x = np.asarray(values, dtype=float).ravel()
     y = np.asarray(exponents, dtype=float).ravel()
@@ -421,31 +423,26 @@ def stability_crossings(values, exponents) -> tuple[StabilityCrossing, ...]:
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
         raise ParameterError("values, exponents: expected finite numbers")
     out = []
-    i = 0
-    while i < x.size - 1:
+    for i in range(x.size - 1):
         if y[i] == 0 and 0 < i and y[i - 1] * y[i + 1] < 0:
             out.append(StabilityCrossing(i, float(x[i]), 0.0, _direction(y[i - 1], y[i + 1])))
         elif y[i] * y[i + 1] < 0:
             root = x[i] - y[i] * (x[i + 1] - x[i]) / (y[i + 1] - y[i])
-            idx = [j for j in (i - 1, i, i + 1, i + 2) if 0 <= j < x.size]
-            if len(idx) >= 3:
-                # the three points nearest the interval: the neighbour on the side of the smaller gap
-                if len(idx) == 4:
-                    left, right = x[i] - x[i - 1], x[i + 2] - x[i + 1]
-                    idx = idx[:3] if left <= right else idx[1:]
-                c = np.polyfit(x[idx], y[idx], 2)
-                roots = np.roots(c)
-                real = [float(r.real) for r in roots if abs(r.imag) < 1e-12 * max(1.0, abs(r.real))
-                        and min(x[i], x[i + 1]) <= r.real <= max(x[i], x[i + 1])]
-                lo, hi = sorted((x[i], x[i + 1]))
-                deriv = np.polyder(c)
-                monotone = np.polyval(deriv, lo) * np.polyval(deriv, hi) > 0
-                if len(real) == 1 and monotone:
-                    root = real[0]
+            lo, hi = sorted((x[i], x[i + 1]))
+            cands = [_quadratic_root(x[j:j + 3], y[j:j + 3], lo, hi) for j in (i - 1, i) if 0 <= j and j + 3 <= x.size]
+            if len(cands) == 2 and None not in cands and abs(cands[0] - cands[1]) <= 0.05 * (hi - lo):
+                root = 0.5 * (cands[0] + cands[1])
             frac = float((root - x[i]) / (x[i + 1] - x[i]))
             out.append(StabilityCrossing(i, float(root), frac, _direction(y[i], y[i + 1])))
-        i += 1
     return tuple(out)
+
+
+def _quadratic_root(x: np.ndarray, y: np.ndarray, lo: float, hi: float) -> float | None:
+    """The one root in [lo, hi] of the quadratic through three points, or None."""
+    c = np.polyfit(x - lo, y, 2)
+    roots = [float(r.real) + lo for r in np.roots(c) if abs(r.imag) <= 1e-12 * max(1.0, abs(r.real))]
+    inside = [r for r in roots if lo <= r <= hi]
+    return inside[0] if len(inside) == 1 else None
 
 
 def _direction(before: float, after: float) -> str:
