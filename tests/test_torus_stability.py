@@ -79,7 +79,7 @@ def test_the_stability_does_not_depend_on_the_forcing_frequency():
 
 def test_a_boundary_located_along_a_branch_matches_the_floquet_boundary():
     """The sign change of the largest exponent over a sweep of Wp in steps of 0.03, interpolated,
-    against the root of the Floquet exponent (1.79961): within 2e-3 (the secant alone: 4e-3)."""
+    against the root of the Floquet exponent (1.79961): within 1e-3 (measured 5.6e-4; the secant alone 9.4e-4)."""
     qp = _mathieu_balance()
     values = np.arange(1.71, 1.86, 0.03)
     largest = [_mathieu_stability(qp, Wp).largest for Wp in values]
@@ -89,7 +89,7 @@ def test_a_boundary_located_along_a_branch_matches_the_floquet_boundary():
     boundary = brentq(lambda w: _floquet_exponents(w)[0], 1.7, 1.9, xtol=1e-10)
     assert values[c.index] < boundary < values[c.index + 1]
     assert c.direction == "loses stability"
-    assert abs(c.value - boundary) < 2e-3
+    assert abs(c.value - boundary) < 1e-3
 
 
 # -- the sum-combination instability of a two-mode system ----------------------------------------------------

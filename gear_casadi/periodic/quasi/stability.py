@@ -169,28 +169,28 @@ class _Jacobians:
         self.w = np.asarray(torus.base_frequencies, float)
         self.phases = phases
 
-    def theta2_dependence(self, t: np.ndarray) -> tuple[float, float]:
-        """(max |da/dtheta2|, max |a|) along the torus at the times t (N,)."""
-        th1 = self.w[0] * t + self.phases[0]
-        th2 = self.w[1] * t + self.phases[1]
+    def theta2_dependence(self, th1: np.ndarray, th2: np.ndarray) -> tuple[float, float]:
+        """(max |da/dtheta2|, max |a|) on the torus at the phases (th1, th2) (N,)."""
         P, V = self.series(th1, th2)
-        a, d = self._theta2.map(t.size)(P, V, th1[None, :], th2[None, :],
-                                       ca.repmat(self.params, 1, t.size))
+        a, d = self._theta2.map(th1.size)(P, V, th1[None, :], th2[None, :],
+                                         ca.repmat(self.params, 1, th1.size))
         return float(np.max(np.abs(np.asarray(d)))), float(np.max(np.abs(np.asarray(a))))
 
     def __call__(self, t: np.ndarray) -> np.ndarray:
         """A at the times t (any shape S): (*S, 2n, 2n)."""
-        shape = t.shape
-        tt = t.ravel()
+        return self.at_phases(self.w[0] * t + self.phases[0], self.w[1] * t + self.phases[1])
+
+    def at_phases(self, th1: np.ndarray, th2: np.ndarray) -> np.ndarray:
+        """A on the torus at the phases (th1, th2) (any one shape S): (*S, 2n, 2n)."""
+        shape = th1.shape
+        th1, th2 = th1.ravel(), th2.ravel()
         n = self.n
-        out = np.zeros((tt.size, 2 * n, 2 * n))
+        out = np.zeros((th1.size, 2 * n, 2 * n))
         out[:, np.arange(n), n + np.arange(n)] = 1.0
-        th1 = self.w[0] * tt + self.phases[0]
-        th2 = self.w[1] * tt + self.phases[1]
         P, V = self.series(th1, th2)
         a = 0
-        while a < tt.size:
-            rest = tt.size - a
+        while a < th1.size:
+            rest = th1.size - a
             c = next((c for c in _CHUNKS if c <= rest), _CHUNKS[-1])
             k = min(c, rest)
             args = []
@@ -327,7 +327,9 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     periods = _count("periods", periods, 8)
     jac = _Jacobians(balance, torus, par, ph)
     # the scale of A along the torus (the rate of the step rule and the switching threshold)
-    probe = jac(np.linspace(0.0, 50 * T1 * max(1.0, w1 / w2), 4001))
+    # A on a 48 x 48 grid of the torus phases: the scale of the switching test and the step rule
+    grid1, grid2 = (x.ravel() for x in np.meshgrid(*(2 * np.pi * np.arange(48) / 48,) * 2, indexing="ij"))
+    probe = jac.at_phases(grid1, grid2)
     a_max = float(np.max(np.abs(probe)))
     if steps_per_period is None:
         rho = math.sqrt(float(np.max(np.sum(np.abs(probe @ probe), axis=-1))))
@@ -339,8 +341,7 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     Y = np.linalg.qr(np.random.default_rng(20).normal(size=(2 * n, k)))[0]
     tangent = None
     if free_frequency:
-        probe_t = np.linspace(0.0, 50 * T1 * max(1.0, w1 / w2), 997)
-        d2, a_scale = jac.theta2_dependence(probe_t)
+        d2, a_scale = jac.theta2_dependence(grid1, grid2)
         if d2 > 1e-9 * max(1.0, a_scale):
             raise ParameterError(f"free_frequency: the acceleration depends on theta2 (|da/dtheta2| up to {d2:.3g}); "
                                  "a free second frequency needs a flow that does not force it")
