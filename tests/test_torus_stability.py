@@ -67,7 +67,7 @@ def test_the_principal_tongue_of_the_parametric_torus_against_floquet():
         assert st.stable is (verdict == "stable")
         np.testing.assert_allclose(st.exponents, _floquet_exponents(Wp), atol=1e-6)
         assert np.all(st.error < 1e-4)
-        assert abs(st.largest - _floquet_exponents(Wp)[0]) <= st.largest_error + 1e-7
+        assert np.all(np.abs(st.exponents - _floquet_exponents(Wp)) <= st.error)    # the estimate covers the error
 
 
 def test_the_stability_does_not_depend_on_the_forcing_frequency():

@@ -75,6 +75,8 @@ class TorusStability:
     periods, steps_per_period : the record, in base periods 2 pi / w1, and the Magnus steps in each.
     refined_steps : steps split because they hold a switching of the Jacobian (dead zone).
     free_frequency : None, or 2 when the second frequency is free.
+    discretisation_error : the part of ``error`` due to the steps (the last 16 periods' increments
+        with steps of h against h / 2); the rest is the spread of the average over the record.
     """
 
     exponents: np.ndarray
@@ -85,6 +87,7 @@ class TorusStability:
     steps_per_period: int
     refined_steps: int
     free_frequency: int | None
+    discretisation_error: np.ndarray
 
     @property
     def deciding(self) -> int:
@@ -351,31 +354,56 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
         if not np.linalg.norm(tan) > 1e-12 * max(1.0, float(np.max(np.abs(torus.coefficients)))):
             raise ParameterError("free_frequency: the torus does not depend on theta2 (no tangent along it)")
         Y = np.linalg.qr(np.column_stack([tan, Y[:, : k - 1]]))[0]
+    def advance(M: np.ndarray, Y: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
+        """One base period: the vectors re-orthonormalised and the logs of their growth."""
+        Z = M @ Y
+        if tangent is not None:
+            # the tangent's own growth over the period (a check: zero on average for an invariant torus),
+            # then the exact tangent at the period's end in its place, so the others span the complement
+            tan_log = math.log(max(float(np.linalg.norm(Z[:, 0])), 1e-300))
+            t_end = (period + 1) * T1
+            Z[:, 0] = _state(tangent, w1 * t_end + ph[0], w2 * t_end + ph[1])
+        Q, R = np.linalg.qr(Z)
+        d = np.diag(R)
+        sign = np.where(d < 0, -1.0, 1.0)
+        out = np.log(np.maximum(d * sign, 1e-300))
+        if tangent is not None:
+            out[0] = tan_log
+        return Q * sign, out
+
     logs = np.empty((periods, k))
     step_index = np.arange(m)
     for b in range(0, periods, _PERIODS_PER_BLOCK):
         nb = min(_PERIODS_PER_BLOCK, periods - b)
         t0 = ((b + np.arange(nb))[:, None] * T1 + step_index[None, :] * h).ravel()
         E = prop.steps(t0, h).reshape((nb, m, 2 * n, 2 * n))
+        last = b + _PERIODS_PER_BLOCK >= periods
+        if last:
+            # the discretisation error: the last block again with steps of h / 2 (by then the vectors are
+            # aligned with the leading directions), period by period from the same vectors and chained
+            refined = prop.refined
+            t_half = ((b + np.arange(nb))[:, None] * T1 + np.arange(2 * m)[None, :] * (h / 2)).ravel()
+            fine = [ordered_product(F) for F in prop.steps(t_half, h / 2).reshape((nb, 2 * m, 2 * n, 2 * n))]
+            prop.refined = refined
+            Yf, chained, single, block_start = Y, np.zeros(k), np.zeros(k), b
+            for i in range(nb):
+                Yf, lf = advance(fine[i], Yf, b + i)
+                chained += lf
         for i in range(nb):
-            Z = ordered_product(E[i]) @ Y
-            if tangent is not None:
-                # the tangent's own growth over the period (a check: zero on average for an invariant torus),
-                # then the exact tangent at the period's end in its place, so the others span the complement
-                tan_log = math.log(max(float(np.linalg.norm(Z[:, 0])), 1e-300))
-                t_end = (b + i + 1) * T1
-                Z[:, 0] = _state(tangent, w1 * t_end + ph[0], w2 * t_end + ph[1])
-            Y, R = np.linalg.qr(Z)
-            d = np.diag(R)
-            s = np.where(d < 0, -1.0, 1.0)
-            Y, d = Y * s, d * s
-            logs[b + i] = np.log(np.maximum(d, 1e-300))
-            if tangent is not None:
-                logs[b + i, 0] = tan_log
+            if last:
+                lf = advance(fine[i], Y, b + i)[1]
+            Y, logs[b + i] = advance(ordered_product(E[i]), Y, b + i)
+            if last:
+                single = np.maximum(single, np.abs(logs[b + i] - lf))
     rates = logs / T1
     lam = _weighted_mean(rates)
     half = periods // 2
-    err = np.maximum(np.abs(_weighted_mean(rates[:half]) - lam), np.abs(_weighted_mean(rates[half:]) - lam))
+    averaging = np.maximum(np.abs(_weighted_mean(rates[:half]) - lam), np.abs(_weighted_mean(rates[half:]) - lam))
+    # steps of h / 2 are 2^6 times more accurate: their difference is the error of the steps of h; the chained
+    # difference also holds the drift of the directions the errors cause
+    chained = np.abs(logs[block_start:].sum(axis=0) - chained) / (periods - block_start)
+    discretisation = 2.0 * np.maximum(single, chained) / T1   # x 2: measured 0.85-1 of the actual error
+    err = averaging + discretisation
     deciding = slice(1, None) if free_frequency else slice(0, None)
     top = int(np.argmax(lam[deciding])) + (1 if free_frequency else 0)
     if lam[top] - err[top] > 0:
@@ -384,7 +412,7 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
         stable, verdict = True, "stable"
     else:
         stable, verdict = None, "neutral"
-    return TorusStability(lam, err, stable, verdict, periods, m, prop.refined, free_frequency)
+    return TorusStability(lam, err, stable, verdict, periods, m, prop.refined, free_frequency, discretisation)
 
 
 @dataclass(frozen=True)
