@@ -3,36 +3,52 @@
 There is no Floquet theorem for a torus; its stability is that of the variational equation
 ``y' = A(t) y``, ``A = [[0, I], [da/dp, da/dv]]`` evaluated along the motion
 ``x(t) = X(w1 t + phi1, w2 t + phi2)`` of the harmonic-balance torus X, decided by its largest
-Lyapunov exponents (the method of CoSTAR's ``ST_QPS_SHM``; Lyapunov exponents by Gram-Schmidt,
+Lyapunov exponents (as CoSTAR's ``ST_QPS_SHM`` does; Lyapunov exponents by Gram-Schmidt,
 Benettin et al. 1980, Meccanica 15).
 
 The flow is advanced step by step with the sixth-order Magnus method on three Gauss-Legendre nodes
-(:func:`gear_casadi.stability.magnus.magnus6`; the Jacobians from CasADi's AD of the balance's
-``acceleration``, every node of a block in one mapped call).  A dead zone makes ``da/dp`` jump where
-a mesh loses contact: a step whose Jacobian at its two ends disagrees with the quadratic through
-its three nodes (more than ``1e-3`` of the largest entry of A) holds a switching, and is split
-into 8 sub-steps, recursively, down to 8^-3 of a step.  The local error is O(h^7) on smooth
-stretches; a switching leaves a defect of order (h / 512) |jump| in the step that holds it (its
-sign depends on where the switching falls, so it averages out along a quasi-periodic motion).
+(:func:`gear_casadi.stability.magnus.magnus6`, :func:`~gear_casadi.stability.magnus.expm_batch`);
+the Jacobians come from CasADi's AD of the balance's ``acceleration``, every node of a block of
+periods in one mapped call, the torus evaluated by separable complex exponentials.  Steps:
+``h max(rho, w1, w2) <= 0.3`` with rho = sqrt(max ||A^2||_inf) on a grid of the torus (the
+rule of the periodic "product" monodromy).  Measured on the Mathieu torus of the tests: errors
+5.9e-7, 1.2e-8, 1.9e-10 at 11, 21, 42 steps per base period (order 6).
+
+A dead zone makes ``da/dp`` jump where a mesh loses contact: a step whose Jacobian at one of its
+ends departs from the quadratic through its three nodes by more than 1e-3 of the largest entry
+of A holds a switching, and is split into 8 sub-steps, recursively, down to 8^-3 of a step.  A
+switching then leaves a defect of order (h / 512) |jump| in the sub-step that holds it; on the
+dead-zone torus of the tests the exponents move by 4e-3 without the refinement and by 7e-7 with
+it (against a run with 8x shorter steps).  A stretch out of contact shorter than about 0.4 of a
+step, between two nodes, goes unseen (grazing contact: its effect is as small as its length).
 
 Every base period 2 pi / w1 the tangent vectors are re-orthonormalised (QR) and the logarithms of
 the diagonal of R collected.  The exponents are the weighted Birkhoff averages of these
 increments, with the bump weight exp(-1 / (s (1 - s))) over the record (Das, Sander & Yorke,
-"Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a function of the
-stroboscopic phase, so the weighted mean converges much faster than the plain mean's O(1 / T),
-and the transient of the tangent vectors' orientation carries no weight.  The error estimate is
-the largest difference between the whole record's estimate and those of its two halves (each
-converges more slowly than the whole, so this bounds the whole's error from above).
+"Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a smooth function of
+the stroboscopic phase, so the weighted mean converges much faster than the plain mean's O(1 / T)
+(on the dead-zone torus over 400 periods: 1e-6 against 6e-4), and the transient of the vectors'
+orientation carries no weight.  The error estimate is the sum of
+
+* the averaging error: the largest difference between the whole record's estimate and those of
+  its two halves (each converges more slowly than the whole, so this overestimates it), and
+* the discretisation error: twice the difference of the mean growth over the last 16 periods
+  with steps of h / 2, from the same vectors (measured 0.85-1 times the actual error before the
+  factor 2 on the Mathieu torus).
 
 ``stable`` is True when the deciding exponent plus its error is below zero, False when minus its
 error it is above zero, and None ("neutral") when zero lies within its error: the exponents of
 an undamped (conservative) system, or of a motion at a stability boundary, are zero and the
-method says so rather than guessing.
+method says so rather than guessing.  The exponents are those of the harmonic-balance torus: its
+truncation error moves them (the dead-zone torus of the tests: by 3e-4 from box 8 x 8 to 12 x 12).
 
 A torus born at a Neimark-Sacker point has a free second frequency (its phase theta2 is
-arbitrary): ``free_frequency=2`` seeds the first tangent vector with the torus tangent
-(dX/dtheta2, dV/dtheta2), whose exponent is zero (reported, a check of the integration); the
-stability is decided by the next exponent.
+arbitrary, the acceleration does not depend on it): ``free_frequency=2`` makes the first vector
+the torus tangent (dX/dtheta2, dV/dtheta2), put back exactly every period so the others span its
+complement; its own growth over each period gives the first exponent, zero up to the torus's and
+the steps' errors (a check); the stability is decided by the others.
+
+Sign changes along a branch: :func:`stability_crossings`.
 """
 
 from __future__ import annotations
@@ -75,8 +91,8 @@ class TorusStability:
     periods, steps_per_period : the record, in base periods 2 pi / w1, and the Magnus steps in each.
     refined_steps : steps split because they hold a switching of the Jacobian (dead zone).
     free_frequency : None, or 2 when the second frequency is free.
-    discretisation_error : the part of ``error`` due to the steps (the last 16 periods' increments
-        with steps of h against h / 2); the rest is the spread of the average over the record.
+    discretisation_error : the part of ``error`` due to the steps (the last 16 periods with steps of
+        h against h / 2); the rest is the spread of the average over the record.
     """
 
     exponents: np.ndarray
@@ -377,32 +393,27 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
         nb = min(_PERIODS_PER_BLOCK, periods - b)
         t0 = ((b + np.arange(nb))[:, None] * T1 + step_index[None, :] * h).ravel()
         E = prop.steps(t0, h).reshape((nb, m, 2 * n, 2 * n))
-        last = b + _PERIODS_PER_BLOCK >= periods
-        if last:
-            # the discretisation error: the last block again with steps of h / 2 (by then the vectors are
-            # aligned with the leading directions), period by period from the same vectors and chained
+        if b + _PERIODS_PER_BLOCK >= periods:
+            # the discretisation error: the last block again with steps of h / 2 from the same vectors (by
+            # then aligned with the leading directions), chained through the block
             refined = prop.refined
             t_half = ((b + np.arange(nb))[:, None] * T1 + np.arange(2 * m)[None, :] * (h / 2)).ravel()
-            fine = [ordered_product(F) for F in prop.steps(t_half, h / 2).reshape((nb, 2 * m, 2 * n, 2 * n))]
+            fine = prop.steps(t_half, h / 2).reshape((nb, 2 * m, 2 * n, 2 * n))
             prop.refined = refined
-            Yf, chained, single, block_start = Y, np.zeros(k), np.zeros(k), b
+            Yf, chained, block_start = Y, np.zeros(k), b
             for i in range(nb):
-                Yf, lf = advance(fine[i], Yf, b + i)
+                Yf, lf = advance(ordered_product(fine[i]), Yf, b + i)
                 chained += lf
         for i in range(nb):
-            if last:
-                lf = advance(fine[i], Y, b + i)[1]
             Y, logs[b + i] = advance(ordered_product(E[i]), Y, b + i)
-            if last:
-                single = np.maximum(single, np.abs(logs[b + i] - lf))
     rates = logs / T1
     lam = _weighted_mean(rates)
     half = periods // 2
     averaging = np.maximum(np.abs(_weighted_mean(rates[:half]) - lam), np.abs(_weighted_mean(rates[half:]) - lam))
-    # steps of h / 2 are 2^6 times more accurate: their difference is the error of the steps of h; the chained
-    # difference also holds the drift of the directions the errors cause
+    # steps of h / 2 are 2^6 times more accurate: the difference is the error of the steps of h (chained, it
+    # holds the drift of the directions the step errors cause, and averages the defects of the switchings)
     chained = np.abs(logs[block_start:].sum(axis=0) - chained) / (periods - block_start)
-    discretisation = 2.0 * np.maximum(single, chained) / T1   # x 2: measured 0.85-1 of the actual error
+    discretisation = 2.0 * chained / T1   # x 2: chained measured 0.85-1 times the actual error
     err = averaging + discretisation
     deciding = slice(1, None) if free_frequency else slice(0, None)
     top = int(np.argmax(lam[deciding])) + (1 if free_frequency else 0)
