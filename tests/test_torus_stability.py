@@ -273,7 +273,7 @@ def test_a_free_frequency_is_refused_when_the_flow_forces_theta2():
 
 @pytest.mark.slow
 def test_a_free_frequency_torus_against_long_integration():
-    """Both exponents against DOP853 on the oscillator and its variational equation (measured: 1e-7)."""
+    """Both exponents against DOP853 on the oscillator and its variational equation (measured: 3e-7)."""
     qp, torus = _van_der_pol(MU)
     st = torus_stability(qp, torus, [VDP_F], free_frequency=2)
 
@@ -284,7 +284,7 @@ def test_a_free_frequency_torus_against_long_integration():
                                (A @ y[2:].reshape(2, 2)).ravel()])
 
     exponents = _integrated_exponents(rhs, np.array([2.0, 0.0]), 2 * np.pi / VDP_WF, 60, 300)
-    np.testing.assert_allclose(st.exponents, exponents, atol=1e-4)
+    np.testing.assert_allclose(st.exponents, exponents, atol=1e-5)
 
 
 # -- locating sign changes, options ----------------------------------------------------------------------------

@@ -25,7 +25,7 @@ step, between two nodes, goes unseen (grazing contact: its effect is as small as
 Every base period 2 pi / w1 the tangent vectors are re-orthonormalised (QR) and the logarithms of
 the diagonal of R collected.  The exponents are the weighted Birkhoff averages of these
 increments, with the bump weight exp(-1 / (s (1 - s))) over the record (Das, Sander & Yorke,
-"Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a smooth function of
+"Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a function of
 the stroboscopic phase, so the weighted mean converges much faster than the plain mean's O(1 / T)
 (on the dead-zone torus over 400 periods: 1e-6 against 6e-4), and the transient of the vectors'
 orientation carries no weight.  The error estimate is the sum of
