@@ -70,11 +70,14 @@ def test_the_principal_tongue_of_the_parametric_torus_against_floquet():
         assert np.all(np.abs(st.exponents - _floquet_exponents(Wp)) <= st.error)    # the estimate covers the error
 
 
-def test_the_stability_does_not_depend_on_the_forcing_frequency():
+def test_the_stability_does_not_depend_on_the_forcing_frequency_nor_on_the_start_phases():
     qp = _mathieu_balance()
     a = _mathieu_stability(qp, 1.9, 1.9 / np.sqrt(7))
     b = _mathieu_stability(qp, 1.9, 1.9 * GOLDEN / 3)
     np.testing.assert_allclose(a.exponents, b.exponents, atol=1e-7)
+    torus = qp.solve((1.9, 1.9 / np.sqrt(7)), [EPS])
+    c = torus_stability(qp, torus, [EPS], phases=(1.0, 2.5))
+    np.testing.assert_allclose(a.exponents, c.exponents, atol=1e-7)
 
 
 def test_a_boundary_located_along_a_branch_matches_the_floquet_boundary():
