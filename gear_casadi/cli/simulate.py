@@ -7,7 +7,8 @@ import sys
 import numpy as np
 
 from ..ni.integration import (
-    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_TRANSIENT, METHODS,
+    DEFAULT_ATOL, DEFAULT_PERIODS, DEFAULT_RTOL, DEFAULT_SAMPLES_PER_PERIOD, DEFAULT_SECTION_PERIODS, DEFAULT_TRANSIENT,
+    METHODS,
     MIN_RECORD_EXCITATION_PERIODS, default_record, simulate,
 )
 from ..ni.integration import SETTLE_FACTOR
@@ -48,6 +49,10 @@ def register(sub) -> None:
                    help="longest transient while the Poincaré samples still converge: the record is counted as "
                         "transient and integrated again until the motion settles, up to M mesh periods; a "
                         f"motion not settled by then exits 1 (default {SETTLE_FACTOR} x --transient)")
+    p.add_argument("--section-periods", type=nonnegative_int, default=DEFAULT_SECTION_PERIODS, metavar="K",
+                   help="for a motion without a period, excitation periods of the section and Lyapunov exponent "
+                        f"integrated on to tell quasi-periodic from chaotic (default {DEFAULT_SECTION_PERIODS}; "
+                        "0: skip)")
     p.add_argument("--rtol", type=positive_float, default=DEFAULT_RTOL, help=f"CVODES rtol (default {DEFAULT_RTOL:g})")
     p.add_argument("--atol", type=positive_float, default=DEFAULT_ATOL, help=f"CVODES atol (default {DEFAULT_ATOL:g})")
     p.add_argument("--method", choices=METHODS, default="adams", help="CVODES multistep method (default adams)")
@@ -149,9 +154,10 @@ def _text(model, result, s: dict) -> str:
                      f"{result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
                      f"analysed over the whole record; give a longer --transient or --max-transient")
     else:
-        lines.append(f"motion: aperiodic, no period <= {result.max_period_multiple} within tolerance and no convergence "
-                     f"(smallest mismatch {result.period_mismatch:.2g} > tolerance {result.period_tolerance:.2g}); "
-                     f"analysed over the whole record")
+        lines.append(f"motion: {result.motion or 'aperiodic'}, no period <= {result.max_period_multiple} within "
+                     f"tolerance and no convergence (smallest mismatch {result.period_mismatch:.2g} > tolerance "
+                     f"{result.period_tolerance:.2g}); analysed over the whole record")
+        lines += _classification_lines(result)
     lines += [
         f"{'':42s}{head}",
         f"{'mean':42s}{_fmt(result.mean)}",
@@ -188,6 +194,28 @@ def _text(model, result, s: dict) -> str:
     return "\n".join(lines)
 
 
+def _classification_lines(result) -> list[str]:
+    """How a motion without a period was classified: section, exponent, rotation number, frequencies, lines."""
+    lines = [f"  why: {result.motion_reason}"]
+    if np.isfinite(result.lyapunov):
+        lines.append(f"  largest Lyapunov exponent {result.lyapunov:.4g} +- {result.lyapunov_error:.2g} per unit time "
+                     f"(chaotic above {result.lyapunov_threshold:.3g})")
+    if result.motion == "quasi-periodic":
+        lines.append(f"  section on {result.section_curves} closed curve(s); rotation number "
+                     f"{result.rotation_number:.8g} +- {result.rotation_error:.2g} per {result.section_curves} "
+                     f"excitation period(s); torus {result.torus or 'of unknown kind'}")
+        lines.append("  base frequencies (x Lambda): " + ", ".join(f"{f:.8g}" for f in result.base_frequencies))
+    sp = result.spectrum
+    if sp is not None and sp.amplitudes.size:
+        top = float(np.max(sp.amplitudes))
+        shown = [i for i in np.argsort(-np.max(sp.amplitudes, axis=0)) if np.max(sp.amplitudes[:, i]) > 1e-3 * top][:12]
+        lines.append("  spectrum at k1 w1 + k2 w2 (amplitude per coordinate):")
+        for i in sorted(shown, key=lambda i: sp.frequencies[i]):
+            k1, k2 = sp.pairs[i]
+            lines.append(f"{f'    ({k1}, {k2}) at {sp.frequencies[i]:.6g} x Lambda':42s}{_fmt(sp.amplitudes[:, i])}")
+    return lines
+
+
 def run(args) -> int:
     check_outputs(plot=args.plot)  # an unwritable --plot fails before the integration
     model = read_model(args)
@@ -207,6 +235,7 @@ def run(args) -> int:
             system, args.mesh_frequency, periods=periods, transient=transient, initial_state=args.initial,
             samples_per_period=args.samples_per_period, max_period_multiple=args.max_period, rtol=args.rtol,
             atol=args.atol, method=args.method, progress=meter, max_transient=args.max_transient,
+            section_periods=args.section_periods,
         )
     finally:
         if meter is not None:

@@ -42,7 +42,8 @@ from ..progress import as_meter
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from ..fourier import coefficients_from_samples, rms_eq14
 from .lyapunov import default_tangent
-from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
+from .motion import classify_motion
+from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, detect_period_multiple
 
 __all__ = [
     "CoexistenceResult",
@@ -256,7 +257,10 @@ def coexisting_motions(
             rms = np.sqrt(2.0) * pos.std(axis=0)
             mean = pos.mean(axis=0)
             fourier, fundamental, R = None, None, 0
-            kind = "chaotic" if np.isfinite(exponent) and exponent > 0 else "aperiodic"
+            # the same classification as simulate and the sweeps (the exponent's sign decides)
+            c = classify_motion(samples, detection=PeriodDetection(None, float("nan"), float("nan"), 0),
+                                lyapunov=exponent)
+            kind = c.motion if c.motion in ("chaotic", "quasi-periodic") else "aperiodic"
         pts = samples[:m].copy() if m > 0 else samples.copy()
         motions.append(SteadyMotion(
             kind=kind, period_multiple=m if m > 0 else None, lyapunov=exponent, mean=mean, rms=rms,

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 import casadi as ca
@@ -43,13 +43,20 @@ from ..interrupt import guard
 from ..progress import as_meter
 from ..storage import jsonable
 from ..limits import MAX_PERIODS, check_int, check_integration_size, check_mesh_frequency, check_tolerance
-from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodStatus, detect_period_multiple
+from .motion import (
+    CombinationSpectrum, Motion, classify_motion, combination_spectrum, lyapunov_estimate, torus_frequency,
+)
+from .periodicity import (
+    DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, PeriodStatus, detect_period_multiple,
+)
 
 __all__ = [
     "DEFAULT_ATOL",
     "DEFAULT_PERIODS",
     "DEFAULT_RTOL",
     "DEFAULT_SAMPLES_PER_PERIOD",
+    "DEFAULT_SECTION_PERIODS",
+    "DEFAULT_SPECTRUM_ORDER",
     "DEFAULT_TRANSIENT",
     "MAX_INITIAL_STATE",
     "METHODS",
@@ -57,6 +64,7 @@ __all__ = [
     "SETTLE_FACTOR",
     "SimulationResult",
     "default_record",
+    "excitation_base_frequencies",
     "flow_map",
     "simulate",
     "trajectory_map",
@@ -80,6 +88,11 @@ def default_record(excitation_period: int) -> tuple[int, int]:
     periods = E * max(-(-DEFAULT_PERIODS // E), MIN_RECORD_EXCITATION_PERIODS)
     return periods, E * -(-DEFAULT_TRANSIENT // E)
 DEFAULT_SAMPLES_PER_PERIOD = 64
+# Excitation periods of the section integrated on to classify a motion without a period: the
+# rotation number of the baseline's torus at Lambda = 2.39 settles to 1e-6 over 1000 of them.
+DEFAULT_SECTION_PERIODS = 1024
+# Largest |k1|, |k2| of the combination lines of a quasi-periodic motion's spectrum.
+DEFAULT_SPECTRUM_ORDER = 3
 METHODS = ("adams", "bdf")
 
 # Mesh periods per integrator call: long enough that the restart of the
@@ -142,6 +155,24 @@ def _integrator(rhs: ca.Function, n_state: int, n_theta: int, span: int, n_out: 
 
 def _integrator_for(system: MechanicalSystem, span: int, n_out: int, method: str, rtol: float, atol: float):
     return _integrator(system.rhs, system.n_state, system.layout.size, span, n_out, method, rtol, atol)
+
+
+@functools.lru_cache(maxsize=64)
+def _offset_rhs(rhs: ca.Function, n_state: int, n_theta: int) -> ca.Function:
+    """``rhs(x, t + t0, Lambda, theta)`` with t0 the last entry of an extended theta (SX, inlined)."""
+    sym = ca.SX if rhs.is_a("SXFunction") else ca.MX
+    x, t, lam, th = sym.sym("x", n_state), sym.sym("t"), sym.sym("mesh_frequency"), sym.sym("theta", n_theta + 1)
+    return ca.Function("rhs_from", [x, t, lam, th], [rhs(x, t + th[n_theta], lam, th[:n_theta])],
+                       ["x", "t", "mesh_frequency", "theta"], ["xdot"])
+
+
+def _chunk_integrator(system: MechanicalSystem, span: int, n_out: int, method: str, rtol: float, atol: float):
+    """CVODES over one chunk starting at any time: parameters ``[Lambda; theta; t0]``, t0 the chunk's
+    start (an excitation that is not periodic with the excitation period -- a system whose
+    ``is_quasi_periodic`` is true -- must not restart at t = 0 with every chunk)."""
+    n_theta = system.layout.size
+    rhs = _offset_rhs(system.rhs, system.n_state, n_theta)
+    return _integrator(rhs, system.n_state, n_theta + 1, span, n_out, method, rtol, atol)
 
 
 @functools.lru_cache(maxsize=64)
@@ -286,6 +317,32 @@ class SimulationResult(ValueEquality):
         The CVODES settings used.
     n_steps : int
         CVODES steps taken in total (transient and record).
+    motion : str
+        What the motion is (:mod:`gear_casadi.ni.motion`): ``"periodic"``, ``"quasi-periodic"``,
+        ``"chaotic"``, ``"not settled"``, or ``"aperiodic"`` (none of these could be told); ``""``
+        after a failed integration.  ``motion_reason`` says why.
+    section : (K', n_state) array
+        The stroboscopic section the classification used: ``poincare`` and, for a motion without
+        a period, ``section_periods`` more excitation periods integrated on from the record's end.
+    section_curves, rotation_number, rotation_error : int, float, float
+        A quasi-periodic section lies on ``section_curves`` closed curves; its rotation number in
+        [0, 1) is the mean angle advance per ``section_curves`` excitation periods over 2 pi, with
+        the estimate's error (NaN unless quasi-periodic).
+    lyapunov, lyapunov_error, lyapunov_threshold : float
+        Largest Lyapunov exponent per unit time over the section (fixed-step tangent), its
+        standard error over sub-windows and the value above which it is called chaotic (NaN
+        when not computed: a periodic or unsettled motion).
+    torus : str
+        ``"autonomous"`` (exponent ~ 0: a second frequency of its own), ``"forced"`` (exponent < 0:
+        both frequencies imposed) for a quasi-periodic motion, else ``""``.
+    base_frequencies : tuple of float
+        Base frequencies of the motion in multiples of Lambda: the excitation's (the system's
+        ``base_frequencies``, else 1/excitation_period), for a torus the first divided by
+        ``section_curves`` and its second frequency from the rotation number last.
+    spectrum : CombinationSpectrum or None
+        For a quasi-periodic motion, the amplitudes of the record at k1 w1 + k2 w2 (frequencies
+        in multiples of Lambda), |k1| <= ``spectrum_order * section_curves``, |k2| <= ``spectrum_order``;
+        else None.
     success : bool
         False when CVODES failed or the state became non-finite; the record then
         ends where the integration stopped and the analysis is NaN.
@@ -323,6 +380,18 @@ class SimulationResult(ValueEquality):
     n_steps: int
     success: bool
     message: str
+    motion: str = ""
+    motion_reason: str = ""
+    section: np.ndarray | None = None
+    section_curves: int = 0
+    rotation_number: float = float("nan")
+    rotation_error: float = float("nan")
+    lyapunov: float = float("nan")
+    lyapunov_error: float = float("nan")
+    lyapunov_threshold: float = float("nan")
+    torus: str = ""
+    base_frequencies: tuple[float, ...] = ()
+    spectrum: CombinationSpectrum | None = None
 
     initial = renamed_attribute("initial_state", "initial")
     max_period = renamed_attribute("max_period_multiple", "max_period")
@@ -400,6 +469,25 @@ class SimulationResult(ValueEquality):
             "n_steps": self.n_steps,
             "success": self.success,
             "message": self.message,
+            "motion": self.motion,
+            "motion_reason": self.motion_reason,
+            "section_curves": self.section_curves,
+            "rotation_number": jsonable(self.rotation_number),
+            "rotation_error": jsonable(self.rotation_error),
+            "lyapunov": jsonable(self.lyapunov),
+            "lyapunov_error": jsonable(self.lyapunov_error),
+            "lyapunov_threshold": jsonable(self.lyapunov_threshold),
+            "torus": self.torus,
+            "base_frequencies": [float(f) for f in self.base_frequencies],
+            "spectrum": None if self.spectrum is None else {
+                "order": list(self.spectrum.order),
+                "base_frequencies": list(self.spectrum.base_frequencies),
+                "pairs": self.spectrum.pairs.tolist(),
+                "frequencies": self.spectrum.frequencies.tolist(),
+                "mean": jsonable(self.spectrum.mean),
+                "amplitudes": jsonable(self.spectrum.amplitudes),
+                "residual": jsonable(self.spectrum.residual),
+            },
         }
         if record:
             out.update({"t": self.t.tolist(), "tau": self.tau.tolist(), "x": jsonable(self.x)})
@@ -434,6 +522,8 @@ def simulate(
     method: str = "adams",
     progress=None,
     max_transient: int | None = None,
+    section_periods: int = DEFAULT_SECTION_PERIODS,
+    spectrum_order: int = DEFAULT_SPECTRUM_ORDER,
 ) -> SimulationResult:
     """Integrate from ``initial_state``, discard a transient, record and analyse the motion.
 
@@ -467,6 +557,12 @@ def simulate(
             until the motion settles or the next record would pass this limit.
             None: ``SETTLE_FACTOR`` (4) times ``transient``; ``transient`` to
             never extend it.
+        section_periods: for a motion without a period, excitation periods of the section
+            integrated on from the record's end (CVODES, same tolerances) and of the fixed-step
+            Lyapunov exponent, to tell quasi-periodic from chaotic (:mod:`gear_casadi.ni.motion`);
+            0 skips it (the motion is then ``"aperiodic"`` unless the record's own section shows
+            closed curves).
+        spectrum_order: largest |k1|, |k2| of the combination lines of a quasi-periodic spectrum.
 
     Returns
         a :class:`SimulationResult`.  The mean, Fourier coefficients, amplitudes
@@ -508,6 +604,8 @@ def simulate(
             raise ParameterError(f"max_transient must be >= transient ({transient}), got {max_transient}")
         check_integration_size(periods, max_transient, samples, system.n_state)
     method = _check_method(method)
+    section_periods = check_int(section_periods, "section_periods", minimum=0)
+    spectrum_order = check_int(spectrum_order, "spectrum_order", minimum=1)
     report = _progress_reporter(progress)
     n = system.n_state
     if initial_state is None:
@@ -528,6 +626,10 @@ def simulate(
             raise ParameterError(f"initial_state must be at most {MAX_INITIAL_STATE:g} in magnitude (units of b_c), "
                                  f"got {x0.tolist()}")
     p = np.concatenate([[lam], np.asarray(system.theta, dtype=float)])
+    T = 2.0 * math.pi / lam
+    # an excitation periodic with E restarts exactly at t = 0 with every chunk; one with
+    # incommensurate frequencies is integrated in absolute time
+    absolute = bool(getattr(system, "is_quasi_periodic", False))
 
     chunk = max(E, (_CHUNK_PERIODS // E) * E)
     total = transient + periods  # grows when the transient is extended
@@ -537,10 +639,10 @@ def simulate(
 
     def run(span: int, n_out: int, x_start: np.ndarray):
         nonlocal n_steps, failure
-        F = _integrator_for(system, span, n_out, method, rtol, atol)
+        F = _chunk_integrator(system, span, n_out, method, rtol, atol)
         try:
             with guard():
-                xs = np.array(F(x0=x_start, p=p)["xf"]).reshape(n, n_out)
+                xs = np.array(F(x0=x_start, p=np.r_[p, done * T if absolute else 0.0])["xf"]).reshape(n, n_out)
         except RuntimeError as exc:
             failure = f"CVODES failed between t/T = {done} and {done + span}: {_first_line(exc)}"
             return None
@@ -594,7 +696,10 @@ def simulate(
 
     tau = transient + np.arange(len(x)) / samples
     T = 2.0 * math.pi / lam
+    kind = {}
     if failure is None:
+        kind = _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period, section_periods,
+                         spectrum_order, method, rtol, atol)
         eta = analysis["period_multiple"]
         status = analysis["period_status"]
         if eta is not None:
@@ -605,8 +710,8 @@ def simulate(
                        f"smallest {analysis['period_mismatch']:.2g} > tolerance {analysis['period_tolerance']:.2g}); "
                        f"give a longer transient (max_transient {max_transient})")
         else:
-            message = (f"aperiodic: no period <= {max_period} within tolerance and no convergence; "
-                       f"analysed over the whole record of {periods} mesh periods")
+            message = (f"{kind['motion']}: {kind['motion_reason']}; no period <= {max_period} within tolerance "
+                       f"and no convergence; analysed over the whole record of {periods} mesh periods")
     else:
         message = failure
     return SimulationResult(
@@ -614,8 +719,79 @@ def simulate(
         t=tau * T, tau=tau, x=x, initial_state=x0, poincare=poincare,
         transient=transient, periods=periods, samples_per_period=samples,
         rtol=rtol, atol=atol, method=method, n_steps=n_steps,
-        success=failure is None, message=message, **analysis,
+        success=failure is None, message=message, **analysis, **kind,
     )
+
+
+def excitation_base_frequencies(system: MechanicalSystem) -> tuple[float, ...]:
+    """The excitation's base frequencies in multiples of Lambda: the system's ``base_frequencies`` where
+    it has them, else ``1 / excitation_period``."""
+    bases = getattr(system, "base_frequencies", None)
+    if not bases:
+        return (1.0 / int(system.excitation_period),)
+    return tuple(float(b) for b in bases)
+
+
+def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period, section_periods, spectrum_order,
+              method, rtol, atol) -> dict:
+    """The motion's classification, rotation number, exponent, base frequencies and combination spectrum."""
+    from .lyapunov import largest_lyapunov_exponent
+
+    bases = excitation_base_frequencies(system)
+    n = system.n_state
+    section = poincare
+    status = analysis["period_status"]
+    lyap = err = float("nan")
+    K_lyap = None
+    P = 2.0 * math.pi * E / lam
+    if status == PeriodStatus.APERIODIC and section_periods > 0 and len(poincare):
+        F = _chunk_integrator(system, section_periods * E, section_periods, method, rtol, atol)
+        try:
+            with guard():
+                t_end = 2.0 * math.pi / lam * float(tau[-1]) if getattr(system, "is_quasi_periodic", False) else 0.0
+                more = np.array(F(x0=poincare[-1], p=np.r_[p, t_end])["xf"]).reshape(n, section_periods).T
+        except RuntimeError:
+            more = np.zeros((0, n))
+        if len(more) and np.all(np.isfinite(more)):
+            section = np.concatenate([poincare, more], axis=0)
+        # the tangent aligns over a tenth of the run, then its growth is averaged
+        align = max(section_periods // 10, 1)
+        try:
+            ly = largest_lyapunov_exponent(system, lam, initial_state=poincare[-1], transient=align,
+                                           periods=section_periods, theta=p[1:])
+        except (RuntimeError, ValueError):
+            ly = None
+        if ly is not None and ly.success:
+            k = np.arange(1, len(ly.history) + 1)
+            growth = np.diff(np.r_[0.0, ly.history * k * P])
+            lyap, err = lyapunov_estimate(growth, P)
+            K_lyap = len(growth)
+    det = PeriodDetection(analysis["period_multiple"], analysis["period_mismatch"], analysis["period_tolerance"],
+                          max_period, PeriodStatus(status) if status else PeriodStatus.APERIODIC)
+    c = classify_motion(section, detection=det, lyapunov=lyap, lyapunov_error=err, lyapunov_periods=K_lyap,
+                        section_period=P)
+    found = tuple(bases)
+    spectrum = None
+    if c.motion == Motion.QUASI_PERIODIC:
+        w_s = bases[0] / c.curves  # the section's frequency, multiples of Lambda
+        phase = 2.0 * math.pi * tau  # mesh phase: angular frequencies in multiples of Lambda
+        N = system.n_dof
+        f2 = torus_frequency(phase, x[:, :N], w_s, c.rotation_number, max_frequency=0.5 * samples)
+        rho = (f2 / w_s) % 1.0
+        explained = len(bases) > 1 and any(abs(((b / w_s) - rho + 0.5) % 1.0 - 0.5) < 1e-6 for b in bases[1:])
+        found = ((w_s,) + tuple(bases[1:])) if explained else ((w_s,) + tuple(bases[1:]) + (f2,))
+        c = replace(c, rotation_number=rho)
+        w2 = next(b for b in found[1:] if abs(((b / w_s) - rho + 0.5) % 1.0 - 0.5) < 1e-6) if explained else f2
+        if len(x) >= 4:
+            # k1 counts harmonics of w_s = base / curves: up to the same order of the excitation's base
+            spectrum = combination_spectrum(phase, x[:, :N], (w_s, w2),
+                                            order=(spectrum_order * c.curves, spectrum_order))
+    return {
+        "motion": c.motion, "motion_reason": c.reason, "section": section, "section_curves": c.curves,
+        "rotation_number": c.rotation_number, "rotation_error": c.rotation_error, "lyapunov": c.lyapunov,
+        "lyapunov_error": c.lyapunov_error, "lyapunov_threshold": c.lyapunov_threshold, "torus": c.torus,
+        "base_frequencies": found, "spectrum": spectrum,
+    }
 
 
 def _progress_reporter(progress) -> Callable[[int, int], None]:

@@ -66,7 +66,8 @@ from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, r
 from .._version import __version__
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from .lyapunov import default_tangent
-from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
+from .motion import classify_motion, motion_kind
+from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, PeriodStatus, detect_period_multiple
 
 __all__ = [
     "SweepPoint",
@@ -76,6 +77,7 @@ __all__ = [
     "load_sweep",
     "motion_label",
     "mesh_frequency_grid",
+    "section_label",
     "sweep",
 ]
 
@@ -107,7 +109,25 @@ class SweepPoint(ValueEquality):
     seconds: float = 0.0
 
     def label(self) -> str:
-        return motion_label(self.period_multiple, self.lyapunov)
+        """The motion (:func:`section_label`): "2T", "quasi-periodic", "chaotic" or "aperiodic"."""
+        return section_label(self.poincare, self.period_multiple, self.lyapunov)
+
+
+def section_label(poincare, period_multiple: int | None, lyapunov: float = float("nan")) -> str:
+    """The label of a sweep step by :func:`gear_casadi.ni.motion.classify_motion`: ``"mT"``, else
+    ``"quasi-periodic"`` where the section lies on closed curves and the exponent is not positive,
+    ``"chaotic"`` for a positive exponent, ``"aperiodic"`` otherwise (the exponent's sign decides: a
+    sweep keeps no error of its short average).  Raises ParameterError for a malformed section."""
+    m = None if period_multiple is None or (isinstance(period_multiple, (float, np.floating))
+                                            and np.isnan(period_multiple)) else int(period_multiple)
+    if m is not None:
+        return motion_label(m)
+    x = np.asarray(poincare, dtype=float)
+    if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
+        return motion_label(None, lyapunov)
+    det = PeriodDetection(None, float("nan"), float("nan"), 0, PeriodStatus.APERIODIC)
+    c = classify_motion(x, detection=det, lyapunov=float(lyapunov))
+    return motion_kind(c.motion, c.period_multiple)
 
 
 def motion_label(period_multiple: int | None, lyapunov: float = float("nan")) -> str:
@@ -141,11 +161,18 @@ def classify_poincare(
 ) -> tuple[int | None, str]:
     """Period multiple (None if none <= max_period_multiple) and label of a ``(K, n_state)`` Poincare series.
 
-    The label is ``"mT"``, or without a period ``"chaotic"`` when ``lyapunov`` > 0 and
-    ``"aperiodic"`` otherwise.  Raises ParameterError for a malformed series.
+    The label is that of :func:`gear_casadi.ni.motion.classify_motion` (the exponent judged by its
+    sign): ``"mT"``, or without a period ``"chaotic"`` when ``lyapunov`` > 0, ``"quasi-periodic"``
+    when the series lies on closed curves, ``"aperiodic"`` otherwise (an unsettled series too).
+    Raises ParameterError for a malformed series.
     """
     det = detect_period_multiple(samples, max_period_multiple=max_period_multiple, rtol=rtol, atol=atol)
-    return det.period_multiple, motion_label(det.period_multiple, lyapunov)
+    if det.period_multiple is not None:
+        return det.period_multiple, motion_label(det.period_multiple)
+    x = np.asarray(samples, dtype=float)
+    c = classify_motion(x if x.ndim == 2 else x[:, None], detection=det, lyapunov=float(lyapunov))
+    label = "aperiodic" if c.motion == "not settled" else motion_kind(c.motion, None)
+    return None, label
 
 
 @dataclass(frozen=True, eq=False)  # ValueEquality: arrays compared with np.array_equal
@@ -190,8 +217,9 @@ class SweepResult(ValueEquality):
         return [None if np.isnan(m) else int(m) for m in self.period_multiple]
 
     def labels(self) -> list[str]:
-        """The motion type of every step (:func:`motion_label`: "2T", "chaotic", "aperiodic")."""
-        return [motion_label(m, float(ly)) for m, ly in zip(self.period_multiples(), self.lyapunov)]
+        """The motion of every step (:func:`section_label`: "2T", "quasi-periodic", "chaotic", "aperiodic")."""
+        return [section_label(x, m, float(ly)) for x, m, ly in zip(self.poincare, self.period_multiples(),
+                                                                    self.lyapunov)]
 
     def at(self, mesh_frequency: float) -> int:
         """Index of the step nearest to ``mesh_frequency``."""

@@ -1,0 +1,225 @@
+"""The classification of integrated motions: periodic, quasi-periodic, chaotic (gear_casadi.ni.motion).
+
+Checked against what is known: a forced torus of a linear oscillator with two incommensurate
+forcings (rotation number r mod 1 exactly, lines F/|D| analytically), the same with a cubic
+spring (a forced torus: negative exponent), the baseline paper model's torus below the
+Neimark-Sacker point of its 4T branch (Lambda = 2.39: four closed curves, exponent ~ 0, a rotation
+number that settles with the record), its chaotic motion at Lambda = 2.3 and its 2T motion at 3.8,
+and synthetic sections (a rotation of a circle, the Henon map, noise).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from gear_casadi import load_model
+from gear_casadi.cli import main
+from gear_casadi.errors import ParameterError
+from gear_casadi.model.system import MechanicalSystem, ParameterLayout
+from gear_casadi.ni.integration import simulate
+from gear_casadi.ni.motion import (
+    classify_motion, combination_spectrum, lyapunov_estimate, lyapunov_threshold, section_curves,
+)
+from gear_casadi.ni.sweep import classify_poincare
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE = str(ROOT / "models" / "al_shyyab_2005.toml")
+
+# A state on the baseline's torus at Lambda = 2.39: the fixed-step sweep down from 4.0 (step 0.01,
+# from rest) followed the 2T and then the 4T branch to 2.39; 4000 more mesh periods by CVODES.
+TORUS_LAMBDA = 2.39
+TORUS_STATE = [1.0025365352813098, 0.7686492475846797, 0.027767619708251434, 0.11849220508305232]
+# On the chaotic attractor at Lambda = 2.3 (as in tests/test_lyapunov.py).
+CHAOTIC_LAMBDA = 2.3
+CHAOTIC_STATE = [0.99759322, 0.75429207, 0.03133523, 0.13222569]
+
+R = math.sqrt(2.0)  # the second forcing's frequency ratio (irrational)
+ZETA, F1, F2 = 0.05, 0.3, 0.2
+
+
+class TwoForcings(MechanicalSystem):
+    """Its excitation is not periodic with the excitation period: integrated in absolute time."""
+
+    @property
+    def is_quasi_periodic(self) -> bool:
+        return True
+
+
+def two_forcings(cubic: float = 0.0) -> MechanicalSystem:
+    """x'' + 2 zeta x' + x + cubic x^3 = F1 cos(Lambda t) + F2 cos(r Lambda t), a hand-built 1-DOF system."""
+    p, v, t, lam = ca.SX.sym("p"), ca.SX.sym("v"), ca.SX.sym("t"), ca.SX.sym("mesh_frequency")
+    th = ca.SX.sym("theta", 3)
+    a = -2 * th[0] * v - p - th[1] * p ** 3 + th[2] * (F1 * ca.cos(lam * t) + F2 * ca.cos(R * lam * t))
+    acc = ca.Function("acceleration", [p, v, t, lam, th], [a], ["p", "v", "t", "mesh_frequency", "theta"], ["a"])
+    x = ca.SX.sym("x", 2)
+    xdot = ca.vertcat(x[1], acc(x[0], x[1], t, lam, th))
+    rhs = ca.Function("rhs", [x, t, lam, th], [xdot], ["x", "t", "mesh_frequency", "theta"], ["xdot"])
+    jac = ca.Function("rhs_jacobian", [x, t, lam, th], [ca.jacobian(xdot, x)],
+                      ["x", "t", "mesh_frequency", "theta"], ["A"])
+    sw = ca.Function("switching", [p, th], [ca.SX(0, 1)], ["p", "theta"], ["s"])
+    return TwoForcings(name="two_forcings", n_dof=1, coordinate_names=("x",),
+                            layout=ParameterLayout((("zeta", ()), ("cubic", ()), ("force", ()))),
+                            theta=np.array([ZETA, cubic, 1.0]), excitation_period=1, acceleration=acc, rhs=rhs,
+                            rhs_jacobian=jac, switching=sw)
+
+
+def D(w: float) -> complex:
+    return 1.0 - w ** 2 + 2j * ZETA * w
+
+
+# -- synthetic sections ---------------------------------------------------------------------------
+
+def test_rotation_of_an_ellipse_gives_its_rotation_number_and_chaos_does_not_close():
+    rho = (math.sqrt(5) - 1) / 2
+    k = np.arange(400)
+    phase = 2 * np.pi * rho * k
+    # a distorted closed curve in 3-D, the angle along it not uniform
+    X = np.column_stack([np.cos(phase) + 0.2 * np.cos(2 * phase), 0.3 * np.sin(phase), 0.1 * np.sin(phase + 1)])
+    c = section_curves(X)
+    assert c.closed and c.curves == 1 and c.violations == 0.0
+    assert min(abs(c.rotation_number - rho), abs(c.rotation_number - (1 - rho))) < 1e-9 and c.rotation_error < 1e-9
+    # the same curve visited as three curves in turn (a torus born from a 3T orbit)
+    Y = np.repeat(X, 3, axis=0) + np.tile(np.array([[0.0, 0, 0], [5, 0, 0], [0, 5, 0]]), (400, 1))
+    assert section_curves(Y).curves == 3
+    henon = np.empty((500, 2))
+    henon[0] = [0.1, 0.2]
+    for i in range(499):
+        henon[i + 1] = [1 - 1.4 * henon[i, 0] ** 2 + henon[i, 1], 0.3 * henon[i, 0]]
+    assert not section_curves(henon).closed and section_curves(henon).violations > 0.3
+    noise = np.random.default_rng(1).normal(size=(500, 4))
+    assert not section_curves(noise).closed
+    # the classification: a closed curve with a negative exponent is a forced torus, a positive
+    # exponent beyond its error chaos; no exponent and no curve: "aperiodic"
+    q = classify_motion(X, lyapunov=-0.1, lyapunov_error=1e-3, section_period=2 * np.pi)
+    assert q.motion == "quasi-periodic" and q.torus == "forced" and q.label == "quasi-periodic"
+    assert classify_motion(henon, lyapunov=0.4, lyapunov_error=0.01, section_period=1.0).motion == "chaotic"
+    assert classify_motion(henon).motion == "aperiodic"
+    # without the section period the exponent's sign decides (as the sweeps' labels do)
+    assert classify_motion(henon, lyapunov=0.01).motion == "chaotic"
+
+
+def test_lyapunov_error_from_sub_windows_and_the_threshold():
+    rng = np.random.default_rng(0)
+    g = 0.05 + 0.5 * rng.normal(size=4096)  # per-period log growths, P = 2
+    lam, err = lyapunov_estimate(g, 2.0)
+    assert lam == pytest.approx(np.mean(g) / 2)
+    # independent growths: the block error is the standard error of the mean
+    assert err == pytest.approx(0.5 / 2 / math.sqrt(4096), rel=0.5)
+    assert lyapunov_threshold(err, 4096, 2.0) == pytest.approx(max(3 * err, 2 * math.log(4096) / (4096 * 2.0)))
+    assert lyapunov_threshold(float("nan"), 100, 1.0) == pytest.approx(2 * math.log(100) / 100)
+
+
+def test_combination_spectrum_recovers_exact_lines():
+    t = np.linspace(0.0, 400.0, 20001)
+    w1, w2 = 1.0, R
+    x = 0.5 + 2.0 * np.cos(w1 * t + 0.3) + 0.7 * np.sin(w2 * t) + 0.1 * np.cos((2 * w1 - w2) * t)
+    sp = combination_spectrum(t, x, (w1, w2), order=2)
+    assert sp.amplitude(1, 0)[0] == pytest.approx(2.0, abs=1e-9)
+    assert sp.amplitude(0, 1)[0] == pytest.approx(0.7, abs=1e-9)
+    assert sp.amplitude(2, -1)[0] == pytest.approx(0.1, abs=1e-9)
+    assert sp.amplitude(-2, 1)[0] == pytest.approx(0.1, abs=1e-9)
+    assert sp.mean[0] == pytest.approx(0.5, abs=1e-9) and sp.residual[0] < 1e-9
+    assert np.max(sp.amplitude(1, 1)) < 1e-9
+    with pytest.raises(ParameterError, match="not a line"):
+        sp.amplitude(5, 0)
+    with pytest.raises(ParameterError, match="order"):
+        combination_spectrum(t, x, (w1, w2), order=0)
+
+
+# -- a forced torus by integration -------------------------------------------------------------------
+
+@pytest.mark.parametrize("lam", [0.7, 1.3])
+def test_two_incommensurate_forcings_give_a_forced_torus_with_the_linear_lines(lam):
+    r = simulate(two_forcings(), lam, transient=150, periods=300, samples_per_period=32, section_periods=512)
+    assert r.success and r.period_multiple is None
+    assert r.motion == "quasi-periodic" and r.torus == "forced" and r.section_curves == 1
+    assert abs(r.rotation_number - R % 1.0) < 1e-3
+    # the exponent is the damping's: -zeta
+    assert r.lyapunov == pytest.approx(-ZETA, abs=5e-3)
+    assert r.base_frequencies == pytest.approx((1.0, R), abs=1e-3)
+    sp = r.spectrum
+    assert sp.amplitude(1, 0)[0] == pytest.approx(F1 / abs(D(lam)), rel=1e-3)
+    assert sp.amplitude(0, 1)[0] == pytest.approx(F2 / abs(D(R * lam)), rel=1e-3)
+    others = [i for i, (k1, k2) in enumerate(sp.pairs) if (k1, k2) not in ((1, 0), (0, 1))]
+    assert np.max(sp.amplitudes[:, others]) < 1e-4 * F1 / abs(D(lam))
+    d = r.to_dict()
+    assert d["motion"] == "quasi-periodic" and d["spectrum"]["pairs"][0] and len(d["base_frequencies"]) == 2
+    json.dumps(d)
+
+
+def test_cubic_spring_keeps_the_forced_torus():
+    r = simulate(two_forcings(cubic=0.5), 0.7, transient=150, periods=200, samples_per_period=32,
+                 section_periods=512)
+    assert r.motion == "quasi-periodic" and r.torus == "forced"
+    assert abs(r.rotation_number - R % 1.0) < 1e-3
+    # the cubic term makes combination lines: 2 w1 - w2 among them
+    assert r.spectrum.amplitude(2, -1)[0] > 1e-4
+
+
+# -- the baseline paper model ---------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def baseline():
+    return load_model(BASELINE).system()
+
+
+def test_baseline_torus_below_the_neimark_sacker_point(baseline):
+    short = simulate(baseline, TORUS_LAMBDA, transient=0, periods=64, initial_state=TORUS_STATE, section_periods=512)
+    assert short.period_multiple is None and short.period_status == "aperiodic"
+    assert short.motion == "quasi-periodic" and short.section_curves == 4 and short.torus == "autonomous"
+    # Lyapunov exponent ~ 0: within its threshold of zero (a torus of the motion's own second frequency)
+    assert abs(short.lyapunov) < short.lyapunov_threshold and abs(short.lyapunov) < 1e-3
+    assert short.base_frequencies[0] == pytest.approx(0.25)
+    assert "quasi-periodic" in short.message
+
+
+@pytest.mark.slow
+def test_baseline_torus_rotation_number_settles_with_the_record(baseline):
+    runs = [simulate(baseline, TORUS_LAMBDA, transient=0, periods=periods, initial_state=TORUS_STATE,
+                     section_periods=k) for periods, k in ((64, 1024), (256, 2048))]
+    a, b = runs
+    assert a.motion == b.motion == "quasi-periodic"
+    assert abs(a.rotation_number - b.rotation_number) < 1e-5
+    assert a.rotation_error < 1e-5 and b.rotation_error < 1e-5
+    assert a.base_frequencies == pytest.approx(b.base_frequencies, abs=1e-5)
+    # the 4T motion's lines (multiples of Lambda/4) dominate; the torus's own line is there too
+    assert b.spectrum.amplitude(2, 0)[1] > 10 * b.spectrum.amplitude(0, 1)[1] > 0
+
+
+def test_baseline_chaos_and_periodic_motion(baseline):
+    chaos = simulate(baseline, CHAOTIC_LAMBDA, transient=200, initial_state=CHAOTIC_STATE, section_periods=512)
+    assert chaos.motion == "chaotic" and chaos.lyapunov > chaos.lyapunov_threshold > 0
+    assert chaos.spectrum is None and np.isnan(chaos.rotation_number)
+    periodic = simulate(baseline, 3.8, transient=400, periods=16)
+    assert periodic.motion == "periodic" and periodic.period_multiple == 2 and np.isnan(periodic.lyapunov)
+    # a period longer than the detection is told: its section is two points, no curve; the
+    # exponent is negative, so the motion is neither chaotic nor quasi-periodic
+    long = simulate(baseline, 3.8, transient=400, periods=16, max_period_multiple=1, section_periods=128)
+    assert long.motion == "aperiodic" and long.lyapunov < 0
+
+
+def test_sweep_labels_use_the_same_classification():
+    k = np.arange(256)
+    phase = 2 * np.pi * 0.3819660112501051 * k
+    X = np.column_stack([np.cos(phase), np.sin(phase), 0.1 * np.cos(phase), 0 * k])
+    assert classify_poincare(X, -0.01) == (None, "quasi-periodic")
+
+
+def test_cli_prints_and_reports_the_classification(capsys):
+    init = ",".join(map(str, TORUS_STATE))
+    code = main(["simulate", BASELINE, "-L", str(TORUS_LAMBDA), "--transient", "0", "--initial", init,
+                 "--section-periods", "256", "--json"])
+    d = json.loads(capsys.readouterr().out)
+    assert code == 0 and d["motion"] == "quasi-periodic" and d["period_status"] == "aperiodic"
+    assert 0 <= d["rotation_number"] < 1 and d["section_curves"] == 4 and d["torus"] == "autonomous"
+    assert d["base_frequencies"][0] == 0.25 and len(d["spectrum"]["amplitudes"]) == 2
+    code = main(["simulate", BASELINE, "-L", str(TORUS_LAMBDA), "--transient", "0", "--initial", init,
+                 "--section-periods", "256"])
+    out = capsys.readouterr().out
+    assert code == 0 and "motion: quasi-periodic" in out and "rotation number" in out and "(0, 1) at" in out
