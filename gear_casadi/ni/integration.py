@@ -639,10 +639,13 @@ def simulate(
 
     def run(span: int, n_out: int, x_start: np.ndarray):
         nonlocal n_steps, failure
-        F = _chunk_integrator(system, span, n_out, method, rtol, atol)
+        if absolute:
+            F, p_chunk = _chunk_integrator(system, span, n_out, method, rtol, atol), np.r_[p, done * T]
+        else:
+            F, p_chunk = _integrator_for(system, span, n_out, method, rtol, atol), p
         try:
             with guard():
-                xs = np.array(F(x0=x_start, p=np.r_[p, done * T if absolute else 0.0])["xf"]).reshape(n, n_out)
+                xs = np.array(F(x0=x_start, p=p_chunk)["xf"]).reshape(n, n_out)
         except RuntimeError as exc:
             failure = f"CVODES failed between t/T = {done} and {done + span}: {_first_line(exc)}"
             return None
@@ -745,11 +748,14 @@ def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period
     K_lyap = None
     P = 2.0 * math.pi * E / lam
     if status == PeriodStatus.APERIODIC and section_periods > 0 and len(poincare):
-        F = _chunk_integrator(system, section_periods * E, section_periods, method, rtol, atol)
+        if getattr(system, "is_quasi_periodic", False):
+            F = _chunk_integrator(system, section_periods * E, section_periods, method, rtol, atol)
+            p_more = np.r_[p, 2.0 * math.pi / lam * float(tau[-1])]
+        else:
+            F, p_more = _integrator_for(system, section_periods * E, section_periods, method, rtol, atol), p
         try:
             with guard():
-                t_end = 2.0 * math.pi / lam * float(tau[-1]) if getattr(system, "is_quasi_periodic", False) else 0.0
-                more = np.array(F(x0=poincare[-1], p=np.r_[p, t_end])["xf"]).reshape(n, section_periods).T
+                more = np.array(F(x0=poincare[-1], p=p_more)["xf"]).reshape(n, section_periods).T
         except RuntimeError:
             more = np.zeros((0, n))
         if len(more) and np.all(np.isfinite(more)):
