@@ -139,13 +139,14 @@ def test_two_incommensurate_forcings_give_a_forced_torus_with_the_linear_lines(l
     r = simulate(two_forcings(), lam, transient=150, periods=300, samples_per_period=32, section_periods=512)
     assert r.success and r.period_multiple is None
     assert r.motion == "quasi-periodic" and r.torus == "forced" and r.section_curves == 1
-    assert abs(r.rotation_number - R % 1.0) < 1e-3
+    assert abs(r.rotation_number - R % 1.0) < 1e-6  # measured 3e-12
     # the exponent is the damping's: -zeta
     assert r.lyapunov == pytest.approx(-ZETA, abs=5e-3)
-    assert r.base_frequencies == pytest.approx((1.0, R), abs=1e-3)
+    assert r.base_frequencies == pytest.approx((1.0, R), abs=1e-6)
     sp = r.spectrum
-    assert sp.amplitude(1, 0)[0] == pytest.approx(F1 / abs(D(lam)), rel=1e-3)
-    assert sp.amplitude(0, 1)[0] == pytest.approx(F2 / abs(D(R * lam)), rel=1e-3)
+    # the linear amplitudes F/|D(w)| (measured to 3e-8; CVODES at rtol 1e-8)
+    assert sp.amplitude(1, 0)[0] == pytest.approx(F1 / abs(D(lam)), rel=1e-5)
+    assert sp.amplitude(0, 1)[0] == pytest.approx(F2 / abs(D(R * lam)), rel=1e-5)
     others = [i for i, (k1, k2) in enumerate(sp.pairs) if (k1, k2) not in ((1, 0), (0, 1))]
     assert np.max(sp.amplitudes[:, others]) < 1e-4 * F1 / abs(D(lam))
     d = r.to_dict()

@@ -418,14 +418,16 @@ def motion_regions(curves: Sequence[SpecialPointCurve], source, parameter: str |
       ``initial_states`` in all, the others random around them (``transient``, ``record``
       periods, periods up to ``max_period`` told): every periodic attractor is a stable motion,
       isolas included; quasi-periodic and chaotic attractors (and motions of longer period) are
-      listed too (``aperiodic``, ``chaotic``), and counted out.
+      listed too (``quasi-periodic``, ``chaotic``, ``aperiodic``, by
+      :func:`gear_casadi.ni.motion.classify_motion`), and counted out.
 
     Returns ``(regions, cells)``: one dict per cell, ``cell`` (its label in ``cells``),
     ``between_curves`` (the label of the region between the curves it is part of), ``band``
     ([low, high] p of its band), ``area`` (its share of the box), ``probe`` ([Lambda, p], None for a cell too small to
     probe), ``stable_motions`` (the number of distinct stable periodic motions; None when not
     probed), ``motions`` (their kinds, e.g. ``["1T", "2T"]``), ``attractors`` (the motions and,
-    ni, the quasi-periodic or chaotic attractors: ``"aperiodic"``, ``"chaotic"``), ``unstable``
+    ni, the quasi-periodic, chaotic or unclassified attractors: ``"quasi-periodic"``, ``"chaotic"``,
+    ``"aperiodic"``), ``unstable``
     (the kinds of the unstable orbits of the branches there), ``details`` (per motion: kind, r.m.s.
     and mean per coordinate, largest multiplier or Lyapunov exponent and basin share), ``method``.
     """

@@ -11,9 +11,10 @@ exponent).  Runs that end on the same motion are grouped:
 * aperiodic motions are the same when the means and standard deviations of
   their Poincare samples agree within ``aperiodic_rtol`` of the attractor's size.
 
-For each motion: its type (``"2T"``, ``"chaotic"`` (positive exponent) or
-``"aperiodic"`` (no period found, exponent <= 0: quasi-periodic, longer than
-``max_period_multiple`` or not settled)), the mean and the paper's r.m.s. of Eq. (14a)
+For each motion: its type (``"2T"``, ``"chaotic"`` (positive exponent),
+``"quasi-periodic"`` (the section on closed curves, exponent <= 0) or ``"aperiodic"`` (none of
+these: a period longer than ``max_period_multiple``, not settled, ...); the classification of
+:mod:`gear_casadi.ni.motion`), the mean and the paper's r.m.s. of Eq. (14a)
 (:func:`gear_casadi.fourier.rms_eq14`, sqrt(2) x the standard deviation) of every
 coordinate, its basin share among the initial states tried, a representative
 initial state, the number of switching-surface crossings per period (0 for a
@@ -58,7 +59,7 @@ __all__ = [
 class SteadyMotion(ValueEquality):
     """One distinct steady motion (see the module docstring).
 
-    ``kind`` is ``"mT"``, ``"chaotic"``, ``"aperiodic"`` or ``"diverged"``;
+    ``kind`` is ``"mT"``, ``"quasi-periodic"``, ``"chaotic"``, ``"aperiodic"`` or ``"diverged"``;
     ``period_multiple`` m of an mT motion, None for the others;
     ``mean``/``rms`` are ``(n_dof,)`` (``rms`` Eq. 14a); ``orbit_state`` is a state on the motion at
     a Poincare section (t = 0 mod P); ``poincare`` its distinct section points

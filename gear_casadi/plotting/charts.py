@@ -47,13 +47,13 @@ _COUNT_LABELS = {0: "0 stable periodic motions (quasi-periodic, chaotic or none)
 def motion_label(motions: Sequence[str]) -> str:
     """The motions of a region in short: ``["1T", "1T", "2T"]`` -> ``"2x1T+2T"``, ``[]`` -> ``"none"``.
 
-    ``"chaotic"`` is written ``chaos``, ``"aperiodic"`` (no period found, exponent <= 0:
-    quasi-periodic or not settled) ``QP?``.
+    ``"chaotic"`` is written ``chaos``, ``"quasi-periodic"`` ``QP`` and ``"aperiodic"`` (no period,
+    no closed section curve, exponent <= 0) ``?``.
     """
     if not motions:
         return "none"
     parts = []
-    names = {"chaotic": "chaos", "aperiodic": "QP?"}
+    names = {"chaotic": "chaos", "quasi-periodic": "QP", "aperiodic": "?"}
     for kind in sorted(set(motions), key=lambda k: (int(k[:-1]) if k[:-1].isdigit() else 10**6, k)):
         if kind in names:
             parts.append(names[kind])
