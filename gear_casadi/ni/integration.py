@@ -735,6 +735,38 @@ def excitation_base_frequencies(system: MechanicalSystem) -> tuple[float, ...]:
     return tuple(float(b) for b in bases)
 
 
+@functools.lru_cache(maxsize=16)
+def _absolute_tangent_integrator(rhs: ca.Function, n_state: int, n_theta: int, span: int, rtol: float, atol: float):
+    dae = scaled_flow(_offset_rhs(rhs, n_state, n_theta), n_state, n_theta + 1, time="mesh", variational="tangent",
+                      symbolic=ca.MX)
+    return flow_integrator("tangent_from", dae, float(span), rtol=rtol, atol=atol, method="adams",
+                           max_num_steps=_MAX_NUM_STEPS)
+
+
+def _absolute_tangent_growth(system, x0, p, t0: float, periods: int, E: int, rtol: float, atol: float):
+    """Per-section logs of the growth of a tangent along the flow from ``x0`` at time ``t0`` (CVODES in
+    absolute time, renormalised every section); None when CVODES fails."""
+    from .lyapunov import default_tangent
+
+    n = system.n_state
+    F = _absolute_tangent_integrator(system.rhs, n, system.layout.size, E, rtol, atol)
+    x, w = np.asarray(x0, dtype=float), default_tangent(n)
+    T = 2.0 * math.pi / float(p[0])
+    growth = np.empty(periods)
+    for k in range(periods):
+        try:
+            with guard():
+                z = np.asarray(F(x0=np.r_[x, w], p=np.r_[p, t0 + k * E * T])["xf"]).ravel()
+        except RuntimeError:
+            return None
+        x, wt = z[:n], z[n:]
+        g = float(np.linalg.norm(wt))
+        if not (np.isfinite(g) and g > 0):
+            return None
+        growth[k], w = math.log(g), wt / g
+    return growth
+
+
 def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period, section_periods, spectrum_order,
               method, rtol, atol) -> dict:
     """The motion's classification, rotation number, exponent, base frequencies and combination spectrum."""
@@ -762,14 +794,22 @@ def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period
             section = np.concatenate([poincare, more], axis=0)
         # the tangent aligns over a tenth of the run, then its growth is averaged
         align = max(section_periods // 10, 1)
-        try:
-            ly = largest_lyapunov_exponent(system, lam, initial_state=poincare[-1], transient=align,
-                                           periods=section_periods, theta=p[1:])
-        except (RuntimeError, ValueError):
-            ly = None
-        if ly is not None and ly.success:
-            k = np.arange(1, len(ly.history) + 1)
-            growth = np.diff(np.r_[0.0, ly.history * k * P])
+        growth = None
+        if getattr(system, "is_quasi_periodic", False):
+            # the fixed-step map restarts the excitation every section: CVODES in absolute time here
+            growth = _absolute_tangent_growth(system, poincare[-1], p, 2.0 * math.pi / lam * float(tau[-1]),
+                                              align + section_periods, E, rtol, atol)
+            growth = None if growth is None else growth[align:]
+        else:
+            try:
+                ly = largest_lyapunov_exponent(system, lam, initial_state=poincare[-1], transient=align,
+                                               periods=section_periods, theta=p[1:])
+            except (RuntimeError, ValueError):
+                ly = None
+            if ly is not None and ly.success:
+                k = np.arange(1, len(ly.history) + 1)
+                growth = np.diff(np.r_[0.0, ly.history * k * P])
+        if growth is not None and np.all(np.isfinite(growth)):
             lyap, err = lyapunov_estimate(growth, P)
             K_lyap = len(growth)
     det = PeriodDetection(analysis["period_multiple"], analysis["period_mismatch"], analysis["period_tolerance"],

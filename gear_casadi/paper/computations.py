@@ -328,7 +328,8 @@ def _ni_points(ctx: FigureContext, res: Resolution, hb: HBStudy) -> NIPoints:
                     continue
                 orbit = _interpolated_orbit(br, i, float(lam))
                 sim = simulate(system, float(lam), transient=res.ni_transient * eta,
-                               periods=res.ni_periods * eta, initial_state=orbit.state(0.0), max_period_multiple=12)
+                               periods=res.ni_periods * eta, initial_state=orbit.state(0.0), max_period_multiple=12,
+                               section_periods=0)
                 m = sim.period_multiple
                 hb_rms, hb_mean = orbit.rms, orbit.mean
                 ok = bool(sim.success and m == eta)
@@ -492,11 +493,12 @@ def _orbit(ctx: FigureContext, name: str, lam: float, fast: bool, cvodes_check: 
     # CVODES at 1e-8 leaves ~1e-6 of noise on the Poincare samples, enough to hide a 20T motion
     # from the period detection; 1e-10 resolves every period up to 64 found here.
     sim = simulate(ctx.system, lam, transient=res.orbit_transient, periods=res.orbit_periods,
-                   initial_state=sw.final_state[i], max_period_multiple=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
+                   initial_state=sw.final_state[i], max_period_multiple=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL,
+                   section_periods=0)
     if sim.period_multiple is None:
         # no period: a longer record fills the Poincare map of the attractor
         sim = simulate(ctx.system, lam, transient=0, periods=4 * res.orbit_periods, initial_state=sim.final_state,
-                       max_period_multiple=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL)
+                       max_period_multiple=64, rtol=_ORBIT_RTOL, atol=_ORBIT_ATOL, section_periods=0)
     ly = largest_lyapunov_exponent(ctx.system, lam, initial_state=sim.final_state,
                                    transient=res.lyapunov_transient, periods=res.lyapunov_periods)
     lc = None

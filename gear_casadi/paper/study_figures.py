@@ -167,7 +167,8 @@ def _hb_start(branch, i: int) -> np.ndarray:
 
 def _ni_check(system, branch, i: int, lam: float, *, transient: int) -> dict:
     """Integrate (CVODES) at ``lam`` from the HB orbit at point ``i`` of ``branch``: what motion settles there?"""
-    r = simulate(system, lam, periods=64, transient=transient, initial_state=_hb_start(branch, i), max_period_multiple=32)
+    r = simulate(system, lam, periods=64, transient=transient, initial_state=_hb_start(branch, i), max_period_multiple=32,
+                 section_periods=0)
     return {"mesh_frequency": lam, "started_from_hb_point_at": float(branch.mesh_frequency[i]),
             "period_multiple": r.period_multiple, "rms": r.rms.tolist(), "transient": transient}
 

@@ -707,7 +707,7 @@ def branch_from_state(
     E, span = system.excitation_period, period_multiple * system.excitation_period
     # the transient in whole excitation periods, the record in whole motion periods (two at least)
     sim = simulate(system, mesh_frequency, initial_state=initial_state, transient=E * -(-transient // E),
-                   periods=span * max(2, -(-16 // span)), period_atol=SEED_PERIOD_ATOL)
+                   periods=span * max(2, -(-16 // span)), period_atol=SEED_PERIOD_ATOL, section_periods=0)
     if sim.period_multiple != period_multiple:
         found = "no periodic motion" if sim.period_multiple is None else f"a {sim.period_multiple}T motion"
         raise ConvergenceError(

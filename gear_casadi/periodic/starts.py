@@ -290,7 +290,7 @@ class IntegrationSeed:
         periods = E * max(16 // E + (16 % E > 0), 2 * eta)
         return simulate(s, problem.mesh_frequency, initial_state=None if self.state is None else list(self.state),
                         transient=transient, periods=periods, max_period_multiple=max(64, 2 * eta),
-                        period_atol=self.period_atol)
+                        period_atol=self.period_atol, section_periods=0)
 
     def __call__(self, problem: _Problem, sim=None) -> StartAttempt:
         eta = problem.functions.period_multiple
