@@ -52,9 +52,13 @@ def test_text_output_and_plot(capsys, tmp_path):
 
 
 def test_aperiodic_text_output(capsys):
-    code = main(["simulate", BASELINE, "-L", "3.8", "--periods", "8", "--max-period", "1"])
+    code = main(["simulate", BASELINE, "-L", "3.8", "--periods", "8", "--max-period", "1",
+                 "--section-periods", "64"])
     out = capsys.readouterr().out
     assert code == 0 and "no period <= 1" in out
+    # the 2T motion seen with periods up to 1 only: its section is two points (no closed curve) and
+    # its exponent negative, so it is neither quasi-periodic nor chaotic: still "aperiodic"
+    assert "motion: aperiodic" in out
 
 
 @pytest.mark.parametrize(

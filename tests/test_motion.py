@@ -203,6 +203,9 @@ def test_baseline_chaos_and_periodic_motion(baseline):
     # exponent is negative, so the motion is neither chaotic nor quasi-periodic
     long = simulate(baseline, 3.8, transient=400, periods=16, max_period_multiple=1, section_periods=128)
     assert long.motion == "aperiodic" and long.lyapunov < 0
+    # from rest with no transient: not settled, and the classification says so too
+    unsettled = simulate(baseline, 3.8, transient=0, periods=16, max_transient=0)
+    assert unsettled.period_status == unsettled.motion == "not settled" and np.isnan(unsettled.lyapunov)
 
 
 def test_sweep_labels_use_the_same_classification():

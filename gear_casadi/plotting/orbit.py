@@ -137,7 +137,10 @@ def plot_orbit(result, *, fig=None, coordinate: int = 0, max_order: float = 3.0,
             if result.excitation_period > 1:
                 what += f" (period {result.analysis_periods} mesh periods)"
         else:
-            what = f"no period ≤ {result.max_period_multiple} found (aperiodic within tolerance)"
+            kind = getattr(result, "motion", "") or "aperiodic"
+            what = f"{kind}: no period ≤ {result.max_period_multiple} found"
+            if kind == "quasi-periodic" and np.isfinite(result.rotation_number):
+                what += f", rotation number {result.rotation_number:.6g}"
         rms = ", ".join(f"{n} {r:.4g}" for n, r in zip(result.state_names[:N], result.rms))
         title = f"Λ = {result.mesh_frequency:g}: {what}\nEq. (14a) r.m.s. (√2 × statistical): {rms}"
     fig.suptitle(title, fontsize=11)
