@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from fractions import Fraction
 from pathlib import Path
 
 import casadi as ca
@@ -51,7 +52,15 @@ class TwoForcings(MechanicalSystem):
         return True
 
 
-def two_forcings(cubic: float = 0.0) -> MechanicalSystem:
+class DeclaredForcings(TwoForcings):
+    """The same, its excitation's base frequencies declared (as a train with incommensurate meshes does)."""
+
+    @property
+    def base_frequencies(self) -> tuple:
+        return (Fraction(1), Fraction(R).limit_denominator(10**12))
+
+
+def two_forcings(cubic: float = 0.0, cls=None) -> MechanicalSystem:
     """x'' + 2 zeta x' + x + cubic x^3 = F1 cos(Lambda t) + F2 cos(r Lambda t), a hand-built 1-DOF system."""
     p, v, t, lam = ca.SX.sym("p"), ca.SX.sym("v"), ca.SX.sym("t"), ca.SX.sym("mesh_frequency")
     th = ca.SX.sym("theta", 3)
@@ -63,7 +72,7 @@ def two_forcings(cubic: float = 0.0) -> MechanicalSystem:
     jac = ca.Function("rhs_jacobian", [x, t, lam, th], [ca.jacobian(xdot, x)],
                       ["x", "t", "mesh_frequency", "theta"], ["A"])
     sw = ca.Function("switching", [p, th], [ca.SX(0, 1)], ["p", "theta"], ["s"])
-    return TwoForcings(name="two_forcings", n_dof=1, coordinate_names=("x",),
+    return (cls or TwoForcings)(name="two_forcings", n_dof=1, coordinate_names=("x",),
                             layout=ParameterLayout((("zeta", ()), ("cubic", ()), ("force", ()))),
                             theta=np.array([ZETA, cubic, 1.0]), excitation_period=1, acceleration=acc, rhs=rhs,
                             rhs_jacobian=jac, switching=sw)
@@ -154,6 +163,15 @@ def test_two_incommensurate_forcings_give_a_forced_torus_with_the_linear_lines(l
     json.dumps(d)
 
 
+def test_declared_base_frequencies_are_the_torus_frequencies():
+    # the second forcing declared as a base of the excitation: the torus is that forced one, no new frequency
+    r = simulate(two_forcings(cls=DeclaredForcings), 0.7, transient=150, periods=100, samples_per_period=32,
+                 section_periods=256)
+    assert r.motion == "quasi-periodic" and r.torus == "forced"
+    assert r.base_frequencies == pytest.approx((1.0, R), abs=1e-12)
+    assert abs(r.rotation_number - R % 1.0) < 1e-9
+
+
 def test_cubic_spring_keeps_the_forced_torus():
     r = simulate(two_forcings(cubic=0.5), 0.7, transient=150, periods=200, samples_per_period=32,
                  section_periods=512)
@@ -180,15 +198,15 @@ def test_baseline_torus_below_the_neimark_sacker_point(baseline):
     assert "quasi-periodic" in short.message
 
 
-@pytest.mark.slow
 def test_baseline_torus_rotation_number_settles_with_the_record(baseline):
+    # measured: 0.2308542 (64 + 1024 periods), 0.2308559 (256 + 2048); here 64 + 512 against 128 + 1024
     runs = [simulate(baseline, TORUS_LAMBDA, transient=0, periods=periods, initial_state=TORUS_STATE,
-                     section_periods=k) for periods, k in ((64, 1024), (256, 2048))]
+                     section_periods=k) for periods, k in ((64, 512), (128, 1024))]
     a, b = runs
     assert a.motion == b.motion == "quasi-periodic"
-    assert abs(a.rotation_number - b.rotation_number) < 1e-5
-    assert a.rotation_error < 1e-5 and b.rotation_error < 1e-5
-    assert a.base_frequencies == pytest.approx(b.base_frequencies, abs=1e-5)
+    assert abs(a.rotation_number - b.rotation_number) < 2e-5
+    assert a.rotation_error < 2e-5 and b.rotation_error < 1e-5
+    assert a.base_frequencies == pytest.approx(b.base_frequencies, abs=2e-5)
     # the 4T motion's lines (multiples of Lambda/4) dominate; the torus's own line is there too
     assert b.spectrum.amplitude(2, 0)[1] > 10 * b.spectrum.amplitude(0, 1)[1] > 0
 

@@ -337,8 +337,9 @@ class SimulationResult(ValueEquality):
         both frequencies imposed) for a quasi-periodic motion, else ``""``.
     base_frequencies : tuple of float
         Base frequencies of the motion in multiples of Lambda: the excitation's (the system's
-        ``base_frequencies``, else 1/excitation_period), for a torus the first divided by
-        ``section_curves`` and its second frequency from the rotation number last.
+        ``base_frequencies``, else 1/excitation_period); for a torus the section's frequency
+        1/(excitation_period x ``section_curves``) first, the excitation's other bases, and the
+        torus's own frequency from the rotation number last (unless an excitation base is it).
     spectrum : CombinationSpectrum or None
         For a quasi-periodic motion, the amplitudes of the record at k1 w1 + k2 w2 (frequencies
         in multiples of Lambda), |k1| <= ``spectrum_order * section_curves``, |k2| <= ``spectrum_order``;
@@ -819,15 +820,24 @@ def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period
     found = tuple(bases)
     spectrum = None
     if c.motion == Motion.QUASI_PERIODIC:
-        w_s = bases[0] / c.curves  # the section's frequency, multiples of Lambda
+        w_s = 1.0 / (E * c.curves)  # the section's frequency, multiples of Lambda
         phase = 2.0 * math.pi * tau  # mesh phase: angular frequencies in multiples of Lambda
         N = system.n_dof
+        # the other bases of the excitation (the one of the section itself left out)
+        others = tuple(b for b in bases if abs(b * E - round(b * E)) > 1e-9)
         f2 = torus_frequency(phase, x[:, :N], w_s, c.rotation_number, max_frequency=0.5 * samples)
         rho = (f2 / w_s) % 1.0
-        explained = len(bases) > 1 and any(abs(((b / w_s) - rho + 0.5) % 1.0 - 0.5) < 1e-6 for b in bases[1:])
-        found = ((w_s,) + tuple(bases[1:])) if explained else ((w_s,) + tuple(bases[1:]) + (f2,))
+
+        def alias(b):  # b stands for the section's rotation (in either orientation)
+            r = (b / w_s) % 1.0
+            return min(abs((r - rho + 0.5) % 1.0 - 0.5), abs((r - (1.0 - rho) + 0.5) % 1.0 - 0.5)) < 1e-6
+
+        forcing = next((b for b in others if alias(b)), None)
+        if forcing is not None:  # a forced torus of the excitation's own frequencies
+            found, w2, rho = (w_s,) + others, forcing, (forcing / w_s) % 1.0
+        else:
+            found, w2 = (w_s,) + others + (f2,), f2
         c = replace(c, rotation_number=rho)
-        w2 = next(b for b in found[1:] if abs(((b / w_s) - rho + 0.5) % 1.0 - 0.5) < 1e-6) if explained else f2
         if len(x) >= 4:
             # k1 counts harmonics of w_s = base / curves: up to the same order of the excitation's base
             spectrum = combination_spectrum(phase, x[:, :N], (w_s, w2),
