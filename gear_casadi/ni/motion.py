@@ -15,8 +15,9 @@ largest Lyapunov exponent:
    as along a torus with shear).  Where no section period is given (the sweeps and the
    coexisting motions, whose short averages carry no error) the threshold is 0.
 4. ``"quasi-periodic"``: the section lies on ``curves`` closed curves visited in turn
-   (c = 1 .. :data:`MAX_CURVES`): the samples x_{c k + j} of each j, projected onto their two
-   leading principal directions (whitened) and ordered by the angle around their centroid,
+   (c = 1 .. :data:`MAX_CURVES`): the samples x_{c k + j} of each j, projected onto a plane
+   (pairs of their three leading principal directions, whitened, or of the coordinates; the
+   one with the fewest violations below) and ordered by the angle around their centroid,
    form a simple closed curve mapped onto itself in order -- the successor of each point
    follows the successor of its neighbour (at most :data:`ORDER_VIOLATIONS` of the
    successors out of cyclic order), the curve goes all the way round (no angular gap
@@ -104,23 +105,31 @@ def _weights(n: int) -> np.ndarray:
     return w / np.sum(w)
 
 
-def _one_curve(Y: np.ndarray) -> tuple[float, float, float] | None:
-    """(violations, rotation number, rotation error) of samples on one closed curve, or None if not closed."""
-    K = len(Y)
-    c = Y.mean(axis=0)
-    Z = Y - c
-    scale = np.max(np.abs(Z), axis=0)
-    scale[scale == 0] = 1.0
-    Z = Z / scale  # coordinates and velocities on one footing
+def _projections(Z: np.ndarray) -> list[np.ndarray]:
+    """Candidate 2-D projections (K, 2) of centred, scaled samples: pairs of the three leading principal
+    directions (whitened: an ellipse becomes a circle) and pairs of the coordinates themselves."""
     try:
         _, s, Vt = np.linalg.svd(Z, full_matrices=False)
     except np.linalg.LinAlgError:
-        return None
-    if len(s) < 2 or not s[0] > 0 or s[1] <= 1e-6 * s[0]:
-        return None  # the points lie on a line (or on one point)
-    W = Z @ Vt[:2].T / s[:2]  # whitened: an ellipse becomes a circle
+        return []
+    out = []
+    if len(s) >= 2 and s[0] > 0 and s[1] > 1e-6 * s[0]:
+        lead = [i for i in range(min(3, len(s))) if s[i] > 1e-6 * s[0]]
+        out += [Z @ Vt[[i, j]].T / s[[i, j]] for a, i in enumerate(lead) for j in lead[a + 1:]]
+    n = Z.shape[1]
+    if n <= 12:
+        spread = np.std(Z, axis=0)
+        out += [Z[:, [i, j]] / spread[[i, j]] for i in range(n) for j in range(i + 1, n)
+                if spread[i] > 0 and spread[j] > 0]
+    return out
+
+
+def _in_order(W: np.ndarray) -> tuple[float, np.ndarray] | None:
+    """(share of successors out of cyclic order, angles) of one projection, or None if it cannot be a
+    closed curve around its centroid."""
+    K = len(W)
     r = np.hypot(W[:, 0], W[:, 1])
-    if np.min(r) < 0.05 * np.median(r):
+    if not np.median(r) > 0 or np.min(r) < 0.05 * np.median(r):
         return None  # the curve passes through its centroid: no angle to order it by
     phi = np.arctan2(W[:, 1], W[:, 0])
     order = np.argsort(phi)
@@ -129,11 +138,31 @@ def _one_curve(Y: np.ndarray) -> tuple[float, float, float] | None:
         return None  # an arc, not a closed curve
     pos = np.empty(K, dtype=int)
     pos[order] = np.arange(K)
-    succ = [pos[i + 1] for i in order if i + 1 < K]  # successors in the points' cyclic order
-    q = np.asarray(succ)
+    q = np.asarray([pos[i + 1] for i in order if i + 1 < K])  # successors in the points' cyclic order
     descents = int(np.sum(np.diff(np.r_[q, q[0]]) < 0))
-    violations = max(descents - 1, 0) / max(len(q) - 1, 1)
-    adv = np.mod(np.diff(np.unwrap(phi)), 2 * np.pi)
+    return max(descents - 1, 0) / max(len(q) - 1, 1), phi
+
+
+def _one_curve(Y: np.ndarray) -> tuple[float, float, float] | None:
+    """(violations, rotation number, rotation error) of samples on one closed curve, or None if not closed.
+
+    The projection with the fewest successors out of order is used (a curve folded in one plane
+    is star-shaped around its centroid in another)."""
+    Z = Y - Y.mean(axis=0)
+    scale = np.max(np.abs(Z), axis=0)
+    scale[scale == 0] = 1.0
+    Z = Z / scale  # coordinates and velocities on one footing
+    best = None
+    for W in _projections(Z):
+        got = _in_order(W)
+        if got is not None and (best is None or got[0] < best[0]):
+            best = got
+            if got[0] == 0.0:
+                break
+    if best is None:
+        return None
+    violations, phi = best
+    adv = np.mod(np.diff(phi), 2 * np.pi)
     rho = float(np.sum(_weights(len(adv)) * adv) / (2 * np.pi))
     h = len(adv) // 2
     err = abs(float(np.sum(_weights(h) * adv[:h])) - float(np.sum(_weights(len(adv) - h) * adv[h:]))) / (2 * np.pi)
