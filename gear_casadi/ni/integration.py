@@ -837,7 +837,9 @@ def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period
             found, w2, rho = (w_s,) + others, forcing, (forcing / w_s) % 1.0
         else:
             found, w2 = (w_s,) + others + (f2,), f2
-        c = replace(c, rotation_number=rho)
+        # oriented by the spectrum: the reason states the same number
+        c = replace(c, rotation_number=rho, reason=c.reason.replace(f"rotation number {c.rotation_number:.6g}",
+                                                                    f"rotation number {rho:.6g}"))
         if len(x) >= 4:
             # k1 counts harmonics of w_s = base / curves: up to the same order of the excitation's base
             spectrum = combination_spectrum(phase, x[:, :N], (w_s, w2),

@@ -373,8 +373,9 @@ def combination_spectrum(t, x, base_frequencies, *, order: int = 3) -> Combinati
     Takes the sample times ``t`` (S,), the record ``x`` (S, N), the angular base frequencies
     (w1, w2) in the units of t, and the largest |k1|, |k2| (one integer for both, or two).
     A Hann-weighted least-squares fit of
-    the mean and a cosine and sine at every k1 w1 + k2 w2 (lines that coincide within a tenth
-    of the record's resolution are kept once) gives each line's amplitude.  Returns a
+    the mean and a cosine and sine at every k1 w1 + k2 w2 gives each line's amplitude; a line
+    within the record's resolution 2 pi / (t[-1] - t[0]) of a lower-order one (or of 0) cannot be
+    told from it and is left out (the lower order stands for both).  Returns a
     :class:`CombinationSpectrum`.  Raises ParameterError for a malformed record or frequencies.
     """
     t = np.asarray(t, dtype=float).ravel()
@@ -400,14 +401,17 @@ def combination_spectrum(t, x, base_frequencies, *, order: int = 3) -> Combinati
     resolution = 2 * np.pi / span
     kept: list[tuple[int, int]] = []
     freqs: list[float] = []
-    for k1, k2 in sorted(_pairs(o1, o2), key=lambda k: (abs(k[0] * w1 + k[1] * w2), abs(k[0]) + abs(k[1]))):
+    # lowest orders first: a line within the record's resolution of a lower-order one is left to it
+    for k1, k2 in sorted(_pairs(o1, o2), key=lambda k: (abs(k[0]) + abs(k[1]), abs(k[0] * w1 + k[1] * w2))):
         f = k1 * w1 + k2 * w2
         if f < 0:
             k1, k2, f = -k1, -k2, -f
-        if f < 0.1 * resolution or any(abs(f - g) < 0.1 * resolution for g in freqs):
-            continue  # a constant, or a line another pair already stands for
+        if f < resolution or any(abs(f - g) < resolution for g in freqs):
+            continue  # (near) the constant, or a line another pair already stands for
         kept.append((k1, k2))
         freqs.append(f)
+    by_frequency = np.argsort(freqs, kind="stable")
+    kept, freqs = [kept[i] for i in by_frequency], [freqs[i] for i in by_frequency]
     w = np.sin(np.pi * (t - t[0]) / span) ** 2  # Hann window
     tc = t - 0.5 * (t[0] + t[-1])  # centred: a well-conditioned basis
     F = np.asarray(freqs)
