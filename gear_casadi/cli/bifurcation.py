@@ -6,7 +6,7 @@ import sys
 
 from ..errors import ParameterError
 from ..ni.fixed_step import DEFAULT_STEPS_PER_PERIOD
-from ..ni.sweep import motion_label, sweep
+from ..ni.sweep import sweep
 from ..progress import TextProgress
 from ._common import (
     STATE_HELP, STATE_METAVAR, add_command, add_model_argument, check_outputs, check_state, coordinate_index,
@@ -129,11 +129,10 @@ def run(args) -> int:
         out.update(result.to_dict())
         print_json(out)
         return 0
-    print(f"{'Lambda':>9}  {'motion':>9}  {'lyapunov':>10}  {'per mesh period':>15}")
-    for lam, m, ly, lyp in zip(result.mesh_frequency, result.period_multiples(), result.lyapunov,
-                               result.lyapunov_per_mesh_period):
-        kind = motion_label(m, ly)
-        print(f"{lam:9.5g}  {kind:>9}  {ly:10.4g}  {lyp:15.4g}")
+    print(f"{'Lambda':>9}  {'motion':>14}  {'lyapunov':>10}  {'per mesh period':>15}")
+    for lam, kind, ly, lyp in zip(result.mesh_frequency, result.labels(), result.lyapunov,
+                                  result.lyapunov_per_mesh_period):
+        print(f"{lam:9.5g}  {kind:>14}  {ly:10.4g}  {lyp:15.4g}")
     print(f"{len(result.mesh_frequency)} steps in {result.seconds:.2f} s", file=sys.stderr)
     return 0
 

@@ -230,6 +230,7 @@ class SweepResult(ValueEquality):
         return {
             "mesh_frequency": self.mesh_frequency.tolist(),
             "period_multiple": self.period_multiples(),
+            "motion": self.labels(),
             "lyapunov": [float(x) if np.isfinite(x) else None for x in self.lyapunov],
             "lyapunov_per_mesh_period": [float(x) if np.isfinite(x) else None for x in self.lyapunov_per_mesh_period],
             "mismatch": self.mismatch.tolist(),
