@@ -11,9 +11,10 @@ exponent).  Runs that end on the same motion are grouped:
 * aperiodic motions are the same when the means and standard deviations of
   their Poincare samples agree within ``aperiodic_rtol`` of the attractor's size.
 
-For each motion: its type (``"2T"``, ``"chaotic"`` (positive exponent) or
-``"aperiodic"`` (no period found, exponent <= 0: quasi-periodic, longer than
-``max_period_multiple`` or not settled)), the mean and the paper's r.m.s. of Eq. (14a)
+For each motion: its type (``"2T"``, ``"chaotic"`` (positive exponent),
+``"quasi-periodic"`` (the section on closed curves, exponent <= 0) or ``"aperiodic"`` (none of
+these: a period longer than ``max_period_multiple``, not settled, ...); the classification of
+:mod:`gear_casadi.ni.motion`), the mean and the paper's r.m.s. of Eq. (14a)
 (:func:`gear_casadi.fourier.rms_eq14`, sqrt(2) x the standard deviation) of every
 coordinate, its basin share among the initial states tried, a representative
 initial state, the number of switching-surface crossings per period (0 for a
@@ -42,7 +43,8 @@ from ..progress import as_meter
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from ..fourier import coefficients_from_samples, rms_eq14
 from .lyapunov import default_tangent
-from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, detect_period_multiple
+from .motion import classify_motion
+from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, detect_period_multiple
 
 __all__ = [
     "CoexistenceResult",
@@ -57,7 +59,7 @@ __all__ = [
 class SteadyMotion(ValueEquality):
     """One distinct steady motion (see the module docstring).
 
-    ``kind`` is ``"mT"``, ``"chaotic"``, ``"aperiodic"`` or ``"diverged"``;
+    ``kind`` is ``"mT"``, ``"quasi-periodic"``, ``"chaotic"``, ``"aperiodic"`` or ``"diverged"``;
     ``period_multiple`` m of an mT motion, None for the others;
     ``mean``/``rms`` are ``(n_dof,)`` (``rms`` Eq. 14a); ``orbit_state`` is a state on the motion at
     a Poincare section (t = 0 mod P); ``poincare`` its distinct section points
@@ -256,7 +258,10 @@ def coexisting_motions(
             rms = np.sqrt(2.0) * pos.std(axis=0)
             mean = pos.mean(axis=0)
             fourier, fundamental, R = None, None, 0
-            kind = "chaotic" if np.isfinite(exponent) and exponent > 0 else "aperiodic"
+            # the same classification as simulate and the sweeps (the exponent's sign decides)
+            c = classify_motion(samples, detection=PeriodDetection(None, float("nan"), float("nan"), 0),
+                                lyapunov=exponent)
+            kind = c.motion if c.motion in ("chaotic", "quasi-periodic") else "aperiodic"
         pts = samples[:m].copy() if m > 0 else samples.copy()
         motions.append(SteadyMotion(
             kind=kind, period_multiple=m if m > 0 else None, lyapunov=exponent, mean=mean, rms=rms,
