@@ -1,8 +1,11 @@
 """Stability of quasi-periodic motions (Lyapunov exponents along the HB torus) against what is known:
 Floquet exponents of the Mathieu equation, the sum-combination tongue of a two-mode system, long
-integration of a dead-zone torus and of a forced van der Pol oscillator (a free frequency)."""
+integration of a dead-zone torus and of a forced van der Pol oscillator (a free frequency), and the
+Floquet exponents of a gear model's orbit with contact loss seen as a torus."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -14,6 +17,7 @@ from gear_casadi.errors import ParameterError
 from gear_casadi.periodic.quasi import (
     HarmonicSet,
     QuasiPeriodicBalance,
+    Torus,
     stability_crossings,
     torus_stability,
 )
@@ -214,6 +218,42 @@ def _integrated_exponents(rhs, x0, T, transient, periods):
     x = (np.arange(periods) + 0.5) / periods
     w = np.exp(-1 / (x * (1 - x)))
     return (w / w.sum()) @ np.array(logs) / T
+
+
+# -- a gear train: the baseline's 2T orbit with contact loss, seen as a torus -------------------------------------
+
+def test_a_periodic_orbit_of_the_gear_model_seen_as_a_torus_has_its_floquet_exponents():
+    """The baseline model (al_shyyab_2005) at Lambda = 3.8: its stable 2T orbit, where mesh 2 loses
+    contact twice per period, as a torus whose second phase the acceleration ignores (its series on
+    the pairs (r, 0), r <= 128, from a tight CVODES period).  The Lyapunov exponents are the Floquet
+    exponents log|mu| / T of the CVODES monodromy, within their error (measured: 2e-6)."""
+    from gear_casadi import fourier, load_model
+    from gear_casadi.ni.integration import simulate
+    from gear_casadi.stability import monodromy_from_state, period_of, shoot
+    from gear_casadi.stability.cvodes import flow_parameters, period_integrator
+
+    model = load_model(Path(__file__).resolve().parents[1] / "models" / "al_shyyab_2005.toml")
+    system = model.system()
+    lam, eta, R = 3.8, 2, 128
+    orbit = shoot(system, simulate(system, lam, transient=400, periods=8).poincare[-1], lam, period_multiple=eta)
+    assert orbit.success
+    P = period_of(system, lam, eta)
+    F = period_integrator(system.rhs, system.n_state, system.layout.size, 1e-12, "adams", 2048)
+    X = np.array(F(x0=orbit.x0, p=flow_parameters(lam, system.theta, P))["xf"])
+    X = np.concatenate([orbit.x0[:, None], X[:, :-1]], axis=1)
+    C = fourier.coefficients_from_samples(X[: system.n_dof].T, R)
+    floquet = np.sort(np.log(np.abs(monodromy_from_state(system, orbit.x0, lam, eta).multipliers)))[::-1] / P
+
+    w, n = 2 * np.pi / P, system.n_dof
+    p, v, t1, t2 = ca.SX.sym("p", n), ca.SX.sym("v", n), ca.SX.sym("t1"), ca.SX.sym("t2")
+    none = ca.SX.sym("params", 0)
+    acc = ca.Function("a", [p, v, t1, t2, none], [system.acceleration(p, v, t1 / w, lam, system.theta)])
+    hset = HarmonicSet.box(R, 0)
+    torus = Torus((w, w * GOLDEN), hset, C, 0.0, 0)
+    st = torus_stability(QuasiPeriodicBalance(acc, n, hset), torus, [], exponents=2 * n)
+    assert st.refined_steps > 0 and st.verdict == "stable"
+    assert np.all(np.abs(st.exponents - floquet) <= st.error)
+    np.testing.assert_allclose(st.exponents, floquet, atol=2e-5)
 
 
 # -- a free frequency: a forced van der Pol oscillator ------------------------------------------------------

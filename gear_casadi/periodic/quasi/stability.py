@@ -22,13 +22,14 @@ dead-zone torus of the tests the exponents move by 4e-3 without the refinement a
 it (against a run with 8x shorter steps).  A stretch out of contact shorter than about 0.4 of a
 step, between two nodes, goes unseen (grazing contact: its effect is as small as its length).
 
-Every base period 2 pi / w1 the tangent vectors are re-orthonormalised (QR) and the logarithms of
-the diagonal of R collected.  The exponents are the weighted Birkhoff averages of these
+Every base period 2 pi / w1 the tangent vectors are re-orthonormalised (QR) and, after a transient
+(a quarter of the record by default: the vectors turn towards the leading directions at the rate
+of the gaps between the exponents), the logarithms of the diagonal of R collected.  The exponents are the weighted Birkhoff averages of these
 increments, with the bump weight exp(-1 / (s (1 - s))) over the record (Das, Sander & Yorke,
 "Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a function of
 the stroboscopic phase, so the weighted mean converges much faster than the plain mean's O(1 / T)
 (on the dead-zone torus over 400 periods: 1e-6 against 6e-4), and the transient of the vectors'
-orientation carries no weight.  The error estimate is the sum of
+orientation left after the transient carries little weight.  The error estimate is the sum of
 
 * the averaging error: the largest difference between the whole record's estimate and those of
   its two halves (each converges more slowly than the whole, so this overestimates it), and
@@ -89,6 +90,7 @@ class TorusStability:
         its error).
     verdict : "stable", "unstable" or "neutral".
     periods, steps_per_period : the record, in base periods 2 pi / w1, and the Magnus steps in each.
+    transient : the base periods run before the record.
     refined_steps : steps split because they hold a switching of the Jacobian (dead zone).
     free_frequency : None, or 2 when the second frequency is free.
     discretisation_error : the part of ``error`` due to the steps (the last 16 periods with steps of
@@ -104,6 +106,7 @@ class TorusStability:
     refined_steps: int
     free_frequency: int | None
     discretisation_error: np.ndarray
+    transient: int
 
     @property
     def deciding(self) -> int:
@@ -304,6 +307,7 @@ def _count(name: str, value, minimum: int) -> int:
 
 
 def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, periods: int | None = None,
+                    transient: int | None = None,
                     steps_per_period: int | None = None, exponents: int = 2, free_frequency: int | None = None,
                     phases=(0.0, 0.0)) -> TorusStability:
     """The ``exponents`` largest Lyapunov exponents of the torus's variational equation (see the module doc).
@@ -311,6 +315,8 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     balance : the :class:`QuasiPeriodicBalance` the torus solves (its ``acceleration`` and ``n_dof``);
     torus : the :class:`Torus`; params : the parameters it was solved with.
     periods : the record in base periods 2 pi / w1 (default: 400, and at least 40 periods of w2);
+    transient : base periods run before the record, so the vectors align with the leading directions
+        (default: a quarter of ``periods``);
     steps_per_period : Magnus steps per base period (default: h max(rho, w1, w2) <= :data:`STEP_RATE`,
         rho = sqrt(max ||A^2||_inf) sampled along the torus, at least 16);
     exponents : how many (1 .. 2 n_dof; at least 2 with a free frequency);
@@ -344,6 +350,7 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     if periods is None:
         periods = max(400, int(math.ceil(40 * w1 / w2)))
     periods = _count("periods", periods, 8)
+    transient = _count("transient", periods // 4 if transient is None else transient, 0)
     jac = _Jacobians(balance, torus, par, ph)
     # the scale of A along the torus (the rate of the step rule and the switching threshold)
     # A on a 48 x 48 grid of the torus phases: the scale of the switching test and the step rule
@@ -387,13 +394,14 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
             out[0] = tan_log
         return Q * sign, out
 
-    logs = np.empty((periods, k))
+    total = transient + periods
+    logs = np.empty((total, k))
     step_index = np.arange(m)
-    for b in range(0, periods, _PERIODS_PER_BLOCK):
-        nb = min(_PERIODS_PER_BLOCK, periods - b)
+    for b in range(0, total, _PERIODS_PER_BLOCK):
+        nb = min(_PERIODS_PER_BLOCK, total - b)
         t0 = ((b + np.arange(nb))[:, None] * T1 + step_index[None, :] * h).ravel()
         E = prop.steps(t0, h).reshape((nb, m, 2 * n, 2 * n))
-        if b + _PERIODS_PER_BLOCK >= periods:
+        if b + _PERIODS_PER_BLOCK >= total:
             # the discretisation error: the last block again with steps of h / 2 from the same vectors (by
             # then aligned with the leading directions), chained through the block
             refined = prop.refined
@@ -406,13 +414,13 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
                 chained += lf
         for i in range(nb):
             Y, logs[b + i] = advance(ordered_product(E[i]), Y, b + i)
-    rates = logs / T1
+    rates = logs[transient:] / T1
     lam = _weighted_mean(rates)
     half = periods // 2
     averaging = np.maximum(np.abs(_weighted_mean(rates[:half]) - lam), np.abs(_weighted_mean(rates[half:]) - lam))
     # steps of h / 2 are 2^6 times more accurate: the difference is the error of the steps of h (chained, it
     # holds the drift of the directions the step errors cause, and averages the defects of the switchings)
-    chained = np.abs(logs[block_start:].sum(axis=0) - chained) / (periods - block_start)
+    chained = np.abs(logs[block_start:].sum(axis=0) - chained) / (total - block_start)
     discretisation = 2.0 * chained / T1   # x 2: chained measured 0.85-1 times the actual error
     err = averaging + discretisation
     deciding = slice(1, None) if free_frequency else slice(0, None)
@@ -423,7 +431,8 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
         stable, verdict = True, "stable"
     else:
         stable, verdict = None, "neutral"
-    return TorusStability(lam, err, stable, verdict, periods, m, prop.refined, free_frequency, discretisation)
+    return TorusStability(lam, err, stable, verdict, periods, m, prop.refined, free_frequency, discretisation,
+                          transient)
 
 
 @dataclass(frozen=True)
