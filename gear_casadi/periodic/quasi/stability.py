@@ -24,12 +24,13 @@ step, between two nodes, goes unseen (grazing contact: its effect is as small as
 
 Every base period 2 pi / w1 the tangent vectors are re-orthonormalised (QR) and, after a transient
 (a quarter of the record by default: the vectors turn towards the leading directions at the rate
-of the gaps between the exponents), the logarithms of the diagonal of R collected.  The exponents are the weighted Birkhoff averages of these
-increments, with the bump weight exp(-1 / (s (1 - s))) over the record (Das, Sander & Yorke,
-"Quantitative quasiperiodicity", Nonlinearity 30 (2017)): the increments are a function of
-the stroboscopic phase, so the weighted mean converges much faster than the plain mean's O(1 / T)
-(on the dead-zone torus over 400 periods: 1e-6 against 6e-4), and the transient of the vectors'
-orientation left after the transient carries little weight.  The error estimate is the sum of
+of the gaps between the exponents), the logarithms of the diagonal of R are collected.  The
+exponents are the weighted Birkhoff averages of these increments, with the bump weight
+exp(-1 / (s (1 - s))) over the record (Das, Sander & Yorke, "Quantitative quasiperiodicity",
+Nonlinearity 30 (2017)): the increments are a function of the stroboscopic phase, so the weighted
+mean converges much faster than the plain mean's O(1 / T) (on the dead-zone torus, 400 periods
+after the transient: 7e-7 against 4e-6), and what is left of the vectors' transient carries
+little weight.  The error estimate is the sum of
 
 * the averaging error: the largest difference between the whole record's estimate and those of
   its two halves (each converges more slowly than the whole, so this overestimates it), and
