@@ -256,12 +256,13 @@ class _Propagator:
         """Propagators over [t0_k, t0_k + h], (K, 2n, 2n)."""
         K = t0.size
         nodes = t0[:, None] + h * GAUSS_NODES[None, :]
-        ends = np.concatenate([t0, t0[-1:] + h]) if K else t0
+        refine = depth < REFINEMENTS and K > 0
+        ends = np.concatenate([t0, t0[-1:] + h]) if refine else t0[:0]
         both = self.A(np.concatenate([nodes.ravel(), ends]))
         A_nodes = both[:3 * K].reshape((K, 3) + both.shape[1:])
         A_end = both[3 * K:]
         E = expm_batch(magnus6(A_nodes, np.full(K, h))).copy()
-        if depth >= REFINEMENTS or K == 0:
+        if not refine:
             return E
         # consecutive steps share their ends only when they are contiguous: evaluate the right end apart
         contiguous = np.isclose(np.diff(t0), h, rtol=0, atol=1e-12 * max(1.0, abs(float(t0[-1])))) \
