@@ -87,8 +87,8 @@ class TorusStability:
         the first is the torus tangent's, zero up to the integration error).
     error : the error estimate of each exponent (same units).
     stable : True (every deciding exponent below zero by more than its error), False (one above
-        zero by more than its error) or None (neutral: the largest deciding exponent is zero within
-        its error).
+        zero by more than its error) or None (neutral: none above zero, one within its error of zero,
+        or not finite).
     verdict : "stable", "unstable" or "neutral".
     periods, steps_per_period : the record, in base periods 2 pi / w1, and the Magnus steps in each.
     transient : the base periods run before the record.
@@ -116,12 +116,17 @@ class TorusStability:
 
     @property
     def largest(self) -> float:
-        """The deciding exponent: the largest one, the tangent's excluded."""
-        return float(self.exponents[self.deciding])
+        """The largest exponent, the tangent's excluded (the one whose sign changes at a stability boundary)."""
+        return float(self.exponents[self._top])
 
     @property
     def largest_error(self) -> float:
-        return float(self.error[self.deciding])
+        """The error estimate of :attr:`largest`."""
+        return float(self.error[self._top])
+
+    @property
+    def _top(self) -> int:
+        return self.deciding + int(np.argmax(self.exponents[self.deciding:]))
 
 
 class _Series:
@@ -354,7 +359,6 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     periods = _count("periods", periods, 8)
     transient = _count("transient", periods // 4 if transient is None else transient, 0)
     jac = _Jacobians(balance, torus, par, ph)
-    # the scale of A along the torus (the rate of the step rule and the switching threshold)
     # A on a 48 x 48 grid of the torus phases: the scale of the switching test and the step rule
     grid1, grid2 = (x.ravel() for x in np.meshgrid(*(2 * np.pi * np.arange(48) / 48,) * 2, indexing="ij"))
     probe = jac.at_phases(grid1, grid2)
@@ -379,6 +383,7 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
         if not np.linalg.norm(tan) > 1e-12 * max(1.0, float(np.max(np.abs(torus.coefficients)))):
             raise ParameterError("free_frequency: the torus does not depend on theta2 (no tangent along it)")
         Y = np.linalg.qr(np.column_stack([tan, Y[:, : k - 1]]))[0]
+
     def advance(M: np.ndarray, Y: np.ndarray, period: int) -> tuple[np.ndarray, np.ndarray]:
         """One base period: the vectors re-orthonormalised and the logs of their growth."""
         Z = M @ Y
@@ -425,13 +430,12 @@ def torus_stability(balance: QuasiPeriodicBalance, torus: Torus, params=(), *, p
     chained = np.abs(logs[block_start:].sum(axis=0) - chained) / (total - block_start)
     discretisation = 2.0 * chained / T1   # x 2: chained measured 0.85-1 times the actual error
     err = averaging + discretisation
-    deciding = slice(1, None) if free_frequency else slice(0, None)
-    top = int(np.argmax(lam[deciding])) + (1 if free_frequency else 0)
-    if lam[top] - err[top] > 0:
+    deciding = slice(1 if free_frequency else 0, None)
+    if np.any(lam[deciding] - err[deciding] > 0):
         stable, verdict = False, "unstable"
-    elif lam[top] + err[top] < 0:
+    elif np.all(lam[deciding] + err[deciding] < 0):
         stable, verdict = True, "stable"
-    else:
+    else:                                        # zero within an error, or not finite: undecided
         stable, verdict = None, "neutral"
     return TorusStability(lam, err, stable, verdict, periods, m, prop.refined, free_frequency, discretisation,
                           transient)
