@@ -26,6 +26,9 @@ class TorusContinuationOptions:
     """Step control of a torus continuation (arclength in the unknowns y = [C; (w2); lambda]).
 
     tol : the RMS of the balance residual relative to the forcing scale at which Newton stops.
+    max_turn : the largest angle (radians) between consecutive tangents; a step that turns more is
+        retried at half the length (a corner of a contact-loss branch is passed in small steps, and a
+        predictor that jumped onto the branch behind it is not accepted).
     """
 
     step: float = 0.02
@@ -34,6 +37,7 @@ class TorusContinuationOptions:
     max_points: int = 400
     tol: float = 1e-9
     max_iter: int = 8
+    max_turn: float = 0.5
 
     def __post_init__(self):
         for name in ("step", "min_step", "max_step", "tol"):
@@ -151,6 +155,9 @@ def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
                     break
                 continue
             t_new = _tangent(problem, y_new, t, y_new[:problem.n_coefficients])
+            if float(t_new @ t) < np.cos(opts.max_turn) and h > opts.min_step:
+                h = max(0.5 * h, opts.min_step)
+                continue
             lam_old, lam_new = float(y[-1]), float(y_new[-1])
             crossed = (lam_new - stop) * direction >= 0
             back = (lam_new - start) * direction < 0
