@@ -11,6 +11,9 @@ names (``gear_casadi.ni``, ``gear_casadi.stability``, ``gear_casadi.periodic``, 
 * Harmonic balance: :func:`solve_orbit`, :func:`frequency_response` (with its options
   :class:`HarmonicBalanceOptions`, :class:`ContinuationOptions`, :class:`StabilityOptions`,
   :class:`CertifyOptions`), :func:`continue_branch`, :func:`certify_special_points`.
+* Quasi-periodic motions: :func:`solve_torus`, :func:`torus_branch` (a train with incommensurate
+  meshes), :func:`tori_from_neimark_sacker` (the tori born at a Neimark-Sacker point), with
+  :class:`HarmonicSet`, :class:`TorusContinuationOptions`, :class:`TorusStabilityOptions`.
 * Stability: :func:`floquet_multipliers`, :func:`shoot`.
 * Studies and charts: :func:`run_study`, :func:`stability_chart`; C code: :func:`generate_code`.
 * Results on disk: :func:`save_branches`, :func:`load_branches`, :func:`load_branch`.
@@ -58,6 +61,11 @@ _EXPORTS = {
     "CertifyOptions": "periodic.certify", "certify_special_points": "periodic.certify",
     "HarmonicBalanceOptions": "periodic.options", "StabilityOptions": "periodic.options",
     "Branch": "periodic.branch", "BranchEnd": "periodic.branch", "SpecialPoint": "periodic.branch",
+    # quasi-periodic motions (tori)
+    "solve_torus": "periodic.quasi.analysis", "torus_branch": "periodic.quasi.analysis",
+    "tori_from_neimark_sacker": "periodic.quasi.analysis", "TorusStabilityOptions": "periodic.quasi.analysis",
+    "TorusContinuationOptions": "periodic.quasi.continuation", "HarmonicSet": "periodic.quasi.harmonics",
+    "Torus": "periodic.quasi.balance", "TorusBranch": "periodic.quasi.branch",
     # results on disk
     "save_branches": "results.store", "load_branch": "results.store", "load_branches": "results.store",
     # studies, charts, code

@@ -142,7 +142,7 @@ def torus_branch(model_or_system, *, start: float, stop: float, harmonic_set: Ha
 
     ``parameter``: "mesh_frequency" (the base frequencies scale with it at fixed ratios) or a model
     parameter (theta entry, ``mesh_frequency`` fixed).  ``stability``: "lyapunov" (default
-    options), a :class:`~gear_casadi.periodic.quasi.stability.TorusStabilityOptions`, or None.
+    options), a :class:`TorusStabilityOptions`, or None.
     Returns a :class:`TorusBranch`; ``success`` False (and ``end``) when it stopped short.
     """
     started = time.perf_counter()
