@@ -22,6 +22,8 @@ from gear_casadi import ParameterError, frequency_response, load_model, simulate
 from gear_casadi.cli import main
 from gear_casadi.model.excitation import ExcitationBases, excitation_bases
 from gear_casadi.model.system import two_mesh_system
+from gear_casadi.ni.fixed_step import fixed_step_integrator
+from gear_casadi.ni.lyapunov import largest_lyapunov_exponent
 from gear_casadi.periodic.codim2.tracker import continue_special_point
 from gear_casadi.periodic.continuation import continue_branch
 from gear_casadi.periodic.harmonic_balance import hb_functions
@@ -158,16 +160,30 @@ def test_with_parameters_regroups_periodic_systems_and_refuses_to_change_quasi_p
         s.with_parameters(frequency_ratio=[1.0, 19 / 67])  # a periodic system's graphs cannot become a torus's
 
 def test_integration_runs_on_the_quasi_periodic_reducer_and_matches_an_independent_integrator():
+    # 52 mesh periods: past the first 50-period chunk, whose restart must continue the stage-2 phase
     s = load_model(HUNTING).system()
-    r = simulate(s, 0.65, periods=8, transient=0, rtol=1e-10, atol=1e-12)
+    r = simulate(s, 0.65, periods=52, transient=0, rtol=1e-10, atol=1e-12)
     assert r.success and r.excitation_period == 1
     f = s.rhs
 
     def rhs(t, x):
         return np.array(f(x, t, 0.65, s.theta)).ravel()
 
-    ref = solve_ivp(rhs, (0.0, float(r.t[-1])), np.zeros(4), method="DOP853", rtol=1e-11, atol=1e-13)
-    assert np.max(np.abs(ref.y[:, -1] - r.x[-1])) < 1e-6 * max(1.0, np.max(np.abs(ref.y)))
+    T = 2 * np.pi / 0.65
+    ref = solve_ivp(rhs, (0.0, 52 * T), np.zeros(4), method="DOP853", rtol=1e-9, atol=1e-11,
+                    t_eval=np.arange(53) * T)
+    assert np.max(np.abs(ref.y.T - np.asarray(r.poincare))) < 1e-5 * max(1.0, np.max(np.abs(ref.y)))
+
+
+def test_cvodes_lyapunov_runs_on_the_true_excitation_and_the_fixed_step_integrator_refuses():
+    s = load_model(HUNTING).system()
+    lyap = largest_lyapunov_exponent(s, 0.65, initial_state=np.zeros(4), transient=0, periods=56, method="cvodes")
+    sim = simulate(s, 0.65, periods=56, transient=0, rtol=1e-10, atol=1e-12)
+    assert lyap.success
+    assert np.max(np.abs(lyap.poincare - np.asarray(sim.poincare)[1:])) < 1e-6
+    with pytest.raises(ParameterError) as exc:
+        fixed_step_integrator(s)
+    assert "base frequencies 1, 19/67" in str(exc.value) and "never repeats" in str(exc.value)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -229,3 +245,14 @@ def test_simulate_command_runs_on_the_quasi_periodic_reducer(capsys):
     assert main(["simulate", str(HUNTING), "-L", "0.65", "--periods", "8", "--transient", "8", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["excitation_period"] == 1 and data["model"] == "two-stage-hunting"
+
+
+def test_the_hunting_reducer_loses_contact_at_its_stage2_resonance_and_not_below_it():
+    s = load_model(HUNTING).system()
+    b = s.parameter("backlash")
+    at = {lam: simulate(s, lam, periods=200, transient=600) for lam in (0.3, 0.6)}
+    assert all(r.success for r in at.values())
+    low = np.min(np.asarray(at[0.3].x)[:, :2], axis=0)
+    res = np.min(np.asarray(at[0.6].x)[:, :2], axis=0)
+    assert np.all(low > b)  # in contact throughout, below the resonance
+    assert np.all(res < b)  # both meshes separate (stage 1 to -0.69 b_c, inside its clearance)

@@ -9,6 +9,12 @@ every mesh frequency and parameter set of a structure.  The time unit T is one o
 * ``"period_multiple"``: the period of an eta-T motion, ``p = [Lambda; theta; eta b]``,
   ``T = 2 pi eta b / Lambda``.
 
+With ``time_offset`` the parameters end with the scaled start time tau0 (units of T) and the
+right-hand side is evaluated at ``T (tau0 + tau)``: an integration that restarts its clock at
+every chunk (at tau = 0) then continues the excitation where the last chunk left it.  A periodic
+excitation does not need it when chunks are whole excitation periods; a quasi-periodic one
+(several base frequencies, ``MechanicalSystem.is_quasi_periodic``) never repeats and does.
+
 The state may carry a variational equation: ``"tangent"`` adds one tangent vector w,
 ``w' = (df/dx) w`` (a directional derivative, ``casadi.jtimes``); ``"matrix"`` adds the
 n x (n + 1) matrix ``X' = [df/dx X_x, df/dx X_q + df/dq]`` whose last column is the derivative
@@ -29,13 +35,14 @@ VARIATIONAL = (None, "tangent", "matrix")
 
 
 def scaled_flow(rhs: ca.Function, n_state: int, n_theta: int, *, time: str = "mesh", variational: str | None = None,
-                parameter_index: int | None = None, symbolic=None) -> dict:
+                parameter_index: int | None = None, symbolic=None, time_offset: bool = False) -> dict:
     """The DAE dict ``{"x", "t", "p", "ode"}`` of ``rhs`` in scaled time (see the module docstring).
 
     ``symbolic`` is ``casadi.SX`` or ``casadi.MX``; by default SX for an SX right-hand side
     (inlined: no function call per evaluation) and MX otherwise.  ``parameter_index`` (with
     ``variational="matrix"``): None for the derivative in Lambda (the period included), else
-    the flat index into theta.
+    the flat index into theta.  ``time_offset``: a last parameter tau0, the scaled time the
+    integration starts at (see the module docstring).
     """
     if time not in TIME_UNITS:
         raise ValueError(f"time must be one of {TIME_UNITS}, got {time!r}")
@@ -56,7 +63,12 @@ def scaled_flow(rhs: ca.Function, n_state: int, n_theta: int, *, time: str = "me
         eta_b = sym.sym("eta_b")
         T = 2.0 * math.pi * eta_b / lam
         p = ca.vertcat(lam, theta, eta_b)
-    f = T * rhs(x, T * tau, lam, theta)
+    if time_offset:
+        tau0 = sym.sym("tau0")
+        p = ca.vertcat(p, tau0)
+        f = T * rhs(x, T * (tau0 + tau), lam, theta)
+    else:
+        f = T * rhs(x, T * tau, lam, theta)
     if variational is None:
         return {"x": x, "t": tau, "p": p, "ode": f}
     if variational == "tangent":

@@ -289,10 +289,18 @@ def fixed_step_integrator(
     machine; ``"c"``: compiled, raising if no compiler; ``"vm"``).  Returns a
     :class:`FixedStepIntegrator`; the graphs are built and compiled once per
     process and system structure, the library once per machine.
-    Raises ParameterError on bad options.
+    Raises ParameterError on bad options, and for a quasi-periodic system (its excitation never
+    repeats, so one period's table would replay a wrong one).
     """
     if not isinstance(system, MechanicalSystem):
         raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
+    if system.is_quasi_periodic:
+        bases = ", ".join(str(f) for f in system.base_frequencies)
+        raise ParameterError(
+            f"the fixed-step integrator tabulates the excitation over one excitation period and replays it, but model "
+            f"{system.name!r} has base frequencies {bases} (multiples of the reference mesh frequency): its excitation "
+            "never repeats; expected a periodic train (integrate this one with CVODES: gear_casadi.simulate, or "
+            "largest_lyapunov_exponent with method='cvodes')")
     if isinstance(steps_per_period, bool) or int(steps_per_period) != steps_per_period or steps_per_period < 4:
         raise ParameterError(f"steps_per_period must be an integer >= 4, got {steps_per_period!r}")
     steps_per_period = int(steps_per_period)

@@ -119,29 +119,36 @@ def _check_nonnegative(name: str, value) -> float:
 
 
 @functools.lru_cache(maxsize=64)
-def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int) -> dict:
-    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta] (SX inlined for an SX right-hand side)."""
+def _scaled_dae(rhs: ca.Function, n_state: int, n_theta: int, time_offset: bool = False) -> dict:
+    """The ODE in mesh-period time tau = t/T, p = [Lambda; theta] (SX inlined for an SX right-hand side).
+
+    With ``time_offset`` p = [Lambda; theta; tau0], the clock starting at tau0 (a quasi-periodic
+    excitation never repeats, so a chunk must start where the last one ended).
+    """
     # Inlining an SX right-hand side into an SX DAE avoids a function call per
     # evaluation (measured ~25% faster than the MX form on the baseline model).
-    return scaled_flow(rhs, n_state, n_theta, time="mesh")
+    return scaled_flow(rhs, n_state, n_theta, time="mesh", time_offset=time_offset)
 
 
 @functools.lru_cache(maxsize=128)
 def _integrator(rhs: ca.Function, n_state: int, n_theta: int, span: int, n_out: int,
-                method: str, rtol: float, atol: float) -> ca.Function:
+                method: str, rtol: float, atol: float, time_offset: bool = False) -> ca.Function:
     """CVODES from tau = 0 to ``span`` with outputs at tau_j = j*span/n_out, j = 1..n_out.
 
     Inputs ``x0`` (n_state), ``p`` = [Lambda; theta]; output ``xf`` is
     n_state x n_out.  Cached: the key holds the right-hand side Function itself
-    (CasADi Functions hash by identity of the underlying object).
+    (CasADi Functions hash by identity of the underlying object).  ``time_offset``: p ends with
+    the start time tau0.
     """
     grid = np.arange(1, n_out + 1) * (span / n_out)
-    return flow_integrator("mesh_period_flow", _scaled_dae(rhs, n_state, n_theta), grid, rtol=rtol, atol=atol,
-                           method=method, max_num_steps=_MAX_NUM_STEPS)
+    return flow_integrator("mesh_period_flow", _scaled_dae(rhs, n_state, n_theta, time_offset), grid, rtol=rtol,
+                           atol=atol, method=method, max_num_steps=_MAX_NUM_STEPS)
 
 
 def _integrator_for(system: MechanicalSystem, span: int, n_out: int, method: str, rtol: float, atol: float):
-    return _integrator(system.rhs, system.n_state, system.layout.size, span, n_out, method, rtol, atol)
+    """The chunk integrator of ``simulate``: with the start time as its last parameter for a quasi-periodic system."""
+    return _integrator(system.rhs, system.n_state, system.layout.size, span, n_out, method, rtol, atol,
+                       bool(getattr(system, "is_quasi_periodic", False)))
 
 
 @functools.lru_cache(maxsize=64)
@@ -535,12 +542,15 @@ def simulate(
     n_steps = 0
     failure = None
 
+    quasi = bool(getattr(system, "is_quasi_periodic", False))
+
     def run(span: int, n_out: int, x_start: np.ndarray):
         nonlocal n_steps, failure
         F = _integrator_for(system, span, n_out, method, rtol, atol)
         try:
             with guard():
-                xs = np.array(F(x0=x_start, p=p)["xf"]).reshape(n, n_out)
+                # a quasi-periodic excitation never repeats: each chunk starts its clock at t/T = done
+                xs = np.array(F(x0=x_start, p=np.r_[p, float(done)] if quasi else p)["xf"]).reshape(n, n_out)
         except RuntimeError as exc:
             failure = f"CVODES failed between t/T = {done} and {done + span}: {_first_line(exc)}"
             return None

@@ -139,13 +139,16 @@ def largest_lyapunov_exponent(
         F = _cvodes_variational(system, float(rtol), float(atol))
         n = system.n_state
         p = np.r_[lam, th]
+        quasi = system.is_quasi_periodic
         x, w = x0.copy(), w0 / np.linalg.norm(w0)
         states = np.empty((transient + periods, n))
         growth = np.empty(transient + periods)
         for k in range(transient + periods):
             try:
                 with guard():
-                    zf = np.asarray(F(x0=np.r_[x, w], p=p)["xf"]).ravel()
+                    # a quasi-periodic excitation never repeats: period k starts its clock at t/T = k b
+                    pk = np.r_[p, float(k * system.excitation_period)] if quasi else p
+                    zf = np.asarray(F(x0=np.r_[x, w], p=pk)["xf"]).ravel()
             except RuntimeError as exc:
                 raise ConvergenceError(f"CVODES failed at Lambda = {lam:g}, period {k}: {exc}") from exc
             x, wt = zf[:n], zf[n:]
@@ -206,9 +209,10 @@ _MAX_NUM_STEPS = 200_000
 @functools.lru_cache(maxsize=16)
 def _cvodes_variational_cached(rhs_key, system_holder, rtol, atol):
     system = system_holder.system
-    # time in mesh periods, p = [Lambda; theta]; the tangent w' = (df/dx) w alongside (an MX graph)
+    # time in mesh periods, p = [Lambda; theta] (and the start time tau0 for a quasi-periodic system,
+    # whose excitation never repeats); the tangent w' = (df/dx) w alongside (an MX graph)
     dae = scaled_flow(system.rhs, system.n_state, int(np.size(system.theta)), time="mesh", variational="tangent",
-                      symbolic=ca.MX)
+                      symbolic=ca.MX, time_offset=system.is_quasi_periodic)
     return flow_integrator("lyapunov_cvodes", dae, float(system.excitation_period), rtol=rtol, atol=atol,
                            method="adams", max_num_steps=_MAX_NUM_STEPS)
 
@@ -227,7 +231,7 @@ class _Holder:
 
     def __init__(self, system):
         self.system = system
-        self.key = (id(system.rhs), system.n_state, system.excitation_period)
+        self.key = (id(system.rhs), system.n_state, system.excitation_period, system.is_quasi_periodic)
 
     def __hash__(self):
         return hash(self.key)
