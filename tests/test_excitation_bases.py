@@ -175,15 +175,35 @@ def test_integration_runs_on_the_quasi_periodic_reducer_and_matches_an_independe
     assert np.max(np.abs(ref.y.T - np.asarray(r.poincare))) < 1e-5 * max(1.0, np.max(np.abs(ref.y)))
 
 
-def test_cvodes_lyapunov_runs_on_the_true_excitation_and_the_fixed_step_integrator_refuses():
+def test_cvodes_lyapunov_runs_on_the_true_excitation():
     s = load_model(HUNTING).system()
     lyap = largest_lyapunov_exponent(s, 0.65, initial_state=np.zeros(4), transient=0, periods=56, method="cvodes")
     sim = simulate(s, 0.65, periods=56, transient=0, rtol=1e-10, atol=1e-12)
     assert lyap.success
     assert np.max(np.abs(lyap.poincare - np.asarray(sim.poincare)[1:])) < 1e-6
-    with pytest.raises(ParameterError) as exc:
-        fixed_step_integrator(s)
-    assert "base frequencies 1, 19/67" in str(exc.value) and "never repeats" in str(exc.value)
+
+
+def test_the_fixed_step_integrator_tabulates_every_period_of_a_quasi_periodic_excitation():
+    # RK4 against CVODES over 120 mesh periods in contact: fourth order in the step, so each
+    # period's table holds the excitation at that period's own times
+    s = load_model(HUNTING).system()
+    x0 = np.array([1.5, 2.2, 0.0, 0.0])
+    ref = np.asarray(simulate(s, 0.3, periods=120, transient=0, rtol=1e-11, atol=1e-13, initial_state=x0).poincare)
+    errors = {}
+    for steps in (128, 256):
+        integ = fixed_step_integrator(s, steps_per_period=steps)
+        assert integ.quasi_periodic
+        X = integ.advance(x0, 0.3, 120)
+        errors[steps] = np.max(np.abs(X - ref[1:]))
+        run = integ.advance_tangent(x0, np.ones(4), 0.3, 120)
+        assert np.array_equal(run.states, X)
+    assert errors[256] < 3e-7 and errors[128] / errors[256] > 10, errors
+    # a dense run continues the run's times from ``start``
+    integ = fixed_step_integrator(s, steps_per_period=128)
+    X = integ.advance(x0, 0.3, 63)
+    _, dense = integ.dense(X[59], 0.3, 3, start=60)
+    assert np.array_equal(dense[-1], X[62])
+    assert not fixed_step_integrator(load_model(BASELINE).system()).quasi_periodic
 
 
 # ---------------------------------------------------------------------------------------------

@@ -239,7 +239,7 @@ def coexisting_motions(
             continue
         orbit_state = samples[-1].copy()
         periods = m if m > 0 else record
-        t, dense = integ.dense(orbit_state, lam, periods)
+        t, dense = integ.dense(orbit_state, lam, periods, start=transient + record)
         pos = dense[:-1, :N]
         crossings = _switching_crossings(system, dense[:, :N]) / periods
         if m > 0:

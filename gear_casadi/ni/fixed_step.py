@@ -102,6 +102,9 @@ class FixedStepIntegrator:
     functions: dict = field(repr=False)
     #: the excitation tables of the last run (:meth:`_excitation`), reused by the next one at the same inputs
     _tables: dict = field(default_factory=dict, repr=False)
+    #: the excitation never repeats (several base frequencies): each Poincare period is tabulated at its own
+    #: times, counted from the start of the run (``start`` of :meth:`dense`)
+    quasi_periodic: bool = False
 
     @property
     def steps_per_map(self) -> int:
@@ -123,6 +126,12 @@ class FixedStepIntegrator:
         x = self._state(initial_state, "initial_state")
         lam, th = self._lam(mesh_frequency), self._theta(theta)
         periods = self._periods(periods)
+        if self.quasi_periodic and periods > 1:  # one period at a time, each with its own table
+            out = np.empty((periods, self.n_state))
+            for k in range(periods):
+                out[k] = self._advance_from(x, lam, th, k)
+                x = out[k]
+            return out
         table, const = self._excitation(lam, th)
         out = np.empty((periods, self.n_state))
         if self.backend == "c":
@@ -136,6 +145,17 @@ class FixedStepIntegrator:
             done += block
             x = X[-1]
         return out
+
+    def _advance_from(self, x, lam, th, start: int) -> np.ndarray:
+        """The state one Poincare period after ``x``, the period starting ``start`` periods into the run."""
+        table, const = self._excitation(lam, th, start)
+        out = np.empty((1, self.n_state))
+        if self.backend == "c":
+            self._call("gc_fs_advance", np.ascontiguousarray(x, dtype=float), ctypes.c_double(lam), th, table, const,
+                       1, out)
+            return out[0]
+        res = self.functions["map1"](x, lam, th, table.T, const)
+        return np.asarray(res).ravel()
 
     def advance_tangent(self, initial_state, tangent, mesh_frequency: float, periods: int, *, theta=None) -> TangentRun:
         """States plus the renormalised tangent of the variational equation.
@@ -151,9 +171,24 @@ class FixedStepIntegrator:
         w = w / nw
         lam, th = self._lam(mesh_frequency), self._theta(theta)
         periods = self._periods(periods)
-        table, const = self._excitation(lam, th)
         states = np.empty((periods, self.n_state))
         growth = np.empty(periods)
+        if self.quasi_periodic:  # one period at a time, each with its own table
+            for k in range(periods):
+                table, const = self._excitation(lam, th, k)
+                if self.backend == "c":
+                    w_end = np.empty(self.n_state)
+                    st, gr = np.empty((1, self.n_state)), np.empty(1)
+                    self._call("gc_fs_advance_tangent", np.ascontiguousarray(x, dtype=float),
+                               np.ascontiguousarray(w, dtype=float), ctypes.c_double(lam), th, table, const, 1, st,
+                               gr, w_end)
+                    x, w, g = st[0], w_end, gr[0]
+                else:
+                    X, W, G = self.functions["tan1"](x, w, lam, th, table.T, const)
+                    x, w, g = np.asarray(X).ravel(), np.asarray(W).ravel(), float(np.asarray(G).ravel()[0])
+                states[k], growth[k] = x, g
+            return TangentRun(states=states, tangent=np.asarray(w, dtype=float).copy(), log_growth=growth)
+        table, const = self._excitation(lam, th)
         if self.backend == "c":
             w_end = np.empty(self.n_state)
             self._call("gc_fs_advance_tangent", x, w, ctypes.c_double(lam), th, table, const, periods, states,
@@ -170,11 +205,14 @@ class FixedStepIntegrator:
             x, w = X[-1], W[-1]
         return TangentRun(states=states, tangent=w.copy(), log_growth=growth)
 
-    def dense(self, initial_state, mesh_frequency: float, periods: int, *, theta=None) -> tuple[np.ndarray, np.ndarray]:
+    def dense(self, initial_state, mesh_frequency: float, periods: int, *, theta=None,
+              start: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """The trajectory at every RK4 step over ``periods`` Poincare periods.
 
         Returns ``(t, x)``: dimensionless times ``(n+1,)`` from 0 and states
         ``(n+1, n_state)`` including the initial one, n = periods * steps_per_map.
+        ``start``: the Poincare periods already run before ``initial_state`` (for a quasi-periodic
+        system, whose excitation never repeats, the run continues at those times).
         """
         x = self._state(initial_state, "initial_state")
         lam, th = self._lam(mesh_frequency), self._theta(theta)
@@ -184,6 +222,8 @@ class FixedStepIntegrator:
         out = np.empty((periods * n + 1, self.n_state))
         out[0] = x
         for k in range(periods):
+            if self.quasi_periodic:
+                table, const = self._excitation(lam, th, int(start) + k)
             X = np.asarray(self.functions["dense"](x, lam, th, table.T, const)).reshape(self.n_state, n, order="F").T
             out[1 + k * n : 1 + (k + 1) * n] = X
             x = X[-1]
@@ -191,14 +231,17 @@ class FixedStepIntegrator:
         return t, out
 
     # -- the excitation tables ----------------------------------------------------
-    def _excitation(self, lam: float, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _excitation(self, lam: float, theta: np.ndarray, start: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(table, constants) of one run at ``lam``, ``theta`` (the last pair is kept).
+
+        ``start``: the Poincare period the table is of (its times shifted by ``start`` periods; only a
+        quasi-periodic excitation differs from one period to the next).
 
         ``table`` is ``(m, 3 n_p)``, row k the tabulated values at the stage times tau_k, tau_k + h/2,
         tau_k + h of step k (m steps per Poincare period, h = 1 / steps_per_period): the layout of the
         generated functions' ``(3 n_p, m)`` input in column-major order.
         """
-        key = (lam, theta.tobytes())
+        key = (lam, theta.tobytes(), int(start))
         hit = self._tables.get("last")
         if hit is not None and hit[0] == key:
             return hit[1], hit[2]
@@ -207,6 +250,8 @@ class FixedStepIntegrator:
             m, h = self.steps_per_map, 1.0 / self.steps_per_period
             tau = np.arange(m, dtype=float) / self.steps_per_period  # as the untabulated loop's step times
             stages = self._tables["stages"] = np.concatenate([tau, tau + h / 2, tau + h]).reshape(1, 3 * m)
+        if start:
+            stages = np.ascontiguousarray(stages + float(start) * self.excitation_period)
         m = self.steps_per_map
         if self.backend == "c":  # one C call (a CasADi call from Python costs more than the evaluation)
             fs = self.functions["stage_values"]
@@ -289,25 +334,20 @@ def fixed_step_integrator(
     machine; ``"c"``: compiled, raising if no compiler; ``"vm"``).  Returns a
     :class:`FixedStepIntegrator`; the graphs are built and compiled once per
     process and system structure, the library once per machine.
-    Raises ParameterError on bad options, and for a quasi-periodic system (its excitation never
-    repeats, so one period's table would replay a wrong one).
+    Raises ParameterError on bad options.  For a quasi-periodic system (several base
+    frequencies) the excitation never repeats: every Poincare period gets its own table, at its
+    own times (``quasi_periodic``), so a run is exact but not faster than the tables.
     """
     if not isinstance(system, MechanicalSystem):
         raise ParameterError(f"system must be a MechanicalSystem, got {type(system).__name__}")
-    if system.is_quasi_periodic:
-        bases = ", ".join(str(f) for f in system.base_frequencies)
-        raise ParameterError(
-            f"the fixed-step integrator tabulates the excitation over one excitation period and replays it, but model "
-            f"{system.name!r} has base frequencies {bases} (multiples of the reference mesh frequency): its excitation "
-            "never repeats; expected a periodic train (integrate this one with CVODES: gear_casadi.simulate, or "
-            "largest_lyapunov_exponent with method='cvodes')")
     if isinstance(steps_per_period, bool) or int(steps_per_period) != steps_per_period or steps_per_period < 4:
         raise ParameterError(f"steps_per_period must be an integer >= 4, got {steps_per_period!r}")
     steps_per_period = int(steps_per_period)
     if backend not in _BACKENDS:
         raise ParameterError(f"backend must be one of {', '.join(_BACKENDS)}, got {backend!r}")
     # The equation builders cache their Functions, so their identity names the structure.
-    key = (id(system.rhs), system.n_state, system.excitation_period, steps_per_period, backend)
+    key = (id(system.rhs), system.n_state, system.excitation_period, steps_per_period, backend,
+           system.is_quasi_periodic)
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None and hit[0] is system.rhs:
@@ -338,7 +378,7 @@ def fixed_step_integrator(
     integ = FixedStepIntegrator(
         system_name=system.name, n_state=system.n_state, excitation_period=system.excitation_period,
         steps_per_period=steps_per_period, theta=np.asarray(system.theta, dtype=float).copy(),
-        backend=used, library=library, functions=functions,
+        backend=used, library=library, functions=functions, quasi_periodic=system.is_quasi_periodic,
     )
     with _CACHE_LOCK:
         _CACHE[key] = (system.rhs, integ)
@@ -381,7 +421,7 @@ def _with_theta(integ: FixedStepIntegrator, system: MechanicalSystem) -> FixedSt
     return FixedStepIntegrator(
         system_name=system.name, n_state=integ.n_state, excitation_period=integ.excitation_period,
         steps_per_period=integ.steps_per_period, theta=theta.copy(), backend=integ.backend,
-        library=integ.library, functions=integ.functions,
+        library=integ.library, functions=integ.functions, quasi_periodic=integ.quasi_periodic,
     )
 
 
