@@ -44,7 +44,8 @@ from ..progress import as_meter
 from ..storage import jsonable
 from ..limits import MAX_PERIODS, check_int, check_integration_size, check_mesh_frequency, check_tolerance
 from .motion import (
-    CombinationSpectrum, Motion, classify_motion, combination_spectrum, lyapunov_estimate, torus_frequency,
+    CombinationSpectrum, Motion, classify_motion, combination_spectrum, lyapunov_estimate, section_rotation,
+    torus_frequency,
 )
 from .periodicity import (
     DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, PeriodStatus, detect_period_multiple,
@@ -323,11 +324,15 @@ class SimulationResult(ValueEquality):
         after a failed integration.  ``motion_reason`` says why.
     section : (K', n_state) array
         The stroboscopic section the classification used: ``poincare`` and, for a motion without
-        a period, ``section_periods`` more excitation periods integrated on from the record's end.
+        a period (or one repeating only with an excitation of two bases), ``section_periods`` more
+        excitation periods integrated on from the record's end.
     section_curves, rotation_number, rotation_error : int, float, float
         A quasi-periodic section lies on ``section_curves`` closed curves; its rotation number in
         [0, 1) is the mean angle advance per ``section_curves`` excitation periods over 2 pi, with
-        the estimate's error (NaN unless quasi-periodic).
+        the estimate's error (NaN unless quasi-periodic).  On the torus forced by an excitation with
+        two bases (1, p/q) the section repeats every q excitation periods with the excitation: one
+        curve, the rotation number p/q exactly (error 0), confirmed by the section
+        (:func:`gear_casadi.ni.motion.forced_curve`), even where the period detection reaches q.
     lyapunov, lyapunov_error, lyapunov_threshold : float
         Largest Lyapunov exponent per unit time over the section (fixed-step tangent), its
         standard error over sub-windows and the value above which it is called chaotic (NaN
@@ -706,7 +711,10 @@ def simulate(
                          spectrum_order, method, rtol, atol)
         eta = analysis["period_multiple"]
         status = analysis["period_status"]
-        if eta is not None:
+        if eta is not None and kind["motion"] == Motion.QUASI_PERIODIC:
+            message = (f"{kind['motion']}: {kind['motion_reason']}; the Poincaré samples repeat every {eta} "
+                       f"excitation periods, as the excitation does")
+        elif eta is not None:
             message = f"{eta}T motion: Poincaré samples repeat every {eta} excitation period(s)"
         elif status == PeriodStatus.NOT_SETTLED:
             message = (f"not settled after a transient of {transient} mesh periods: the Poincaré samples "
@@ -774,13 +782,19 @@ def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period
     from .lyapunov import largest_lyapunov_exponent
 
     bases = excitation_base_frequencies(system)
+    # two bases: the excitation's rotation per section (19/67 for the hunting-tooth reducer)
+    rotation = section_rotation(getattr(system, "base_frequencies", None), E)
     n = system.n_state
     section = poincare
     status = analysis["period_status"]
+    eta = analysis["period_multiple"]
     lyap = err = float("nan")
     K_lyap = None
     P = 2.0 * math.pi * E / lam
-    if status == PeriodStatus.APERIODIC and section_periods > 0 and len(poincare):
+    # a section repeating only with the excitation (every multiple of q sections) is a torus's
+    with_excitation = (rotation is not None and status == PeriodStatus.PERIODIC and eta is not None
+                       and eta % rotation.denominator == 0)
+    if (status == PeriodStatus.APERIODIC or with_excitation) and section_periods > 0 and len(poincare):
         if getattr(system, "is_quasi_periodic", False):
             F = _chunk_integrator(system, section_periods * E, section_periods, method, rtol, atol)
             p_more = np.r_[p, 2.0 * math.pi / lam * float(tau[-1])]
@@ -816,7 +830,7 @@ def _classify(system, x, tau, poincare, analysis, lam, p, E, samples, max_period
     det = PeriodDetection(analysis["period_multiple"], analysis["period_mismatch"], analysis["period_tolerance"],
                           max_period, PeriodStatus(status) if status else PeriodStatus.APERIODIC)
     c = classify_motion(section, detection=det, lyapunov=lyap, lyapunov_error=err, lyapunov_periods=K_lyap,
-                        section_period=P)
+                        section_period=P, rotation=rotation)
     found = tuple(bases)
     spectrum = None
     if c.motion == Motion.QUASI_PERIODIC:

@@ -23,6 +23,16 @@ largest Lyapunov exponent:
    successors out of cyclic order), the curve goes all the way round (no angular gap
    above pi/2) and keeps away from its centroid.  The exponent, where known, is not
    above the threshold of 3.
+   For an excitation with two base frequencies (a train with hunting-tooth counts: bases 1 and
+   p/q of the reference mesh frequency, the section at the reference mesh's period), the excitation
+   repeats exactly after q sections, so the torus forced by both bases has a section of q distinct
+   points repeated: it is ``"quasi-periodic"`` with ``torus = "forced"``, one curve and the rotation
+   number p/q exactly (:func:`forced_curve`) when the section repeats every q samples (also where
+   a period test reaching q calls it qT), is not chaotic, and its points, ordered by the second
+   base's phase, form a closed curve -- that ordering the smoothest of all j/q (the section
+   confirms the rotation number), its high harmonics small (:data:`SMOOTH_CURVE`).  A section that
+   does not (several curves, chaos) takes the general test above, on one cycle of its distinct
+   points where it repeats every c q samples.
 5. ``"aperiodic"``: none of these (a period longer than ``max_period_multiple``, a torus
    of higher dimension, a section too short to tell, or no exponent to call it chaotic).
 
@@ -43,6 +53,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from fractions import Fraction
 
 import numpy as np
 
@@ -51,10 +62,10 @@ from ..errors import ParameterError
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, PeriodStatus, detect_period_multiple
 
 __all__ = [
-    "CHAOS_Z", "LYAPUNOV_BLOCKS", "MAX_CURVES", "MIN_CURVE_POINTS", "ORDER_VIOLATIONS",
-    "CombinationSpectrum", "Motion", "MotionClassification", "SectionCurves",
-    "classify_motion", "combination_spectrum", "lyapunov_estimate", "lyapunov_threshold", "motion_kind",
-    "section_curves", "torus_frequency",
+    "CHAOS_Z", "LYAPUNOV_BLOCKS", "MAX_CURVES", "MIN_CURVE_POINTS", "ORDER_VIOLATIONS", "SMOOTH_CURVE",
+    "CombinationSpectrum", "ForcedCurve", "Motion", "MotionClassification", "SectionCurves",
+    "classify_motion", "combination_spectrum", "forced_curve", "lyapunov_estimate", "lyapunov_threshold",
+    "motion_kind", "section_curves", "section_rotation", "torus_frequency",
 ]
 
 #: Sub-windows over which the spread of the Lyapunov exponent estimates its error.
@@ -68,6 +79,12 @@ MIN_CURVE_POINTS = 24
 #: Largest share of successors out of cyclic order on a closed invariant curve (noise near
 #: nearly coincident points; a chaotic section has about half).
 ORDER_VIOLATIONS = 0.02
+#: Largest share of the variance of a forced torus's section points, ordered by the second base's
+#: phase, in their harmonics above a quarter of their number.  Points in no order: about 1/2 (0.44
+#: to 0.6 for 67 random points); the hunting-tooth reducer's 67 points: 1e-13 to 1e-8 off resonance,
+#: 0.04 at Lambda = 0.6 (contact loss next to the first mode: harmonics of the second base beyond
+#: what 67 points resolve).
+SMOOTH_CURVE = 0.1
 
 
 class Motion(StrEnum):
@@ -201,6 +218,90 @@ def section_curves(samples, *, max_curves: int = MAX_CURVES) -> SectionCurves:
     return SectionCurves(False, 0, worst, float("nan"), float("nan"))
 
 
+def section_rotation(base_frequencies, excitation_period: int) -> Fraction | None:
+    """The rotation per section period of an excitation with two base frequencies, or None.
+
+    Takes the excitation's base frequencies (multiples of Lambda, as ``system.base_frequencies``) and
+    the section period in mesh periods.  Returns the second base times the section period, mod 1, as
+    a Fraction p/q in (0, 1) (the hunting-tooth reducer's (1, 19/67) at period 1: 19/67; its excitation
+    repeats after q sections), or None when there are not exactly two bases, they are not exact
+    fractions, or the second is a multiple of the section frequency.
+    """
+    bases = tuple(base_frequencies or ())
+    if len(bases) != 2 or not all(isinstance(b, (Fraction, int)) for b in bases):
+        return None
+    r = (Fraction(bases[1]) * int(excitation_period)) % 1
+    return r if r != 0 else None
+
+
+@dataclass(frozen=True, eq=False)
+class ForcedCurve(ValueEquality):
+    """Result of :func:`forced_curve`.
+
+    ``closed``: the section lies on the one closed curve of the torus forced by the two bases;
+    ``mismatch``: the largest distance between samples q apart (q: the rotation's denominator),
+    against ``tolerance``; ``roughness``: the share of the variance of the last q samples, ordered by
+    the second base's phase, in their harmonics above q/4 (NaN when the section does not repeat);
+    ``rotation_number``: the rotation j/q (oriented as the given one: j or q - j) whose ordering
+    makes the points smoothest (NaN when the section does not repeat).
+    """
+
+    closed: bool
+    mismatch: float
+    tolerance: float
+    roughness: float
+    rotation_number: float
+
+
+def _roughness(Y: np.ndarray, j: int) -> float:
+    """Share of the variance of the q points Y (sample k at phase j k / q) above harmonic q/4."""
+    q = len(Y)
+    Z = np.empty_like(Y)
+    Z[(j * np.arange(q)) % q] = Y
+    Z = Z - Z.mean(axis=0)
+    scale = np.max(np.abs(Z), axis=0)
+    Z = Z[:, scale > 0] / scale[scale > 0]  # coordinates and velocities on one footing
+    power = np.abs(np.fft.rfft(Z, axis=0)) ** 2
+    total = float(np.sum(power[1:]))
+    return float(np.sum(power[q // 4 + 1:]) / total) if total > 0 else float("inf")
+
+
+def forced_curve(samples, rotation, *, tolerance: float) -> ForcedCurve:
+    """Test whether a ``(K, n)`` section lies on the one closed curve of a torus forced by two bases.
+
+    Takes the section, the excitation's rotation per section period p/q (:func:`section_rotation`)
+    and the distance within which samples count as equal.  The excitation repeats after q sections,
+    so on that torus the section repeats every q samples, and its q distinct points, sample k placed
+    at the second base's phase p k / q, form a smooth closed curve.  ``closed`` needs: K >= 2 q,
+    q >= MIN_CURVE_POINTS, every pair q samples apart within ``tolerance``, of the orderings by
+    every rotation j / q the smoothest the given one's (j = p or q - p: the section confirms the
+    rotation number), its roughness at most :data:`SMOOTH_CURVE`.  Returns a :class:`ForcedCurve`.
+    Raises ParameterError for a malformed section or rotation.
+    """
+    x = np.asarray(samples, dtype=float)
+    if x.ndim != 2 or x.shape[0] < 2 or not np.all(np.isfinite(x)):
+        raise ParameterError(f"samples must be a finite (K, n) array with K >= 2, got shape {np.shape(samples)}")
+    try:
+        r = Fraction(rotation) % 1
+    except (TypeError, ValueError):
+        raise ParameterError(f"rotation must be a fraction p/q, got {rotation!r}") from None
+    p, q = r.numerator, r.denominator
+    nan = float("nan")
+    tol = float(tolerance)
+    if r == 0 or q < MIN_CURVE_POINTS or x.shape[0] < 2 * q:
+        return ForcedCurve(False, nan, tol, nan, nan)
+    mismatch = float(np.max(np.linalg.norm(x[q:] - x[:-q], axis=1)))
+    if not mismatch <= tol:
+        return ForcedCurve(False, mismatch, tol, nan, nan)
+    # the last q samples, sample k (counted from the section's start) at phase p k / q
+    Y = np.roll(x[-q:], (x.shape[0] - q) % q, axis=0)
+    rough = {j: _roughness(Y, j) for j in range(1, q // 2 + 1) if math.gcd(j, q) == 1}
+    best = min(rough, key=rough.get)
+    p_best = best if abs(best - p) < abs(q - best - p) else q - best
+    closed = best in (p, q - p) and rough[best] <= SMOOTH_CURVE
+    return ForcedCurve(closed, mismatch, tol, rough[min(p, q - p)], p_best / q)
+
+
 def lyapunov_estimate(log_growth, section_period: float, *, blocks: int = LYAPUNOV_BLOCKS) -> tuple[float, float]:
     """(exponent, standard error) per unit time from the per-section logs of the tangent's growth.
 
@@ -278,6 +379,7 @@ def classify_motion(
     rtol: float = DEFAULT_PERIOD_RTOL,
     atol: float = DEFAULT_PERIOD_ATOL,
     max_curves: int = MAX_CURVES,
+    rotation=None,
 ) -> MotionClassification:
     """Classify the steady motion whose stroboscopic section is ``samples`` ``(K, n_state)``.
 
@@ -286,8 +388,12 @@ def classify_motion(
     with its standard error, the number of section periods it was averaged over
     (``lyapunov_periods``, default K) and the section period P in dimensionless time.  Without P
     (the sweeps and the coexisting motions, which keep no error of their short averages) the
-    threshold is 0: the exponent's sign alone.  Returns a :class:`MotionClassification`
-    (criteria in the module docstring).  Raises ParameterError for a malformed section.
+    threshold is 0: the exponent's sign alone.  ``rotation``: for an excitation with two base
+    frequencies, its rotation per section period p/q (:func:`section_rotation`), else None: a
+    section on the torus forced by both bases (:func:`forced_curve`) is quasi-periodic with that
+    rotation number, and a section that repeats every c q samples (c <= ``max_curves``) is
+    tested by its c q distinct points.  Returns a :class:`MotionClassification` (criteria in the
+    module docstring).  Raises ParameterError for a malformed section.
     """
     x = np.asarray(samples, dtype=float)
     if x.ndim == 1:
@@ -309,7 +415,15 @@ def classify_motion(
                                     order_violations=c.violations, lyapunov=lam, lyapunov_error=err,
                                     lyapunov_threshold=thr, torus=torus, reason=reason)
 
-    if det.status == PeriodStatus.PERIODIC:
+    r = None if rotation is None else Fraction(rotation) % 1
+    q = r.denominator if r else 0
+    # a section that repeats only with the excitation (every c q samples) is a torus of the two bases
+    torus_period = q > 1 and (det.status != PeriodStatus.PERIODIC or det.period_multiple % q == 0)
+    forced = None
+    tol = det.tolerance if np.isfinite(det.tolerance) else atol + rtol * float(np.max(np.ptp(x, axis=0)))
+    if torus_period and det.status != PeriodStatus.NOT_SETTLED:
+        forced = forced_curve(x, r, tolerance=tol)
+    if det.status == PeriodStatus.PERIODIC and not (forced is not None and forced.closed):
         return result(Motion.PERIODIC, f"the section repeats every {det.period_multiple} sample(s)",
                       m=det.period_multiple)
     if det.status == PeriodStatus.NOT_SETTLED:
@@ -317,6 +431,23 @@ def classify_motion(
     if np.isfinite(lam) and lam > thr:
         return result(Motion.CHAOTIC, f"largest Lyapunov exponent {lam:.3g} > threshold {thr:.3g} "
                                       f"(error {err:.2g})")
+    if forced is not None and forced.closed:
+        # both frequencies imposed: the rotation number is the excitation's, confirmed by the section
+        c = SectionCurves(True, 1, 0.0, float(r), 0.0)
+        what = (f"the section repeats every {q} samples with the excitation on one closed curve ordered by the "
+                f"second base's phase (roughness {forced.roughness:.2g}), rotation number {float(r):.6g} = {r}")
+        if np.isfinite(lam):
+            what += f", Lyapunov exponent {lam:.3g} (threshold {thr:.3g})"
+        return result(Motion.QUASI_PERIODIC, what, curves=c, torus="forced")
+    if torus_period and x.shape[0] >= 2 * q:
+        # repeated points spoil the closed-curve test: only one cycle of distinct ones (c q samples)
+        for c in range(1, max(1, int(max_curves)) + 1):
+            L = c * q
+            if x.shape[0] < 2 * L:
+                break
+            if float(np.max(np.linalg.norm(x[L:] - x[:-L], axis=1))) <= tol:
+                x = x[-L:]
+                break
     curves = section_curves(x, max_curves=max_curves)
     if curves.closed:
         torus = "" if not np.isfinite(lam) else ("forced" if lam < -thr else "autonomous")
