@@ -5,7 +5,9 @@ forcings (rotation number r mod 1 exactly, lines F/|D| analytically), the same w
 spring (a forced torus: negative exponent), the baseline paper model's torus below the
 Neimark-Sacker point of its 4T branch (Lambda = 2.39: four closed curves, exponent ~ 0, a rotation
 number that settles with the record), its chaotic motion at Lambda = 2.3 and its 2T motion at 3.8,
-and synthetic sections (a rotation of a circle, the Henon map, noise).
+the hunting-tooth reducer's forced torus (bases 1 and 19/67: the section repeats every 67 periods
+on one closed curve; against the harmonic balance torus), and synthetic sections (a rotation of a
+circle, the Henon map, noise, a curve sampled at a rational rotation).
 """
 
 from __future__ import annotations
@@ -25,12 +27,14 @@ from gear_casadi.errors import ParameterError
 from gear_casadi.model.system import MechanicalSystem, ParameterLayout
 from gear_casadi.ni.integration import simulate
 from gear_casadi.ni.motion import (
-    classify_motion, combination_spectrum, lyapunov_estimate, lyapunov_threshold, section_curves,
+    classify_motion, combination_spectrum, forced_curve, lyapunov_estimate, lyapunov_threshold, section_curves,
+    section_rotation,
 )
 from gear_casadi.ni.sweep import classify_poincare
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE = str(ROOT / "models" / "al_shyyab_2005.toml")
+HUNTING = str(ROOT / "models" / "two_stage_hunting.toml")
 
 # A state on the baseline's torus at Lambda = 2.39: the fixed-step sweep down from 4.0 (step 0.01,
 # from rest) followed the 2T and then the 4T branch to 2.39; 4000 more mesh periods by CVODES.
@@ -245,3 +249,130 @@ def test_cli_prints_and_reports_the_classification(capsys):
                  "--section-periods", "256"])
     out = capsys.readouterr().out
     assert code == 0 and "motion: quasi-periodic" in out and "rotation number" in out and "(0, 1) at" in out
+
+
+# -- an excitation with two rational bases: the hunting-tooth reducer ----------------------------------
+
+def _rational_curve(rotation: Fraction, K: int, curves: int = 1) -> np.ndarray:
+    """K samples of a closed curve with harmonics 1..3 at the phases 2 pi rotation k (every other one
+    shifted where there are two curves)."""
+    phase = 2 * np.pi * float(rotation) * np.arange(K)
+    X = np.column_stack([np.cos(phase) + 0.5 * np.cos(2 * phase), np.sin(phase) - 0.4 * np.sin(3 * phase),
+                         0.3 * np.cos(3 * phase + 1)])
+    if curves == 2:
+        X[1::2] += [3.0, 0.0, 0.0]
+    return X
+
+
+def test_section_rotation_of_two_bases():
+    assert section_rotation((Fraction(1), Fraction(19, 67)), 1) == Fraction(19, 67)
+    assert section_rotation((Fraction(1, 2), Fraction(23, 10)), 2) == Fraction(3, 5)
+    assert section_rotation((Fraction(1),), 1) is None  # a periodic train
+    assert section_rotation((Fraction(1), Fraction(3)), 1) is None  # the second base a harmonic of the first
+    assert section_rotation((1.0, R), 1) is None  # not exact: no rotation to repeat with
+
+
+def test_forced_curve_of_a_rational_rotation():
+    r = Fraction(19, 67)
+    X = _rational_curve(r, 400)
+    # the curve has harmonics up to 3 (not star-shaped round its centroid): the general test cannot order it
+    assert not section_curves(X).closed
+    f = forced_curve(X, r, tolerance=1e-9)
+    assert f.closed and f.roughness < 1e-20 and f.mismatch < 1e-12
+    # the same points in the opposite orientation: the same curve
+    g = forced_curve(X, Fraction(48, 67), tolerance=1e-9)
+    assert g.closed and g.roughness == pytest.approx(f.roughness, abs=1e-20)
+    # rotations the section does not make: its points so ordered are rough
+    for wrong in (Fraction(20, 67), Fraction(1, 67), Fraction(33, 67)):
+        w = forced_curve(X, wrong, tolerance=1e-9)
+        assert not w.closed and w.roughness > 0.2
+    # the 67 points in no order (repeated): they repeat, but form no curve in any ordering
+    rng = np.random.default_rng(1)
+    Y = np.tile(rng.normal(size=(67, 3)), (6, 1))
+    h = forced_curve(Y, r, tolerance=1e-9)
+    assert h.mismatch == 0.0 and not h.closed and h.roughness > 0.3
+    # a section that does not repeat with the excitation
+    assert not forced_curve(X + 1e-3 * rng.normal(size=X.shape), r, tolerance=1e-6).closed
+    with pytest.raises(ParameterError, match="rotation"):
+        forced_curve(X, "a half", tolerance=1e-9)
+
+
+def test_classification_with_two_rational_bases():
+    r = Fraction(19, 67)
+    X = _rational_curve(r, 400)
+    c = classify_motion(X, rotation=r, lyapunov=-0.1, lyapunov_error=1e-3, section_period=2 * np.pi)
+    assert c.motion == "quasi-periodic" and c.torus == "forced" and c.curves == 1
+    assert c.rotation_number == 19 / 67 and c.rotation_error == 0.0 and "19/67" in c.reason
+    # a period test that reaches 67 calls the section 67-periodic: it is still the forced torus
+    assert classify_motion(X, max_period_multiple=80).label == "67T"
+    long = classify_motion(X, rotation=r, max_period_multiple=80, lyapunov=-0.1)
+    assert long.motion == "quasi-periodic" and long.period_multiple is None and long.rotation_number == 19 / 67
+    # without the bases the repeated points are no closed curve
+    assert classify_motion(X, lyapunov=-0.1).motion == "aperiodic"
+    # a positive exponent beyond its error is still chaos
+    assert classify_motion(X, rotation=r, lyapunov=0.5, lyapunov_error=1e-3, section_period=1.0).motion == "chaotic"
+    # two circles visited in turn, each at rotation 2 x 19/67, repeating every 134 sections: not on one
+    # closed curve with the excitation, so the general test (on one cycle of its distinct points)
+    k = np.arange(600)
+    phase = 2 * np.pi * float(r) * k
+    rng = np.random.default_rng(2)
+    Z = np.column_stack([np.cos(phase) + 3.0 * (k % 2), np.sin(phase), 0.2 * np.cos(phase)])
+    Z += 1e-10 * rng.normal(size=Z.shape)  # the repeats equal to the integration's noise
+    two = classify_motion(Z, rotation=r, lyapunov=-0.1, atol=1e-8)
+    assert two.motion == "quasi-periodic" and two.curves == 2 and two.torus == "forced"
+    assert min(abs(two.rotation_number - (2 * r) % 1), abs(two.rotation_number - (1 - (2 * r) % 1))) < 1e-6
+    # the repeated points, in noisy order where they coincide, spoil the general test
+    assert classify_motion(Z, lyapunov=-0.1, atol=1e-8).motion == "aperiodic"
+    # noise: no repeat, no curve
+    assert classify_motion(rng.normal(size=(400, 3)), rotation=r, lyapunov=-0.1).motion == "aperiodic"
+
+
+@pytest.fixture(scope="module")
+def hunting():
+    system = load_model(HUNTING).system()
+    # away from the resonances and contact loss: well damped (exponent -0.0077 per unit time)
+    return system, simulate(system, 0.3, transient=201, periods=134, samples_per_period=32, section_periods=128)
+
+
+def test_hunting_reducer_forced_torus(hunting):
+    system, r = hunting
+    assert system.base_frequencies == (1, Fraction(19, 67)) and system.excitation_period == 1
+    assert r.success and r.motion == "quasi-periodic" and r.torus == "forced" and r.section_curves == 1
+    assert r.rotation_number == 19 / 67 and r.rotation_error == 0.0
+    assert r.base_frequencies == (1.0, 19 / 67)
+    # the damping's exponent (measured -0.0077), clearly below zero
+    assert r.lyapunov < -r.lyapunov_threshold < 0 and r.lyapunov == pytest.approx(-0.0077, abs=1e-3)
+    assert "quasi-periodic" in r.message and "19/67" in r.message
+    # the section itself: it repeats every 67 periods and on no shorter shift
+    S = r.section
+    assert np.max(np.abs(S[67:] - S[:-67])) < 1e-5
+    assert min(np.max(np.abs(S[m:] - S[:-m])) for m in range(1, 67)) > 0.05  # measured 0.084
+    d = r.to_dict()
+    assert d["motion"] == "quasi-periodic" and d["base_frequencies"] == [1.0, 19 / 67]
+    json.dumps(d)
+
+
+def test_hunting_reducer_torus_against_harmonic_balance(hunting):
+    from gear_casadi import HarmonicSet, solve_torus
+
+    system, r = hunting
+    torus = solve_torus(system, 0.3, harmonic_set=HarmonicSet.box(10, 10))
+    assert torus.base_frequencies == pytest.approx((0.3, 0.3 * 19 / 67), rel=1e-12)
+    # section k at t = (201 + k) mesh periods: theta1 = 0, theta2 = 2 pi 19/67 (201 + k) -- the rotation
+    # number's orientation; the other one (48/67) is far off
+    k = 201 + np.arange(len(r.section))
+    extent = np.ptp(r.section, axis=0)
+    for rot, close in ((Fraction(19, 67), True), (Fraction(48, 67), False)):
+        p, v = torus.state_at(np.zeros(len(k)), 2 * np.pi * np.asarray([float((rot * int(j)) % 1) for j in k]))
+        error = np.max(np.abs(np.vstack([p, v]).T - r.section) / extent)
+        assert (error < 2e-5) == close  # measured 2.3e-6 of the section's extent (box 10 x 10; 1.1e-3 at 6 x 6)
+    # the spectrum at k1 + k2 19/67 (multiples of Lambda): the lines of the harmonic balance torus
+    sp = r.spectrum
+    assert sp.base_frequencies == (1.0, 19 / 67) and sp.order == (3, 3)
+    assert sp.frequencies == pytest.approx(sorted(abs(k1 + k2 * 19 / 67) for k1, k2 in sp.pairs), abs=1e-12)
+    top = max(float(np.max(sp.amplitudes[i])) for i in range(2))
+    worst = 0.0
+    for k1, k2 in ((1, 0), (0, 1), (2, 0), (0, 2), (3, 0), (1, -1), (1, 1)):
+        for i in range(2):
+            worst = max(worst, abs(sp.amplitude(k1, k2)[i] - abs(torus.amplitude(i, k1, k2))) / top)
+    assert worst < 1e-6  # measured 3e-9 of the largest line

@@ -29,8 +29,8 @@ largest Lyapunov exponent:
    points repeated: it is ``"quasi-periodic"`` with ``torus = "forced"``, one curve and the rotation
    number p/q exactly (:func:`forced_curve`) when the section repeats every q samples (also where
    a period test reaching q calls it qT), is not chaotic, and its points, ordered by the second
-   base's phase, form a closed curve -- that ordering the smoothest of all j/q (the section
-   confirms the rotation number), its high harmonics small (:data:`SMOOTH_CURVE`).  A section that
+   base's phase, form a smooth closed curve: their high harmonics small (:data:`SMOOTH_CURVE`; the
+   section confirms the rotation number).  A section that
    does not (several curves, chaos) takes the general test above, on one cycle of its distinct
    points where it repeats every c q samples.
 5. ``"aperiodic"``: none of these (a period longer than ``max_period_multiple``, a torus
@@ -210,6 +210,9 @@ def section_curves(samples, *, max_curves: int = MAX_CURVES) -> SectionCurves:
             worst = v
         if v <= ORDER_VIOLATIONS:
             rhos = np.array([f[1] for f in found])
+            # each curve's projection has its own orientation: align them with the first curve's
+            near = lambda a, b: abs((a - b + 0.5) % 1.0 - 0.5)  # noqa: E731
+            rhos = np.array([r if near(r, rhos[0]) <= near(1.0 - r, rhos[0]) else (1.0 - r) % 1.0 for r in rhos])
             # the curves are images of one another: one rotation number (averaged on the circle)
             rho = float(np.angle(np.mean(np.exp(2j * np.pi * rhos))) / (2 * np.pi)) % 1.0
             spread = float(np.max(np.abs((rhos - rho + 0.5) % 1.0 - 0.5)))
@@ -242,15 +245,16 @@ class ForcedCurve(ValueEquality):
     ``mismatch``: the largest distance between samples q apart (q: the rotation's denominator),
     against ``tolerance``; ``roughness``: the share of the variance of the last q samples, ordered by
     the second base's phase, in their harmonics above q/4 (NaN when the section does not repeat);
-    ``rotation_number``: the rotation j/q (oriented as the given one: j or q - j) whose ordering
-    makes the points smoothest (NaN when the section does not repeat).
+    ``smoothest``: the rotation j/q (oriented as the given one: j or q - j) whose ordering makes the
+    points smoothest, NaN when the section does not repeat (a curve with only low harmonics of the
+    second base's phase is smooth in several orderings, so this need not be the given rotation).
     """
 
     closed: bool
     mismatch: float
     tolerance: float
     roughness: float
-    rotation_number: float
+    smoothest: float
 
 
 def _roughness(Y: np.ndarray, j: int) -> float:
@@ -273,10 +277,10 @@ def forced_curve(samples, rotation, *, tolerance: float) -> ForcedCurve:
     and the distance within which samples count as equal.  The excitation repeats after q sections,
     so on that torus the section repeats every q samples, and its q distinct points, sample k placed
     at the second base's phase p k / q, form a smooth closed curve.  ``closed`` needs: K >= 2 q,
-    q >= MIN_CURVE_POINTS, every pair q samples apart within ``tolerance``, of the orderings by
-    every rotation j / q the smoothest the given one's (j = p or q - p: the section confirms the
-    rotation number), its roughness at most :data:`SMOOTH_CURVE`.  Returns a :class:`ForcedCurve`.
-    Raises ParameterError for a malformed section or rotation.
+    q >= MIN_CURVE_POINTS, every pair q samples apart within ``tolerance``, and the points so
+    ordered smooth: their roughness at most :data:`SMOOTH_CURVE` (the section confirms the rotation
+    number; points in no order, or ordered by a rotation they do not make, are rough).  Returns a
+    :class:`ForcedCurve`.  Raises ParameterError for a malformed section or rotation.
     """
     x = np.asarray(samples, dtype=float)
     if x.ndim != 2 or x.shape[0] < 2 or not np.all(np.isfinite(x)):
@@ -298,8 +302,8 @@ def forced_curve(samples, rotation, *, tolerance: float) -> ForcedCurve:
     rough = {j: _roughness(Y, j) for j in range(1, q // 2 + 1) if math.gcd(j, q) == 1}
     best = min(rough, key=rough.get)
     p_best = best if abs(best - p) < abs(q - best - p) else q - best
-    closed = best in (p, q - p) and rough[best] <= SMOOTH_CURVE
-    return ForcedCurve(closed, mismatch, tol, rough[min(p, q - p)], p_best / q)
+    own = rough[min(p, q - p)]
+    return ForcedCurve(own <= SMOOTH_CURVE, mismatch, tol, own, p_best / q)
 
 
 def lyapunov_estimate(log_growth, section_period: float, *, blocks: int = LYAPUNOV_BLOCKS) -> tuple[float, float]:
