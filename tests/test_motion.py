@@ -365,7 +365,7 @@ def test_hunting_reducer_torus_against_harmonic_balance(hunting):
     for rot, close in ((Fraction(19, 67), True), (Fraction(48, 67), False)):
         p, v = torus.state_at(np.zeros(len(k)), 2 * np.pi * np.asarray([float((rot * int(j)) % 1) for j in k]))
         error = np.max(np.abs(np.vstack([p, v]).T - r.section) / extent)
-        assert (error < 2e-5) == close  # measured 2.3e-6 of the section's extent (box 10 x 10; 1.1e-3 at 6 x 6)
+        assert (error < 2e-5) == close  # measured 3.4e-6 of the section's extent (0.85 for 48/67; box 10 x 10)
     # the spectrum at k1 + k2 19/67 (multiples of Lambda): the lines of the harmonic balance torus
     sp = r.spectrum
     assert sp.base_frequencies == (1.0, 19 / 67) and sp.order == (3, 3)
@@ -376,3 +376,15 @@ def test_hunting_reducer_torus_against_harmonic_balance(hunting):
         for i in range(2):
             worst = max(worst, abs(sp.amplitude(k1, k2)[i] - abs(torus.amplitude(i, k1, k2))) / top)
     assert worst < 1e-6  # measured 3e-9 of the largest line
+
+
+def test_hunting_reducer_with_a_period_test_reaching_67(hunting):
+    system, short = hunting
+    # the detection reaching 67 calls the section 67-periodic (the excitation's own repeat): the motion
+    # is still the forced torus, the same one
+    r = simulate(system, 0.3, transient=201, periods=134, samples_per_period=32, section_periods=128,
+                 max_period_multiple=70)
+    assert r.period_multiple == 67 and r.motion == "quasi-periodic" and r.torus == "forced"
+    assert r.rotation_number == 19 / 67 and r.lyapunov == pytest.approx(short.lyapunov, rel=1e-6)
+    assert "repeat every 67" in r.message
+    assert r.spectrum.amplitude(0, 1) == pytest.approx(short.spectrum.amplitude(0, 1), rel=1e-6)

@@ -6,8 +6,8 @@ from .coexistence import CoexistenceResult, SteadyMotion, coexisting_motions, gr
 from .fixed_step import FixedStepIntegrator, TangentRun, fixed_step_integrator
 from .integration import SimulationResult, default_record, flow_map, simulate, trajectory_map
 from .motion import (
-    CombinationSpectrum, Motion, MotionClassification, SectionCurves, classify_motion, combination_spectrum,
-    section_curves,
+    CombinationSpectrum, ForcedCurve, Motion, MotionClassification, SectionCurves, classify_motion,
+    combination_spectrum, forced_curve, section_curves, section_rotation,
 )
 from .lyapunov import LyapunovResult, cvodes_poincare_samples, exponent_from_growth, largest_lyapunov_exponent
 from .periodicity import PeriodDetection, detect_period_multiple
@@ -16,8 +16,8 @@ from .sweep import (
 )
 
 __all__ = [
-    "CombinationSpectrum", "Motion", "MotionClassification", "SectionCurves", "classify_motion",
-    "combination_spectrum", "section_curves", "section_label",
+    "CombinationSpectrum", "ForcedCurve", "Motion", "MotionClassification", "SectionCurves", "classify_motion",
+    "combination_spectrum", "forced_curve", "section_curves", "section_label", "section_rotation",
     "CoexistenceResult", "FixedStepIntegrator", "LyapunovResult", "PeriodDetection", "SimulationResult", "SteadyMotion",
     "SweepPoint", "SweepResult", "TangentRun", "classify_poincare", "coexisting_motions", "cvodes_poincare_samples",
     "default_record", "detect_period_multiple", "exponent_from_growth", "fixed_step_integrator", "flow_map",
