@@ -323,6 +323,8 @@ def test_classification_with_two_rational_bases():
     assert min(abs(two.rotation_number - (2 * r) % 1), abs(two.rotation_number - (1 - (2 * r) % 1))) < 1e-6
     # the repeated points, in noisy order where they coincide, spoil the general test
     assert classify_motion(Z, lyapunov=-0.1, atol=1e-8).motion == "aperiodic"
+    with pytest.raises(ParameterError, match="rotation"):
+        classify_motion(X, rotation="a half")
     # noise: no repeat, no curve
     assert classify_motion(rng.normal(size=(400, 3)), rotation=r, lyapunov=-0.1).motion == "aperiodic"
 

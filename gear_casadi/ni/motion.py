@@ -345,7 +345,8 @@ class MotionClassification(ValueEquality):
     standard error and the threshold above which it is called chaotic (NaN when not computed);
     ``torus``: for a quasi-periodic motion ``"autonomous"`` (exponent within the threshold of 0:
     a second frequency of the motion's own) or ``"forced"`` (clearly negative: both frequencies
-    imposed), ``""`` otherwise; ``reason``: one line saying why.
+    imposed; always on the torus forced by two bases, :func:`forced_curve`), ``""`` otherwise;
+    ``reason``: one line saying why.
     """
 
     motion: str
@@ -419,7 +420,10 @@ def classify_motion(
                                     order_violations=c.violations, lyapunov=lam, lyapunov_error=err,
                                     lyapunov_threshold=thr, torus=torus, reason=reason)
 
-    r = None if rotation is None else Fraction(rotation) % 1
+    try:
+        r = None if rotation is None else Fraction(rotation) % 1
+    except (TypeError, ValueError):
+        raise ParameterError(f"rotation must be a fraction p/q or None, got {rotation!r}") from None
     q = r.denominator if r else 0
     # a section that repeats only with the excitation (every c q samples) is a torus of the two bases
     torus_period = q > 1 and (det.status != PeriodStatus.PERIODIC or det.period_multiple % q == 0)
