@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ...errors import ConvergenceError, ParameterError
+from ...native import compile_functions, compiled_or_vm
 from .harmonics import HarmonicSet, HypertimeGrid
 
 __all__ = ["QuasiPeriodicBalance", "Torus"]
@@ -82,7 +83,7 @@ class QuasiPeriodicBalance:
     """
 
     def __init__(self, acceleration: ca.Function, n_dof: int, harmonic_set: HarmonicSet,
-                 grid: HypertimeGrid | None = None):
+                 grid: HypertimeGrid | None = None, *, compiled="auto"):
         if not isinstance(acceleration, ca.Function) or acceleration.n_in() != 5:
             raise ParameterError("acceleration: expected a casadi.Function (p, v, theta1, theta2, params) -> a")
         self.acceleration = acceleration
@@ -114,11 +115,18 @@ class QuasiPeriodicBalance:
         par_ = ca.SX.sym("params", self.n_params)
         dpar_ = ca.SX.sym("dparams", self.n_params)
         a_ = acceleration(p_, v_, t1_, t2_, par_)
-        point = ca.Function("qp_point", [p_, v_, t1_, t2_, par_], [a_, ca.jacobian(a_, p_), ca.jacobian(a_, v_)])
-        self._value = ca.Function("qp_value", [p_, v_, t1_, t2_, par_], [a_]).map(Q)
-        self._point = point.map(Q)
-        self._directional = ca.Function("qp_dparams", [p_, v_, t1_, t2_, par_, dpar_],
-                                        [ca.jtimes(a_, par_, dpar_)]).map(Q)
+        ins = [p_, v_, t1_, t2_, par_]
+        fns = {
+            "value": ca.Function("qp_value", ins, [a_]).map(Q),
+            "point": ca.Function("qp_point", ins, [a_, ca.jacobian(a_, p_), ca.jacobian(a_, v_)]).map(Q),
+            "directional": ca.Function("qp_dparams", ins + [dpar_], [ca.jtimes(a_, par_, dpar_)]).map(Q),
+            "full": ca.Function("qp_full", ins + [dpar_], [a_, ca.jacobian(a_, p_), ca.jacobian(a_, v_),
+                                                          ca.jtimes(a_, par_, dpar_)]).map(Q),
+        }
+        fns = compiled_or_vm(compiled, lambda: compile_functions(fns, stem="torus_balance")[0], lambda: fns,
+                             what="the torus balance")
+        self._value, self._point = fns["value"], fns["point"]
+        self._directional, self._full = fns["directional"], fns["full"]
         self._Q = Q
 
     # -- the AFT ------------------------------------------------------------------------------
@@ -171,7 +179,7 @@ class QuasiPeriodicBalance:
         V = Cm @ Dw.T                               # velocity series
         t1, t2 = self._phases
         P_s, V_s = self.synthesize(Cm), self.synthesize(V)
-        pars = np.repeat(par[:, None], Q, axis=1)
+        pars = par[:, None]
         if not jacobian:
             F = np.asarray(self._value(P_s, V_s, t1[None, :], t2[None, :], pars))
             return (V @ Dw.T - self.analyze(F)).ravel(), None
@@ -181,13 +189,38 @@ class QuasiPeriodicBalance:
         # [i, j, q] = d a_i / d p_j at sample q (CasADi stacks the mapped (n, n) blocks side by side)
         Jp = np.asarray(Jp).reshape(n, Q, n).transpose(0, 2, 1)
         Jv = np.asarray(Jv).reshape(n, Q, n).transpose(0, 2, 1)
+        return R.ravel(), self._assemble(Jp, Jv, Dw)
+
+    def evaluate_all(self, coefficients, base_frequencies, params, direction):
+        """(R, dR/dC, dR/dw1, dR/dw2, dR/dparams . direction), flat, from one call of the pointwise function."""
+        n, S, Q = self.n_dof, self.harmonic_set.size, self._Q
+        Cm = self._flat(coefficients).reshape(n, S)
+        w = np.asarray(base_frequencies, float)
+        par, dpar = self._params(params), self._params(direction)
+        Dw = self.derivative(w)
+        V = Cm @ Dw.T
+        t1, t2 = self._phases
+        F, Jp, Jv, dA = self._full(self.synthesize(Cm), self.synthesize(V), t1[None, :], t2[None, :],
+                                   par[:, None], dpar[:, None])
+        R = (V @ Dw.T) - self.analyze(np.asarray(F))
+        Jp = np.asarray(Jp).reshape(n, Q, n).transpose(0, 2, 1)
+        Jv = np.asarray(Jv).reshape(n, Q, n).transpose(0, 2, 1)
+        J = self._assemble(Jp, Jv, Dw)
+        dw = []
+        for Di in (self._D1, self._D2):
+            force = np.einsum("ijq,jq->iq", Jv, self.synthesize(Cm @ Di.T))
+            dw.append((Cm @ (Dw @ Di + Di @ Dw).T - self.analyze(force)).ravel())
+        return R.ravel(), J, dw[0], dw[1], (-self.analyze(np.asarray(dA))).ravel()
+
+    def _assemble(self, Jp: np.ndarray, Jv: np.ndarray, Dw: np.ndarray) -> np.ndarray:
+        """dR/dC from the pointwise partials [i, j, q] on the grid."""
+        n, S, Q = self.n_dof, self.harmonic_set.size, self._Q
         hat = np.fft.fft2(np.concatenate([Jp, Jv]).reshape(2 * n * n, self.grid.n1, self.grid.n2))
         hat = hat.reshape(2, n, n, Q) / Q
         Mp, Mv = self._convolution(hat[0]), self._convolution(hat[1])  # (n, n, S, S)
         blocks = -(Mp + Mv @ Dw)
         blocks[np.arange(n), np.arange(n)] += Dw @ Dw
-        J = blocks.transpose(0, 2, 1, 3).reshape(n * S, n * S)
-        return R.ravel(), J
+        return blocks.transpose(0, 2, 1, 3).reshape(n * S, n * S)
 
     def frequency_derivative(self, coefficients, base_frequencies, params, which: int) -> np.ndarray:
         """dR/dw_which (n_dof * size,) at the coefficients (n_dof, size)."""
@@ -198,7 +231,7 @@ class QuasiPeriodicBalance:
         t1, t2 = self._phases
         par = self._params(params)
         _, _, Jv = self._point(self.synthesize(Cm), self.synthesize(Cm @ Dw.T), t1[None, :], t2[None, :],
-                               np.repeat(par[:, None], Q, axis=1))
+                               par[:, None])
         Jv = np.asarray(Jv).reshape(n, Q, n)
         dV = self.synthesize(Cm @ Di.T)                            # (n, Q): the velocity's change
         force = np.einsum("iqj,jq->iq", Jv, dV)
@@ -206,14 +239,14 @@ class QuasiPeriodicBalance:
 
     def parameter_derivative(self, coefficients, base_frequencies, params, direction) -> np.ndarray:
         """dR/dparams . direction (n_dof * size,) at the coefficients (n_dof, size)."""
-        n, Q = self.n_dof, self._Q
+        n = self.n_dof
         Cm = self._flat(coefficients).reshape(n, -1)
         w = np.asarray(base_frequencies, float)
         Dw = self.derivative(w)
         t1, t2 = self._phases
         par, dpar = self._params(params), self._params(direction)
         da = self._directional(self.synthesize(Cm), self.synthesize(Cm @ Dw.T), t1[None, :], t2[None, :],
-                               np.repeat(par[:, None], Q, axis=1), np.repeat(dpar[:, None], Q, axis=1))
+                               par[:, None], dpar[:, None])
         return (-self.analyze(np.asarray(da))).ravel()
 
     def evaluate(self, coefficients, base_frequencies, params=()) -> tuple[np.ndarray, np.ndarray]:

@@ -152,21 +152,17 @@ class TorusProblem:
         C = self.coefficients(y)
         w = self.base_frequencies(y)
         par = self.params(y)
-        R, JC = self.balance.evaluate(C, w, par)
-        cols = [JC]
         # d/dlambda: the base frequencies that scale with Lambda, and the parameter itself
         dpar = np.zeros(par.size)
+        dpar[0 if self.index is None else 1 + self.index] = 1.0
+        R, JC, dw1, dw2, dl = self.balance.evaluate_all(C, w, par, dpar)
+        cols = [JC]
         if self.index is None:
-            dpar[0] = 1.0
-            dl = self.multiples[0] * self.balance.frequency_derivative(C, w, par, 0)
+            dl = dl + self.multiples[0] * dw1
             if not self.free:
-                dl = dl + self.multiples[1] * self.balance.frequency_derivative(C, w, par, 1)
-        else:
-            dpar[1 + self.index] = 1.0
-            dl = np.zeros_like(R)
-        dl = dl + self.balance.parameter_derivative(C, w, par, dpar)
+                dl = dl + self.multiples[1] * dw2
         if self.free:
-            cols.append(self.balance.frequency_derivative(C, w, par, 1)[:, None])
+            cols.append(dw2[:, None])
         cols.append(dl[:, None])
         J = np.hstack(cols)
         if self.free:
