@@ -30,7 +30,7 @@ from .stability import stability_crossings, torus_stability
 
 __all__ = ["DEFAULT_FORCED_SET", "TorusStabilityOptions", "solve_torus", "tori_from_neimark_sacker", "torus_branch"]
 
-DEFAULT_FORCED_SET = HarmonicSet.box(8, 8)
+DEFAULT_FORCED_SET = HarmonicSet.box(10, 10)
 
 
 @dataclass(frozen=True)

@@ -31,13 +31,13 @@ class TorusContinuationOptions:
         predictor that jumped onto the branch behind it is not accepted).
     """
 
-    step: float = 0.02
+    step: float = 0.05
     min_step: float = 1e-5
-    max_step: float = 0.1
-    max_points: int = 400
+    max_step: float = 0.3
+    max_points: int = 1000
     tol: float = 1e-9
     max_iter: int = 8
-    max_turn: float = 0.5
+    max_turn: float = 1.0
 
     def __post_init__(self):
         for name in ("step", "min_step", "max_step", "tol"):
@@ -64,6 +64,7 @@ class TracedTori:
     folds: tuple[tuple[int, float], ...]  # (index of the point before, interpolated lambda)
     end: BranchEnd
     message: str
+    rejected: dict | None = None  # steps retried: {"corrector": failed corrections, "turn": too sharp a turn}
 
 
 def _newton(problem: TorusProblem, y, extra, tol, max_iter, phase_reference):
@@ -137,6 +138,7 @@ def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
     folds: list[tuple[int, float]] = []
     end, message = BranchEnd.MAX_POINTS, f"{opts.max_points} points"
     h = opts.step
+    rejected = {"corrector": 0, "turn": 0}
     scale0 = max(1.0, float(np.max(np.abs(y[:problem.n_coefficients]))))
     try:
         if tangent is None:
@@ -148,6 +150,7 @@ def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
             yp = y + h * t
             y_new, norm, it, ok = _newton(problem, yp, (t, float(t @ yp)), opts.tol, opts.max_iter, ref)
             if not ok:
+                rejected["corrector"] += 1
                 h *= 0.5
                 if h < opts.min_step:
                     end, message = BranchEnd.MIN_STEP, (f"the corrector failed at {problem.parameter} = {y[-1]:.6g} "
@@ -156,6 +159,7 @@ def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
                 continue
             t_new = _tangent(problem, y_new, t, y_new[:problem.n_coefficients])
             if float(t_new @ t) < np.cos(opts.max_turn) and h > opts.min_step:
+                rejected["turn"] += 1
                 h = max(0.5 * h, opts.min_step)
                 continue
             lam_old, lam_new = float(y[-1]), float(y_new[-1])
@@ -198,4 +202,4 @@ def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
     finally:
         meter.close()
     return TracedTori(np.array(points), np.array(norms), np.array(iters, dtype=int), np.array(arc), tuple(folds),
-                      end, message)
+                      end, message, dict(rejected))
