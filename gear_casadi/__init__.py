@@ -16,7 +16,8 @@ names (``gear_casadi.ni``, ``gear_casadi.stability``, ``gear_casadi.periodic``, 
   :class:`HarmonicSet`, :class:`TorusContinuationOptions`, :class:`TorusStabilityOptions`.
 * Stability: :func:`floquet_multipliers`, :func:`shoot`.
 * Studies and charts: :func:`run_study`, :func:`stability_chart`; C code: :func:`generate_code`.
-* Results on disk: :func:`save_branches`, :func:`load_branches`, :func:`load_branch`.
+* Results on disk: :func:`save_branches`, :func:`load_branches`, :func:`load_branch`,
+  :func:`load_torus_branch`.
 
 The names are imported on first use, so ``import gear_casadi`` is quick and loads CasADi only
 when a name that needs it is asked for.  Importing changes no environment variable: the solvers'
@@ -68,6 +69,7 @@ _EXPORTS = {
     "Torus": "periodic.quasi.balance", "TorusBranch": "periodic.quasi.branch",
     # results on disk
     "save_branches": "results.store", "load_branch": "results.store", "load_branches": "results.store",
+    "load_torus_branch": "results.torus_store",
     # studies, charts, code
     "run_study": "studies.study", "load_study": "studies.study", "StudyResult": "studies.study",
     "stability_chart": "charts.chart", "load_chart": "charts.store", "SpecialPointCurve": "periodic.codim2.curve",

@@ -2,13 +2,13 @@
 
 :class:`BranchWriter` writes branches one at a time, atomically, with a manifest of their
 digests; :func:`save_branches` writes a list; :func:`load_branch` reads one back from its CSV
-and record, :func:`load_branches` a whole directory.
+and record, :func:`load_branches` a whole directory.  Periodic branches (:class:`Branch`,
+record ``"kind": "periodic"``) and quasi-periodic ones (:class:`TorusBranch`, ``"kind":
+"quasi-periodic"``, columns and record in :mod:`.torus_store`) share a manifest.
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
@@ -18,8 +18,11 @@ import numpy as np
 from ..errors import ParameterError
 from ..interrupt import deferred
 from ..periodic.branch import Branch, BranchEnd, SpecialPoint
-from ..storage import (DamagedFileError, atomic_write_bytes, atomic_write_json, digest_of, jsonable, read_manifest,
+from ..periodic.quasi.branch import TorusBranch
+from ..storage import (DamagedFileError, atomic_write_bytes, atomic_write_json, jsonable, read_manifest,
                        remove_leftovers, versions)
+from .branch_csv import columns_csv_bytes, read_checked_csv
+from .torus_store import is_torus_record, load_torus_branch, torus_csv_bytes, torus_record
 
 __all__ = ["BRANCHES_FORMAT", "BranchWriter", "load_branch", "load_branches", "save_branches"]
 
@@ -86,19 +89,13 @@ def _columns(branch: Branch):
 
 def _csv_bytes(branch: Branch) -> bytes:
     """The CSV file of one branch (header, then one row per point; floats exactly as repr)."""
-    cols = _columns(branch)
-    buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(list(cols))
-    for row in zip(*cols.values()):
-        w.writerow(["" if x is None else repr(float(x)) for x in row])
-    return buf.getvalue().encode("utf-8")
+    return columns_csv_bytes(_columns(branch))
 
 
 def _branch_record(br: Branch, name: str) -> dict[str, Any]:
     """The JSON record of one branch in ``<stem>.json`` (without the file's size and checksum)."""
     return {
-        "file": name, "period_multiple": br.period_multiple, "harmonics": br.harmonics,
+        "file": name, "kind": "periodic", "period_multiple": br.period_multiple, "harmonics": br.harmonics,
         "samples": br.samples, "excitation_period": br.excitation_period, "parameter": br.parameter,
         "success": br.success, "end": str(br.end), "message": br.message, "origin": br.origin,
         "stability_method": br.stability_method, "coordinate_names": list(br.coordinate_names),
@@ -163,18 +160,23 @@ class BranchWriter:
         meta.update({k: v for k, v in self.metadata.items() if k not in ("format", "complete", "branches")})
         return atomic_write_json(self.manifest, jsonable(meta))
 
-    def add(self, branch: Branch, extra: Mapping[str, Any] | None = None) -> Path:
-        """Write one branch (``extra`` entries go into its record, e.g. ``dynamic_factor``).
+    def add(self, branch: Branch | TorusBranch, extra: Mapping[str, Any] | None = None) -> Path:
+        """Write one branch, periodic or quasi-periodic (``extra`` entries go into its record).
+
+        ``extra["dynamic_factor"]`` (``{mesh: value per point}``) of a TorusBranch also becomes
+        its ``dynamic_factor_<mesh>`` CSV columns.
 
         Returns the CSV path.  Raises OSError when the directory cannot be written.
         """
-        data = _csv_bytes(branch)
+        torus = isinstance(branch, TorusBranch)
+        data = (torus_csv_bytes(branch, (extra or {}).get("dynamic_factor")) if torus else _csv_bytes(branch))
         # a Ctrl-C between the file and the manifest that lists it would orphan the file
         with deferred():
             self._start()
             path = self.directory / f"{self.stem}_{len(self.records)}.csv"
             digest = atomic_write_bytes(path, data)
-            rec = {**_branch_record(branch, path.name), **digest, "points": len(branch)}
+            record = torus_record(branch, path.name) if torus else _branch_record(branch, path.name)
+            rec = {**record, **digest, "points": len(branch)}
             if extra:
                 rec.update(extra)
             self.records.append(rec)
@@ -215,8 +217,12 @@ def save_branches(branches: Iterable[Branch], directory: str | Path, *, metadata
     return [*writer.paths, writer.manifest]
 
 
-def load_branch(csv_path: str | Path, record: dict) -> Branch:
+def load_branch(csv_path: str | Path, record: dict) -> Branch | TorusBranch:
     """Read one branch back from its CSV and its JSON record (see :func:`save_branches`).
+
+    A record of ``kind`` "quasi-periodic" is read by
+    :func:`~gear_casadi.results.torus_store.load_torus_branch` (a TorusBranch); every other
+    (``kind`` "periodic", or none in older files) gives a Branch.
 
     Files written before ``end`` was recorded get it from their message; before an unknown
     stability was written as empty ``stable`` cells, a branch traced with ``stability_method``
@@ -229,6 +235,8 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
     what differs) when any of that fails or the file is missing; KeyError or TypeError for a
     record that lacks its fields.
     """
+    if is_torus_record(record):
+        return load_torus_branch(csv_path, record)
     header, data = _read_checked_csv(csv_path, record)
     col = {h: data[:, i] for i, h in enumerate(header)}
     names = tuple(record["coordinate_names"])
@@ -265,12 +273,12 @@ def load_branch(csv_path: str | Path, record: dict) -> Branch:
 
 
 def load_branches(directory: str | Path, *, stem: str = "branch", expected: Mapping[str, Any] | None = None,
-                  complete: bool = True) -> list[Branch]:
+                  complete: bool = True) -> list[Branch | TorusBranch]:
     """Every branch :func:`save_branches` (or a :class:`BranchWriter`) wrote to ``directory``.
 
     Reads ``<stem>.json`` (checked against ``expected``, the ``{"bytes", "sha256"}`` another
     manifest recorded for it, when given; see :func:`gear_casadi.storage.read_manifest`), then
-    every CSV it lists with :func:`load_branch`.  With ``complete`` (default) a manifest whose
+    every CSV it lists with :func:`load_branch` (a TorusBranch for a quasi-periodic record).  With ``complete`` (default) a manifest whose
     writer did not finish is refused.  Returns the branches in the order written.  Raises
     DamagedFileError naming the file and what is wrong.
     """
@@ -322,48 +330,12 @@ def _special_point_from_record(p: Mapping[str, Any]) -> SpecialPoint:
 
 
 def _read_checked_csv(csv_path: str | Path, record: Mapping[str, Any]) -> tuple[list[str], np.ndarray]:
-    """The header and the (rows, columns) numbers of a branch CSV, checked against its record.
+    """The header and the (rows, columns) numbers of a periodic branch CSV, checked against its record.
 
     See :func:`load_branch` for the checks; raises DamagedFileError naming the file.
     """
-    path = Path(csv_path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DamagedFileError(path, "missing (listed in the manifest)") from None
-    if "bytes" in record and len(raw) != record["bytes"]:
-        raise DamagedFileError(path, f"has {len(raw)} bytes, the manifest says {record['bytes']}")
-    if "sha256" in record and digest_of(raw)["sha256"] != record["sha256"]:
-        raise DamagedFileError(path, "its SHA-256 differs from the manifest's (the file was altered)")
-    try:
-        rows = list(csv.reader(io.StringIO(raw.decode("utf-8"), newline="")))
-    except (UnicodeDecodeError, csv.Error) as exc:
-        raise DamagedFileError(path, f"not a CSV text file ({type(exc).__name__})") from None
-    if not rows:
-        raise DamagedFileError(path, "empty; expected a header and one row per branch point")
-    header = rows[0]
     names = list(record["coordinate_names"])
     needed = ["parameter", "mesh_frequency", "stable", "residual_norm", "arclength"]
     needed += [f"c_{nm}_{part}" for nm in names for part in
                ["0", *(f"{ab}{r}" for r in range(1, int(record["harmonics"]) + 1) for ab in "ab")]]
-    missing = [h for h in needed if h not in header]
-    if missing:
-        raise DamagedFileError(path, f"lacks the column(s) {', '.join(missing[:4])}"
-                                     f"{' ...' if len(missing) > 4 else ''}")
-    points = record.get("points", len(record["mesh_frequency"]) if "mesh_frequency" in record else None)
-    if points is not None and len(rows) - 1 != points:
-        raise DamagedFileError(path, f"has {len(rows) - 1} rows, the manifest says {points} branch points")
-    data = np.empty((len(rows) - 1, len(header)))
-    for i, r in enumerate(rows[1:]):
-        if len(r) != len(header):
-            raise DamagedFileError(path, f"row {i + 2} has {len(r)} fields, expected {len(header)}")
-        try:
-            data[i] = [float(x) if x != "" else np.nan for x in r]
-        except ValueError:
-            raise DamagedFileError(path, f"row {i + 2} holds a field that is not a number") from None
-    if "mesh_frequency" in record:
-        stored = np.array([np.nan if x is None else x for x in record["mesh_frequency"]], dtype=float)
-        lam = data[:, header.index("mesh_frequency")]
-        if stored.shape != lam.shape or not np.allclose(lam, stored, rtol=1e-12, atol=0.0, equal_nan=True):
-            raise DamagedFileError(path, "its mesh frequencies differ from the manifest's")
-    return header, data
+    return read_checked_csv(csv_path, record, needed)

@@ -124,6 +124,67 @@ class TorusBranch(ValueEquality):
     def stability_changes(self) -> tuple[TorusSpecialPoint, ...]:
         return self.special("stability-change")
 
+    def dynamic_factors(self, model, system=None, *, grid: int | None = None) -> dict[str, np.ndarray] | None:
+        """The dynamic factor of every loaded mesh at every branch point: largest mesh force over the torus / static.
+
+        Takes the model the branch was traced on (its force scales and static mesh forces), its
+        MechanicalSystem (default ``model.system()``) and the phases per base frequency the torus is
+        sampled at (default ``max(64, 8 H)`` for the set's largest order H in that direction: the
+        largest force over a torus is its largest over time, the motion filling the torus).  The
+        element forces come from ``system.torus_element_force`` for a train of two base frequencies,
+        from ``system.element_force`` at the time of the orbit's phase for a torus born at a
+        Neimark-Sacker point of a periodic train.
+
+        Returns ``{mesh name: (P,) array}`` (couplings and unloaded meshes left out), or None for a
+        model without units or a system without element forces (``torus_element_force`` None).
+        Raises ParameterError when ``grid`` is not an integer >= 4, when the system's coordinates are
+        not the branch's, or for a branch continued in a model parameter (the forces' scales follow it).
+        """
+        import casadi as ca
+
+        scale = getattr(model, "element_force_scale", None)
+        static = getattr(model, "static_element_force", None)
+        kinds = getattr(model, "element_kinds", None)
+        if scale is None or static is None or kinds is None:
+            return None
+        system = model.system() if system is None else system
+        if tuple(system.coordinate_names) != tuple(self.coordinate_names):
+            raise ParameterError(f"system: expected the coordinates of the branch "
+                                 f"({', '.join(self.coordinate_names)}), got {', '.join(system.coordinate_names)}")
+        if self.parameter != "mesh_frequency":
+            raise ParameterError(f"dynamic_factors: the branch is continued in {self.parameter!r}; expected one in "
+                                 "the mesh frequency (the force scales follow a model parameter)")
+        if grid is not None and (isinstance(grid, bool) or not isinstance(grid, (int, np.integer)) or grid < 4):
+            raise ParameterError(f"grid: expected an integer >= 4, got {grid!r}")
+        h1, h2 = self.harmonic_set.max_orders
+        n1, n2 = (int(grid), int(grid)) if grid is not None else (max(64, 8 * h1), max(64, 8 * h2))
+        t1, t2 = np.meshgrid(2 * np.pi * np.arange(n1) / n1, 2 * np.pi * np.arange(n2) / n2, indexing="ij")
+        t1, t2 = t1.ravel(), t2.ravel()
+        Q = t1.size
+        if self.free_frequency:
+            if system.element_force is None:
+                return None
+            force = system.element_force.map(Q)
+            r = float(system.base_frequencies[0])  # the orbit's phase theta1 = r Lambda t / eta
+        else:
+            if getattr(system, "torus_element_force", None) is None:
+                return None
+            force = system.torus_element_force.map(Q)
+        out: dict[str, np.ndarray] = {}
+        for k in range(len(self)):
+            p, v = self.torus(k).state_at(t1, t2)
+            lam = float(self.mesh_frequency[k])
+            if self.free_frequency:
+                f = force(p, v, (self.period_multiple * t1 / (r * lam))[None, :], lam, system.theta)
+            else:
+                f = force(p, v, ca.DM(np.vstack([t1, t2])), lam, system.theta)
+            f = np.asarray(f).T * np.asarray(scale, dtype=float)[None, :]
+            for j, name in enumerate(system.element_names):
+                if kinds[j] != "mesh" or static[j] == 0:
+                    continue
+                out.setdefault(name, np.full(len(self), np.nan))[k] = float(np.max(np.abs(f[:, j])) / abs(static[j]))
+        return out
+
     def summary(self) -> dict[str, Any]:
         """JSON-ready columns (the `hbm --json` record of a quasi-periodic branch)."""
         names = self.coordinate_names
