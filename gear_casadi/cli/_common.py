@@ -381,14 +381,60 @@ def add_series_arguments(parser: argparse.ArgumentParser, *, set_help: str, eta_
 
 
 def add_continuation_arguments(parser: argparse.ArgumentParser, *, max_points: int, max_points_help: str,
-                               stability_help: str) -> None:
-    """``--step``, ``--max-step``, ``--max-points`` and ``--stability`` (hbm and study)."""
+                               stability_help: str, stability_choices: tuple[str, ...] = ("product", "cvodes", "none"),
+                               stability_default: str | None = "product") -> None:
+    """``--step``, ``--max-step``, ``--max-points`` and ``--stability`` (hbm and study).
+
+    ``stability_choices`` and ``stability_default``: hbm adds ``lyapunov`` (quasi-periodic
+    branches) and leaves the default to the kind of model (None).
+    """
     parser.add_argument("--step", type=positive_float, default=0.02, help="initial arclength step (default 0.02)")
     parser.add_argument("--max-step", type=positive_float, default=0.15,
                         help="largest arclength step (default 0.15)")
     parser.add_argument("--max-points", type=positive_int, default=max_points, help=max_points_help)
-    parser.add_argument("--stability", choices=("product", "cvodes", "none"), default="product",
+    parser.add_argument("--stability", choices=stability_choices, default=stability_default,
                         help=stability_help)
+
+
+#: the spellings ``--harmonic-set`` takes
+HARMONIC_SET_SPELLINGS = "box:H1xH2 (e.g. box:10x10), box:H (H x H) or diamond:H (e.g. diamond:8)"
+
+
+def harmonic_set(text: str):
+    """``--harmonic-set``: ``box:H1xH2``, ``box:H`` or ``diamond:H`` -> a HarmonicSet (orders >= 1).
+
+    Raises argparse.ArgumentTypeError naming the spellings for anything else.
+    """
+    from ..periodic.quasi.harmonics import HarmonicSet
+
+    kind, sep, orders = text.strip().lower().partition(":")
+    parts = orders.split("x")
+    try:
+        values = [int(p) for p in parts]
+    except ValueError:
+        values = []
+    ok = sep and all(v >= 1 for v in values) and (
+        (kind == "box" and len(values) in (1, 2)) or (kind == "diamond" and len(values) == 1))
+    if not ok:
+        raise argparse.ArgumentTypeError(f"expected {HARMONIC_SET_SPELLINGS}, got {text!r}")
+    if kind == "box":
+        return HarmonicSet.box(values[0], values[-1])
+    return HarmonicSet.diamond(values[0])
+
+
+def harmonic_set_label(hset) -> str:
+    """The ``--harmonic-set`` spelling of a HarmonicSet, e.g. ``box:10x10`` or ``diamond:8``."""
+    h1, h2 = hset.orders
+    return f"box:{h1}x{h2}" if hset.kind == "box" else f"{hset.kind}:{h1}"
+
+
+def torus_continuation_options(args):
+    """The TorusContinuationOptions of ``--step``, ``--max-step`` and ``--max-points`` (the step at most the largest)."""
+    from ..periodic.quasi.continuation import TorusContinuationOptions
+
+    step = min(args.step, args.max_step)
+    return TorusContinuationOptions(step=step, min_step=min(1e-5, step), max_step=args.max_step,
+                                    max_points=max(args.max_points, 2))
 
 
 def continuation_options(args):

@@ -1,4 +1,9 @@
-"""``gear-casadi hbm MODEL``: harmonic-balance frequency response with stability."""
+"""``gear-casadi hbm MODEL``: harmonic-balance frequency response with stability.
+
+A periodic model gets its branches of nT orbits (Floquet stability); a quasi-periodic one
+(meshes on incommensurate base frequencies) its branch of tori (:mod:`.tori`).  With
+``--switch`` the tori born at the Neimark-Sacker points of the periodic branches are followed too.
+"""
 
 from __future__ import annotations
 
@@ -8,10 +13,10 @@ from dataclasses import replace
 
 import numpy as np
 
-from ._common import (STATE_HELP, STATE_METAVAR, add_continuation_arguments, add_model_argument,
-                      branch_dynamic_factors, check_outputs, check_state, continuation_options, float_list,
-                      positive_float, positive_int, print_json, read_model, save_coordinate_panels,
-                      stability_options)
+from ._common import (HARMONIC_SET_SPELLINGS, STATE_HELP, STATE_METAVAR, add_continuation_arguments,
+                      add_model_argument, branch_dynamic_factors, check_outputs, check_state, continuation_options,
+                      float_list, harmonic_set, harmonic_set_label, positive_float, positive_int, print_json,
+                      read_model, save_coordinate_panels, stability_options)
 
 
 def harmonics_count(text: str):
@@ -66,11 +71,20 @@ def register(sub) -> None:
                         "given with --period-multiple ETA > 1, the ETA-T orbit is sought at --from directly "
                         "(e.g. a rattle 2T seeded by integration) instead of through the 1T period-doublings")
     p.add_argument("--switch", action="store_true",
-                   help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...)")
+                   help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...), and the branch "
+                        "of tori born at every Neimark-Sacker point within [--from, --to] (a torus that fails to "
+                        "start is a warning, and the exit status is 1)")
+    p.add_argument("--harmonic-set", type=harmonic_set, default=None, metavar="SET",
+                   help=f"the 2-D harmonic set of quasi-periodic branches: {HARMONIC_SET_SPELLINGS} (default: "
+                        "box:8x8 for a model with incommensurate meshes; for the tori of --switch a box of the "
+                        "orbit's harmonics, at most 6 eta, by 4)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
                    help="deepest period multiple followed with --switch (default 4)")
     add_continuation_arguments(p, max_points=20000, max_points_help="points per branch at most",
-                               stability_help="Floquet method at every point (default: product over smooth segments)")
+                               stability_help="Floquet method at every point of a periodic branch (default: product "
+                                              "over smooth segments); lyapunov (the default for tori): the Lyapunov "
+                                              "exponents of every torus; none: no stability",
+                               stability_choices=("product", "cvodes", "lyapunov", "none"), stability_default=None)
     p.add_argument("--vm", dest="compiled", action="store_const", const=False, default="auto",
                    help="evaluate the equations in CasADi's virtual machine (default: as generated C, gcc, cached, "
                         "where a compiler exists)")
@@ -103,6 +117,27 @@ def run(args) -> int:
     check_outputs(out=args.out, plot=args.plot)
     model = read_model(args)
     system = model.system()
+    if system.is_quasi_periodic:
+        from .tori import run_quasi_periodic
+
+        progress = TextProgress() if args.progress else None
+        try:
+            return run_quasi_periodic(model, system, args, traced=_traced_call, progress=progress)
+        finally:
+            if progress is not None:
+                progress.close()
+    from ..errors import ParameterError
+
+    if args.stability == "lyapunov":
+        raise ParameterError(f"--stability lyapunov: the Lyapunov exponents of tori; {model.name} is periodic (one "
+                             "base frequency): expected product, cvodes or none (the tori of --switch get theirs "
+                             "unless --stability none)")
+    if args.harmonic_set is not None and not args.switch:
+        raise ParameterError(f"--harmonic-set: chooses the harmonic set of quasi-periodic branches; {model.name} is "
+                             "periodic (one base frequency): give --switch to follow the tori born at its "
+                             "Neimark-Sacker points, or leave --harmonic-set out")
+    torus_stability = args.stability  # "none" turns off the tori's exponents too
+    args.stability = args.stability or "product"
     notes = []
     if args.harmonics != "auto":
         # the 1T series from the static configuration, or the eta-T series through --start-state
@@ -120,6 +155,7 @@ def run(args) -> int:
                         "max_period_multiple": args.max_period_multiple, "step": step,
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
+                        **({"harmonic_set": harmonic_set_label(args.harmonic_set)} if args.harmonic_set else {}),
                         "start_on": "ni" if args.start_on is None else args.start_on,
                         **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})},
             **({"notes": notes} if notes else {})}
@@ -152,6 +188,35 @@ def run(args) -> int:
 
     factors = [factor_of(b) for b in fr.branches]
     stopped = sigint or _interrupted_branch(fr)
+    tori, switches, torus_factors = [], None, []
+    if args.switch and not stopped:
+        from .tori import torus_switches
+
+        def on_torus(torus) -> None:
+            factor = torus.dynamic_factors(model, system)
+            factor = None if factor is None else {k: v.tolist() for k, v in factor.items()}
+            torus_factors.append(factor)
+            if writer is not None:
+                print(f"wrote {writer.add(torus, {'dynamic_factor': factor})}", file=sys.stderr)
+
+        progress = TextProgress() if args.progress else None
+        saved = args.stability
+        try:
+            args.stability = "none" if torus_stability == "none" else "lyapunov"
+            (tori, switches), sigint = _traced_call(torus_switches, system, fr.branches, args, progress=progress,
+                                                    on_torus=on_torus)
+        finally:
+            args.stability = saved
+            if progress is not None:
+                progress.close()
+        stopped = sigint or any(str(t.end) == "interrupted" for t in tori)
+        failed = [f"no torus started at the Neimark-Sacker point of branch {s['parent_branch']} at Lambda = "
+                  f"{s['mesh_frequency']:.6f} ({s['error']})" for s in switches if not s["started"]]
+        failed += [f"the torus from the Neimark-Sacker point at Lambda = {s['mesh_frequency']:.6f} (branch "
+                   f"{len(fr.branches) + s['branch']}) ended short ({tori[s['branch']].end}): "
+                   f"{tori[s['branch']].message}" for s in switches if s["started"] and not s["success"]]
+        if failed:
+            fr = replace(fr, success=False, message="; ".join(([] if fr.success else [fr.message]) + failed))
     # a branch that ended anywhere but a bound it was asked for, its parent or its own start
     # (e.g. at max_points) is short of the request even when the library calls it a success
     short = [f"branch {k} ended short ({b.end}): {b.message}" for k, b in enumerate(fr.branches)
@@ -159,15 +224,26 @@ def run(args) -> int:
     if short:
         fr = replace(fr, success=False, message="; ".join(([] if fr.success else [fr.message]) + short))
     if writer is not None and not stopped:  # an interrupted run's manifest stays incomplete
-        writer.finish(success=fr.success, message=fr.message)
+        writer.finish(success=fr.success, message=fr.message,
+                      **({} if switches is None else {"torus_switches": switches}))
         print(f"wrote {writer.manifest}", file=sys.stderr)
     if args.plot:
         _plot(fr, model, args.plot)
     if args.json:
         print_json({**meta, "success": fr.success, "message": fr.message,
-                    "branches": [{**b.summary(), "dynamic_factor": f} for b, f in zip(fr.branches, factors)]})
+                    "branches": [{"kind": "periodic", **b.summary(), "dynamic_factor": f}
+                                 for b, f in zip(fr.branches, factors)]
+                                + [{**t.summary(), "dynamic_factor": f} for t, f in zip(tori, torus_factors)],
+                    **({} if switches is None else {"torus_switches": switches})})
     else:
         _print_text(fr, model, factors, notes)
+        if switches is not None:
+            from .tori import print_torus_branch
+
+            for k, (t, f) in enumerate(zip(tori, torus_factors)):
+                print_torus_branch(len(fr.branches) + k, t, f)
+            if not switches:
+                print("no Neimark-Sacker point within the range: no torus to follow")
     if stopped:  # what was finished is written above; Ctrl-C cut the work short
         print(f"interrupted: {fr.message}", file=sys.stderr)
         return 130
@@ -178,18 +254,24 @@ def run(args) -> int:
 
 
 def _traced(*args):
-    """``(_analyse(*args), whether a SIGINT arrived during it)``.
+    """``(_analyse(*args), whether a SIGINT arrived during it)`` (see :func:`_traced_call`)."""
+    return _traced_call(_analyse, *args)
+
+
+def _traced_call(func, *args, **kwargs):
+    """``(func(*args, **kwargs), whether a SIGINT arrived during it)``.
 
     The analysis keeps what it finished when interrupted and returns it; the guard around it
     records the signal wherever it landed (the guards inside share the record), so that the
-    command can exit 130 without reading messages.
+    command can exit 130 without reading messages.  A SIGINT before anything was finished
+    propagates (KeyboardInterrupt: exit 130).
     """
     from ..interrupt import guard
 
     done = []
     try:
         with guard():
-            done.append(_analyse(*args))
+            done.append(func(*args, **kwargs))
     except KeyboardInterrupt:
         if not done:
             raise
