@@ -82,9 +82,12 @@ def register(sub) -> None:
                    help="deepest period multiple followed with --switch (default 4)")
     add_continuation_arguments(p, max_points=20000, max_points_help="points per branch at most",
                                stability_help="Floquet method at every point of a periodic branch (default: product "
-                                              "over smooth segments); lyapunov (the default for tori): the Lyapunov "
-                                              "exponents of every torus; none: no stability",
-                               stability_choices=("product", "cvodes", "lyapunov", "none"), stability_default=None)
+                                              "over smooth segments; none: no stability, so no special points and "
+                                              "no switches)", stability_default=None)
+    p.add_argument("--torus-stability", choices=("lyapunov", "none"), default="lyapunov",
+                   help="stability of every torus of a quasi-periodic branch: lyapunov (default), the largest "
+                        "Lyapunov exponents of the torus's variational equation at every point, about 10-20 times "
+                        "the cost of the torus itself; none: the tori alone")
     p.add_argument("--vm", dest="compiled", action="store_const", const=False, default="auto",
                    help="evaluate the equations in CasADi's virtual machine (default: as generated C, gcc, cached, "
                         "where a compiler exists)")
@@ -128,15 +131,10 @@ def run(args) -> int:
                 progress.close()
     from ..errors import ParameterError
 
-    if args.stability == "lyapunov":
-        raise ParameterError(f"--stability lyapunov: the Lyapunov exponents of tori; {model.name} is periodic (one "
-                             "base frequency): expected product, cvodes or none (the tori of --switch get theirs "
-                             "unless --stability none)")
     if args.harmonic_set is not None and not args.switch:
         raise ParameterError(f"--harmonic-set: chooses the harmonic set of quasi-periodic branches; {model.name} is "
                              "periodic (one base frequency): give --switch to follow the tori born at its "
                              "Neimark-Sacker points, or leave --harmonic-set out")
-    torus_stability = args.stability  # "none" turns off the tori's exponents too
     args.stability = args.stability or "product"
     notes = []
     if args.harmonics != "auto":
@@ -156,6 +154,7 @@ def run(args) -> int:
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
                         **({"harmonic_set": harmonic_set_label(args.harmonic_set)} if args.harmonic_set else {}),
+                        **({"torus_stability": args.torus_stability} if args.switch else {}),
                         "start_on": "ni" if args.start_on is None else args.start_on,
                         **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})},
             **({"notes": notes} if notes else {})}
@@ -200,13 +199,10 @@ def run(args) -> int:
                 print(f"wrote {writer.add(torus, {'dynamic_factor': factor})}", file=sys.stderr)
 
         progress = TextProgress() if args.progress else None
-        saved = args.stability
         try:
-            args.stability = "none" if torus_stability == "none" else "lyapunov"
             (tori, switches), sigint = _traced_call(torus_switches, system, fr.branches, args, progress=progress,
                                                     on_torus=on_torus)
         finally:
-            args.stability = saved
             if progress is not None:
                 progress.close()
         stopped = sigint or any(str(t.end) == "interrupted" for t in tori)

@@ -50,8 +50,8 @@ def _given(args) -> list[str]:
         out.append("--certify")
     if args.compiled is True:
         out.append("--compiled")
-    if args.stability in ("product", "cvodes"):
-        out.append(f"--stability {args.stability}")
+    if args.stability is not None:
+        out.append("--stability")
     if args.plot:
         out.append("--plot")
     return out
@@ -62,8 +62,8 @@ def check_quasi_periodic_options(args, system) -> None:
 
     Refused with a quasi-periodic model: --period-multiple, --harmonics, --target-distance,
     --samples, --start-state, --at, --start-on, --switch, --max-period-multiple, --certify,
-    --compiled, --stability product|cvodes and --plot (not drawn for tori yet).  --no-certify and
-    --vm are accepted (the tori are neither certified nor compiled).
+    --compiled, --stability (Floquet; the tori's is --torus-stability) and --plot (not drawn for
+    tori yet).  --no-certify and --vm are accepted (the tori are neither certified nor compiled).
     """
     given = _given(args)
     if given:
@@ -71,7 +71,7 @@ def check_quasi_periodic_options(args, system) -> None:
         raise ParameterError(
             f"{given[0]}: {system.name} is quasi-periodic (base frequencies {bases} times Lambda), so hbm traces its "
             "branch of tori; the option applies to periodic harmonic balance only (for tori: --harmonic-set, "
-            "--from, --to, --step, --max-step, --max-points, --stability lyapunov|none, --json, --out)")
+            "--from, --to, --step, --max-step, --max-points, --torus-stability, --json, --out)")
 
 
 def _label(x: Fraction) -> str:
@@ -80,8 +80,8 @@ def _label(x: Fraction) -> str:
 
 
 def torus_stability(args):
-    """The ``stability`` of the torus functions: "lyapunov", or None with ``--stability none``."""
-    return None if args.stability == "none" else "lyapunov"
+    """The ``stability`` of the torus functions: "lyapunov", or None with ``--torus-stability none``."""
+    return None if args.torus_stability == "none" else "lyapunov"
 
 
 def _factor(model, system, branch):
@@ -109,7 +109,7 @@ def run_quasi_periodic(model, system, args, *, traced, progress=None) -> int:
             "base_frequencies": [_label(b) for b in system.base_frequencies],
             "options": {"harmonic_set": harmonic_set_label(hset), "from": args.start, "to": args.stop,
                         "step": opts.step, "max_step": opts.max_step, "max_points": opts.max_points,
-                        "stability": "lyapunov" if stability else "none"}}
+                        "torus_stability": "lyapunov" if stability else "none"}}
     writer = BranchWriter(args.out, metadata=meta) if args.out else None
 
     def compute():
