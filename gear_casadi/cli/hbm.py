@@ -206,11 +206,15 @@ def run(args) -> int:
             if progress is not None:
                 progress.close()
         stopped = sigint or any(str(t.end) == "interrupted" for t in tori)
+        first = len(fr.branches)  # the tori follow the periodic branches in the output and the files
+        for s in switches:
+            if s["branch"] is not None:
+                s["branch"] += first
         failed = [f"no torus started at the Neimark-Sacker point of branch {s['parent_branch']} at Lambda = "
                   f"{s['mesh_frequency']:.6f} ({s['error']})" for s in switches if not s["started"]]
         failed += [f"the torus from the Neimark-Sacker point at Lambda = {s['mesh_frequency']:.6f} (branch "
-                   f"{len(fr.branches) + s['branch']}) ended short ({tori[s['branch']].end}): "
-                   f"{tori[s['branch']].message}" for s in switches if s["started"] and not s["success"]]
+                   f"{s['branch']}) ended short ({tori[s['branch'] - first].end}): "
+                   f"{tori[s['branch'] - first].message}" for s in switches if s["started"] and not s["success"]]
         if failed:
             fr = replace(fr, success=False, message="; ".join(([] if fr.success else [fr.message]) + failed))
     # a branch that ended anywhere but a bound it was asked for, its parent or its own start

@@ -147,7 +147,8 @@ def torus_switches(system, branches, args, *, progress=None, on_torus=None):
     is called with each as soon as it is finished.  Returns ``(tori, switches)``: the TorusBranch
     list and one record per point: ``parent_branch`` (index in ``branches``), ``period_multiple``,
     ``mesh_frequency``, ``multiplier`` ([re, im]), ``started``, ``branch`` (index in ``tori`` or
-    None), ``success`` and ``error`` (why it did not start, or None).
+    None; hbm shifts it to the index among all the branches it reports), ``success`` and ``error``
+    (why it did not start, or None).
     """
     from ..periodic.quasi.analysis import tori_from_neimark_sacker
 
