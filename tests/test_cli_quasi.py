@@ -199,7 +199,7 @@ def test_the_harmonic_set_spellings(spelling, kind, orders):
 
 @pytest.mark.parametrize("flag", [["--harmonics", "12"], ["--period-multiple", "2"], ["--switch"],
                                   ["--certify"], ["--stability", "product"], ["--start-on", "ni"],
-                                  ["--samples", "64"]])
+                                  ["--samples", "64"], ["--no-tori"]])
 def test_periodic_only_options_are_refused_on_a_quasi_periodic_model(flag, capsys):
     assert main(["hbm", HUNTING, *flag]) == 2
     err = capsys.readouterr().err

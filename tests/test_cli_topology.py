@@ -133,7 +133,8 @@ def chain_hbm(tmp_path_factory):
     out = tmp_path_factory.mktemp("chain_hbm")
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(io.StringIO()):
-        status = main(["hbm", CHAIN, "--from", "1.2", "--to", "0.9", "--harmonics", "8", "--switch",
+        # --no-tori: the 2T branch's Neimark-Sacker points start no torus (a failed start is exit 1)
+        status = main(["hbm", CHAIN, "--from", "1.2", "--to", "0.9", "--harmonics", "8", "--switch", "--no-tori",
                        "--max-period-multiple", "2", "--json", "--out", str(out / "branches"),
                        "--plot", str(out / "fr.png")])
     return status, json.loads(stdout.getvalue()), out

@@ -74,6 +74,9 @@ def register(sub) -> None:
                    help="also follow every branch born at a period-doubling (1T -> 2T -> 4T ...), and the branch "
                         "of tori born at every Neimark-Sacker point within [--from, --to] (a torus that fails to "
                         "start is a warning, and the exit status is 1)")
+    p.add_argument("--tori", action=argparse.BooleanOptionalAction, default=True,
+                   help="with --switch, follow the tori born at the Neimark-Sacker points (default; --no-tori: the "
+                        "periodic branches only)")
     p.add_argument("--harmonic-set", type=harmonic_set, default=None, metavar="SET",
                    help=f"the 2-D harmonic set of quasi-periodic branches: {HARMONIC_SET_SPELLINGS} (default: "
                         "box:8x8 for a model with incommensurate meshes; for the tori of --switch a box of the "
@@ -131,9 +134,9 @@ def run(args) -> int:
                 progress.close()
     from ..errors import ParameterError
 
-    if args.harmonic_set is not None and not args.switch:
+    if args.harmonic_set is not None and not (args.switch and args.tori):
         raise ParameterError(f"--harmonic-set: chooses the harmonic set of quasi-periodic branches; {model.name} is "
-                             "periodic (one base frequency): give --switch to follow the tori born at its "
+                             "periodic (one base frequency): give --switch (without --no-tori) to follow the tori born at its "
                              "Neimark-Sacker points, or leave --harmonic-set out")
     args.stability = args.stability or "product"
     notes = []
@@ -154,7 +157,7 @@ def run(args) -> int:
                         "max_step": args.max_step, "stability": args.stability,
                         "compiled": args.compiled, "certify": args.certify,
                         **({"harmonic_set": harmonic_set_label(args.harmonic_set)} if args.harmonic_set else {}),
-                        **({"torus_stability": args.torus_stability} if args.switch else {}),
+                        **({"tori": args.tori, "torus_stability": args.torus_stability} if args.switch else {}),
                         "start_on": "ni" if args.start_on is None else args.start_on,
                         **({"target_distance": args.target_distance} if args.harmonics == "auto" else {})},
             **({"notes": notes} if notes else {})}
@@ -188,7 +191,7 @@ def run(args) -> int:
     factors = [factor_of(b) for b in fr.branches]
     stopped = sigint or _interrupted_branch(fr)
     tori, switches, torus_factors = [], None, []
-    if args.switch and not stopped:
+    if args.switch and args.tori and not stopped:
         from .tori import torus_switches
 
         def on_torus(torus) -> None:

@@ -44,6 +44,8 @@ def _given(args) -> list[str]:
         out.append("--start-on")
     if args.switch:
         out.append("--switch")
+    if not args.tori:
+        out.append("--no-tori")
     if args.max_period_multiple != 4:
         out.append("--max-period-multiple")
     if args.certify:
@@ -61,7 +63,7 @@ def check_quasi_periodic_options(args, system) -> None:
     """Raise ParameterError naming the first option that only means something for periodic harmonic balance.
 
     Refused with a quasi-periodic model: --period-multiple, --harmonics, --target-distance,
-    --samples, --start-state, --at, --start-on, --switch, --max-period-multiple, --certify,
+    --samples, --start-state, --at, --start-on, --switch, --no-tori, --max-period-multiple, --certify,
     --compiled, --stability (Floquet; the tori's is --torus-stability) and --plot (not drawn for
     tori yet).  --no-certify and --vm are accepted (the tori are neither certified nor compiled).
     """
