@@ -309,3 +309,13 @@ def test_switch_follows_the_torus_born_at_the_baseline_neimark_sacker_point(tmp_
     assert code == (0 if all(x["success"] for x in switches) else 1)
     loaded = load_branches(tmp_path)
     assert isinstance(loaded[s["branch"]], TorusBranch) and loaded[s["branch"]].free_frequency
+
+
+def test_models_lists_the_reducer_and_info_gives_its_base_frequencies(capsys):
+    assert main(["models", "--json"]) == 0
+    names = [m["name"] for m in json.loads(capsys.readouterr().out)]
+    assert "two_stage_hunting" in names
+    assert main(["info", "two_stage_hunting", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["base_frequencies"] == ["1", "19/67"]
+    assert main(["info", BASELINE, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["base_frequencies"] == ["1"]
