@@ -291,7 +291,7 @@ def test_switch_follows_the_torus_born_at_the_baseline_neimark_sacker_point(tmp_
     from gear_casadi.results import load_branches
 
     code = main(["hbm", BASELINE, "--from", "2.15", "--to", "4.0", "--switch", "--torus-stability", "none",
-                 "--harmonic-set", "box:12x3", "--no-certify", "--json", "--out", str(tmp_path)])
+                 "--no-certify", "--json", "--out", str(tmp_path)])
     doc = json.loads(capsys.readouterr().out)
     switches = doc["torus_switches"]
     started = [s for s in switches if s["started"]]
