@@ -44,6 +44,9 @@ class BranchEnd(StrEnum):
     RETURNED_TO_PARENT : a branch born at a period-doubling rejoined its parent branch.
     SYMMETRIC_COPY : a branch born at a period-doubling passed a symmetric orbit onto its own
         copy shifted by one parent period (the rest would trace the same motions again).
+    LOCKED : a branch of tori born at a Neimark-Sacker point ended where its rotation number w2/w1
+        reached a rational p/q of small q: the torus locks onto a periodic orbit of q times the parent's
+        period (or collapses, q = 1), and the branch of tori ends there.
     STOPPED : a caller's ``stop_condition`` ended the run.
     CALLBACK : a per-point ``callback`` returned True.
     MAX_RMS : a study's ``max_rms``: the Eq. (14a) r.m.s. of a coordinate exceeded it.
@@ -61,6 +64,7 @@ class BranchEnd(StrEnum):
     CLOSED_LOOP = "closed-loop"
     RETURNED_TO_PARENT = "returned-to-parent"
     SYMMETRIC_COPY = "symmetric-copy"
+    LOCKED = "locked"
     STOPPED = "stopped"
     CALLBACK = "callback"
     MAX_RMS = "max-rms"
@@ -80,7 +84,7 @@ class BranchEnd(StrEnum):
     def complete(self) -> bool:
         """Whether a branch that ended so covered what was asked: a bound, its parent, a symmetric copy, a closed loop."""
         return self in (BranchEnd.REACHED, BranchEnd.RETURNED_TO_PARENT, BranchEnd.SYMMETRIC_COPY,
-                        BranchEnd.CLOSED_LOOP)
+                        BranchEnd.CLOSED_LOOP, BranchEnd.LOCKED)
 
     @classmethod
     def parse(cls, value, name: str = "end") -> "BranchEnd":

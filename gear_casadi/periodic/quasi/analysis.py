@@ -13,6 +13,7 @@ Every branch point gets the Lyapunov exponents of its torus (:mod:`.stability`) 
 from __future__ import annotations
 
 import time
+from fractions import Fraction
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -176,7 +177,8 @@ def tori_from_neimark_sacker(model_or_system, point, *, start: float, stop: floa
     ``point`` is a :class:`~gear_casadi.periodic.branch.SpecialPoint` of kind "neimark-sacker"
     (its series, mesh frequency, critical multiplier and period multiple are used; a
     ``period_multiple`` and ``orbit_coefficients`` given here override them).  The default
-    harmonic set is a box of the orbit's harmonics (at most 6 eta) by 4 in the second frequency.
+    harmonic set is a box of the orbit's harmonics (at most 6 eta) by 4 in the second frequency, or
+    all the orbit's harmonics by 4 where the torus does not start on it.
     The second frequency starts at alpha w1 / 2 pi from the critical multiplier exp(i alpha) and is
     an unknown of the continuation.  Returns a :class:`TorusBranch` (``free_frequency`` True).
     """
@@ -194,12 +196,64 @@ def tori_from_neimark_sacker(model_or_system, point, *, start: float, stop: floa
                              f"at mesh frequency {point.mesh_frequency:.6g}")
     problem = TorusProblem(system, hset, grid=grid, period_multiple=eta)
     opts = continuation or TorusContinuationOptions()
-    y0, tangent, info = torus_start(problem, orbit, point.mesh_frequency, point.multiplier, tol=opts.tol)
-    traced = trace_tori(problem, y0, start=lo, stop=hi, options=opts, progress=progress, tangent=tangent)
+    try:
+        y0, tangent, info = torus_start(problem, orbit, point.mesh_frequency, point.multiplier, tol=opts.tol)
+    except ConvergenceError:
+        if harmonic_set is not None or hset.orders[0] >= R:
+            raise
+        # the default set truncates the orbit's series: start again on all its harmonics
+        problem = TorusProblem(system, HarmonicSet.box(R, hset.orders[1]), grid=grid, period_multiple=eta)
+        y0, tangent, info = torus_start(problem, orbit, point.mesh_frequency, point.multiplier, tol=opts.tol)
+    traced = trace_tori(problem, y0, start=lo, stop=hi, options=opts, progress=progress, tangent=tangent,
+                        stop_condition=lambda y: _shrunk(problem, y))
     origin = (f"neimark-sacker of the {eta}T branch at mesh frequency {point.mesh_frequency:.6g} "
               f"(multiplier angle {np.angle(info['multiplier']):.4f} rad)")
-    branch = _branch(problem, traced, _stability_options(stability), started, origin)
-    return replace(branch, success=branch.end in (BranchEnd.REACHED,))
+    traced = _locked(traced, problem)
+    return _branch(problem, traced, _stability_options(stability), started, origin)
+
+
+#: a free torus whose series off the parent orbit (pairs with k2 != 0) falls below this fraction of its
+#: alternating part has shrunk onto a periodic orbit
+SHRUNK_TORUS = 1e-4
+
+
+def torus_amplitude(problem: TorusProblem, y) -> float:
+    """The share of a torus's alternating part off its periodic orbit: |C(k2 != 0)| / |C(k != 0)|."""
+    C = problem.coefficients(y)
+    k2 = np.array([k for _, k in problem.harmonic_set.pairs])
+    off = np.repeat(k2 != 0, 2)
+    alt = C[:, 1:]
+    total = float(np.linalg.norm(alt))
+    return float(np.linalg.norm(alt[:, off])) / total if total > 0 else 0.0
+
+
+def _shrunk(problem: TorusProblem, y):
+    w1, w2 = problem.base_frequencies(y)
+    if w2 <= 0 or torus_amplitude(problem, y) < SHRUNK_TORUS:
+        return (BranchEnd.RETURNED_TO_PARENT,
+                f"the torus shrank onto a periodic orbit at {problem.parameter} = {float(y[-1]):.6g} (its part off "
+                f"the orbit {torus_amplitude(problem, y):.2g} of the motion, second frequency {w2:.3g})")
+    return None
+
+
+#: the largest denominator q of a rotation number p/q at which a free torus branch is said to lock
+LOCKING_DENOMINATOR = 12
+
+
+def _locked(traced, problem: TorusProblem):
+    """A free torus branch whose corrector gave up with its rotation number closing on p/q (q small): LOCKED."""
+    if traced.end != BranchEnd.MIN_STEP or len(traced.points) < 4:
+        return traced
+    rho = np.array([problem.base_frequencies(y)[1] / problem.base_frequencies(y)[0] for y in traced.points[-4:]])
+    target = Fraction(float(rho[-1])).limit_denominator(LOCKING_DENOMINATOR)
+    gaps = np.abs(rho - float(target))
+    if not (gaps[-1] < 0.01 and gaps[-1] <= gaps[0]):
+        return traced
+    q = target.denominator * problem.period_multiple
+    message = (f"the torus locks at {problem.parameter} = {traced.points[-1][-1]:.6g}: its rotation number w2/w1 = "
+               f"{rho[-1]:.4f} closes on {target.numerator}/{target.denominator}"
+               + (f" (a {q}T orbit)" if target.numerator else " (the torus shrinks onto a periodic orbit)"))
+    return replace(traced, end=BranchEnd.LOCKED, message=message)
 
 
 def _stability_options(stability):

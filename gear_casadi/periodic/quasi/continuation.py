@@ -119,11 +119,12 @@ def _tangent(problem: TorusProblem, y, previous, phase_reference):
 
 def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
                options: TorusContinuationOptions = TorusContinuationOptions(), progress=None,
-               residual_norm: float | None = None, tangent=None) -> TracedTori:
+               residual_norm: float | None = None, tangent=None, stop_condition=None) -> TracedTori:
     """Continue from the corrected point y0 (at lambda = start) towards lambda = stop.
 
     With ``tangent`` (a direction in y) the run starts from y0 inside [start, stop] along it
-    (a branch born at a bifurcation) and ends at whichever bound it reaches.  Returns a
+    (a branch born at a bifurcation) and ends at whichever bound it reaches.  ``stop_condition(y)``
+    returning ``(BranchEnd, message)`` for an accepted point ends the run there.  Returns a
     :class:`TracedTori`; its ``end`` says why it ended (REACHED, RETURNED_TO_START, MAX_POINTS,
     MIN_STEP, DIVERGED, INTERRUPTED).
     """
@@ -193,6 +194,10 @@ def trace_tori(problem: TorusProblem, y0, *, start: float, stop: float,
             if np.max(np.abs(y_new[:problem.n_coefficients])) > 100 * scale0:
                 end, message = BranchEnd.DIVERGED, (f"the torus grew without bound at {problem.parameter} = "
                                                     f"{lam_new:.6g}")
+                break
+            why = None if stop_condition is None else stop_condition(y_new)
+            if why is not None:
+                end, message = why
                 break
             y, t = y_new, t_new
             h = min(opts.max_step, h * (1.5 if it <= 3 else 1.0 if it <= 5 else 0.6))

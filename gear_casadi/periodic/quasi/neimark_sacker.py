@@ -103,13 +103,44 @@ def _embed(problem: TorusProblem, orbit: np.ndarray, U: np.ndarray | None, eps: 
     return C
 
 
+def _amplitude_torus(problem: TorusProblem, base, direction, eps, mesh_frequency, w2, tol, max_iter):
+    """The torus whose perturbation along ``direction`` has amplitude eps, the mesh frequency free.
+
+    Newton damped so that one step changes the second frequency by at most 20 % and the mesh
+    frequency by at most 0.005 (near a Neimark-Sacker point of small angle both are sensitive).
+    """
+    C0 = base + eps * direction
+    y = problem.pack(C0, mesh_frequency, w2)
+    row = np.zeros(problem.size)
+    row[:problem.n_coefficients] = direction
+    target = float(direction @ base) + eps
+    norm = np.inf
+    for _ in range(max_iter):
+        G, J = problem.evaluate(y, C0)
+        norm = problem.residual_norm(G)
+        gap = float(row @ y) - target
+        if norm < tol and abs(gap) < 1e-12:
+            return y
+        try:
+            dy = np.linalg.solve(np.vstack([J, row[None, :]]), np.concatenate([G, [gap]]))
+        except np.linalg.LinAlgError:
+            break
+        k = problem.n_coefficients
+        factor = min(1.0, 0.2 * abs(y[k]) / max(abs(dy[k]), 1e-300), 0.005 / max(abs(dy[-1]), 1e-300))
+        y = y - factor * dy
+        if not np.all(np.isfinite(y)) or y[k] <= 0:
+            break
+    raise ConvergenceError(f"the torus of amplitude {eps:.3g}: residual {norm:.3g} after {max_iter} Newton iterations")
+
+
 def torus_start(problem: TorusProblem, orbit_coefficients, mesh_frequency: float, multiplier: complex, *,
-                amplitude: float = 0.01, tol: float = 1e-9, max_iter: int = 30):
+                amplitude: float = 0.01, tol: float = 1e-9, max_iter: int = 80):
     """(y0, tangent, info): the first torus of the branch born at this Neimark-Sacker point.
 
     The torus is solved with its perturbation's amplitude held at ``amplitude`` times the
     orbit's r.m.s. (the mesh frequency free), and again at 1.5 times that; the tangent is their
-    secant (towards growing amplitude).  Raises ConvergenceError when Newton fails.
+    secant (towards growing amplitude).  Where Newton fails the amplitude is tried at a third and
+    three times that.  Raises ConvergenceError naming every failure.
     """
     if not problem.free:
         raise ParameterError("a torus born at a Neimark-Sacker point has a free second frequency: the problem's "
@@ -122,28 +153,19 @@ def torus_start(problem: TorusProblem, orbit_coefficients, mesh_frequency: float
     direction = (_embed(problem, orbit, U, 1.0) - base).ravel()
     direction /= np.linalg.norm(direction)
     scale = float(np.sqrt(np.sum(orbit[:, 1:] ** 2)))
-    solved = []
-    for factor in (1.0, 1.5):
-        eps = amplitude * factor * scale
-        C0 = base.ravel() + eps * direction
-        y = problem.pack(C0, mesh_frequency, w2)
-        amp_row = np.zeros(problem.size)
-        amp_row[:problem.n_coefficients] = direction
-        ref = C0.copy()
-        norm = np.inf
-        for it in range(max_iter + 1):
-            G, J = problem.evaluate(y, ref)
-            norm = problem.residual_norm(G)
-            gap = float(amp_row @ y) - (float(direction @ base.ravel()) + eps)
-            if norm < tol and abs(gap) < 1e-12:
-                break
-            if it == max_iter:
-                raise ConvergenceError(f"the torus of amplitude {eps:.3g} near the Neimark-Sacker point at mesh "
-                                       f"frequency {mesh_frequency:.6g}: residual {norm:.3g} after {max_iter} Newton "
-                                       "iterations")
-            dy = np.linalg.solve(np.vstack([J, amp_row[None, :]]), np.concatenate([G, [gap]]))
-            y = y - dy
-        solved.append(y)
+    failures = []
+    for amp in (amplitude, amplitude / 3, 3 * amplitude):
+        try:
+            solved = [_amplitude_torus(problem, base.ravel(), direction, amp * f * scale, mesh_frequency, w2, tol,
+                                       max_iter) for f in (1.0, 1.5)]
+            break
+        except ConvergenceError as exc:
+            failures.append(f"amplitude {amp:g}: {exc}")
+    else:
+        raise ConvergenceError(f"no torus found near the Neimark-Sacker point at mesh frequency {mesh_frequency:.6g} "
+                               f"(second frequency {w2:.4g}) on the {problem.harmonic_set.kind} set of orders "
+                               f"{problem.harmonic_set.orders}: " + "; ".join(failures))
+    amplitude = amp
     tangent = solved[1] - solved[0]
     tangent /= np.linalg.norm(tangent)
     info = {"multiplier": mu, "second_frequency": w2, "amplitude": amplitude * scale,
