@@ -250,9 +250,9 @@ def _locked(traced, problem: TorusProblem):
     if not (gaps[-1] < 0.01 and gaps[-1] <= gaps[0]):
         return traced
     q = target.denominator * problem.period_multiple
-    message = (f"the torus locks at {problem.parameter} = {traced.points[-1][-1]:.6g}: its rotation number w2/w1 = "
-               f"{rho[-1]:.4f} closes on {target.numerator}/{target.denominator}"
-               + (f" (a {q}T orbit)" if target.numerator else " (the torus shrinks onto a periodic orbit)"))
+    message = (f"the torus reached a {target.numerator}:{target.denominator} resonance at {problem.parameter} = "
+               f"{traced.points[-1][-1]:.6g}: its rotation number w2/w1 = {rho[-1]:.4f} closes on "
+               f"{target.numerator}/{target.denominator}, where tori lock onto a {q}T orbit or break up")
     return replace(traced, end=BranchEnd.LOCKED, message=message)
 
 
