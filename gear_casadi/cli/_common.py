@@ -460,3 +460,14 @@ def add_command(sub, name: str, *, help: str, description: str, run) -> argparse
     p = sub.add_parser(name, help=help, description=description)
     p.set_defaults(run=run)
     return p
+
+
+def largest_dynamic_factors(factor, lam) -> str | None:
+    """The text line naming each mesh's largest dynamic factor and where it is, or None when there is none."""
+    worst = []
+    for mesh, values in factor.items():
+        v = np.asarray(values, dtype=float)
+        if np.any(np.isfinite(v)):
+            i = int(np.nanargmax(v))
+            worst.append(f"{mesh} {v[i]:.3g} at Lambda = {lam[i]:.4f}")
+    return "  largest dynamic factor: " + ", ".join(worst) if worst else None

@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from ._common import (HARMONIC_SET_SPELLINGS, STATE_HELP, STATE_METAVAR, add_continuation_arguments,
-                      add_model_argument, branch_dynamic_factors, check_outputs, check_state, continuation_options,
+                      add_model_argument, largest_dynamic_factors, branch_dynamic_factors, check_outputs, check_state, continuation_options,
                       float_list, harmonic_set, harmonic_set_label, positive_float, positive_int, print_json,
                       read_model, save_coordinate_panels, stability_options)
 
@@ -371,15 +371,9 @@ def _print_text(fr, model, factors, notes=()) -> None:
             print("  stability not computed")
         elif unstable:
             print("  unstable along the branch: " + ", ".join(f"({a:.4f}, {c:.4f})" for a, c in unstable))
-        if factor:
-            worst = []
-            for mesh, values in factor.items():
-                v = np.asarray(values, dtype=float)
-                if np.any(np.isfinite(v)):
-                    i = int(np.nanargmax(v))
-                    worst.append(f"{mesh} {v[i]:.3g} at Lambda = {lam[i]:.4f}")
-            if worst:
-                print("  largest dynamic factor: " + ", ".join(worst))
+        line = largest_dynamic_factors(factor, lam) if factor else None
+        if line:
+            print(line)
         if b.accuracy is not None and b.accuracy.get("distance") is not None:
             acc = b.accuracy
             verdict = f"{'within' if acc['reached'] else 'NOT within'} the target {acc['target']:.2g}"

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import ConvergenceError, ParameterError
 from ..interrupt import interrupted
-from ._common import harmonic_set_label, print_json, torus_continuation_options
+from ._common import harmonic_set_label, largest_dynamic_factors, print_json, torus_continuation_options
 
 __all__ = ["check_quasi_periodic_options", "print_torus_branch", "run_quasi_periodic", "torus_stability",
            "torus_switches"]
@@ -231,14 +231,8 @@ def print_torus_branch(k: int, b, factor) -> None:
             print("  unstable along the branch: " + ", ".join(f"({a:.4f}, {c:.4f})" for a, c in unstable))
         if neutral:
             print(f"  stability undecided (an exponent within its error of zero, or not computed) at {neutral} points")
-    if factor:
-        worst = []
-        for mesh, values in factor.items():
-            v = np.asarray(values, dtype=float)
-            if np.any(np.isfinite(v)):
-                i = int(np.nanargmax(v))
-                worst.append(f"{mesh} {v[i]:.3g} at Lambda = {lam[i]:.4f}")
-        if worst:
-            print("  largest dynamic factor: " + ", ".join(worst))
+    line = largest_dynamic_factors(factor, lam) if factor else None
+    if line:
+        print(line)
     for p in b.special_points:
         print(f"  {p.kind:16s} {name} = {p.value:.5f}  (torus HB)")
