@@ -390,3 +390,13 @@ def test_hunting_reducer_with_a_period_test_reaching_67(hunting):
     assert r.rotation_number == 19 / 67 and r.lyapunov == pytest.approx(short.lyapunov, rel=1e-6)
     assert "repeat every 67" in r.message
     assert r.spectrum.amplitude(0, 1) == pytest.approx(short.spectrum.amplitude(0, 1), rel=1e-6)
+
+
+def test_a_sweep_of_the_hunting_reducer_labels_its_forced_tori():
+    """The sweep records two turns of the 67 section phases and labels every step as simulate does."""
+    from gear_casadi.ni.sweep import sweep
+
+    system = load_model(Path(__file__).parents[1] / "models" / "two_stage_hunting.toml").system()
+    r = sweep(system, start=0.3, stop=0.4, step=0.1, transient=400, record=64)
+    assert r.rotation == Fraction(19, 67) and r.options["record"] == 134
+    assert r.labels() == ["quasi-periodic", "quasi-periodic"]

@@ -68,7 +68,7 @@ from ..storage import DamagedFileError, atomic_write_bytes, atomic_write_json, r
 from .._version import __version__
 from .fixed_step import DEFAULT_STEPS_PER_PERIOD, fixed_step_integrator
 from .lyapunov import default_tangent
-from .motion import classify_motion, motion_kind
+from .motion import classify_motion, motion_kind, section_rotation
 from .periodicity import DEFAULT_PERIOD_ATOL, DEFAULT_PERIOD_RTOL, PeriodDetection, PeriodStatus, detect_period_multiple
 
 __all__ = [
@@ -115,11 +115,13 @@ class SweepPoint(ValueEquality):
         return section_label(self.poincare, self.period_multiple, self.lyapunov)
 
 
-def section_label(poincare, period_multiple: int | None, lyapunov: float = float("nan")) -> str:
+def section_label(poincare, period_multiple: int | None, lyapunov: float = float("nan"), rotation=None) -> str:
     """The label of a sweep step by :func:`gear_casadi.ni.motion.classify_motion`: ``"mT"``, else
     ``"quasi-periodic"`` where the section lies on closed curves and the exponent is not positive,
     ``"chaotic"`` for a positive exponent, ``"aperiodic"`` otherwise (the exponent's sign decides: a
-    sweep keeps no error of its short average).  Raises ParameterError for a malformed section."""
+    sweep keeps no error of its short average).  ``rotation``: the excitation's rotation per section
+    period for a train with two base frequencies (:func:`gear_casadi.ni.motion.section_rotation`).
+    Raises ParameterError for a malformed section."""
     m = None if period_multiple is None or (isinstance(period_multiple, (float, np.floating))
                                             and np.isnan(period_multiple)) else int(period_multiple)
     if m is not None:
@@ -128,7 +130,7 @@ def section_label(poincare, period_multiple: int | None, lyapunov: float = float
     if x.ndim != 2 or len(x) < 2 or not np.all(np.isfinite(x)):
         return motion_label(None, lyapunov)
     det = PeriodDetection(None, float("nan"), float("nan"), 0, PeriodStatus.APERIODIC)
-    c = classify_motion(x, detection=det, lyapunov=float(lyapunov))
+    c = classify_motion(x, detection=det, lyapunov=float(lyapunov), rotation=rotation)
     return motion_kind(c.motion, c.period_multiple)
 
 
@@ -208,6 +210,14 @@ class SweepResult(ValueEquality):
     success: bool
     message: str
     seconds: float = 0.0
+    base_frequencies: tuple[str, ...] = ()  # the excitation's bases (multiples of Lambda) when there are several
+
+    @property
+    def rotation(self):
+        """The excitation's rotation per section period p/q for two base frequencies, else None."""
+        if len(self.base_frequencies) < 2:
+            return None
+        return section_rotation(tuple(Fraction(b) for b in self.base_frequencies), self.excitation_period)
 
     @property
     def lyapunov_per_mesh_period(self) -> np.ndarray:
@@ -220,8 +230,9 @@ class SweepResult(ValueEquality):
 
     def labels(self) -> list[str]:
         """The motion of every step (:func:`section_label`: "2T", "quasi-periodic", "chaotic", "aperiodic")."""
-        return [section_label(x, m, float(ly)) for x, m, ly in zip(self.poincare, self.period_multiples(),
-                                                                    self.lyapunov)]
+        rotation = self.rotation
+        return [section_label(x, m, float(ly), rotation) for x, m, ly in zip(self.poincare, self.period_multiples(),
+                                                                              self.lyapunov)]
 
     def at(self, mesh_frequency: float) -> int:
         """Index of the step nearest to ``mesh_frequency``."""
@@ -545,7 +556,7 @@ def _assemble(recs: Mapping[int, SweepPoint], grid, meta, *, seconds=0.0, messag
         indices=idx, state_names=tuple(meta["state_names"]), excitation_period=int(meta["excitation_period"]),
         options=dict(meta["options"]), chunks=tuple(tuple(c) for c in meta["chunks"]), complete=complete,
         success=complete, message=message or ("ok" if complete else f"{len(idx)} of {len(grid)} steps finished"),
-        seconds=seconds,
+        seconds=seconds, base_frequencies=tuple(meta.get("base_frequencies", ())),
     )
 
 
@@ -610,9 +621,15 @@ def sweep(
         raise ParameterError(f"callback: expected None or a callable(point), got {callback!r}")
     grid = mesh_frequency_grid(start, stop, step)
     n_state = system.n_state
+    bases = tuple(getattr(system, "base_frequencies", ()) or ())
+    rotation = section_rotation(bases, system.excitation_period) if len(bases) == 2 else None
+    record = _check_int(record, "record", 2)
+    if rotation is not None:
+        # a section on the torus of two bases is recognised from two turns of its q phases
+        record = max(record, 2 * rotation.denominator)
     opts = _Options(
         transient=_check_int(transient, "transient", 0),
-        record=_check_int(record, "record", 2),
+        record=record,
         steps_per_period=_check_int(steps_per_period, "steps_per_period", 4),
         lyapunov=bool(lyapunov),
         max_period=_check_int(max_period_multiple, "max_period_multiple", 1),
@@ -650,6 +667,9 @@ def sweep(
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "record_index": f"{_RECORDS}/{_INDEX}",
     }
+    if len(bases) > 1:
+        meta["base_frequencies"] = [f"{b.numerator}/{b.denominator}" if b.denominator != 1 else str(b.numerator)
+                                    for b in bases]
     out = None
     recs: dict[int, SweepPoint] = {}
     if out_dir is not None:
