@@ -228,11 +228,18 @@ def torus_amplitude(problem: TorusProblem, y) -> float:
 
 
 def _shrunk(problem: TorusProblem, y):
+    """Why a free torus branch ends at y: it shrank onto a periodic orbit, or its second frequency reached 0."""
     w1, w2 = problem.base_frequencies(y)
-    if w2 <= 0 or torus_amplitude(problem, y) < SHRUNK_TORUS:
+    share = torus_amplitude(problem, y)
+    if share < SHRUNK_TORUS:
         return (BranchEnd.RETURNED_TO_PARENT,
                 f"the torus shrank onto a periodic orbit at {problem.parameter} = {float(y[-1]):.6g} (its part off "
-                f"the orbit {torus_amplitude(problem, y):.2g} of the motion, second frequency {w2:.3g})")
+                f"the orbit {share:.2g} of the motion)")
+    if w2 <= 0:
+        return (BranchEnd.LOCKED,
+                f"the torus reached a 0:1 resonance at {problem.parameter} = {float(y[-1]):.6g}: its second "
+                f"frequency fell to zero (its part off the orbit {share:.2g} of the motion), where tori lock onto "
+                f"{problem.period_multiple}T orbits or break up")
     return None
 
 
