@@ -1,0 +1,80 @@
+"""Branches of tori: continuation of the hunting reducer's forced tori through the fold of its contact
+loss, the start at a Neimark-Sacker point, and how free torus branches end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gear_casadi import load_model, torus_branch, tori_from_neimark_sacker
+from gear_casadi.errors import ParameterError
+from gear_casadi.periodic.analysis import frequency_response
+from gear_casadi.periodic.branch import BranchEnd
+from gear_casadi.periodic.quasi import HarmonicSet, TorusContinuationOptions, TorusProblem, solve_torus
+from gear_casadi.periodic.quasi.continuation import correct_at_value
+
+MODELS = Path(__file__).parents[1] / "models"
+
+
+@pytest.fixture(scope="module")
+def hunting():
+    return load_model(MODELS / "two_stage_hunting.toml").system()
+
+
+def test_the_problem_jacobian_matches_finite_differences(hunting):
+    problem = TorusProblem(hunting, HarmonicSet.box(3, 3))
+    C = np.zeros((2, problem.harmonic_set.size))
+    C[:, 0] = hunting.static_guess
+    y, _, _ = correct_at_value(problem, problem.pack(C, 0.5))
+    y = y + 0.05 * np.random.default_rng(2).normal(size=y.size) * np.r_[np.ones(y.size - 1), 0.0]
+    G, J = problem.evaluate(y)
+    for col in (0, 3, problem.n_coefficients - 1, problem.size - 1):
+        h = 1e-7
+        yp, ym = y.copy(), y.copy()
+        yp[col] += h
+        ym[col] -= h
+        fd = (problem.evaluate(yp)[0] - problem.evaluate(ym)[0]) / (2 * h)
+        assert np.max(np.abs(fd - J[:, col])) < 1e-6 * max(1.0, np.max(np.abs(J[:, col])))
+
+
+def test_a_forced_torus_branch_passes_the_fold_of_contact_loss(hunting):
+    """The stage-2 resonance of the reducer bends to lower frequencies (contact loss): the branch turns."""
+    branch = torus_branch(hunting, start=0.45, stop=0.62, harmonic_set=HarmonicSet.box(6, 6), stability=None,
+                          continuation=TorusContinuationOptions(max_points=60))
+    folds = branch.folds()
+    assert folds and 0.555 < folds[0].value < 0.57
+    i = folds[0].index
+    assert np.all(np.diff(branch.mesh_frequency[:i]) > 0) and branch.mesh_frequency[i + 1] < branch.mesh_frequency[i]
+    assert np.all(branch.residual_norm < 1e-9)
+    # past the fold the contact-loss branch carries more motion than before it
+    assert branch.rms[i + 2, 1] > branch.rms[i - 2, 1]
+    np.testing.assert_allclose(branch.base_frequencies[:, 1] / branch.base_frequencies[:, 0], 19 / 67, rtol=1e-14)
+
+
+def test_solve_torus_and_the_branch_agree_and_refuse_a_periodic_train(hunting):
+    hset = HarmonicSet.box(4, 4)
+    torus = solve_torus(hunting, 0.3, harmonic_set=hset)
+    branch = torus_branch(hunting, start=0.3, stop=0.32, harmonic_set=hset, stability=None)
+    np.testing.assert_allclose(branch.coefficients[0], torus.coefficients, atol=1e-10)
+    assert branch.end == BranchEnd.REACHED and branch.success and branch.mesh_frequency[-1] == pytest.approx(0.32)
+    baseline = load_model(MODELS / "al_shyyab_2005.toml")
+    with pytest.raises(ParameterError, match="Neimark-Sacker"):
+        torus_branch(baseline, start=1.0, stop=1.1)
+
+
+@pytest.mark.slow
+def test_the_torus_born_at_the_4T_neimark_sacker_point_ends_at_the_1_5_resonance():
+    """From the NS point at 2.4008 the torus exists below it; its rotation number falls to 1/5 near 2.351
+    (integration finds a 20T orbit at 2.35), where the branch ends LOCKED."""
+    system = load_model(MODELS / "al_shyyab_2005.toml").system()
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, switch=True, max_period_multiple=4)
+    ns = min((p for b in fr.branches for p in b.neimark_sackers()), key=lambda p: abs(p.mesh_frequency - 2.4008))
+    assert abs(ns.mesh_frequency - 2.4008) < 1e-3
+    branch = tori_from_neimark_sacker(system, ns, start=2.3, stop=2.41, stability=None)
+    rho = branch.base_frequencies[:, 1] / branch.base_frequencies[:, 0]
+    assert branch.end == BranchEnd.LOCKED and branch.success
+    assert branch.mesh_frequency[0] < ns.mesh_frequency and np.all(branch.mesh_frequency < ns.mesh_frequency)
+    assert 0.24 < rho[0] < 0.25 and abs(rho[-1] - 0.2) < 0.01
+    assert 2.34 < branch.mesh_frequency[-1] < 2.36
