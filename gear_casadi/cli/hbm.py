@@ -79,7 +79,7 @@ def register(sub) -> None:
                         "periodic branches only)")
     p.add_argument("--harmonic-set", type=harmonic_set, default=None, metavar="SET",
                    help=f"the 2-D harmonic set of quasi-periodic branches: {HARMONIC_SET_SPELLINGS} (default: "
-                        "box:8x8 for a model with incommensurate meshes; for the tori of --switch a box of the "
+                        "box:10x10 for a model with incommensurate meshes; for the tori of --switch a box of the "
                         "orbit's harmonics, at most 6 eta, by 4)")
     p.add_argument("--max-period-multiple", type=positive_int, default=4, metavar="ETA",
                    help="deepest period multiple followed with --switch (default 4)")

@@ -2,7 +2,7 @@
 
 * A model whose system ``is_quasi_periodic`` (meshes on incommensurate base frequencies) gets
   its branch of forced tori over ``--from`` .. ``--to`` (:func:`run_quasi_periodic`), on the
-  harmonic set of ``--harmonic-set`` (default the library's, box 8 x 8).  The options of
+  harmonic set of ``--harmonic-set`` (default the library's, box 10 x 10).  The options of
   periodic harmonic balance alone are refused with a message naming them
   (:func:`check_quasi_periodic_options`).
 * ``hbm --switch`` on a periodic model follows, after the periodic branches, the torus born at
