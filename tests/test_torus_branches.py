@@ -78,3 +78,15 @@ def test_the_torus_born_at_the_4T_neimark_sacker_point_ends_at_the_1_5_resonance
     assert branch.mesh_frequency[0] < ns.mesh_frequency and np.all(branch.mesh_frequency < ns.mesh_frequency)
     assert 0.24 < rho[0] < 0.25 and abs(rho[-1] - 0.2) < 0.01
     assert 2.34 < branch.mesh_frequency[-1] < 2.36
+
+
+def test_a_branch_in_a_model_parameter_ends_on_the_torus_of_that_parameter(hunting):
+    hset = HarmonicSet.box(4, 4)
+    f = hunting.parameter("force")
+    branch = torus_branch(hunting, start=f[0], stop=1.3 * f[0], parameter="force[0]", mesh_frequency=0.35,
+                          harmonic_set=hset, stability=None)
+    assert branch.success and branch.parameter == "force[0]" and np.all(branch.mesh_frequency == 0.35)
+    moved = hunting.with_parameters(force=np.array([1.3 * f[0], f[1]]))
+    torus = solve_torus(moved, 0.35, harmonic_set=hset, initial_coefficients=branch.coefficients[-1])
+    np.testing.assert_allclose(branch.coefficients[-1], torus.coefficients, atol=1e-9)
+    assert branch.parameter_values[-1] == pytest.approx(1.3 * f[0])
