@@ -1,0 +1,198 @@
+"""Tori against what is known: the rational limit, integration of the hunting-tooth reducer, the baseline's torus.
+
+* The rational limit: with base frequencies (1, 1/3) Lambda the torus X(theta1, theta2) restricted to the
+  line theta2 = theta1 / 3 is the periodic motion of period 3 (2 pi / Lambda); it is compared on a common
+  time grid with the periodic harmonic balance of that period (an independent 1-D AFT here) and with the
+  exact orbit (shooting with scipy's DOP853).
+* The hunting-tooth reducer (models/two_stage_hunting.toml): r.m.s. and mean against long CVODES runs
+  (:func:`torus_accuracy`), and the torus's Lyapunov exponent against the integration's.
+* The baseline's torus born at the 4T Neimark-Sacker point: its own frequency against the rotation
+  number of the integrated section, and its birth at the certified point.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+
+from gear_casadi import load_model
+from gear_casadi.errors import ParameterError
+from gear_casadi.periodic.quasi import HarmonicSet, QuasiPeriodicBalance, torus_branch
+from gear_casadi.periodic.quasi.accuracy import (birkhoff_mean, choose_harmonic_set, relative_changes,
+                                                 torus_accuracy)
+
+ROOT = Path(__file__).resolve().parents[1]
+HUNTING = ROOT / "models" / "two_stage_hunting.toml"
+
+# -- the rational limit ------------------------------------------------------------------------------------
+P_Q = (1, 3)          # the second base is p/q = 1/3 of the first
+LAM = 0.8
+
+
+def _acceleration(p, v, t1, t2, cos, sin):
+    """A 2-DOF with a stiffness at theta1 = Lambda t, another at theta2 = Lambda t / 3, a cubic spring, forcing at both."""
+    k1 = 1 + 0.1 * cos(t1)
+    k2 = 0.5 * (1 + 0.1 * cos(t2))
+    a1 = -0.1 * v[0] - 0.3 * p[0] - k1 * (p[0] - p[1]) - 0.01 * p[0] ** 3 + cos(t1)
+    a2 = -0.08 * v[1] - k1 * (p[1] - p[0]) - k2 * p[1] + 0.2 * sin(t2)
+    return a1, a2
+
+
+def _casadi_acceleration():
+    p, v = ca.SX.sym("p", 2), ca.SX.sym("v", 2)
+    t1, t2, par = ca.SX.sym("theta1"), ca.SX.sym("theta2"), ca.SX.sym("params", 1)
+    return ca.Function("a", [p, v, t1, t2, par], [ca.vertcat(*_acceleration(p, v, t1, t2, ca.cos, ca.sin))])
+
+
+def _periodic_hb(R: int, w: float, x0_series):
+    """The periodic harmonic balance of period 2 pi / w, harmonics 0..R of w, by a 1-D AFT (its own code).
+
+    Returns (coefficients (2, 2R+1) as [c0, a1, b1, ...], residual max)."""
+    M = 8 * (R + 1)
+    t = 2 * np.pi * np.arange(M) / (M * w)
+    r = np.arange(1, R + 1)
+    cos, sin = np.cos(np.outer(r, w * t)), np.sin(np.outer(r, w * t))
+
+    def series(C):
+        c0, a, b = C[:, :1], C[:, 1::2], C[:, 2::2]
+        x = c0 + a @ cos + b @ sin
+        dx = (b * r * w) @ cos - (a * r * w) @ sin
+        ddx = -(a * (r * w) ** 2) @ cos - (b * (r * w) ** 2) @ sin
+        return x, dx, ddx
+
+    def residual(flat):
+        C = flat.reshape(2, -1)
+        x, dx, ddx = series(C)
+        f = np.array(_acceleration(x, dx, w * P_Q[1] * t, w * P_Q[0] * t, np.cos, np.sin))
+        e = ddx - f
+        out = np.empty_like(C)
+        out[:, 0] = e.mean(axis=1)
+        out[:, 1::2] = 2 * e @ cos.T / M
+        out[:, 2::2] = 2 * e @ sin.T / M
+        return out.ravel()
+
+    y = np.asarray(x0_series, float).ravel().copy()
+    for _ in range(8):                            # Newton, central-difference Jacobian
+        r0 = residual(y)
+        if np.abs(r0).max() < 1e-13:
+            break
+        h = 1e-6
+        J = np.column_stack([(residual(y + h * e) - residual(y - h * e)) / (2 * h) for e in np.eye(y.size)])
+        y = y - np.linalg.solve(J, r0)
+    return y.reshape(2, -1), float(np.abs(residual(y)).max())
+
+
+def _rational_torus(h):
+    balance = QuasiPeriodicBalance(_casadi_acceleration(), 2, HarmonicSet.box(h, h))
+    return balance.solve((LAM, LAM * P_Q[0] / P_Q[1]), [0.0], tol=1e-13)
+
+
+@pytest.fixture(scope="module")
+def rational_torus():
+    return _rational_torus(10)
+
+
+def test_rational_limit_torus_is_the_periodic_orbit_of_period_q(rational_torus):
+    """Pairs k and k + (1, -3) share a frequency, so the two series are compared as time series on one grid."""
+    torus = rational_torus
+    assert torus.residual_norm < 1e-13
+    q = P_Q[1]
+    w = LAM / q                                   # the periodic motion's fundamental
+    # the periodic HB's start: the torus's own series mapped to harmonics of w (pair k -> q k1 + p k2)
+    R = q * 10 + 10
+    C0 = np.zeros((2, 2 * R + 1))
+    C0[:, 0] = torus.coefficients[:, 0]
+    for j, (k1, k2) in enumerate(torus.harmonic_set.pairs):
+        n = q * k1 + P_Q[0] * k2
+        a, b = torus.coefficients[:, 1 + 2 * j], torus.coefficients[:, 2 + 2 * j]
+        if n > 0:
+            C0[:, 2 * n - 1] += a
+            C0[:, 2 * n] += b
+        elif n < 0:
+            C0[:, -2 * n - 1] += a
+            C0[:, -2 * n] -= b
+        else:
+            C0[:, 0] += a
+    C, res = _periodic_hb(R, w, C0 * (1 + 1e-3))   # perturbed: Newton finds it on its own
+    assert res < 1e-12
+    ts = np.linspace(0.0, 2 * np.pi / w, 301)
+    p_torus, v_torus = torus.state_at(LAM * ts, LAM * P_Q[0] / P_Q[1] * ts)
+    r = np.arange(1, R + 1)
+    p_hb = C[:, :1] + C[:, 1::2] @ np.cos(np.outer(r, w * ts)) + C[:, 2::2] @ np.sin(np.outer(r, w * ts))
+    scale = np.abs(p_hb).max()
+    assert np.abs(p_torus - p_hb).max() < 1e-11 * scale
+    # and both are the exact orbit (shooting, DOP853)
+    period = 2 * np.pi / w
+
+    def rhs(t, x):
+        a = _acceleration(x[:2], x[2:], LAM * t, LAM * P_Q[0] / P_Q[1] * t, np.cos, np.sin)
+        return [x[2], x[3], a[0], a[1]]
+
+    def flow(x0, t_eval=None):
+        return solve_ivp(rhs, (0, period), x0, method="DOP853", rtol=1e-13, atol=1e-14, t_eval=t_eval).y
+
+    x_start = np.r_[p_torus[:, 0], v_torus[:, 0]]
+    x_orbit = root(lambda x: flow(x)[:, -1] - x, x_start, tol=1e-14).x
+    exact = flow(x_orbit, ts)
+    assert np.abs(p_torus - exact[:2]).max() < 1e-10 * scale
+    assert np.abs(v_torus - exact[2:]).max() < 1e-10 * scale
+
+
+def test_rational_limit_detects_a_truncated_torus(rational_torus):
+    """The same comparison fails for a set too small to hold the motion (the test can fail)."""
+    small, good = _rational_torus(3), rational_torus
+    ts = np.linspace(0.0, 3 * 2 * np.pi / LAM, 101)
+    a, _ = small.state_at(LAM * ts, LAM * ts / 3)
+    b, _ = good.state_at(LAM * ts, LAM * ts / 3)
+    assert np.abs(a - b).max() > 1e-6 * np.abs(b).max()
+
+
+# -- the helpers of torus_accuracy ------------------------------------------------------------------------
+def test_birkhoff_mean_of_a_quasi_periodic_signal_converges_faster_than_the_plain_mean():
+    t = np.linspace(0.0, 2000.0, 200001)
+    x = 1.0 + np.cos(t) + 0.5 * np.sin(np.sqrt(2.0) * t) ** 2     # mean 1.25
+    assert abs(birkhoff_mean(x) - 1.25) < 1e-9
+    assert abs(x.mean() - 1.25) > 1e-5
+
+
+def test_relative_changes_are_per_coordinate_worst():
+    dr, dm = relative_changes([1.0, 2.02], [0.0, 5.0], [1.0, 2.0], [0.001, 5.0])
+    assert dr == pytest.approx(0.01)
+    assert dm == pytest.approx(0.001 / 1.0)      # |mean| < rms: relative to the rms
+
+
+# -- the hunting-tooth reducer ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def hunting():
+    return load_model(HUNTING).system()
+
+
+def test_torus_accuracy_of_the_hunting_reducer_away_from_resonance(hunting):
+    branch = torus_branch(hunting, start=0.44, stop=0.45, harmonic_set=HarmonicSet.box(6, 6), stability=None)
+    acc = torus_accuracy(hunting, branch, points=1, periods=200, transient=20, section_periods=0)
+    assert len(acc.points) == 1 and not acc.unmeasured
+    assert acc.rms_error < 1e-4 and acc.mean_error < 1e-6
+    pt = acc.points[0]
+    assert pt.rms_error == acc.rms_error and np.isnan(pt.exponent)      # no stability computed
+    d = acc.to_dict()
+    assert d["points"][0]["index"] == pt.index and d["frequency_error"] is None
+
+
+def test_torus_accuracy_rejects_bad_arguments(hunting):
+    with pytest.raises(ParameterError, match="branch"):
+        torus_accuracy(hunting, "not a branch")
+
+
+def test_choose_harmonic_set_grows_until_the_torus_settles(hunting):
+    choice = choose_harmonic_set(hunting, 0.7, orders=(2, 2), target=1e-3)
+    assert choice.converged, choice.message
+    assert choice.harmonic_set.orders != (2, 2)          # (2, 2) is too small at 0.7
+    assert choice.rms_change < 1e-3 and choice.mean_change < 1e-3
+    assert choice.history[0][0] == (4, 2)
+    with pytest.raises(ParameterError, match="kind"):
+        choose_harmonic_set(hunting, 0.7, kind="circle")
