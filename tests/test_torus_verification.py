@@ -196,3 +196,41 @@ def test_choose_harmonic_set_grows_until_the_torus_settles(hunting):
     assert choice.history[0][0] == (4, 2)
     with pytest.raises(ParameterError, match="kind"):
         choose_harmonic_set(hunting, 0.7, kind="circle")
+
+
+def _loses_contact(system, torus) -> bool:
+    """Some switching function of the model (a mesh's dead zone) changes sign over the torus."""
+    g = np.linspace(0.0, 2 * np.pi, 48, endpoint=False)
+    p, _ = torus.state_at(*np.meshgrid(g, g, indexing="ij"))
+    s = np.asarray(system.switching.map(p[0].size)(p.reshape(system.n_dof, -1), system.theta))
+    return bool(np.any((s.min(axis=1) < 0) & (s.max(axis=1) > 0)))
+
+
+# (mesh frequency, box order, contact loss): the set each needs for 1e-3 against integration (box 6 x 6
+# gives 9.5e-4 at 1.2: too close); 1.0 is reached by continuation from 1.1 (Newton from the static
+# configuration fails there)
+# at 0.67 the stage-2 mesh (19/67 Lambda = 0.19) drives the first mode (0.180): many orders of the second base
+HUNTING_POINTS = [(0.45, (6, 6), False), (0.67, (6, 18), True), (1.0, (10, 10), True), (1.2, (10, 10), True)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lam, orders, contact_loss", HUNTING_POINTS)
+def test_hunting_reducer_tori_against_long_integration(hunting, lam, orders, contact_loss):
+    hset = HarmonicSet.box(*orders)
+    init = None
+    if lam == 1.0:
+        lead = torus_branch(hunting, start=1.1, stop=1.0, harmonic_set=hset, stability=None)
+        init = lead.coefficients[-1]
+        lam = float(lead.mesh_frequency[-1])
+    branch = torus_branch(hunting, start=lam, stop=lam + 1e-3, harmonic_set=hset, initial_coefficients=init)
+    acc = torus_accuracy(hunting, branch, points=1, periods=2000, transient=200)
+    assert not acc.unmeasured
+    pt = acc.points[0]
+    assert _loses_contact(hunting, branch.torus(pt.index)) == contact_loss
+    assert pt.rms_error < 1e-3 and pt.mean_error < 1e-3
+    # stability: the integration settles on the torus (exponent < 0 by its error), and the torus's
+    # exponents agree: same sign or neutral within its error, the difference within the two errors
+    assert pt.ni_lyapunov + 2 * pt.ni_lyapunov_error < 0
+    assert branch.stable[pt.index] is not False
+    assert pt.exponent < pt.exponent_error
+    assert abs(pt.exponent - pt.ni_lyapunov) < 2 * (pt.exponent_error + pt.ni_lyapunov_error)

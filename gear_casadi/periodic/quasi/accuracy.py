@@ -289,6 +289,11 @@ def choose_harmonic_set(model_or_system, mesh_frequency: float, *, target: float
     :func:`~gear_casadi.periodic.quasi.analysis.tori_from_neimark_sacker`, its period multiple
     taken from ``mesh_frequency`` and its first base frequency); for a forced torus it is the
     first Newton guess (default: the static configuration).
+    The change after one raise estimates the truncation error; it does not bound it.  A dead zone
+    makes the series converge algebraically, and not monotonically, where a mesh loses contact:
+    on the hunting-tooth reducer at Lambda = 1.2 the box 6 x 6 changes by 3.8e-4 when raised,
+    against an error of 9.5e-4 from long integration.  Pass a target a few times below the
+    accuracy wanted, and check it with :func:`torus_accuracy`.
     Returns a :class:`HarmonicSetChoice` (``converged`` False when ``max_order`` was reached
     first).  Raises ParameterError for bad arguments, ConvergenceError when Newton fails.
     """
