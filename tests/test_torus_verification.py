@@ -234,3 +234,58 @@ def test_hunting_reducer_tori_against_long_integration(hunting, lam, orders, con
     assert branch.stable[pt.index] is not False
     assert pt.exponent < pt.exponent_error
     assert abs(pt.exponent - pt.ni_lyapunov) < 2 * (pt.exponent_error + pt.ni_lyapunov_error)
+
+
+# -- the baseline's torus born at the 4T Neimark-Sacker point ------------------------------------------------
+BIRTH_TOL = 5e-4        # |birth - certified NS| (mesh frequency)
+FREQUENCY_TOL = 1e-4    # the torus's own frequency against the section's rotation number, relative
+@pytest.fixture(scope="module")
+def baseline_tori():
+    from gear_casadi.periodic.analysis import frequency_response
+    from gear_casadi.periodic.certify import CertifyOptions
+    from gear_casadi.periodic.quasi import tori_from_neimark_sacker
+
+    system = load_model(ROOT / "models" / "al_shyyab_2005.toml").system()
+    fr = frequency_response(system, start=0.5, stop=4.5, harmonics=12, switch=True, max_period_multiple=4,
+                            certify=CertifyOptions())
+    ns = min((p for b in fr.branches for p in b.neimark_sackers() if p.period_multiple == 4),
+             key=lambda p: abs(p.mesh_frequency - 2.4))
+    tori = tori_from_neimark_sacker(system, ns, start=2.3, stop=2.41, harmonic_set=HarmonicSet.box(24, 4))
+    return system, ns, tori
+
+
+@pytest.mark.slow
+def test_baseline_torus_is_born_at_the_certified_neimark_sacker_point(baseline_tori):
+    from gear_casadi.periodic.quasi import TorusProblem
+    from gear_casadi.periodic.quasi.neimark_sacker import torus_start
+
+    system, ns, tori = baseline_tori
+    assert ns.certification == "shooting" and abs(ns.certified_mesh_frequency - 2.4002) < 2e-4
+    problem = TorusProblem(system, tori.harmonic_set, period_multiple=4)
+    amplitudes = np.array([0.02, 0.01, 0.005])
+    lams = np.array([torus_start(problem, ns.coefficients, ns.mesh_frequency, ns.multiplier, amplitude=a)[2]
+                     ["mesh_frequency"] for a in amplitudes])
+    # Lambda(a) = Lambda_0 + c a^2 near a Neimark-Sacker point: the birth Lambda_0 by extrapolation
+    birth = np.polyfit(amplitudes ** 2, lams, 1)[1]
+    assert np.all(np.diff(np.abs(lams - birth)) < 0)          # closer as the amplitude shrinks
+    assert abs(birth - ns.certified_mesh_frequency) < BIRTH_TOL
+    assert abs(tori.mesh_frequency[0] - ns.certified_mesh_frequency) < 5 * BIRTH_TOL
+
+
+@pytest.mark.slow
+def test_baseline_torus_frequency_against_the_integrated_section(baseline_tori):
+    from dataclasses import replace
+
+    system, ns, tori = baseline_tori
+    i = int(np.argmin(np.abs(tori.mesh_frequency - 2.39)))
+    one = {k: getattr(tori, k)[i:i + 1] for k in ("parameter_values", "mesh_frequency", "base_frequencies",
+                                                  "coefficients", "residual_norm", "arclength")}
+    for k in ("lyapunov_exponents", "lyapunov_error", "stable"):
+        one[k] = None if getattr(tori, k) is None else getattr(tori, k)[i:i + 1]
+    acc = torus_accuracy(system, replace(tori, special_points=(), **one), points=1, periods=2000, transient=400)
+    pt = acc.points[0]
+    assert pt.motion == "quasi-periodic"
+    assert pt.frequency_error < FREQUENCY_TOL
+    # NI finds the second base 0.30771 Lambda there, 0.05771 Lambda modulo Lambda / 4
+    assert abs(pt.second_frequency - 0.05771) < 5e-4
+    assert pt.rms_error < 1e-3 and pt.mean_error < 1e-3
