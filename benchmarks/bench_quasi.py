@@ -20,7 +20,8 @@ from the torus's state), so both sides reach the same accuracy.
 
     python benchmarks/bench_quasi.py [--start 0.4 --stop 1.5 --order 8 --verify 3]
 
-Every time is one run (the branch takes minutes); the builds are warmed up first.
+Every time is one run (the branch takes minutes), wall clock and CPU (both sides run on one thread:
+on a shared machine the CPU ratio is the fairer); the builds are warmed up first.
 """
 
 from __future__ import annotations
@@ -61,13 +62,13 @@ def integrator(system, chunk: int, rtol: float = 1e-8, atol: float = 1e-10):
 
 
 def ni_sweep(system, lams, references, *, chunk: int, accuracy: float, x0, max_periods: int = 20000):
-    """(seconds, per point [(periods, rms error, mean error)]) of the NI sweep (see the module doc)."""
+    """(seconds, CPU seconds, per point [(periods, rms error, mean error)]) of the NI sweep (see the module doc)."""
     F = integrator(system, chunk)
     N = system.n_dof
     theta = np.asarray(system.theta, float)
     x, t_end, lam_old = np.asarray(x0, float), 0.0, lams[0]
     out = []
-    started = time.perf_counter()
+    started, cpu = time.perf_counter(), time.process_time()
     for lam, (rms_ref, mean_ref) in zip(lams, references):
         t = t_end * lam_old / lam                  # the same excitation phases at the new frequency
         blocks, periods = [], 0
@@ -87,7 +88,7 @@ def ni_sweep(system, lams, references, *, chunk: int, accuracy: float, x0, max_p
                     break
         out.append((periods, er, em))
         t_end, lam_old = t, lam
-    return time.perf_counter() - started, out
+    return time.perf_counter() - started, time.process_time() - cpu, out
 
 
 def main(argv=None):
@@ -109,13 +110,13 @@ def main(argv=None):
     solve_torus(system, args.start, harmonic_set=hset)
     integrator(system, args.chunk)
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     branch = torus_branch(system, start=args.start, stop=args.stop, harmonic_set=hset)
-    t_hb = time.perf_counter() - t0
-    stable = np.array([s is True for s in branch.stable])
+    t_hb, c_hb = time.perf_counter() - t0, time.process_time() - c0
+    stable = np.array([s is not False for s in branch.stable])  # stable, or neutral within its error
     print(f"HB: {len(branch)} tori on the box {args.order} x {args.order} (grid {branch.grid}), Lambda "
           f"{args.start} -> {args.stop}, end {branch.end}, {len(branch.folds())} folds, "
-          f"{len(branch.stability_changes())} stability changes, {int(stable.sum())} stable points: {t_hb:.1f} s "
+          f"{len(branch.stability_changes())} stability changes, {int(sum(s is True for s in branch.stable))} stable and {int(sum(s is None for s in branch.stable))} neutral points: {t_hb:.1f} s "
           f"(stability at every point)")
 
     idx = np.flatnonzero(stable)
@@ -123,14 +124,14 @@ def main(argv=None):
     refs = [(branch.rms[i], branch.mean[i]) for i in idx]
     p, v = branch.torus(int(idx[0])).state_at(0.0, 0.0)
     x0 = np.r_[p.ravel(), v.ravel()] * (1 + 1e-2)  # the sweep's first start: near the first torus, not on it
-    t_ni, per = ni_sweep(system, lams, refs, chunk=args.chunk, accuracy=args.accuracy, x0=x0)
+    t_ni, c_ni, per = ni_sweep(system, lams, refs, chunk=args.chunk, accuracy=args.accuracy, x0=x0)
     periods = np.array([q[0] for q in per])
     worst = max(max(q[1], q[2]) for q in per)
-    print(f"NI: {len(lams)} points (the stable tori), {periods.sum()} mesh periods in all (per point: median "
+    print(f"NI: {len(lams)} points (the tori not unstable), {periods.sum()} mesh periods in all (per point: median "
           f"{int(np.median(periods))}, max {periods.max()} at Lambda {lams[int(np.argmax(periods))]:.4f}), "
-          f"worst difference from the tori {worst:.2g}: {t_ni:.1f} s")
+          f"worst difference from the tori {worst:.2g}: {t_ni:.1f} s (CPU {c_ni:.1f} s)")
     share = t_hb * len(lams) / len(branch)
-    print(f"ratio NI / HB: {t_ni / t_hb:.2f} (whole branch); {t_ni / share:.2f} per stable point "
+    print(f"ratio NI / HB: {t_ni / t_hb:.2f} (whole branch; CPU {c_ni / c_hb:.2f}); {t_ni / share:.2f} per point "
           f"(HB {t_hb / len(branch):.2f} s/point, NI {t_ni / len(lams):.2f} s/point)")
 
     if args.verify:
