@@ -61,8 +61,11 @@ def integrator(system, chunk: int, rtol: float = 1e-8, atol: float = 1e-10):
                          0.0, grid, {"abstol": atol, "reltol": rtol, "max_num_steps": 100000})
 
 
-def ni_sweep(system, lams, references, *, chunk: int, accuracy: float, x0, max_periods: int = 20000):
-    """(seconds, CPU seconds, per point [(periods, rms error, mean error)]) of the NI sweep (see the module doc)."""
+def ni_sweep(system, lams, references, *, chunk: int, accuracy: float, x0, max_periods: int = 4000):
+    """(seconds, CPU seconds, per point [(periods, rms error, mean error)]) of the NI sweep (see the module doc).
+
+    A point stops at ``max_periods`` mesh periods if it has not met ``accuracy`` by then (the torus's
+    own error is of that order at the strongest contact loss): the caller reports those points."""
     F = integrator(system, chunk)
     N = system.n_dof
     theta = np.asarray(system.theta, float)
@@ -127,9 +130,12 @@ def main(argv=None):
     t_ni, c_ni, per = ni_sweep(system, lams, refs, chunk=args.chunk, accuracy=args.accuracy, x0=x0)
     periods = np.array([q[0] for q in per])
     worst = max(max(q[1], q[2]) for q in per)
+    short = [f"{lam:.4f}" for lam, q in zip(lams, per) if max(q[1], q[2]) >= args.accuracy]
     print(f"NI: {len(lams)} points (the tori not unstable), {periods.sum()} mesh periods in all (per point: median "
           f"{int(np.median(periods))}, max {periods.max()} at Lambda {lams[int(np.argmax(periods))]:.4f}), "
-          f"worst difference from the tori {worst:.2g}: {t_ni:.1f} s (CPU {c_ni:.1f} s)")
+          f"worst difference from the tori {worst:.2g}: {t_ni:.1f} s (CPU {c_ni:.1f} s)"
+          + (f"; {len(short)} points stopped at 4000 mesh periods short of {args.accuracy:g}: {', '.join(short)}"
+             if short else ""))
     share = t_hb * len(lams) / len(branch)
     print(f"ratio NI / HB: {t_ni / t_hb:.2f} (whole branch; CPU {c_ni / c_hb:.2f}); {t_ni / share:.2f} per point "
           f"(HB {t_hb / len(branch):.2f} s/point, NI {t_ni / len(lams):.2f} s/point)")
