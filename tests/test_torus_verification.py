@@ -262,7 +262,7 @@ def test_baseline_torus_is_born_at_the_certified_neimark_sacker_point(baseline_t
     system, ns, tori = baseline_tori
     assert ns.certification == "shooting" and abs(ns.certified_mesh_frequency - 2.4002) < 2e-4
     problem = TorusProblem(system, tori.harmonic_set, period_multiple=4)
-    amplitudes = np.array([0.02, 0.01, 0.005])
+    amplitudes = np.array([0.01, 0.005, 0.0025])
     lams = np.array([torus_start(problem, ns.coefficients, ns.mesh_frequency, ns.multiplier, amplitude=a)[2]
                      ["mesh_frequency"] for a in amplitudes])
     # Lambda(a) = Lambda_0 + c a^2 near a Neimark-Sacker point: the birth Lambda_0 by extrapolation
