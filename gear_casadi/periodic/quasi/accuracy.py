@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from ...errors import ParameterError
+from ...errors import ConvergenceError, ParameterError
 from ...model.system import as_system
 from ...ni.integration import simulate
 from .analysis import solve_torus
@@ -295,7 +295,9 @@ def choose_harmonic_set(model_or_system, mesh_frequency: float, *, target: float
     against an error of 9.5e-4 from long integration.  Pass a target a few times below the
     accuracy wanted, and check it with :func:`torus_accuracy`.
     Returns a :class:`HarmonicSetChoice` (``converged`` False when ``max_order`` was reached
-    first).  Raises ParameterError for bad arguments, ConvergenceError when Newton fails.
+    first).  Raises ParameterError for bad arguments, ConvergenceError when Newton fails (or, for a
+    free torus, lands on the periodic orbit, which solves the same equations: measured on the
+    baseline at 2.39, a torus of the box 24 x 4 moved onto larger boxes).
     """
     system = as_system(model_or_system, name="model")
     if kind not in HARMONIC_SET_KINDS:
@@ -328,7 +330,14 @@ def choose_harmonic_set(model_or_system, mesh_frequency: float, *, target: float
         C = _transfer(g, hset)
         y = problem.pack(C, lam, second_frequency=g.base_frequencies[1])
         y, norm, it = correct_at_value(problem, y, tol=tol, phase_reference=C)
-        return problem.torus(y, norm, it)
+        torus = problem.torus(y, norm, it)
+        k2 = np.repeat([k[1] != 0 for k in hset.pairs], 2)
+        if not np.sqrt(np.sum(torus.coefficients[:, 1:][:, k2] ** 2)) > 1e-8 * max(1.0, float(np.max(torus.rms))):
+            # at fixed mesh frequency the periodic orbit solves the same equations, with w2 arbitrary
+            raise ConvergenceError(f"the torus on the {hset.kind} {hset.orders} at mesh frequency {lam:g}: Newton "
+                                   "reached the periodic orbit (no second-frequency content); continue the "
+                                   "branch on this set instead (tori_from_neimark_sacker)")
+        return torus
 
     def change(a: Torus, b: Torus) -> tuple[float, float]:
         dr, dm = relative_changes(a.rms, a.mean, b.rms, b.mean)
