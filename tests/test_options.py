@@ -203,4 +203,4 @@ def test_run_study_old_keywords_map_into_the_options():
 def test_branch_end_complete_is_the_exit_policy():
     done = {e for e in BranchEnd if e.complete}
     assert done == {BranchEnd.REACHED, BranchEnd.RETURNED_TO_PARENT, BranchEnd.SYMMETRIC_COPY,
-                    BranchEnd.CLOSED_LOOP}
+                    BranchEnd.CLOSED_LOOP, BranchEnd.LOCKED}
