@@ -38,7 +38,8 @@ DEFAULT_FORCED_SET = HarmonicSet.box(10, 10)
 class TorusStabilityOptions:
     """How the stability of each torus of a branch is computed (:func:`.stability.torus_stability`).
 
-    periods : the record in base periods (None: its default); steps_per_period : Magnus steps per
+    periods : the record in base periods (None: adaptive, the shortest of 80 and 200 base periods whose
+    verdict is decided, else the default record of 400); steps_per_period : Magnus steps per
     base period (None: chosen from the Jacobian's size); exponents : how many exponents are kept.
     """
 
@@ -88,6 +89,28 @@ def solve_torus(model_or_system, mesh_frequency: float, *, harmonic_set: Harmoni
     return problem.torus(y, norm, it)
 
 
+#: the records (base periods) of the adaptive stability: the shortest that decides the verdict
+ADAPTIVE_PERIODS = (80, 200)
+
+
+def _stability(problem: TorusProblem, y, opts: "TorusStabilityOptions"):
+    """The torus stability at y: with ``opts.periods`` None, the shortest record of
+    :data:`ADAPTIVE_PERIODS` whose verdict is decided (stable or unstable), else the default record."""
+    kw = dict(steps_per_period=opts.steps_per_period, exponents=max(opts.exponents, 2 if problem.free else 1),
+              free_frequency=2 if problem.free else None)
+    torus, params = problem.torus(y), problem.params(y)
+    if opts.periods is not None:
+        return torus_stability(problem.balance, torus, params, periods=opts.periods, **kw)
+    w1, w2 = torus.base_frequencies
+    for periods in ADAPTIVE_PERIODS:
+        if periods * abs(w2) < 8 * w1:          # fewer than 8 turns of the second phase: not a record
+            continue
+        r = torus_stability(problem.balance, torus, params, periods=periods, **kw)
+        if r.stable is not None:
+            return r
+    return torus_stability(problem.balance, torus, params, **kw)
+
+
 def _branch(problem: TorusProblem, traced, stability, started: float, origin: str, extra_special=()) -> TorusBranch:
     P = len(traced.points)
     values = traced.points[:, -1].copy()
@@ -104,10 +127,7 @@ def _branch(problem: TorusProblem, traced, stability, started: float, origin: st
         try:
             with guard():
                 for y in traced.points:
-                    rows.append(torus_stability(problem.balance, problem.torus(y), problem.params(y),
-                                                periods=opts.periods, steps_per_period=opts.steps_per_period,
-                                                exponents=max(opts.exponents, 2 if problem.free else 1),
-                                                free_frequency=2 if problem.free else None))
+                    rows.append(_stability(problem, y, opts))
         except KeyboardInterrupt:
             end, message = BranchEnd.INTERRUPTED, f"interrupted while computing stability ({len(rows)} of {P} points)"
         if rows:
