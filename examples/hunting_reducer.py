@@ -38,13 +38,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gear_casadi as gc  # noqa: E402
+from gear_casadi.ni.motion import combination_spectrum  # noqa: E402
 from gear_casadi.plotting import plot_torus_response, plot_torus_section, plot_torus_spectrum  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 START, STOP = 0.3, 1.3
-HSET = (8, 8)
-NI_VALUES = (0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3)
+HSET = (6, 6)
+NI_VALUES = (0.3, 0.4, 0.5, 0.55, 0.6, 0.7, 0.8, 0.9, 1.0, 1.15, 1.3)
 SPECTRUM_AT = 0.7
+MAX_POINTS = 120
 
 
 def tori_at(system, branch, lam):
@@ -97,6 +99,9 @@ def main(argv=None) -> int:
                     "and reuse them on the next run (to redraw the figure)")
     ap.add_argument("--start", type=float, default=None, help=f"first mesh frequency (default {START})")
     ap.add_argument("--stop", type=float, default=None, help=f"last mesh frequency (default {STOP})")
+    ap.add_argument("--max-points", type=int, default=MAX_POINTS,
+                    help=f"points per continuation run (default {MAX_POINTS}); a run that stops short is followed "
+                         "by one from the other end")
     args = ap.parse_args(argv)
     cache = _Cache(args.cache)
     out = Path(args.out)
@@ -110,60 +115,79 @@ def main(argv=None) -> int:
     stop = args.stop if args.stop is not None else stop
     ni_values = (0.3, 0.4) if args.fast else NI_VALUES
     spectrum_at = 0.4 if args.fast else SPECTRUM_AT
-    transient, periods = (134, 268) if args.fast else (2010, 2010)
+    transient, periods = (134, 268) if args.fast else (1005, 2010)
     print(f"model: {model.name}; base frequencies {[str(b) for b in system.base_frequencies]} x Lambda; "
           f"coordinates {list(system.coordinate_names)}")
 
-    t0 = time.perf_counter()
-    branch = cache.get("branch", lambda: gc.torus_branch(system, start=start, stop=stop,
-                                                         harmonic_set=gc.HarmonicSet.box(*hset),
-                                                         stability=None if args.fast else "lyapunov"))
-    t_hb = branch.elapsed
-    lam = branch.mesh_frequency
-    print(f"torus branch (box {hset}, {branch.harmonic_set.size} coefficients per coordinate, grid {branch.grid}): "
-          f"{len(branch)} points, Lambda {lam.min():.4f} .. {lam.max():.4f}, end {branch.end} ({branch.message}); "
-          f"{t_hb:.1f} s, {t_hb / max(len(branch), 1):.2f} s per point with stability")
-    folds = branch.folds()
-    print(f"  {len(folds)} folds" + (f" at Lambda {', '.join(f'{p.mesh_frequency:.4f}' for p in folds)}" if folds else ""))
-    for p in branch.stability_changes():
-        print(f"  stability change at Lambda = {p.mesh_frequency:.4f}")
-    if branch.stable is not None:
-        flags = list(branch.stable)
-        print(f"  stable at {sum(s is True for s in flags)}, unstable at {sum(s is False for s in flags)}, "
-              f"no verdict at {sum(s is None for s in flags)} of {len(flags)} points")
+    opts = gc.TorusContinuationOptions(max_points=args.max_points)
+    branches = []
+    for key, a, b in (("up", start, stop), ("down", stop, start)):
+        try:
+            br = cache.get(f"branch {key}", lambda: gc.torus_branch(
+                system, start=a, stop=b, harmonic_set=gc.HarmonicSet.box(*hset), continuation=opts,
+                stability=None if args.fast else "lyapunov"))
+        except gc.ConvergenceError as exc:
+            print(f"branch from {a}: {exc}")
+            continue
+        branches.append(br)
+        lam = br.mesh_frequency
+        print(f"torus branch from {a} (box {hset}, {br.harmonic_set.size} coefficients per coordinate, grid "
+              f"{br.grid}): {len(br)} points, Lambda {lam.min():.4f} .. {lam.max():.4f}, end {br.end} ({br.message}); "
+              f"{br.elapsed:.1f} s, {br.elapsed / max(len(br), 1):.2f} s per point with stability")
+        folds = br.folds()
+        print(f"  {len(folds)} folds" + (f" at Lambda {', '.join(f'{p.mesh_frequency:.4f}' for p in folds)}"
+                                          if folds else ""))
+        for p in br.stability_changes():
+            print(f"  stability change at Lambda = {p.mesh_frequency:.4f}")
+        if br.stable is not None:
+            flags = list(br.stable)
+            print(f"  stable at {sum(s is True for s in flags)}, unstable at {sum(s is False for s in flags)}, "
+                  f"no verdict at {sum(s is None for s in flags)} of {len(flags)} points")
+        if args.fast or br.end == "reached":
+            break  # the whole range in one run
+    t_hb = sum(br.elapsed for br in branches)
 
     rows, ni_t = [], 0.0
-    last = None
+    last, state = None, None
     for value in ni_values:
-        candidates = tori_at(system, branch, value)
-        if not candidates:
-            print(f"Lambda = {value}: no torus of the branch here, not integrated")
-            continue
-        # start on a stable torus where there is one (the branch may cross this Lambda several times)
-        torus, stable = next(((t, s) for t, s in candidates if s is True), candidates[0])
-        p, v = torus.state_at(0.0, 0.0)
+        candidates = [c for br in branches for c in tori_at(system, br, value)]
+        torus, stable = None, None
+        if candidates:
+            # start on a stable torus where there is one (the branch may cross this Lambda several times)
+            torus, stable = next(((t, s) for t, s in candidates if s is True), candidates[0])
+            p, v = torus.state_at(0.0, 0.0)
+            state = np.r_[p, v]
         t0 = time.perf_counter()
-        r = cache.get(f"ni {value}", lambda: gc.simulate(system, value, initial_state=np.r_[p, v], transient=transient,
-                                                          periods=periods, section_periods=256 if args.fast else 1024))
+        section = 256 if args.fast else 512
+        r = cache.get(f"ni {value} {transient} {periods} {section}", lambda: gc.simulate(
+            system, value, initial_state=state, transient=transient, periods=periods, section_periods=section))
         dt = time.perf_counter() - t0
         ni_t += dt
-        rel = np.abs(torus.rms - r.rms) / r.rms
-        rows.append({"mesh_frequency": value, "tori_here": len(candidates), "stable_hb": stable,
-                     "rms_hb": torus.rms.tolist(), "mean_hb": torus.mean.tolist(),
-                     "rms_ni": r.rms.tolist(), "mean_ni": r.mean.tolist(), "rms_relative_difference": rel.tolist(),
-                     "motion_ni": r.motion, "lyapunov_ni": float(r.lyapunov), "lyapunov_error_ni": float(r.lyapunov_error),
-                     "seconds_ni": dt})
-        print(f"Lambda = {value}: {len(candidates)} HB tori here, started on one "
-              f"{'stable' if stable else 'unstable' if stable is False else 'of unknown stability'}; NI {r.motion} "
+        state = r.x[-1]  # where no HB torus is known the next integration starts from here
+        row = {"mesh_frequency": value, "tori_here": len(candidates), "stable_hb": stable,
+               "rms_ni": r.rms.tolist(), "mean_ni": r.mean.tolist(), "motion_ni": r.motion,
+               "lyapunov_ni": float(r.lyapunov), "lyapunov_error_ni": float(r.lyapunov_error), "seconds_ni": dt}
+        print(f"Lambda = {value}: {len(candidates)} HB tori here; NI {r.motion} "
               f"(lambda_1 {r.lyapunov:.2e} +- {r.lyapunov_error:.1e}), {dt:.0f} s")
-        print("   r.m.s. HB " + ", ".join(f"{x:.5f}" for x in torus.rms) + "; NI " + ", ".join(f"{x:.5f}" for x in r.rms)
-              + "; relative " + ", ".join(f"{x:.1e}" for x in rel))
-        if abs(value - spectrum_at) < 1e-9:
-            last = (torus, r)
-    if rows:
-        worst = max(max(row["rms_relative_difference"]) for row in rows)
-        print(f"largest relative r.m.s. difference HB-NI: {worst:.2e} ({len(rows)} mesh frequencies); "
-              f"HB branch {t_hb:.0f} s, NI {ni_t:.0f} s")
+        if torus is not None:
+            rel = np.abs(torus.rms - r.rms) / r.rms
+            rel_mean = np.abs(torus.mean - r.mean) / np.abs(r.mean)
+            row.update(rms_hb=torus.rms.tolist(), mean_hb=torus.mean.tolist(), rms_relative_difference=rel.tolist(),
+                       mean_relative_difference=rel_mean.tolist())
+            print(f"   started on an HB torus "
+                  f"{'stable' if stable else 'unstable' if stable is False else 'of unknown stability'}; r.m.s. HB "
+                  + ", ".join(f"{x:.5f}" for x in torus.rms) + "; NI " + ", ".join(f"{x:.5f}" for x in r.rms)
+                  + "; relative " + ", ".join(f"{x:.1e}" for x in rel) + "; mean relative "
+                  + ", ".join(f"{x:.1e}" for x in rel_mean))
+            if last is None or abs(value - spectrum_at) < abs(last[1].mesh_frequency - spectrum_at):
+                last = (torus, r)
+        rows.append(row)
+    compared = [row for row in rows if "rms_hb" in row]
+    if compared:
+        worst = max(max(row["rms_relative_difference"]) for row in compared)
+        worst_mean = max(max(row["mean_relative_difference"]) for row in compared)
+        print(f"largest relative difference HB-NI: r.m.s. {worst:.2e}, mean {worst_mean:.2e} ({len(compared)} mesh "
+              f"frequencies); HB branches {t_hb:.0f} s, NI {ni_t:.0f} s")
 
     # ---- figure
     fig = plt.figure(figsize=(12, 9.5))
@@ -171,7 +195,7 @@ def main(argv=None) -> int:
     axes = [fig.add_subplot(gs[0, :]), fig.add_subplot(gs[1, 0]), fig.add_subplot(gs[1, 1])]
     for c, colour in enumerate(("tab:brown", "tab:blue")):
         pts = [(row["mesh_frequency"], row["rms_ni"][c]) for row in rows]
-        plot_torus_response(branch, ax=axes[0], coordinate=c, colour=colour, legend=False,
+        plot_torus_response(branches, ax=axes[0], coordinate=c, colour=colour, legend=False,
                             label=f"{system.coordinate_names[c]}: torus (HB)", ni_points=pts,
                             special_points=True)
     axes[0].set_ylabel("r.m.s. of the mesh deflections (Eq. 14a over the torus) [$b_c$]")
@@ -180,12 +204,17 @@ def main(argv=None) -> int:
                       "and NI squares", loc="left", fontsize=9)
     if last is not None:
         torus, r = last
-        plot_torus_spectrum(torus, ax=axes[1], coordinate=0, mesh_frequency=spectrum_at, ni_spectrum=r.spectrum,
+        spectrum_at = r.mesh_frequency
+        spectrum = r.spectrum
+        if spectrum is None:  # the integration did not classify the motion: fit its record at the excitation's lines
+            spectrum = combination_spectrum(2 * np.pi * r.tau, r.x[:, :system.n_dof],
+                                            [float(b) for b in system.base_frequencies], order=hset)
+        plot_torus_spectrum(torus, ax=axes[1], coordinate=0, mesh_frequency=spectrum_at, ni_spectrum=spectrum,
                             labels=10, max_frequency=3.2, floor=1e-5)
         axes[1].set_title(f"(b) spectrum of {system.coordinate_names[0]} at Λ = {spectrum_at}: pairs (k₁, k₂) of "
                           "ω₁ = Λ, ω₂ = 19/67 Λ", loc="left", fontsize=9)
         plot_torus_section(torus, mesh_frequency=spectrum_at, excitation_period=r.excitation_period,
-                           ni_section=r.section, state=(0, 1), state_names=list(system.state_names), ax=axes[2])
+                           ni_section=r.section, state=(0, system.n_dof), state_names=list(system.state_names), ax=axes[2])
         axes[2].set_title(f"(c) section once a stage-1 mesh period at Λ = {spectrum_at}: NI {r.motion}",
                           loc="left", fontsize=9)
     fig.suptitle(f"{model.name}: quasi-periodic frequency response, harmonic balance on the torus against "
@@ -194,10 +223,12 @@ def main(argv=None) -> int:
     path = out / "hunting_reducer.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    data = {"harmonic_set": list(hset), "grid": list(branch.grid), "points": len(branch), "seconds_hb": t_hb,
-            "seconds_ni": ni_t, "folds": [float(p.mesh_frequency) for p in folds],
-            "stability_changes": [float(p.mesh_frequency) for p in branch.stability_changes()],
-            "end": str(branch.end), "message": branch.message, "ni": rows, "seconds": time.perf_counter() - t_start}
+    data = {"harmonic_set": list(hset), "seconds_hb": t_hb, "seconds_ni": ni_t,
+            "branches": [{"start": float(br.parameter_values[0]), "grid": list(br.grid), "points": len(br),
+                          "folds": [float(p.mesh_frequency) for p in br.folds()],
+                          "stability_changes": [float(p.mesh_frequency) for p in br.stability_changes()],
+                          "end": str(br.end), "message": br.message, "seconds": br.elapsed} for br in branches],
+            "ni": rows, "seconds": time.perf_counter() - t_start}
     if args.json:
         Path(args.json).write_text(json.dumps(data, indent=1, default=lambda o: None))
     print(f"wrote {path} ({data['seconds']:.0f} s)", file=sys.stderr)

@@ -53,3 +53,26 @@ def test_planetary_phasing_fast_mode_suppresses_the_non_integer_orders(tmp_path,
         for ratios in stage["ratios"].values():
             assert ratios["suppressed"] < 1e-9
             assert all(abs(r - 1) < 1e-6 for r in ratios["surviving"])
+
+
+@pytest.mark.slow
+def test_hunting_reducer_fast_mode_agrees_with_integration(tmp_path, capsys):
+    assert load("hunting_reducer").main(["--fast", "--out", str(tmp_path), "--max-points", "12"]) in (0, None)
+    assert (tmp_path / "hunting_reducer.png").stat().st_size > 20_000
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if x.startswith("largest relative difference HB-NI"))
+    assert float(line.split("r.m.s. ")[1].split(",")[0]) < 1e-3  # HB on the torus against CVODES
+
+
+@pytest.mark.slow
+def test_baseline_torus_fast_mode_finds_the_torus_of_the_integration(tmp_path, capsys):
+    import json
+
+    data = tmp_path / "torus.json"
+    assert load("baseline_torus").main(["--fast", "--out", str(tmp_path), "--json", str(data)]) in (0, None)
+    assert (tmp_path / "baseline_torus.png").stat().st_size > 20_000
+    d = json.loads(data.read_text())
+    assert abs(d["neimark_sacker"]["mesh_frequency"] - 2.4008) < 1e-3
+    at_239 = d["ni"][0]
+    assert at_239["motion"] == "quasi-periodic" and at_239["curves"] == 4
+    assert at_239["rotation_number_difference"] < 1e-3
