@@ -16,7 +16,17 @@ harmonics up to 67 R + 19 R; the torus needs a 2-D set (here a box |k1| <= H1, |
 3. The spectrum of the stage-1 mesh deflection at SPECTRUM_AT: the HB torus's lines at
    k1 w1 + k2 w2, the main ones labelled (k1, k2), with the lines fitted to the integration.
 
-    python examples/hunting_reducer.py [--fast] [--out DIR] [--json FILE]
+What traces (box 6 x 6, the gallery image, run as ``--one-way``): from Lambda = 0.3 the branch
+reaches the first fold at 0.5621 and passes four more folds at 0.5468-0.5535 where the meshes
+separate; the 120 points of ``--max-points`` end there (1521 s with stability on a shared machine,
+12.7 s a point).  The continuation through the cluster of folds at contact loss, up to 1.3, is not
+drawn: the integration points from 0.6 to 1.3 stand alone (each started from the previous one's
+final state).  Without ``--one-way`` a second run from 1.3 downwards is tried.  Where HB and NI
+meet (0.3-0.55) the r.m.s. agree to 5e-5 and the integration's exponent (about -0.008) confirms
+the stable tori.
+
+    python examples/hunting_reducer.py [--fast] [--out DIR] [--json FILE] [--cache FILE] [--one-way]
+                                       [--max-points N] [--start A] [--stop B] [--ni L1 L2 ...]
 
 Writes DIR/hunting_reducer.png (default docs/gallery) and prints the numbers.  --fast: a smaller
 set, fewer and shorter integrations, no stability (the tests).
@@ -45,7 +55,8 @@ ROOT = Path(__file__).resolve().parents[1]
 START, STOP = 0.3, 1.3
 HSET = (6, 6)
 NI_VALUES = (0.3, 0.4, 0.5, 0.55, 0.6, 0.7, 0.8, 0.9, 1.0, 1.15, 1.3)
-SPECTRUM_AT = 0.7
+SPECTRUM_AT = 0.55
+SECTION_AT = 0.5
 MAX_POINTS = 120
 
 
@@ -102,6 +113,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-points", type=int, default=MAX_POINTS,
                     help=f"points per continuation run (default {MAX_POINTS}); a run that stops short is followed "
                          "by one from the other end")
+    ap.add_argument("--one-way", action="store_true", help="no second run from the other end")
+    ap.add_argument("--ni", type=float, nargs="+", default=None, help=f"mesh frequencies integrated (default {NI_VALUES})")
     args = ap.parse_args(argv)
     cache = _Cache(args.cache)
     out = Path(args.out)
@@ -114,6 +127,7 @@ def main(argv=None) -> int:
     start = args.start if args.start is not None else start
     stop = args.stop if args.stop is not None else stop
     ni_values = (0.3, 0.4) if args.fast else NI_VALUES
+    ni_values = tuple(args.ni) if args.ni else ni_values
     spectrum_at = 0.4 if args.fast else SPECTRUM_AT
     transient, periods = (134, 268) if args.fast else (1005, 2010)
     print(f"model: {model.name}; base frequencies {[str(b) for b in system.base_frequencies]} x Lambda; "
@@ -143,12 +157,12 @@ def main(argv=None) -> int:
             flags = list(br.stable)
             print(f"  stable at {sum(s is True for s in flags)}, unstable at {sum(s is False for s in flags)}, "
                   f"no verdict at {sum(s is None for s in flags)} of {len(flags)} points")
-        if args.fast or br.end == "reached":
+        if args.fast or args.one_way or br.end == "reached":
             break  # the whole range in one run
     t_hb = sum(br.elapsed for br in branches)
 
     rows, ni_t = [], 0.0
-    last, state = None, None
+    last, state, on_torus = None, None, {}
     for value in ni_values:
         candidates = [c for br in branches for c in tori_at(system, br, value)]
         torus, stable = None, None
@@ -179,6 +193,7 @@ def main(argv=None) -> int:
                   + ", ".join(f"{x:.5f}" for x in torus.rms) + "; NI " + ", ".join(f"{x:.5f}" for x in r.rms)
                   + "; relative " + ", ".join(f"{x:.1e}" for x in rel) + "; mean relative "
                   + ", ".join(f"{x:.1e}" for x in rel_mean))
+            on_torus[value] = (torus, r)
             if last is None or abs(value - spectrum_at) < abs(last[1].mesh_frequency - spectrum_at):
                 last = (torus, r)
         rows.append(row)
@@ -213,9 +228,11 @@ def main(argv=None) -> int:
                             labels=10, max_frequency=3.2, floor=1e-5)
         axes[1].set_title(f"(b) spectrum of {system.coordinate_names[0]} at Λ = {spectrum_at}: pairs (k₁, k₂) of "
                           "ω₁ = Λ, ω₂ = 19/67 Λ", loc="left", fontsize=9)
-        plot_torus_section(torus, mesh_frequency=spectrum_at, excitation_period=r.excitation_period,
-                           ni_section=r.section, state=(0, system.n_dof), state_names=list(system.state_names), ax=axes[2])
-        axes[2].set_title(f"(c) section once a stage-1 mesh period at Λ = {spectrum_at}: NI {r.motion}",
+        at = min(on_torus, key=lambda v: abs(v - SECTION_AT))
+        torus, r = on_torus[at]
+        plot_torus_section(torus, mesh_frequency=at, excitation_period=r.excitation_period,
+                           ni_section=r.section, state=(0, 1), state_names=list(system.state_names), ax=axes[2])
+        axes[2].set_title(f"(c) section once a stage-1 mesh period at Λ = {at} (the motion repeats after 67)",
                           loc="left", fontsize=9)
     fig.suptitle(f"{model.name}: quasi-periodic frequency response, harmonic balance on the torus against "
                  "integration (CVODES)", fontsize=11)
