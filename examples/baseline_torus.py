@@ -179,6 +179,20 @@ def main(argv=None) -> int:
     for ax, (row, torus, r) in zip((axes[0, 1], axes[1, 0]), rows):
         plot_torus_section(torus, mesh_frequency=row["mesh_frequency"], excitation_period=r.excitation_period,
                            ni_section=r.section, state=(0, system.n_dof), state_names=names, ax=ax)
+        # the four curves are small against their distances: one of them enlarged
+        one = r.section[0::4]
+        lo, hi = one.min(axis=0), one.max(axis=0)
+        pad = 0.15 * (hi - lo)
+        zoom = ax.inset_axes([0.28, 0.3, 0.44, 0.42])
+        plot_torus_section(torus, mesh_frequency=row["mesh_frequency"], excitation_period=r.excitation_period,
+                           ni_section=r.section, state=(0, system.n_dof), state_names=names, ax=zoom)
+        zoom.get_legend().remove()
+        zoom.set_xlim(lo[0] - pad[0], hi[0] + pad[0])
+        zoom.set_ylim(lo[system.n_dof] - pad[system.n_dof], hi[system.n_dof] + pad[system.n_dof])
+        zoom.set_xlabel("")
+        zoom.set_ylabel("")
+        zoom.tick_params(labelsize=7)
+        ax.indicate_inset_zoom(zoom, edgecolor="0.4")
         ax.set_title(f"({'b' if ax is axes[0, 1] else 'c'}) section at Λ = {row['mesh_frequency']}: NI {r.motion}, "
                      f"ρ = {row['rotation_number_ni']:.5f} (HB {row['rotation_number_hb']:.5f})",
                      loc="left", fontsize=9)
