@@ -21,6 +21,11 @@ point, the 4T branch (stable solid, unstable dashed) and the torus branch, NI sq
 sections at 2.39 and 2.37 with the HB curves; (d) the spectrum of p1 at 2.39, HB stems and the
 lines fitted to the integration.  Prints the numbers (the docs quote them).  --fast: shorter
 integrations and a torus branch without stability (the tests).
+
+Measured (the gallery image; docs/quasi_periodic.md): 88 tori from Lambda = 2.3972 down to 2.3117
+(folds at 2.338-2.359, near the 1:5 locking), r.m.s. of p1 within 2-4e-4 of integration at 2.39
+and 2.37, but the HB second frequency 4 % (2.39) and 12 % (2.37) above the integration's and its
+invariant curves smaller than the integrated section's.
 """
 
 from __future__ import annotations
