@@ -14,13 +14,13 @@ section (the states once a mesh period) lies on four closed curves visited in tu
    the torus's four invariant curves theta1 = 2 pi j / 4 (j = 0..3), theta2 over the circle; the
    second frequency of the torus against the rotation number of the integrated section.
 
-    python examples/baseline_torus.py [--fast] [--out DIR] [--json FILE]
+    python examples/baseline_torus.py [--fast] [--out DIR] [--json FILE] [--cache FILE]
 
 Writes DIR/baseline_torus.png (default docs/gallery): (a) r.m.s. of p1 near the Neimark-Sacker
 point, the 4T branch (stable solid, unstable dashed) and the torus branch, NI squares; (b), (c) the
 sections at 2.39 and 2.37 with the HB curves; (d) the spectrum of p1 at 2.39, HB stems and the
-lines fitted to the integration.  Prints the numbers (the docs quote them).  --fast: shorter
-integrations and a torus branch without stability (the tests).
+lines fitted to the integration.  Prints the numbers (the docs quote them).  --fast: the torus
+branch down to 2.385 only, without stability, and a shorter integration at 2.39 alone (the tests).
 
 Measured (the gallery image; docs/quasi_periodic.md): 88 tori from Lambda = 2.3972 down to 2.3117
 (folds at 2.338-2.359, near the 1:5 locking), r.m.s. of p1 within 2-4e-4 of integration at 2.39
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     tori = cache.get("tori", lambda: gc.tori_from_neimark_sacker(
-        system, ns, start=2.3, stop=2.41, harmonic_set=gc.HarmonicSet.box(*HSET),
+        system, ns, start=2.385 if args.fast else 2.3, stop=2.41, harmonic_set=gc.HarmonicSet.box(*HSET),
         stability=None if args.fast else "lyapunov"))
     t_tori = tori.elapsed
     lam = tori.mesh_frequency
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
 
     transient, periods = (400, 400) if args.fast else (2000, 2000)
     rows = []
-    for value in NI_VALUES:
+    for value in NI_VALUES[:1] if args.fast else NI_VALUES:
         torus, i = torus_at(system, tori, value)
         p, v = torus.state_at(0.0, 0.0)
         t0 = time.perf_counter()
