@@ -16,14 +16,14 @@ harmonics up to 67 R + 19 R; the torus needs a 2-D set (here a box |k1| <= H1, |
 3. The spectrum of the stage-1 mesh deflection at SPECTRUM_AT: the HB torus's lines at
    k1 w1 + k2 w2, the main ones labelled (k1, k2), with the lines fitted to the integration.
 
-What traces (box 6 x 6, the gallery image, run as ``--one-way``): from Lambda = 0.3 the branch
-reaches the first fold at 0.5621 and passes four more folds at 0.5468-0.5535 where the meshes
-separate; the 120 points of ``--max-points`` end there (1521 s with stability on a shared machine,
-12.7 s a point).  The continuation through the cluster of folds at contact loss, up to 1.3, is not
-drawn: the integration points from 0.6 to 1.3 stand alone (each started from the previous one's
-final state).  Without ``--one-way`` a second run from 1.3 downwards is tried.  Where HB and NI
-meet (0.3-0.55) the r.m.s. agree to 5e-5 and the integration's exponent (about -0.008) confirms
-the stable tori.
+What traces (box 6 x 6, the gallery image): from Lambda = 0.3 the branch reaches the first fold
+at 0.5621 and passes four more at 0.5433-0.5535 where the meshes separate; its 120 points end
+there (1521 s with stability on a shared machine).  The second run, from 1.3 down (313 s), passes
+the stage-1 resonance (folds at 0.9588 and 0.9453) and ends at a fold at 0.5743: between 0.5621
+and 0.5743 the two runs do not meet (the cluster of folds at contact loss).  HB and NI agree to
+7e-4 in r.m.s. at ten of eleven Lambda; at 0.6 by 11 % (NI not started on that torus).  The
+integrations were run once and cached (``--cache``) before the second branch: those above 0.55
+start from the previous integration's final state.
 
     python examples/hunting_reducer.py [--fast] [--out DIR] [--json FILE] [--cache FILE] [--one-way]
                                        [--max-points N] [--start A] [--stop B] [--ni L1 L2 ...]
