@@ -8,7 +8,7 @@ section (the states once a mesh period) lies on four closed curves visited in tu
 1. ``frequency_response(..., switch=True, max_period_multiple=4)`` traces the 1T, 2T and 4T
    branches and locates the Neimark-Sacker point of the 4T branch.
 2. ``tori_from_neimark_sacker`` continues the branch of tori born there (w1 = Lambda / 4, the 4T
-   orbit's frequency; w2 unknown, started from alpha w1 / 2 pi; box |k1| <= 24, |k2| <= 4) downwards,
+   orbit's frequency; w2 unknown, started from alpha w1 / 2 pi; box |k1| <= 48 (all the orbit's harmonics), |k2| <= 4) downwards,
    with the torus's Lyapunov exponents at every point.
 3. Integration (CVODES) at Lambda = 2.39 and 2.37, started on the HB torus: the section against
    the torus's four invariant curves theta1 = 2 pi j / 4 (j = 0..3), theta2 over the circle; the
@@ -52,7 +52,7 @@ from gear_casadi.plotting import (  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NI_VALUES = (2.39, 2.37)
-HSET = (24, 4)
+HSET = (48, 4)
 
 
 def torus_at(system, branch, lam):

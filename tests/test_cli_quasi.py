@@ -198,7 +198,7 @@ def test_the_harmonic_set_spellings(spelling, kind, orders):
 
 
 @pytest.mark.parametrize("flag", [["--harmonics", "12"], ["--period-multiple", "2"], ["--switch"],
-                                  ["--certify"], ["--stability", "product"], ["--start-on", "ni"],
+                                  ["--stability", "product"], ["--start-on", "ni"],
                                   ["--samples", "64"], ["--no-tori"]])
 def test_periodic_only_options_are_refused_on_a_quasi_periodic_model(flag, capsys):
     assert main(["hbm", HUNTING, *flag]) == 2
@@ -319,3 +319,17 @@ def test_models_lists_the_reducer_and_info_gives_its_base_frequencies(capsys):
     assert json.loads(capsys.readouterr().out)["base_frequencies"] == ["1", "19/67"]
     assert main(["info", BASELINE, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["base_frequencies"] == ["1"]
+
+
+@pytest.mark.slow
+def test_certify_checks_the_tori_against_integration(tmp_path, capsys):
+    """--certify on a quasi-periodic model integrates three branch points and stores the differences."""
+    from gear_casadi.results import load_branches
+
+    code = main(["hbm", HUNTING, "--from", "0.3", "--to", "0.31", "--harmonic-set", "box:4x4", "--torus-stability",
+                 "none", "--certify", "--json", "--out", str(tmp_path)])
+    assert code == 0
+    acc = json.loads(capsys.readouterr().out)["branches"][0]["accuracy"]
+    assert len(acc["points"]) == 3 and acc["periods"] == 2000
+    assert acc["rms_error"] < 1e-3 and acc["mean_error"] < 1e-5
+    assert load_branches(tmp_path)[0].accuracy["rms_error"] == acc["rms_error"]

@@ -48,8 +48,6 @@ def _given(args) -> list[str]:
         out.append("--no-tori")
     if args.max_period_multiple != 4:
         out.append("--max-period-multiple")
-    if args.certify:
-        out.append("--certify")
     if args.compiled is True:
         out.append("--compiled")
     if args.stability is not None:
@@ -59,13 +57,18 @@ def _given(args) -> list[str]:
     return out
 
 
+#: branch points integrated by ``--certify`` (spread along the branch, stable ones)
+ACCURACY_POINTS = 3
+
+
 def check_quasi_periodic_options(args, system) -> None:
     """Raise ParameterError naming the first option that only means something for periodic harmonic balance.
 
     Refused with a quasi-periodic model: --period-multiple, --harmonics, --target-distance,
-    --samples, --start-state, --at, --start-on, --switch, --no-tori, --max-period-multiple, --certify,
+    --samples, --start-state, --at, --start-on, --switch, --no-tori, --max-period-multiple,
     --compiled, --stability (Floquet; the tori's is --torus-stability) and --plot (not drawn for
-    tori yet).  --no-certify and --vm are accepted (the tori are neither certified nor compiled).
+    tori yet).  --certify (the default with --out) checks the tori against integration
+    (:func:`gear_casadi.periodic.quasi.accuracy.torus_accuracy`); --no-certify and --vm are accepted.
     """
     given = _given(args)
     if given:
@@ -119,6 +122,18 @@ def run_quasi_periodic(model, system, args, *, traced, progress=None) -> int:
                             stability=stability, progress=progress)
 
     branch, stopped = traced(compute)
+    check = args.certify if args.certify is not None else bool(args.out)
+    if check and not stopped and len(branch):
+        from dataclasses import replace
+
+        from ..periodic.quasi.accuracy import torus_accuracy
+
+        try:
+            accuracy, stopped = traced(torus_accuracy, system, branch, points=ACCURACY_POINTS)
+        except KeyboardInterrupt:  # the branch is kept and written; its accuracy was not measured
+            accuracy, stopped = None, True
+        if accuracy is not None:
+            branch = replace(branch, accuracy=accuracy.to_dict())
     factor = _factor(model, system, branch) if len(branch) else None
     if writer is not None and len(branch):
         print(f"wrote {writer.add(branch, {'dynamic_factor': factor})}", file=sys.stderr)
@@ -231,6 +246,14 @@ def print_torus_branch(k: int, b, factor) -> None:
             print("  unstable along the branch: " + ", ".join(f"({a:.4f}, {c:.4f})" for a, c in unstable))
         if neutral:
             print(f"  stability undecided (an exponent within its error of zero, or not computed) at {neutral} points")
+    if b.accuracy is not None:
+        acc = b.accuracy
+        where = ", ".join(f"{q['mesh_frequency']:.4f}" for q in acc.get("points", []))
+        if where:
+            print(f"  against integration ({acc.get('periods')} mesh periods at Lambda = {where}): r.m.s. within "
+                  f"{acc.get('rms_error'):.2g}, mean within {acc.get('mean_error'):.2g} (relative)")
+        for why in acc.get("unmeasured", []):
+            print(f"  not checked against integration: {why}")
     line = largest_dynamic_factors(factor, lam) if factor else None
     if line:
         print(line)

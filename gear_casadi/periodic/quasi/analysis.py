@@ -197,8 +197,9 @@ def tori_from_neimark_sacker(model_or_system, point, *, start: float, stop: floa
     ``point`` is a :class:`~gear_casadi.periodic.branch.SpecialPoint` of kind "neimark-sacker"
     (its series, mesh frequency, critical multiplier and period multiple are used; a
     ``period_multiple`` and ``orbit_coefficients`` given here override them).  The default
-    harmonic set is a box of the orbit's harmonics (at most 6 eta) by 4 in the second frequency, or
-    all the orbit's harmonics by 4 where the torus does not start on it.
+    harmonic set is a box of all the orbit's harmonics by 4 in the second frequency (on the
+    baseline's 4T torus at 2.39 half the orbit's harmonics put its second frequency 4 % off
+    integration's, all of them 0.4 %).
     The second frequency starts at alpha w1 / 2 pi from the critical multiplier exp(i alpha) and is
     an unknown of the continuation.  Returns a :class:`TorusBranch` (``free_frequency`` True).
     """
@@ -209,21 +210,14 @@ def tori_from_neimark_sacker(model_or_system, point, *, start: float, stop: floa
     eta = int(period_multiple or point.period_multiple)
     orbit = np.asarray(point.coefficients if orbit_coefficients is None else orbit_coefficients, dtype=float)
     R = (orbit.shape[1] - 1) // 2
-    hset = harmonic_set or HarmonicSet.box(min(R, 6 * eta), 4)
+    hset = harmonic_set or HarmonicSet.box(R, 4)
     lo, hi = sorted((float(start), float(stop)))
     if not lo <= point.mesh_frequency <= hi:
         raise ParameterError(f"start, stop: the range [{lo:g}, {hi:g}] does not contain the Neimark-Sacker point "
                              f"at mesh frequency {point.mesh_frequency:.6g}")
     problem = TorusProblem(system, hset, grid=grid, period_multiple=eta)
     opts = continuation or TorusContinuationOptions()
-    try:
-        y0, tangent, info = torus_start(problem, orbit, point.mesh_frequency, point.multiplier, tol=opts.tol)
-    except ConvergenceError:
-        if harmonic_set is not None or hset.orders[0] >= R:
-            raise
-        # the default set truncates the orbit's series: start again on all its harmonics
-        problem = TorusProblem(system, HarmonicSet.box(R, hset.orders[1]), grid=grid, period_multiple=eta)
-        y0, tangent, info = torus_start(problem, orbit, point.mesh_frequency, point.multiplier, tol=opts.tol)
+    y0, tangent, info = torus_start(problem, orbit, point.mesh_frequency, point.multiplier, tol=opts.tol)
     traced = trace_tori(problem, y0, start=lo, stop=hi, options=opts, progress=progress, tangent=tangent,
                         stop_condition=lambda y: _shrunk(problem, y))
     origin = (f"neimark-sacker of the {eta}T branch at mesh frequency {point.mesh_frequency:.6g} "
