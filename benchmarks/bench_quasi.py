@@ -96,6 +96,8 @@ def ni_sweep(system, lams, references, *, chunk: int, accuracy: float, x0, max_p
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", default=str(ROOT / "models" / "two_stage_hunting.toml"),
+                    help="a model file with two base frequencies (default the shipped hunting-tooth reducer)")
     ap.add_argument("--start", type=float, default=0.4)
     ap.add_argument("--stop", type=float, default=1.5)
     ap.add_argument("--order", type=int, default=8, help="the box H x H of the torus")
@@ -107,7 +109,7 @@ def main(argv=None):
     print(f"bench_quasi: {time.strftime('%Y-%m-%d %H:%M')}, {platform.platform()}, {platform.processor() or '?'}, "
           f"{os.cpu_count()} cpus, gear_casadi {gear_casadi.__version__}, casadi {ca.__version__}, "
           f"numpy {np.__version__}")
-    system = load_model(ROOT / "models" / "two_stage_hunting.toml").system()
+    system = load_model(args.model).system()
     hset = HarmonicSet.box(args.order, args.order)
     # warm-up: the builds (CasADi functions of the balance, the integrator)
     solve_torus(system, args.start, harmonic_set=hset)
