@@ -22,10 +22,9 @@ sections at 2.39 and 2.37 with the HB curves; (d) the spectrum of p1 at 2.39, HB
 lines fitted to the integration.  Prints the numbers (the docs quote them).  --fast: the torus
 branch down to 2.385 only, without stability, and a shorter integration at 2.39 alone (the tests).
 
-Measured (the gallery image; docs/quasi_periodic.md): 88 tori from Lambda = 2.3972 down to 2.3117
-(folds at 2.338-2.359, near the 1:5 locking), r.m.s. of p1 within 2-4e-4 of integration at 2.39
-and 2.37, but the HB second frequency 4 % (2.39) and 12 % (2.37) above the integration's and its
-invariant curves smaller than the integrated section's.
+Measured (the gallery image; docs/quasi_periodic.md): 24 tori from Lambda = 2.4018 down to 2.3 on the
+box 48 x 4, r.m.s. of p1 within 1e-4 of integration at 2.39 and 2.37, the second frequency within 4e-3
+and 2e-3, the HB invariant curves on the integrated section.
 """
 
 from __future__ import annotations
@@ -44,8 +43,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import gear_casadi as gc  # noqa: E402
-from gear_casadi.periodic.quasi.continuation import correct_at_value  # noqa: E402
-from gear_casadi.periodic.quasi.problem import TorusProblem  # noqa: E402
+from gear_casadi.periodic.quasi import torus_at as exact_torus  # noqa: E402
 from gear_casadi.plotting import (  # noqa: E402
     plot_frequency_response, plot_torus_response, plot_torus_section, plot_torus_spectrum,
 )
@@ -56,13 +54,9 @@ HSET = (48, 4)
 
 
 def torus_at(system, branch, lam):
-    """The torus of the branch at exactly lam: Newton from the nearest branch point (lambda held)."""
+    """The torus of the branch at exactly lam (``gear_casadi.periodic.quasi.torus_at``) and the nearest point."""
     i = int(np.argmin(np.abs(branch.mesh_frequency - lam)))
-    problem = TorusProblem(system, branch.harmonic_set, period_multiple=branch.period_multiple)
-    C = branch.coefficients[i]
-    y = problem.pack(C, float(lam), second_frequency=float(branch.base_frequencies[i, 1]))
-    y, norm, it = correct_at_value(problem, y, phase_reference=C)
-    return problem.torus(y, norm, it), i
+    return exact_torus(system, branch, float(lam)), i
 
 
 class _Cache:

@@ -29,7 +29,8 @@ from .neimark_sacker import torus_start
 from .problem import TorusProblem
 from .stability import stability_crossings, torus_stability
 
-__all__ = ["DEFAULT_FORCED_SET", "TorusStabilityOptions", "solve_torus", "tori_from_neimark_sacker", "torus_branch"]
+__all__ = ["DEFAULT_FORCED_SET", "TorusStabilityOptions", "solve_torus", "tori_from_neimark_sacker", "torus_at",
+           "torus_branch"]
 
 DEFAULT_FORCED_SET = HarmonicSet.box(10, 10)
 
@@ -283,3 +284,41 @@ def _stability_options(stability):
     if stability == "lyapunov":
         return TorusStabilityOptions()
     raise ParameterError(f"stability: expected 'lyapunov', a TorusStabilityOptions or None, got {stability!r}")
+
+
+def torus_at(model_or_system, branch: TorusBranch, value: float, *, tol: float = 1e-9):
+    """The torus of ``branch`` at exactly ``value`` of its parameter, by Newton from the branch.
+
+    The start is the linear interpolation between the two branch points that bracket ``value``
+    (the first pair along the branch); the parameter is held and, for a free torus, the phase fixed
+    against the interpolated series.  A free torus that Newton pulled onto its periodic orbit (its part
+    off the orbit under half of the bracketing points') is refused.  Returns a
+    :class:`~gear_casadi.periodic.quasi.balance.Torus`.  Raises ParameterError when no two points
+    bracket ``value`` and ConvergenceError when Newton fails.
+    """
+    system = as_system(model_or_system, name="model")
+    problem = TorusProblem(system, branch.harmonic_set, parameter=branch.parameter,
+                           mesh_frequency=None if branch.parameter == "mesh_frequency" else branch.mesh_frequency[0],
+                           period_multiple=branch.period_multiple)
+    v = branch.parameter_values
+    pairs = [i for i in range(len(v) - 1) if min(v[i], v[i + 1]) <= value <= max(v[i], v[i + 1])]
+    if not pairs:
+        raise ParameterError(f"value: {value:g} is outside the branch's range [{v.min():g}, {v.max():g}] of "
+                             f"{branch.parameter}")
+    i = pairs[0]
+    s = 0.0 if v[i + 1] == v[i] else (value - v[i]) / (v[i + 1] - v[i])
+
+    def y_of(j):
+        return problem.pack(branch.coefficients[j], float(v[j]),
+                            float(branch.base_frequencies[j, 1]) if problem.free else None)
+
+    y = (1 - s) * y_of(i) + s * y_of(i + 1)
+    y[-1] = float(value)
+    y, norm, it = correct_at_value(problem, y, tol=tol, phase_reference=y[:problem.n_coefficients].copy())
+    if problem.free:
+        share = torus_amplitude(problem, y)
+        around = min(torus_amplitude(problem, y_of(i)), torus_amplitude(problem, y_of(i + 1)))
+        if share < 0.5 * around:
+            raise ConvergenceError(f"torus_at {branch.parameter} = {value:g}: Newton fell onto the periodic orbit "
+                                   f"(part off the orbit {share:.2g}, {around:.2g} at the branch points around it)")
+    return problem.torus(y, norm, it)
