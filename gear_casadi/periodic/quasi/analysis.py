@@ -180,6 +180,11 @@ def torus_branch(model_or_system, *, start: float, stop: float, harmonic_set: Ha
     try:
         y, norm, _ = correct_at_value(problem, y, tol=opts.tol)
     except ConvergenceError as exc:
+        if initial_coefficients is None and not np.any(system.parameter("force")):
+            raise ConvergenceError(f"{system.name}: no torus found at {parameter} = {start:g} ({exc}): without a mean "
+                                   "load the static start rests inside the backlash, where the dead zone has no "
+                                   "stiffness (a singular Jacobian); pass initial_coefficients (e.g. from an "
+                                   "integration's motion) or give the train a load") from None
         raise ConvergenceError(f"{system.name}: no torus found at {parameter} = {start:g} ({exc}); start the branch "
                                "away from a resonance or pass initial_coefficients") from None
     traced = trace_tori(problem, y, start=float(start), stop=float(stop), options=opts, progress=progress,
