@@ -274,7 +274,8 @@ def test_ctrl_c_keeps_what_was_traced_and_exits_130(tmp_path, child_processes):
         assert manifest["complete"] is False
         (rec,) = manifest["branches"]
         b = load_branch(out / rec["file"], rec)
-        assert b.end == "interrupted" and len(b) >= 1
+        # interrupted while tracing, or after it while --certify (the default with --out) integrated
+        assert len(b) >= 1 and (b.end == "interrupted" or (b.accuracy or {}).get("interrupted"))
 
 
 def signal_int():

@@ -133,7 +133,9 @@ def run_quasi_periodic(model, system, args, *, traced, progress=None) -> int:
         except KeyboardInterrupt:  # the branch is kept and written; its accuracy was not measured
             accuracy, stopped = None, True
         if accuracy is not None:
-            branch = replace(branch, accuracy=accuracy.to_dict())
+            branch = replace(branch, accuracy={**accuracy.to_dict(), **({"interrupted": True} if stopped else {})})
+        elif stopped:
+            branch = replace(branch, accuracy={"interrupted": True, "points": [], "unmeasured": ["interrupted"]})
     factor = _factor(model, system, branch) if len(branch) else None
     if writer is not None and len(branch):
         print(f"wrote {writer.add(branch, {'dynamic_factor': factor})}", file=sys.stderr)
@@ -249,7 +251,7 @@ def print_torus_branch(k: int, b, factor) -> None:
     if b.accuracy is not None:
         acc = b.accuracy
         where = ", ".join(f"{q['mesh_frequency']:.4f}" for q in acc.get("points", []))
-        if where:
+        if where and acc.get("rms_error") is not None and acc.get("mean_error") is not None:
             print(f"  against integration ({acc.get('periods')} mesh periods at Lambda = {where}): r.m.s. within "
                   f"{acc.get('rms_error'):.2g}, mean within {acc.get('mean_error'):.2g} (relative)")
         for why in acc.get("unmeasured", []):
